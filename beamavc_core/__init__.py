@@ -1,0 +1,24 @@
+"""beamavc_core: the numerical core of the beamavc laboratory (no UI).
+
+Lumped model (eqs. 1–8), modes (eq. 14), Rayleigh damping, receptance (eqs. 15–16),
+PD design by partial pole placement (eqs. 23–25), closed loop (eq. 28), simulation.
+Indices are 0-based; the paper's 1-based numbers exist only in `numbering`.
+"""
+from ._validate import BeamAVCError, DesignError, ParameterError, ParameterTypeError
+from .beam import Beam
+from .closed_loop import ClosedLoop, closed_loop
+from .damping import Rayleigh
+from .design import PDDesign, design_pd
+from .modal import ModalResult, euler_bernoulli_frequencies_hz, modal_analysis
+from .model import LumpedModel, build_model
+from .receptance import (Margins, closed_loop_ss, frequency_response, loop_margins, open_loop_ss,
+                         receptance)
+from .statics import self_weight_deflection, tip_force_deflection
+
+__all__ = [
+    "BeamAVCError", "DesignError", "ParameterError", "ParameterTypeError", "Beam", "ClosedLoop",
+    "closed_loop", "Rayleigh", "PDDesign", "design_pd", "ModalResult",
+    "euler_bernoulli_frequencies_hz", "modal_analysis", "LumpedModel", "build_model", "Margins",
+    "closed_loop_ss", "frequency_response", "loop_margins", "open_loop_ss", "receptance",
+    "self_weight_deflection", "tip_force_deflection",
+]

@@ -1,0 +1,199 @@
+"""`python -m beamavc_core`: modes, design, simulate, report (1-based numbers, as the paper)."""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+
+import numpy as np
+
+from ._validate import BeamAVCError
+from .beam import STIFFNESS_CHOICES, Beam
+from .closed_loop import closed_loop
+from .damping import Rayleigh
+from .design import design_pd
+from .modal import euler_bernoulli_frequencies_hz, modal_analysis
+from .model import build_model
+from .numbering import from_paper, to_paper
+from .receptance import loop_margins
+from .report import paper_report
+from .scenario import SCENARIO_KINDS, Scenario
+from .simulate import METHODS, simulate
+from .statics import self_weight_deflection, tip_force_deflection
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, no usage dump
+        self.exit(2, f"beamavc_core: error: {message}\n")
+
+
+def _pairs(z) -> list[list[float]]:
+    return [[float(p.real), float(p.imag)] for p in np.asarray(z)]
+
+
+def _modes(args):
+    beam = Beam(length_m=args.length, width_m=args.width, height_m=args.height,
+                youngs_modulus_pa=args.E, density_kg_m3=args.rho)
+    return modal_analysis(build_model(beam, args.n, args.stiffness))
+
+
+def _damping(args) -> Rayleigh:
+    return Rayleigh(args.alpha, args.beta)
+
+
+def _design(args, modes):
+    damp = _damping(args) if args.design_on == "damped" else None
+    omega = None if args.omega is None else args.omega
+    return design_pd(modes, from_paper(args.sensor), from_paper(args.actuator),
+                     from_paper(args.mode), args.sigma, omega, damp)
+
+
+def cmd_modes(args) -> dict:
+    modes = _modes(args)
+    model = modes.model
+    return {"n": model.n, "stiffness": model.stiffness,
+            "frequencies_hz": modes.f_hz.tolist(),
+            "euler_bernoulli_hz": euler_bernoulli_frequencies_hz(model.beam, model.n).tolist(),
+            "node_counts": modes.node_counts.tolist(),
+            "damping_ratio": _damping(args).xi(modes.omega_rad_s).tolist(),
+            "static_tip_deflection_m": float(self_weight_deflection(model)[-1]),
+            "tip_force_deflection_m": float(tip_force_deflection(model, args.force)[-1]),
+            "tip_force_n": args.force}
+
+
+def _loop_summary(modes, damping, r, q, F, T) -> dict:
+    cl = closed_loop(modes, damping, r, q, F, T)
+    m = loop_margins(modes, damping, r, q, F, T)
+    mode_rows = [{"mode": to_paper(i), "sigma_open": float(cl.sigma_open[i]),
+                  "sigma_closed": float(cl.sigma_closed[i]), "xi_open": float(cl.xi_open[i]),
+                  "xi_closed": float(cl.xi_closed[i]),
+                  "sigma_closed_undamped": float(cl.sigma_closed_undamped[i])}
+                 for i in range(modes.n)]
+    finite = lambda x: x if np.isfinite(x) else None
+    return {"closed_loop_poles": _pairs(cl.poles), "closed_loop_poles_undamped": _pairs(cl.poles_undamped),
+            "open_loop_poles": _pairs(cl.open_loop_poles), "stable": cl.stable,
+            "stable_undamped": cl.stable_undamped,
+            "unstable_modes": [to_paper(i) for i in cl.unstable_modes],
+            "unstable_modes_undamped": [to_paper(i) for i in cl.unstable_modes_undamped],
+            "worse_modes": [to_paper(i) for i in cl.worse_modes],
+            "spectral_abscissa": cl.spectral_abscissa, "modes": mode_rows,
+            "gain_margin": finite(m.gain_margin), "phase_margin_deg": finite(m.phase_margin_deg),
+            "stability_margin": m.stability_margin}
+
+
+def cmd_design(args) -> dict:
+    modes = _modes(args)
+    d = _design(args, modes)
+    out = {"n": modes.n, "sensor": args.sensor, "actuator": args.actuator, "mode": args.mode,
+           "sigma": d.sigma_per_s, "omega": d.omega_rad_s, "designed_on": d.designed_on,
+           "F": d.F, "T": d.T, "target": [d.target.real, d.target.imag], "residue": d.residue,
+           "single_mode_F": d.single_mode_F, "single_mode_T": d.single_mode_T}
+    out.update(_loop_summary(modes, _damping(args), d.sensor, d.actuator, d.F, d.T))
+    return out
+
+
+def cmd_simulate(args) -> dict:
+    modes = _modes(args)
+    r, q = from_paper(args.sensor), from_paper(args.actuator)
+    if args.F is not None or args.T is not None:
+        if args.F is None or args.T is None:
+            raise BeamAVCError("--F and --T go together; give both, or --sigma to design them")
+        F, T = args.F, args.T
+    elif args.sigma is not None:
+        d = _design(args, modes)
+        F, T = d.F, d.T
+    else:
+        raise BeamAVCError("give the controller: --F and --T, or --sigma (and --mode) to design it")
+    element = None if args.element is None else from_paper(args.element)
+    scenario = Scenario(args.scenario, element, args.force, args.frequency)
+    res = simulate(modes, _damping(args), scenario, r, q, F, T, avc=args.avc == "on",
+                   duration_s=args.duration, dt_s=args.dt, method=args.method,
+                   force_limit_n=args.force_limit)
+    if args.csv:
+        with open(args.csv, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["t_s"] + [f"y{to_paper(i)}_m" for i in range(modes.n)] + ["control_force_newton"])
+            for row in np.column_stack([res.t_s, res.y_m, res.control_force_n]):
+                w.writerow([repr(float(x)) for x in row])
+    tip = res.y_m[:, -1]
+    return {"n": modes.n, "F": F, "T": T, "avc": args.avc, "method": res.method,
+            "samples": int(res.t_s.size), "duration_s": float(res.t_s[-1]) if res.t_s.size else 0.0,
+            "diverged": res.diverged, "message": res.message,
+            "peak_tip_displacement_m": float(np.max(np.abs(tip))) if tip.size else 0.0,
+            "final_tip_displacement_m": float(tip[-1]) if tip.size else 0.0,
+            "peak_control_force_n": float(np.max(np.abs(res.control_force_n))) if tip.size else 0.0,
+            "csv": args.csv}
+
+
+def cmd_report(args) -> str:
+    return paper_report(damping=_damping(args))
+
+
+def _common(p, model_only=False):
+    p.add_argument("--n", type=int, default=10, help="number of elements, 1..200")
+    p.add_argument("--stiffness", choices=STIFFNESS_CHOICES, default="paper")
+    p.add_argument("--length", type=float, default=0.5, help="beam length L [m]")
+    p.add_argument("--width", type=float, default=0.04, help="width b [m]")
+    p.add_argument("--height", type=float, default=0.005, help="height h [m]")
+    p.add_argument("--E", type=float, default=210e9, help="Young's modulus [Pa]")
+    p.add_argument("--rho", type=float, default=7800.0, help="density [kg/m3]")
+    p.add_argument("--alpha", type=float, default=0.159, help="Rayleigh alpha [1/s]")
+    p.add_argument("--beta", type=float, default=4.11e-5, help="Rayleigh beta [s]")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    if model_only:
+        return
+    p.add_argument("--sensor", type=int, required=True, help="sensor element r, 1..N")
+    p.add_argument("--actuator", type=int, required=True, help="actuator element q, 1..N")
+    p.add_argument("--mode", type=int, default=1, help="mode d to place, 1..N")
+    p.add_argument("--omega", type=float, default=None, help="target Omega [rad/s], default omega_d")
+    p.add_argument("--design-on", choices=("undamped", "damped"), default="undamped")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="python -m beamavc_core", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    p = sub.add_parser("modes", help="natural frequencies and statics")
+    _common(p, model_only=True)
+    p.add_argument("--force", type=float, default=9.81, help="tip force for the static deflection [N]")
+    p = sub.add_parser("design", help="PD design by partial pole placement")
+    _common(p)
+    p.add_argument("--sigma", type=float, required=True, help="target decay rate [1/s]")
+    p = sub.add_parser("simulate", help="time response, CSV")
+    _common(p)
+    p.add_argument("--sigma", type=float, default=None)
+    p.add_argument("--F", type=float, default=None, help="proportional gain [N/m]")
+    p.add_argument("--T", type=float, default=None, help="derivative gain [N s/m]")
+    p.add_argument("--duration", type=float, default=1.0, help="[s]")
+    p.add_argument("--dt", type=float, default=1e-4, help="[s]")
+    p.add_argument("--method", choices=METHODS, default="newmark")
+    p.add_argument("--avc", choices=("on", "off"), default="on")
+    p.add_argument("--scenario", choices=SCENARIO_KINDS, default="release")
+    p.add_argument("--force", type=float, default=9.81, help="[N] (impulse: [N s])")
+    p.add_argument("--element", type=int, default=None, help="where the force acts, 1..N (default tip)")
+    p.add_argument("--frequency", type=float, default=None, help="harmonic force frequency [Hz]")
+    p.add_argument("--force-limit", type=float, default=None, help="actuator saturation [N]")
+    p.add_argument("--csv", default=None, help="write the time histories here")
+    p = sub.add_parser("report", help="the paper's tables beside ours")
+    _common(p, model_only=True)
+    return parser
+
+
+COMMANDS = {"modes": cmd_modes, "design": cmd_design, "simulate": cmd_simulate, "report": cmd_report}
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        out = COMMANDS[args.command](args)
+    except (BeamAVCError, OSError) as exc:
+        print(f"beamavc_core {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    if isinstance(out, str):
+        print(json.dumps({"report": out}) if args.json else out)
+    elif args.json:
+        print(json.dumps(out, allow_nan=False))
+    else:
+        for key, value in out.items():
+            print(f"{key}: {value}")
+    return 0

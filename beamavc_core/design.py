@@ -1,0 +1,95 @@
+"""PD controller R(s) = F + T s by partial pole placement (eqs. 23–25, sign of T corrected)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _validate as v
+from .damping import Rayleigh
+from .modal import ModalResult
+from .numbering import element_label, mode_label
+from .receptance import receptance
+from .tracking import track_pole
+
+MAX_RATE = 1e7  # [1/s], σ and Ω above this are not physical for any beam here
+
+
+@dataclass(frozen=True)
+class PDDesign:
+    """A placed pole pair μ, μ* = −σ ± jΩ for one mode.
+
+    F: proportional gain [N/m]; T: derivative gain ("time constant") [N s/m];
+    u = −(F y_r + T ẏ_r) acts at coordinate `actuator`. single_mode_F/T: eq. 22's
+    one-mode approximation for comparison. residue: K_d = v_rd v_qd [1/kg].
+    """
+
+    sensor: int
+    actuator: int
+    mode: int
+    sigma_per_s: float
+    omega_rad_s: float
+    F: float
+    T: float
+    residue: float
+    single_mode_F: float
+    single_mode_T: float
+    designed_on: str
+
+    @property
+    def target(self) -> complex:
+        return complex(-self.sigma_per_s, self.omega_rad_s)
+
+
+def solve_gains(h_mu: complex, mu: complex) -> tuple[complex, complex]:
+    """Cramer's rule on eq. 24 for H(μ*) = conj H(μ): returns (F, T)."""
+    h_conj, mu_conj = np.conj(h_mu), np.conj(mu)
+    delta = h_mu * h_conj * (mu_conj - mu)
+    F = -(h_conj * mu_conj - h_mu * mu) / delta
+    T = (h_conj - h_mu) / delta
+    return F, T
+
+
+def design_pd(modes: ModalResult, sensor: int, actuator: int, mode: int, sigma_per_s: float,
+              omega_rad_s: float | None = None, damping: Rayleigh | None = None) -> PDDesign:
+    """Place mode `mode`'s poles at −σ ± jΩ (Ω defaults to ω_d).
+
+    Designed against the undamped receptance (as the paper) unless `damping` is given,
+    in which case the pole lands exactly in the damped loop. Raises DesignError when the
+    pole that reaches μ is not the one that comes from mode d (sensor or actuator at a
+    node of that mode), or when μ is a zero of H_rq.
+    """
+    if not isinstance(modes, ModalResult):
+        raise v.ParameterTypeError(f"modes must be a ModalResult, got {type(modes).__name__}")
+    n = modes.n
+    r = v.index("sensor", sensor, n)
+    q = v.index("actuator", actuator, n)
+    d = v.index("mode", mode, n, what="mode")
+    sigma = v.positive("sigma_per_s", sigma_per_s, high=MAX_RATE)
+    wd = float(modes.omega_rad_s[d])
+    omega = wd if omega_rad_s is None else v.positive("omega_rad_s", omega_rad_s, high=MAX_RATE)
+    mu = complex(-sigma, omega)
+    h_mu = complex(receptance(modes, r, q, mu, damping))
+    res = modes.residue(r, q)
+    kd = float(res[d])
+    where = f"sensor at {element_label(r)}, actuator at {element_label(q)}"
+    if abs(h_mu) < 1e-14 * np.max(np.abs(res)) / (abs(mu) ** 2 + wd ** 2):
+        raise v.DesignError(f"the target μ = {mu:.4g} is a zero of H_rq ({where}); "
+                            "no finite PD gains place a pole there — change σ or Ω")
+    F, T = solve_gains(h_mu, mu)
+    F, T = float(F.real), float(T.real)
+    if not (np.isfinite(F) and np.isfinite(T)):
+        raise v.DesignError(f"the design for {mode_label(d)} ({where}) has no finite gains")
+    end = track_pole(modes, damping, r, q, F, T, d)
+    if not abs(end - mu) <= 1e-6 * abs(mu):
+        share = abs(kd) / np.max(np.abs(res))
+        raise v.DesignError(
+            f"{mode_label(d)} cannot be moved to μ = {mu:.4g} with the {where}: its residue "
+            f"v_r·v_q = {kd:.3g} is {share:.2g} of the largest (r or q is near a node of "
+            f"{mode_label(d)}); the formula's gains F = {F:.4g}, T = {T:.4g} would drag "
+            f"another mode onto μ while {mode_label(d)}'s pole ends at {end:.4g}")
+    single_T = 2.0 * sigma / kd if kd != 0 else float("inf")
+    single_F = (omega ** 2 + sigma ** 2 - wd ** 2) / kd if kd != 0 else float("inf")
+    return PDDesign(sensor=r, actuator=q, mode=d, sigma_per_s=sigma, omega_rad_s=omega, F=F, T=T,
+                    residue=kd, single_mode_F=float(single_F), single_mode_T=float(single_T),
+                    designed_on="undamped" if damping is None else "damped")

@@ -1,0 +1,210 @@
+"""Time responses: the exact solution and Newmark's average-acceleration method.
+
+Newmark (β = 1/4, γ = 1/2) is exactly the trapezoidal map of ż = A z, so both methods are
+evaluated in closed form in the eigen-coordinates of the scaled modal state matrix:
+mode i advances by e^{λ h} (exact) or (1 + hλ/2)/(1 − hλ/2) (Newmark) per step h. With an
+actuator force limit the loop is nonlinear and Newmark is stepped (`newmark_stepping`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from . import _validate as v
+from .damping import Rayleigh
+from .modal import ModalResult
+from .scenario import Scenario
+from .state import (feedback_vectors, force_input, open_loop_matrix, output_maps,
+                    state_from_physical)
+
+METHODS = ("newmark", "exact")
+MAX_SAMPLES = 20_000_000  # time samples × coordinates in one result
+_BLOCK = 4096
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationResult:
+    """t_s [s] (n_t,), y_m [m] and v_m_s [m/s] (n_t, N), control_force_n [N] (n_t,).
+
+    diverged: the response grew past the beam's length (the linear model's limit) and the
+    arrays stop before that; message says why.
+    """
+
+    t_s: np.ndarray
+    y_m: np.ndarray
+    v_m_s: np.ndarray
+    control_force_n: np.ndarray
+    method: str
+    avc: bool
+    diverged: bool = False
+    message: str = ""
+
+
+def _truncate(t, y, vel, u, limit_m, method, avc, growth) -> SimulationResult:
+    bad = ~(np.all(np.isfinite(y), axis=1) & np.all(np.isfinite(vel), axis=1) & np.isfinite(u))
+    bad |= np.max(np.abs(np.nan_to_num(y, nan=np.inf)), axis=1) > limit_m
+    if not bad.any():
+        return SimulationResult(t, y, vel, u, method, avc)
+    i = int(np.argmax(bad))
+    rate = "" if growth is None else f" (fastest closed-loop growth rate {growth:+.4g} 1/s)"
+    msg = (f"the response grows without bound{rate} and was stopped at t = {t[i]:.4g} s, "
+           f"where a displacement exceeded {limit_m:g} m, the beam length, far beyond the "
+           "linear model")
+    return SimulationResult(t[:i], y[:i], vel[:i], u[:i], method, avc, True, msg)
+
+
+class ClosedFormResponse:
+    """y(t), ẏ(t) and the control force at any times, exact or as Newmark's steps.
+
+    For method="newmark", evaluating at t = k·dt_s gives Newmark's step k exactly.
+    """
+
+    def __init__(self, modes: ModalResult, damping: Rayleigh | None, scenario: Scenario,
+                 sensor: int, actuator: int, F: float, T: float, avc: bool = True,
+                 method: str = "exact", dt_s: float | None = None):
+        self.method = v.choice("method", method, METHODS)
+        self.avc = bool(avc)
+        self.limit_m = modes.model.beam.length_m
+        b, k = feedback_vectors(modes, sensor, actuator, F, T)
+        A = open_loop_matrix(modes, damping) + (np.outer(b, k) if self.avc else 0.0)
+        lam, X = sla.eig(A)
+        Xinv = sla.solve(X, np.eye(len(lam)))
+        self.growth_rate = float(np.max(lam.real))
+        y0, v0 = scenario.initial_state(modes)
+        z0 = state_from_physical(modes, y0, v0)
+        if self.method == "newmark":
+            h = v.positive("dt_s", dt_s, high=10.0)
+            rho = (1.0 + h * lam / 2.0) / (1.0 - h * lam / 2.0)
+            self._rate = np.log(rho.astype(complex)) / h
+        else:
+            self._rate = lam.astype(complex)
+        Y, W = output_maps(modes)
+        ku = k if self.avc else np.zeros_like(k)
+        self._forcing = scenario.forcing()
+        zp = np.zeros(len(lam), dtype=complex)
+        if self._forcing is not None:
+            a, sf = self._forcing
+            fm = Xinv @ force_input(modes, scenario.force_vector(modes)) * a
+            if self.method == "newmark":
+                e = np.exp(sf * h)
+                gap = e - rho
+                gain = (h / 2.0) / (1.0 - h * lam / 2.0) * (1.0 + e) / np.where(gap == 0, 1, gap)
+            else:
+                gap = sf - lam
+                gain = 1.0 / np.where(gap == 0, 1, gap)
+            if np.min(np.abs(gap)) <= 1e-10 * (abs(sf) + 1.0):
+                raise v.ParameterError(
+                    f"frequency_hz = {abs(sf) / (2 * np.pi):.6g} is a natural frequency of the "
+                    "undamped loop: the response grows linearly forever; add damping or move it")
+            zp = X @ (gain * fm)
+        xi0 = Xinv @ (z0 - zp.real)
+        keep = lam.imag >= 0
+        wgt = np.where(lam.imag > 0, 2.0, 1.0)[keep] * xi0[keep]
+        Xk = X[:, keep]
+        self._rate = self._rate[keep]
+        self._cy, self._cv, self._cu = (Y @ Xk) * wgt, (W @ Xk) * wgt, (ku @ Xk) * wgt
+        self._py, self._pv, self._pu = Y @ zp, W @ zp, ku @ zp
+
+    def evaluate(self, t_s) -> SimulationResult:
+        """The response at times t_s [s] (any order, t ≥ 0); stops where it diverges."""
+        t = v.finite_array("t_s", t_s).ravel()
+        n_t, n = t.size, self._cy.shape[0]
+        y, vel, u = np.empty((n_t, n)), np.empty((n_t, n)), np.empty(n_t)
+        with np.errstate(over="ignore", invalid="ignore"):
+            for i in range(0, n_t, _BLOCK):
+                tb = t[i:i + _BLOCK]
+                E = np.exp(np.outer(self._rate, tb))
+                y[i:i + _BLOCK] = (self._cy @ E).real.T
+                vel[i:i + _BLOCK] = (self._cv @ E).real.T
+                u[i:i + _BLOCK] = (self._cu @ E).real
+                if self._forcing is not None:
+                    f = np.exp(self._forcing[1] * tb)
+                    y[i:i + _BLOCK] += np.outer(f, self._py).real
+                    vel[i:i + _BLOCK] += np.outer(f, self._pv).real
+                    u[i:i + _BLOCK] += (f * self._pu).real
+        return _truncate(t, y, vel, u, self.limit_m, self.method, self.avc, self.growth_rate)
+
+
+def closed_form_response(modes, damping, scenario, sensor, actuator, F, T, avc=True,
+                         method="exact", dt_s=None) -> ClosedFormResponse:
+    """Set up the closed-form response once; evaluate it at any times."""
+    return ClosedFormResponse(modes, damping, scenario, sensor, actuator, F, T, avc, method, dt_s)
+
+
+def time_grid(duration_s: float, dt_s: float, n: int) -> np.ndarray:
+    """0, dt, …, duration (validated so the result fits in memory)."""
+    duration = v.positive("duration_s", duration_s, high=1e5)
+    dt = v.positive("dt_s", dt_s, high=duration)
+    steps = int(round(duration / dt))
+    if (steps + 1) * n > MAX_SAMPLES:
+        raise v.ParameterError(
+            f"duration_s / dt_s = {steps + 1} samples × {n} coordinates is more than "
+            f"{MAX_SAMPLES:.0e}; use a shorter duration or a larger dt_s")
+    return dt * np.arange(steps + 1)
+
+
+def newmark_stepping(modes, damping, scenario, sensor, actuator, F, T, avc=True,
+                     duration_s=1.0, dt_s=1e-4, force_limit_n=None) -> SimulationResult:
+    """Newmark's average-acceleration method stepped in physical coordinates.
+
+    With force_limit_n the actuator force saturates at ±limit [N]: a step whose linear
+    force would exceed it is solved again with the force held at the limit.
+    """
+    t = time_grid(duration_s, dt_s, modes.n)
+    model, n, h = modes.model, modes.n, dt_s
+    r = v.index("sensor", sensor, n)
+    q = v.index("actuator", actuator, n)
+    limit = None if force_limit_n is None else v.positive("force_limit_n", force_limit_n, high=1e9)
+    F, T = (float(F), float(T)) if avc else (0.0, 0.0)
+    M, K = model.M, model.K
+    C = np.zeros((n, n)) if damping is None else damping.matrix(model)
+    Kc, Cc = K.copy(), C.copy()
+    Kc[q, r] += F
+    Cc[q, r] += T
+    c0, c1 = 4.0 / h ** 2, 2.0 / h
+    lu_closed = sla.lu_factor(Kc + c1 * Cc + c0 * M)
+    lu_open = sla.lu_factor(K + c1 * C + c0 * M)
+    p_shape, p_time = scenario.force_vector(modes), scenario.force_at(t)
+    e_q = np.zeros(n)
+    e_q[q] = 1.0
+    control = lambda yy, vv: -(F * yy[r] + T * vv[r])
+    sat = (lambda x: x) if limit is None else (lambda x: float(np.clip(x, -limit, limit)))
+    y, vel = scenario.initial_state(modes)
+    u = sat(control(y, vel))
+    acc = np.linalg.solve(M, p_time[0] * p_shape - C @ vel - K @ y + u * e_q)
+    Y, V, U = np.full((t.size, n), np.nan), np.full((t.size, n), np.nan), np.full(t.size, np.nan)
+    Y[0], V[0], U[0] = y, vel, u
+    for i in range(1, t.size):
+        rhs = p_time[i] * p_shape + M @ (c0 * y + 2.0 * c1 * vel + acc)
+        y_new = sla.lu_solve(lu_closed, rhs + Cc @ (c1 * y + vel))
+        v_new = c1 * (y_new - y) - vel
+        u = control(y_new, v_new)
+        if limit is not None and abs(u) > limit:
+            u = sat(u)
+            y_new = sla.lu_solve(lu_open, rhs + C @ (c1 * y + vel) + u * e_q)
+            v_new = c1 * (y_new - y) - vel
+        acc = c0 * (y_new - y) - 2.0 * c1 * vel - acc
+        y, vel = y_new, v_new
+        Y[i], V[i], U[i] = y, vel, u
+        if not np.abs(y).max() <= model.beam.length_m:
+            break
+    return _truncate(t, Y, V, U, model.beam.length_m, "newmark", avc, None)
+
+
+def simulate(modes, damping, scenario, sensor, actuator, F, T, avc=True, duration_s=1.0,
+             dt_s=1e-3, method="newmark", force_limit_n=None) -> SimulationResult:
+    """Every coordinate's response on 0, dt, …, duration (closed form unless saturating)."""
+    if not isinstance(scenario, Scenario):
+        raise v.ParameterTypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    method = v.choice("method", method, METHODS)
+    if force_limit_n is not None:
+        if method != "newmark":
+            raise v.ParameterError("force_limit_n needs method = 'newmark': a saturating "
+                                   "actuator makes the loop nonlinear, with no exact solution")
+        return newmark_stepping(modes, damping, scenario, sensor, actuator, F, T, avc,
+                                duration_s, dt_s, force_limit_n)
+    t = time_grid(duration_s, dt_s, modes.n)
+    resp = ClosedFormResponse(modes, damping, scenario, sensor, actuator, F, T, avc, method, dt_s)
+    return resp.evaluate(t)

@@ -1,0 +1,66 @@
+"""First-order form in scaled modal coordinates z = [ω∘η, η̇] (y = V η).
+
+The physical 2N×2N state matrix has ill-conditioned eigenvectors; in these coordinates
+the open loop is a set of 2×2 blocks [[0, ω], [−ω, −2σ]] and the PD loop is one rank-one
+update, so eigen-decompositions stay accurate up to N = 200.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import _validate as v
+from .damping import Rayleigh, modal_decay
+from .modal import ModalResult
+
+
+def open_loop_matrix(modes: ModalResult, damping: Rayleigh | None) -> np.ndarray:
+    """A0 with ż = A0 z for the free (uncontrolled) beam."""
+    w = modes.omega_rad_s
+    n = modes.n
+    A = np.zeros((2 * n, 2 * n))
+    idx = np.arange(n)
+    A[idx, n + idx] = w
+    A[n + idx, idx] = -w
+    A[n + idx, n + idx] = -2.0 * modal_decay(w, damping)
+    return A
+
+
+def gains(F, T) -> tuple[float, float]:
+    """Validated PD gains F [N/m], T [N s/m]."""
+    return v.real("F", F, low=-1e12, high=1e12), v.real("T", T, low=-1e12, high=1e12)
+
+
+def feedback_vectors(modes: ModalResult, sensor: int, actuator: int, F: float, T: float):
+    """(b, k): the loop u = −(F y_r + T ẏ_r) at coordinate q adds outer(b, k) to A0."""
+    r = v.index("sensor", sensor, modes.n)
+    q = v.index("actuator", actuator, modes.n)
+    F, T = gains(F, T)
+    V, w = modes.shapes, modes.omega_rad_s
+    b = np.concatenate([np.zeros(modes.n), V[q]])
+    k = -np.concatenate([F * V[r] / w, T * V[r]])
+    return b, k
+
+
+def closed_loop_matrix(modes, damping, sensor, actuator, F, T) -> np.ndarray:
+    """A_cl = A0 + b kᵀ (eq. 28 in scaled modal coordinates)."""
+    b, k = feedback_vectors(modes, sensor, actuator, F, T)
+    return open_loop_matrix(modes, damping) + np.outer(b, k)
+
+
+def output_maps(modes: ModalResult) -> tuple[np.ndarray, np.ndarray]:
+    """(Y, W): y = Y z [m], ẏ = W z [m/s]."""
+    n, V = modes.n, modes.shapes
+    Y = np.hstack([V / modes.omega_rad_s, np.zeros((n, n))])
+    W = np.hstack([np.zeros((n, n)), V])
+    return Y, W
+
+
+def force_input(modes: ModalResult, force_n: np.ndarray) -> np.ndarray:
+    """The ż contribution of a force vector p [N] at the coordinates."""
+    return np.concatenate([np.zeros(modes.n), modes.shapes.T @ force_n])
+
+
+def state_from_physical(modes: ModalResult, y_m: np.ndarray, v_m_s: np.ndarray) -> np.ndarray:
+    """z for given displacements and velocities (η = Vᵀ M y)."""
+    VtM = modes.shapes.T @ modes.model.M
+    return np.concatenate([modes.omega_rad_s * (VtM @ y_m), VtM @ v_m_s])

@@ -1,0 +1,34 @@
+"""Static deflections of the lumped model."""
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+
+from . import _validate as v
+from .model import LumpedModel
+
+
+def static_deflection(model: LumpedModel, force_n: np.ndarray) -> np.ndarray:
+    """y with K y = p [m] for a force vector p [N] at the coordinates."""
+    p = v.finite_array("force_n", force_n)
+    return sla.solve(model.K, p, assume_a="pos")
+
+
+def self_weight_deflection(model: LumpedModel) -> np.ndarray:
+    """Deflection of the horizontal beam under its own weight, K y + G = 0 [m] (down < 0)."""
+    return static_deflection(model, -model.G)
+
+
+def point_force(model: LumpedModel, force_n: float, element: int | None = None) -> np.ndarray:
+    """The force vector of a point force [N] at one coordinate (default: the free end)."""
+    force_n = v.real("force_n", force_n, low=-1e6, high=1e6)
+    element = model.n - 1 if element is None else v.index("element", element, model.n)
+    p = np.zeros(model.n)
+    p[element] = force_n
+    return p
+
+
+def tip_force_deflection(model: LumpedModel, force_n: float = 9.81,
+                         element: int | None = None) -> np.ndarray:
+    """Deflection under a point force at one coordinate, default the free end [m]."""
+    return static_deflection(model, point_force(model, force_n, element))
