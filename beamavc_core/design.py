@@ -12,7 +12,7 @@ from .numbering import element_label, mode_label
 from .receptance import receptance
 from .tracking import track_pole
 
-MAX_RATE = 1e7  # [1/s], σ and Ω above this are not physical for any beam here
+MIN_RATE, MAX_RATE = 1e-6, 1e7  # [1/s]: σ and Ω outside are not physical for any beam here
 
 
 @dataclass(frozen=True)
@@ -50,6 +50,15 @@ def solve_gains(h_mu: complex, mu: complex) -> tuple[complex, complex]:
     return F, T
 
 
+def _dragged(modes, damping, r, q, F, T, d, mu, tries=6) -> str:
+    """Which mode's pole the gains actually bring to μ (nearest candidates first)."""
+    order = [m for m in np.argsort(np.abs(modes.omega_rad_s - mu.imag)) if m != d][:tries]
+    for m in order:
+        if abs(track_pole(modes, damping, r, q, F, T, int(m)) - mu) <= 1e-6 * abs(mu):
+            return mode_label(int(m))
+    return "another mode"
+
+
 def design_pd(modes: ModalResult, sensor: int, actuator: int, mode: int, sigma_per_s: float,
               omega_rad_s: float | None = None, damping: Rayleigh | None = None) -> PDDesign:
     """Place mode `mode`'s poles at −σ ± jΩ (Ω defaults to ω_d).
@@ -65,9 +74,9 @@ def design_pd(modes: ModalResult, sensor: int, actuator: int, mode: int, sigma_p
     r = v.index("sensor", sensor, n)
     q = v.index("actuator", actuator, n)
     d = v.index("mode", mode, n, what="mode")
-    sigma = v.positive("sigma_per_s", sigma_per_s, high=MAX_RATE)
+    sigma = v.real("sigma_per_s", sigma_per_s, low=MIN_RATE, high=MAX_RATE)
     wd = float(modes.omega_rad_s[d])
-    omega = wd if omega_rad_s is None else v.positive("omega_rad_s", omega_rad_s, high=MAX_RATE)
+    omega = wd if omega_rad_s is None else v.real("omega_rad_s", omega_rad_s, low=MIN_RATE, high=MAX_RATE)
     mu = complex(-sigma, omega)
     h_mu = complex(receptance(modes, r, q, mu, damping))
     res = modes.residue(r, q)
@@ -76,7 +85,8 @@ def design_pd(modes: ModalResult, sensor: int, actuator: int, mode: int, sigma_p
     if abs(h_mu) < 1e-14 * np.max(np.abs(res)) / (abs(mu) ** 2 + wd ** 2):
         raise v.DesignError(f"the target μ = {mu:.4g} is a zero of H_rq ({where}); "
                             "no finite PD gains place a pole there — change σ or Ω")
-    F, T = solve_gains(h_mu, mu)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        F, T = solve_gains(h_mu, mu)
     F, T = float(F.real), float(T.real)
     if not (np.isfinite(F) and np.isfinite(T)):
         raise v.DesignError(f"the design for {mode_label(d)} ({where}) has no finite gains")
@@ -87,7 +97,8 @@ def design_pd(modes: ModalResult, sensor: int, actuator: int, mode: int, sigma_p
             f"{mode_label(d)} cannot be moved to μ = {mu:.4g} with the {where}: its residue "
             f"v_r·v_q = {kd:.3g} is {share:.2g} of the largest (r or q is near a node of "
             f"{mode_label(d)}); the formula's gains F = {F:.4g}, T = {T:.4g} would drag "
-            f"another mode onto μ while {mode_label(d)}'s pole ends at {end:.4g}")
+            f"{_dragged(modes, damping, r, q, F, T, d, mu)} onto μ while {mode_label(d)}'s "
+            f"pole ends at {end:.4g}")
     single_T = 2.0 * sigma / kd if kd != 0 else float("inf")
     single_F = (omega ** 2 + sigma ** 2 - wd ** 2) / kd if kd != 0 else float("inf")
     return PDDesign(sensor=r, actuator=q, mode=d, sigma_per_s=sigma, omega_rad_s=omega, F=F, T=T,

@@ -1,0 +1,36 @@
+import numpy as np
+import pytest
+
+from beamavc_core import Beam, Rayleigh, build_model, modal_analysis
+
+
+@pytest.fixture(scope="session")
+def beam():
+    return Beam()
+
+
+@pytest.fixture(scope="session")
+def paper5():
+    """The paper's Section 5 beam: N = 5, paper stiffness."""
+    return modal_analysis(build_model(Beam(), 5))
+
+
+@pytest.fixture(scope="session")
+def damping():
+    return Rayleigh()
+
+
+def physical_state_matrix(model, K, C):
+    """[[0, I], [−M⁻¹K, −M⁻¹C]] in physical coordinates (the independent reference)."""
+    n = model.n
+    Minv = np.linalg.inv(model.M)
+    return np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ C]])
+
+
+def loop_matrices(model, damping, r, q, F, T):
+    """K + b Fᵀ and C + b Tᵀ of eq. 28, written out from the paper."""
+    K = np.array(model.K)
+    C = np.zeros_like(K) if damping is None else damping.alpha_per_s * model.M + damping.beta_s * model.K
+    K[q, r] += F
+    C[q, r] += T
+    return K, C

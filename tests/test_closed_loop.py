@@ -1,0 +1,50 @@
+"""The closed loop of eq. 28: every pole, per-mode labels, stability and spillover verdicts."""
+import numpy as np
+import pytest
+
+from beamavc_core import build_model, closed_loop, modal_analysis
+
+from .conftest import loop_matrices, physical_state_matrix
+
+
+def test_zero_gain_loop_is_the_open_loop(paper5, damping):
+    cl = closed_loop(paper5, damping, 4, 0, 0.0, 0.0)
+    np.testing.assert_allclose(cl.damped.mode_poles, cl.open_loop_mode_poles, rtol=1e-12)
+    np.testing.assert_allclose(cl.sigma_open, damping.sigma(paper5.omega_rad_s), rtol=1e-12)
+    np.testing.assert_allclose(cl.undamped.mode_poles, 1j * paper5.omega_rad_s, rtol=1e-12)
+    assert cl.stable and cl.worse_modes == ()
+
+
+@pytest.mark.parametrize("n,r,q,F,T", [(5, 4, 0, 66.8, 20.7), (10, 9, 9, 500.0, 3.0), (40, 5, 30, -20.0, 1.0)])
+def test_all_poles_equal_physical_eigenvalues(n, r, q, F, T, damping):
+    md = modal_analysis(build_model(n=n))
+    cl = closed_loop(md, damping, r, q, F, T)
+    for damp, ours in ((damping, cl.poles), (None, cl.poles_undamped)):
+        K, C = loop_matrices(md.model, damp, r, q, F, T)
+        ref = np.linalg.eigvals(physical_state_matrix(md.model, K, C))
+        assert len(ours) == 2 * n
+        np.testing.assert_allclose(np.sort_complex(ours), np.sort_complex(ref), rtol=1e-7, atol=1e-9)
+        assert np.all(np.diff(np.abs(ours)) >= -1e-9 * np.abs(ours[1:]))  # sorted by |s|
+
+
+def test_paper_design_spillover(paper5, damping):
+    """The paper's F = 66.8, T = 20.7: mode 2 grows even with Rayleigh damping; 2 and 4 without."""
+    cl = closed_loop(paper5, damping, 4, 0, 66.8, 20.7)
+    K, C = loop_matrices(paper5.model, damping, 4, 0, 66.8, 20.7)
+    ref = np.linalg.eigvals(physical_state_matrix(paper5.model, K, C))
+    assert not cl.stable and ref.real.max() > 0
+    assert cl.unstable_modes == (1,)
+    assert cl.unstable_modes_undamped == (1, 3)
+    assert cl.worse_modes == (1, 3)
+    assert cl.sigma_closed[0] == pytest.approx(5.55, abs=0.01)
+    assert cl.spectral_abscissa == pytest.approx(ref.real.max(), rel=1e-9)
+    # the unstable pole is mode 2's: the nearest open-loop frequency
+    assert abs(cl.damped.mode_poles[1].imag - paper5.omega_rad_s[1]) < 0.05 * paper5.omega_rad_s[1]
+
+
+def test_collocated_tip_velocity_feedback_damps_every_mode(damping):
+    """Collocated D-feedback is passive: every mode's decay can only grow (no spillover)."""
+    md = modal_analysis(build_model(n=20))
+    cl = closed_loop(md, damping, 19, 19, 0.0, 5.0)
+    assert cl.stable and cl.worse_modes == () and cl.unstable_modes_undamped == ()
+    assert np.all(cl.sigma_closed >= cl.sigma_open - 1e-9)

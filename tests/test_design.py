@@ -1,0 +1,88 @@
+"""Partial pole placement (eqs. 23–25): poles land where asked; the paper's Section 5."""
+import numpy as np
+import pytest
+
+from beamavc_core import (Beam, DesignError, ParameterError, build_model, closed_loop, design_pd,
+                          modal_analysis)
+from beamavc_core.design import solve_gains
+from beamavc_core.receptance import receptance
+
+from .conftest import loop_matrices, physical_state_matrix
+
+CASES = [(5, 4, 0, 0, 5.0, None), (5, 4, 4, 1, 40.0, None), (10, 9, 0, 0, 3.0, 160.0),
+         (10, 2, 7, 2, 20.0, None), (30, 29, 29, 0, 50.0, None), (50, 49, 10, 1, 10.0, None),
+         (200, 199, 0, 0, 5.0, None)]
+
+
+def eq28_poles(md, damping, r, q, F, T):
+    K, C = loop_matrices(md.model, damping, r, q, F, T)
+    return np.linalg.eigvals(physical_state_matrix(md.model, K, C))
+
+
+@pytest.mark.parametrize("n,r,q,d,sigma,omega", CASES)
+@pytest.mark.parametrize("design_on", ["undamped", "damped"])
+def test_placed_pole_lands_where_asked(n, r, q, d, sigma, omega, design_on, damping):
+    md = modal_analysis(build_model(n=n))
+    damp = damping if design_on == "damped" else None
+    des = design_pd(md, r, q, d, sigma, omega, damp)
+    cl = closed_loop(md, damp, r, q, des.F, des.T)
+    mu = des.target
+    assert mu == complex(-sigma, omega if omega else md.omega_rad_s[d])
+    assert np.min(np.abs(cl.poles - mu)) <= 1e-8 * abs(mu)
+    assert np.min(np.abs(cl.poles - np.conj(mu))) <= 1e-8 * abs(mu)
+    assert cl.damped.mode_poles[d] == pytest.approx(mu, rel=1e-8)  # and it is mode d's pole
+    if n <= 50:  # an independent check in physical coordinates (ill-conditioned beyond)
+        assert np.min(np.abs(eq28_poles(md, damp, r, q, des.F, des.T) - mu)) <= 1e-7 * abs(mu)
+
+
+def test_section5_reproduced(paper5, damping):
+    """Paper: F = 66.8, T = 20.7 for N = 5, r = 5, q = 1, mode 1's σ raised ten-fold (σ = 5)."""
+    und = design_pd(paper5, 4, 0, 0, 5.0)
+    assert und.T == pytest.approx(20.7, rel=0.002)
+    assert und.F == pytest.approx(70.89, rel=0.001)  # F is sensitive to Ω: notes
+    dam = design_pd(paper5, 4, 0, 0, 5.0, damping=damping)
+    assert dam.F == pytest.approx(66.8, rel=0.003)
+    assert dam.T == pytest.approx(18.42, rel=0.001)
+    assert und.single_mode_T == pytest.approx(2 * 5.0 / paper5.residue(4, 0)[0])
+
+
+def test_paper_printed_sign_of_T_misses_the_target(paper5):
+    """Eq. 25 as printed (T with the opposite sign) does not place μ: the correction matters."""
+    mu = complex(-5.0, paper5.omega_rad_s[0])
+    F, T = solve_gains(receptance(paper5, 4, 0, mu), mu)
+    cl = closed_loop(paper5, None, 4, 0, F.real, -T.real)
+    assert np.min(np.abs(cl.poles - mu)) > 1.0
+
+
+def test_single_mode_formula_is_exact_for_one_element():
+    md = modal_analysis(build_model(n=1))
+    des = design_pd(md, 0, 0, 0, 7.0, 300.0)
+    assert des.F == pytest.approx(des.single_mode_F, rel=1e-12)
+    assert des.T == pytest.approx(des.single_mode_T, rel=1e-12)
+
+
+def test_actuator_at_a_node_is_refused_in_words():
+    """N = 68: coordinate 34 lies on a node of mode 3; the formula would drag mode 2 onto μ."""
+    md = modal_analysis(build_model(n=68))
+    assert abs(md.residue(33, 33)[2]) < 1e-8
+    with pytest.raises(DesignError, match=r"mode 3 cannot be moved.*node of mode 3.*drag mode 2"):
+        design_pd(md, 33, 33, 2, 5.0)
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(sigma_per_s=0.0), "sigma_per_s"), (dict(sigma_per_s=-5.0), "sigma_per_s"),
+    (dict(sigma_per_s=float("nan")), "sigma_per_s"), (dict(omega_rad_s=0.0), "omega_rad_s"),
+    (dict(omega_rad_s=-3.0), "omega_rad_s"), (dict(sensor=5), "sensor = 5 .*elements 1 to 5"),
+    (dict(actuator=-1), "actuator"), (dict(mode=7), "mode"), (dict(sensor=1.5), "sensor")])
+def test_bad_design_inputs(paper5, kwargs, match):
+    args = dict(sensor=4, actuator=0, mode=0, sigma_per_s=5.0) | kwargs
+    with pytest.raises((ParameterError, TypeError), match=match):
+        design_pd(paper5, **args)
+
+
+def test_design_on_other_beam_geometry():
+    md = modal_analysis(build_model(Beam(length_m=1.2, height_m=0.01, youngs_modulus_pa=70e9,
+                                         density_kg_m3=2700), 8))
+    des = design_pd(md, 7, 3, 0, 2.0)
+    cl = closed_loop(md, None, 7, 3, des.F, des.T)
+    assert np.min(np.abs(cl.poles - des.target)) <= 1e-8 * abs(des.target)

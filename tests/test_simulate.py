@@ -1,0 +1,129 @@
+"""Time responses: closed forms against matrix exponentials and stepped Newmark."""
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from beamavc_core import ParameterError, build_model, modal_analysis
+from beamavc_core.scenario import Scenario
+from beamavc_core.simulate import closed_form_response, newmark_stepping, simulate
+
+from .conftest import loop_matrices, physical_state_matrix
+
+F5, T5 = 66.8, 20.7
+
+
+def augmented_expm_reference(md, damping, scenario, r, q, F, T, avc, times):
+    """Exact y(t) from expm of the physical state augmented with the forcing's own ODE."""
+    n, m = md.n, md.model
+    K, C = loop_matrices(m, damping, r, q, F if avc else 0.0, T if avc else 0.0)
+    A = physical_state_matrix(m, K, C)
+    p = scenario.force_vector(md)
+    bf = np.concatenate([np.zeros(n), np.linalg.solve(m.M, p)])
+    y0, v0 = scenario.initial_state(md)
+    if scenario.kind == "step":  # w' = 0, w(0) = 1
+        Aa = np.block([[A, bf[:, None]], [np.zeros((1, 2 * n + 1))]])
+        x0 = np.concatenate([y0, v0, [1.0]])
+    elif scenario.kind == "harmonic":  # [s, c]' = ω[c, −s], force = s
+        w = 2 * np.pi * scenario.frequency_hz
+        Aa = np.zeros((2 * n + 2, 2 * n + 2))
+        Aa[:2 * n, :2 * n] = A
+        Aa[:2 * n, 2 * n] = bf
+        Aa[2 * n, 2 * n + 1], Aa[2 * n + 1, 2 * n] = w, -w
+        x0 = np.concatenate([y0, v0, [0.0, 1.0]])
+    else:
+        Aa, x0 = A, np.concatenate([y0, v0])
+    return np.array([(sla.expm(Aa * t) @ x0)[:n] for t in times])
+
+
+@pytest.mark.parametrize("scenario", [Scenario(), Scenario("impulse", 2, 0.01), Scenario("step", 1, 3.0),
+                                      Scenario("harmonic", 4, 1.0, 40.0)])
+@pytest.mark.parametrize("avc", [False, True])
+def test_exact_closed_form_equals_matrix_exponential(paper5, damping, scenario, avc):
+    times = np.array([0.0, 0.0137, 0.21, 0.5])
+    ref = augmented_expm_reference(paper5, damping, scenario, 4, 0, F5, T5, avc, times)
+    ours = closed_form_response(paper5, damping, scenario, 4, 0, F5, T5, avc, "exact").evaluate(times)
+    np.testing.assert_allclose(ours.y_m, ref, atol=1e-9 * np.abs(ref).max() + 1e-15)
+    if avc:  # u = −(F y_r + T ẏ_r)
+        np.testing.assert_allclose(ours.control_force_n, -(F5 * ours.y_m[:, 4] + T5 * ours.v_m_s[:, 4]), atol=1e-12)
+
+
+@pytest.mark.parametrize("scenario", [Scenario(), Scenario("step", 2, 1.0), Scenario("harmonic", 4, 1.0, 25.0)])
+def test_newmark_closed_form_equals_stepped_newmark(paper5, damping, scenario):
+    kw = dict(avc=True, duration_s=0.2, dt_s=2e-4)
+    a = simulate(paper5, damping, scenario, 4, 0, F5, T5, method="newmark", **kw)
+    b = newmark_stepping(paper5, damping, scenario, 4, 0, F5, T5, **kw)
+    scale = np.abs(b.y_m).max()
+    np.testing.assert_allclose(a.y_m, b.y_m, atol=1e-9 * scale)
+    np.testing.assert_allclose(a.control_force_n, b.control_force_n, atol=1e-9 * np.abs(b.control_force_n).max())
+
+
+def test_newmark_without_damping_keeps_energy():
+    md = modal_analysis(build_model(n=20))
+    res = newmark_stepping(md, None, Scenario(), 19, 0, 0.0, 0.0, avc=False, duration_s=0.5, dt_s=1e-4)
+    M, K = md.model.M, md.model.K
+    energy = 0.5 * np.einsum("ti,ij,tj->t", res.v_m_s, M, res.v_m_s) + 0.5 * np.einsum("ti,ij,tj->t", res.y_m, K, res.y_m)
+    assert np.ptp(energy) <= 1e-10 * energy[0]
+    assert energy[0] == pytest.approx(0.5 * 9.81 * res.y_m[0, -1], rel=1e-12)  # ½ p·y0
+
+
+def test_newmark_converges_to_exact_at_second_order(paper5, damping):
+    ref = simulate(paper5, damping, Scenario(), 4, 0, F5, T5, duration_s=0.1, dt_s=1e-3, method="exact")
+    errors = []
+    for dt in (1e-4, 5e-5, 2.5e-5):
+        res = simulate(paper5, damping, Scenario(), 4, 0, F5, T5, duration_s=0.1, dt_s=dt, method="newmark")
+        step = int(round(1e-3 / dt))
+        errors.append(np.abs(res.y_m[::step] - ref.y_m).max())
+    ratios = np.array(errors[:-1]) / np.array(errors[1:])
+    np.testing.assert_allclose(ratios, 4.0, rtol=0.05)
+
+
+def test_diverging_loop_is_stopped_and_explained(paper5):
+    """The paper's design without damping destabilises modes 2 and 4: growth is reported."""
+    res = simulate(paper5, None, Scenario(), 4, 0, F5, T5, duration_s=20.0, dt_s=1e-3, method="exact")
+    assert res.diverged and "grows without bound" in res.message
+    assert res.t_s[-1] < 20.0 and np.all(np.isfinite(res.y_m)) and np.abs(res.y_m).max() <= 0.5
+    stepped = newmark_stepping(paper5, None, Scenario(), 4, 0, F5, T5, duration_s=20.0, dt_s=1e-3)
+    assert stepped.diverged and np.all(np.isfinite(stepped.y_m))
+
+
+def test_saturation_limits_the_force_and_is_inactive_when_large(paper5, damping):
+    kw = dict(duration_s=0.3, dt_s=1e-4, method="newmark")
+    lin = simulate(paper5, damping, Scenario(), 4, 0, F5, T5, **kw)
+    big = simulate(paper5, damping, Scenario(), 4, 0, F5, T5, force_limit_n=1e6, **kw)
+    np.testing.assert_allclose(big.y_m, lin.y_m, atol=1e-12)
+    sat = simulate(paper5, damping, Scenario(), 4, 0, F5, T5, force_limit_n=2.0, **kw)
+    assert np.abs(lin.control_force_n).max() > 5.0
+    assert np.abs(sat.control_force_n).max() <= 2.0 + 1e-12
+    with pytest.raises(ParameterError, match="force_limit_n needs method"):
+        simulate(paper5, damping, Scenario(), 4, 0, F5, T5, force_limit_n=2.0, duration_s=0.1, dt_s=1e-3, method="exact")
+
+
+def test_avc_off_sends_no_force_and_decays_at_rayleigh_rate(paper5, damping):
+    res = simulate(paper5, damping, Scenario(), 4, 0, F5, T5, avc=False, duration_s=2.0, dt_s=1e-3, method="exact")
+    assert np.all(res.control_force_n == 0)
+    env0 = np.abs(res.y_m[:200, -1]).max()
+    env1 = np.abs(res.y_m[-200:, -1]).max()
+    sigma1 = damping.sigma(paper5.omega_rad_s[0])
+    assert env1 / env0 == pytest.approx(np.exp(-sigma1 * 1.9), rel=0.05)
+
+
+@pytest.mark.parametrize("kwargs,match", [(dict(duration_s=0), "duration_s"), (dict(dt_s=-1), "dt_s"),
+                                          (dict(dt_s=float("nan")), "dt_s"), (dict(method="euler"), "method"),
+                                          (dict(duration_s=1e4, dt_s=1e-5), "samples")])
+def test_bad_simulation_inputs(paper5, damping, kwargs, match):
+    args = dict(duration_s=0.1, dt_s=1e-3) | kwargs
+    with pytest.raises(ParameterError, match=match):
+        simulate(paper5, damping, Scenario(), 4, 0, F5, T5, **args)
+
+
+def test_harmonic_at_an_undamped_resonance_is_refused(paper5):
+    f1 = paper5.f_hz[0]
+    with pytest.raises(ParameterError, match="natural frequency"):
+        closed_form_response(paper5, None, Scenario("harmonic", None, 1.0, f1), 4, 0, 0, 0, avc=False)
+
+
+@pytest.mark.parametrize("bad", [dict(kind="kick"), dict(force_n=float("inf")), dict(kind="harmonic"),
+                                 dict(kind="harmonic", frequency_hz=-2.0)])
+def test_bad_scenarios(bad):
+    with pytest.raises(ParameterError):
+        Scenario(**bad)
