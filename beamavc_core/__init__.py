@@ -13,6 +13,8 @@ from .modal import ModalResult, euler_bernoulli_frequencies_hz, modal_analysis
 from .model import LumpedModel, build_model
 from .receptance import (Margins, closed_loop_ss, frequency_response, loop_margins, open_loop_ss,
                          receptance)
+from .scenario import Scenario
+from .simulate import ClosedFormResponse, SimulationResult, closed_form_response, simulate
 from .statics import self_weight_deflection, tip_force_deflection
 
 __all__ = [
@@ -20,5 +22,6 @@ __all__ = [
     "closed_loop", "Rayleigh", "PDDesign", "design_pd", "ModalResult",
     "euler_bernoulli_frequencies_hz", "modal_analysis", "LumpedModel", "build_model", "Margins",
     "closed_loop_ss", "frequency_response", "loop_margins", "open_loop_ss", "receptance",
-    "self_weight_deflection", "tip_force_deflection",
+    "self_weight_deflection", "tip_force_deflection", "Scenario", "ClosedFormResponse",
+    "SimulationResult", "closed_form_response", "simulate",
 ]

@@ -43,8 +43,9 @@ class SimulationResult:
 
 
 def _truncate(t, y, vel, u, limit_m, method, avc, growth) -> SimulationResult:
-    bad = ~(np.all(np.isfinite(y), axis=1) & np.all(np.isfinite(vel), axis=1) & np.isfinite(u))
-    bad |= np.max(np.abs(np.nan_to_num(y, nan=np.inf)), axis=1) > limit_m
+    with np.errstate(invalid="ignore", over="ignore"):
+        peak = np.max(np.abs(y), axis=1, initial=0.0)
+        bad = ~(peak <= limit_m) | ~np.isfinite(u) | ~np.isfinite(vel.sum(axis=1))
     if not bad.any():
         return SimulationResult(t, y, vel, u, method, avc)
     i = int(np.argmax(bad))
@@ -104,27 +105,53 @@ class ClosedFormResponse:
         wgt = np.where(lam.imag > 0, 2.0, 1.0)[keep] * xi0[keep]
         Xk = X[:, keep]
         self._rate = self._rate[keep]
-        self._cy, self._cv, self._cu = (Y @ Xk) * wgt, (W @ Xk) * wgt, (ku @ Xk) * wgt
-        self._py, self._pv, self._pu = Y @ zp, W @ zp, ku @ zp
+        outputs = np.vstack([Y, W, ku])  # rows: y (N), ẏ (N), u (1)
+        self._coef = (outputs @ Xk) * wgt
+        self._part = outputs @ zp
+        self._sf = 0j if self._forcing is None else self._forcing[1]
+
+    def _result(self, t: np.ndarray, blocks) -> SimulationResult:
+        """Fill the outputs block by block: blocks yields (slice, coefficients, E, particular)."""
+        n = self.n
+        out = np.empty((t.size, 2 * n + 1))
+        with np.errstate(over="ignore", invalid="ignore"):
+            for sl, coef, E, part in blocks:
+                out[sl] = (coef.real @ E.real - coef.imag @ E.imag).T
+                if self._forcing is not None:
+                    out[sl] += np.outer(part.real, self._part.real) - np.outer(part.imag, self._part.imag)
+        return _truncate(t, out[:, :n], out[:, n:2 * n], out[:, 2 * n], self.limit_m, self.method,
+                         self.avc, self.growth_rate)
+
+    @property
+    def n(self) -> int:
+        return (self._coef.shape[0] - 1) // 2
 
     def evaluate(self, t_s) -> SimulationResult:
-        """The response at times t_s [s] (any order, t ≥ 0); stops where it diverges."""
+        """The response at any times t_s [s] (t ≥ 0); stops where it diverges."""
         t = v.finite_array("t_s", t_s).ravel()
-        n_t, n = t.size, self._cy.shape[0]
-        y, vel, u = np.empty((n_t, n)), np.empty((n_t, n)), np.empty(n_t)
-        with np.errstate(over="ignore", invalid="ignore"):
-            for i in range(0, n_t, _BLOCK):
+
+        def blocks():
+            for i in range(0, t.size, _BLOCK):
                 tb = t[i:i + _BLOCK]
-                E = np.exp(np.outer(self._rate, tb))
-                y[i:i + _BLOCK] = (self._cy @ E).real.T
-                vel[i:i + _BLOCK] = (self._cv @ E).real.T
-                u[i:i + _BLOCK] = (self._cu @ E).real
-                if self._forcing is not None:
-                    f = np.exp(self._forcing[1] * tb)
-                    y[i:i + _BLOCK] += np.outer(f, self._py).real
-                    vel[i:i + _BLOCK] += np.outer(f, self._pv).real
-                    u[i:i + _BLOCK] += (f * self._pu).real
-        return _truncate(t, y, vel, u, self.limit_m, self.method, self.avc, self.growth_rate)
+                yield slice(i, i + tb.size), self._coef, np.exp(np.outer(self._rate, tb)), np.exp(self._sf * tb)
+        return self._result(t, blocks())
+
+    def evaluate_grid(self, dt_s: float, count: int) -> SimulationResult:
+        """The response at 0, dt, …, (count − 1)·dt: one block of exponentials, then scaling."""
+        dt = v.positive("dt_s", dt_s, high=1e5)
+        t = dt * np.arange(count)
+        size = min(_BLOCK, count)
+        E0 = np.exp(np.outer(self._rate, t[:size]))
+        f0 = np.exp(self._sf * t[:size])
+        jump, fjump = np.exp(self._rate * t[1] * size if count > 1 else 0), np.exp(self._sf * dt * size)
+
+        def blocks():
+            scale, fscale = np.ones_like(self._rate), 1.0 + 0j
+            for i in range(0, count, size):
+                nb = min(size, count - i)
+                yield slice(i, i + nb), self._coef * scale, E0[:, :nb], f0[:nb] * fscale
+                scale, fscale = scale * jump, fscale * fjump
+        return self._result(t, blocks())
 
 
 def closed_form_response(modes, damping, scenario, sensor, actuator, F, T, avc=True,
@@ -178,12 +205,12 @@ def newmark_stepping(modes, damping, scenario, sensor, actuator, F, T, avc=True,
     Y[0], V[0], U[0] = y, vel, u
     for i in range(1, t.size):
         rhs = p_time[i] * p_shape + M @ (c0 * y + 2.0 * c1 * vel + acc)
-        y_new = sla.lu_solve(lu_closed, rhs + Cc @ (c1 * y + vel))
+        y_new = sla.lu_solve(lu_closed, rhs + Cc @ (c1 * y + vel), check_finite=False)
         v_new = c1 * (y_new - y) - vel
         u = control(y_new, v_new)
         if limit is not None and abs(u) > limit:
             u = sat(u)
-            y_new = sla.lu_solve(lu_open, rhs + C @ (c1 * y + vel) + u * e_q)
+            y_new = sla.lu_solve(lu_open, rhs + C @ (c1 * y + vel) + u * e_q, check_finite=False)
             v_new = c1 * (y_new - y) - vel
         acc = c0 * (y_new - y) - 2.0 * c1 * vel - acc
         y, vel = y_new, v_new
@@ -207,4 +234,4 @@ def simulate(modes, damping, scenario, sensor, actuator, F, T, avc=True, duratio
                                 duration_s, dt_s, force_limit_n)
     t = time_grid(duration_s, dt_s, modes.n)
     resp = ClosedFormResponse(modes, damping, scenario, sensor, actuator, F, T, avc, method, dt_s)
-    return resp.evaluate(t)
+    return resp.evaluate_grid(dt_s, t.size)

@@ -1,0 +1,1 @@
+"""beamavc browser laboratory (viser front end of :mod:`beamavc_core`)."""

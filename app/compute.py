@@ -1,0 +1,117 @@
+"""One recomputation: Params -> Snapshot (pure, no viser)."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import numpy as np
+
+import beamavc_core as core
+
+from .params import BEAM_FIELDS, Params, problems
+
+TRACE_SAMPLES = 1001
+
+
+@dataclasses.dataclass(frozen=True)
+class Motion:
+    """A sampled response: AVC on and off on a common time grid."""
+
+    t_s: np.ndarray
+    y_on: np.ndarray
+    y_off: np.ndarray
+    force_on: np.ndarray
+    end_s: float
+    message: str
+
+    def at(self, t: float) -> tuple[np.ndarray, np.ndarray, float]:
+        """Linear interpolation of (y_on, y_off, control force) at time t."""
+        t = min(max(t, 0.0), self.end_s)
+        k = int(np.searchsorted(self.t_s, t, side="right")) - 1
+        k = min(max(k, 0), len(self.t_s) - 2)
+        w = (t - self.t_s[k]) / (self.t_s[k + 1] - self.t_s[k])
+        lerp = lambda a: a[k] + w * (a[k + 1] - a[k])  # noqa: E731
+        return lerp(self.y_on), lerp(self.y_off), float(lerp(self.force_on))
+
+
+@dataclasses.dataclass(frozen=True)
+class Snapshot:
+    params: Params
+    modes: object
+    eb_hz: np.ndarray
+    static_y: np.ndarray
+    damping: object
+    design: object | None
+    design_error: str
+    loop: object | None
+    motion: Motion
+
+
+def _damping(p: Params, f_hz: np.ndarray, eb_hz: np.ndarray) -> core.Rayleigh:
+    if not p.damping_fit:
+        return core.Rayleigh(alpha_per_s=p.alpha_per_s, beta_s=p.beta_s)
+    f2 = f_hz[1] if len(f_hz) > 1 else eb_hz[1]
+    return core.Rayleigh.fit(float(f_hz[0]), p.xi1, float(f2), p.xi2)
+
+
+def _scenario(p: Params) -> core.Scenario:
+    freq = p.frequency_hz if p.scenario == "harmonic" else None
+    return core.Scenario(kind=p.scenario, element=None, force_n=p.force_n, frequency_hz=freq)
+
+
+def _padded(a, n: int, keep: int, width: int) -> np.ndarray:
+    """First n rows of a, padded to keep rows by holding the last one (zeros if none)."""
+    a = np.asarray(a, dtype=float)[:n].reshape(n, width)
+    hold = a[-1:] if n else np.zeros((1, width))
+    return np.concatenate([a, np.repeat(hold, keep - n, axis=0)]).reshape(keep, width)
+
+
+def _evaluate(p: Params, modes, damping, F: float, T: float, avc: bool):
+    t = np.linspace(0.0, p.duration_s, TRACE_SAMPLES)
+    resp = core.closed_form_response(modes, damping, _scenario(p), sensor=p.sensor, actuator=p.actuator,
+                                     F=F, T=T, avc=avc, method=p.method, dt_s=t[1])
+    return t, resp.evaluate(t)
+
+
+@functools.lru_cache(maxsize=16)
+def _uncontrolled(p: Params):
+    """Everything that does not depend on r, q, d, σ or Ω (reused while those are dragged)."""
+    beam = core.Beam(**dict(zip(BEAM_FIELDS, p.beam)))
+    model = core.build_model(beam, p.n, stiffness=p.stiffness)
+    modes = core.modal_analysis(model)
+    eb_hz = core.euler_bernoulli_frequencies_hz(beam, max(p.n, 2))
+    damping = _damping(p, modes.f_hz, eb_hz)
+    _, off = _evaluate(p, modes, damping, 0.0, 0.0, avc=False)
+    return modes, eb_hz, np.asarray(core.self_weight_deflection(model)), damping, off
+
+
+def _motion(p: Params, modes, damping, off, F: float, T: float) -> Motion:
+    t, on = _evaluate(p, modes, damping, F, T, avc=True)
+    n = min(len(on.t_s), len(off.t_s))
+    keep = max(n, 2)
+    message = on.message if on.diverged else off.message if off.diverged else ""
+    return Motion(
+        t_s=t[:keep], y_on=_padded(on.y_m, n, keep, p.n), y_off=_padded(off.y_m, n, keep, p.n),
+        force_on=_padded(on.control_force_n, n, keep, 1)[:, 0],
+        end_s=float(t[n - 1]) if n else 0.0, message=message)
+
+
+def compute(p: Params) -> Snapshot:
+    """Everything the panels and the scene show. Raises BeamAVCError on bad input."""
+    bad = problems(p)
+    if bad:
+        raise core.BeamAVCError(" ".join(bad))
+    neutral = dataclasses.replace(p, sensor=0, actuator=0, mode=0, sigma_per_s=1.0, omega_rad_s=None)
+    modes, eb_hz, static_y, damping, off = _uncontrolled(neutral)
+    design, error, loop = None, "", None
+    try:  # designed on the undamped model, as in the paper; judged with damping
+        design = core.design_pd(modes, sensor=p.sensor, actuator=p.actuator, mode=p.mode,
+                                sigma_per_s=p.sigma_per_s, omega_rad_s=p.omega_rad_s, damping=None)
+        loop = core.closed_loop(modes, damping, sensor=p.sensor, actuator=p.actuator,
+                                F=design.F, T=design.T)
+    except core.BeamAVCError as exc:  # DesignError or an out-of-range σ/Ω: model still shown
+        design, error = None, str(exc)
+    F, T = (design.F, design.T) if design is not None else (0.0, 0.0)
+    return Snapshot(p, modes, eb_hz, static_y, damping, design, error, loop,
+                    _motion(p, modes, damping, off, F, T))

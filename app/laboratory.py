@@ -1,0 +1,230 @@
+"""One laboratory (GUI + scene + simulation) per browser, or one shared by all."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+import traceback
+
+import numpy as np
+
+import beamavc_core as core
+
+from . import plots
+from .compute import Snapshot, compute
+from .panels import Panels
+from .params import PRESETS, Params, ViewParams
+from .scene import LabScene, Layout
+
+FRAME_S = 1 / 30
+TRACE_S = 0.1
+
+
+class Laboratory:
+    """GUI callbacks only record the newest Params; one worker recomputes; one loop draws."""
+
+    def __init__(self, gui, scene, atomic):
+        self.panels = Panels(gui)
+        self.scene = LabScene(scene)
+        self._atomic = atomic
+        self._cond = threading.Condition()
+        self._gui_lock = threading.RLock()
+        self._pending: Params | None = None
+        self._busy = False
+        self._requested: Params | None = None
+        self.snapshot: Snapshot | None = None
+        self.view: ViewParams = self.panels.read_view()
+        self.t_s, self.playing, self._dirty = 0.0, False, True
+        self.computations = 0
+        self._stop = threading.Event()
+        self._wire()
+        self._threads = [threading.Thread(target=self._work, daemon=True, name="beamavc-worker"),
+                         threading.Thread(target=self._animate, daemon=True, name="beamavc-frames")]
+        for thread in self._threads:
+            thread.start()
+        self.request()
+
+    def _wire(self) -> None:
+        p = self.panels
+        for handle in p.params_inputs:
+            handle.on_update(lambda _: self._on_params())
+        for handle in p.view_inputs:
+            handle.on_update(lambda _: self._on_view())
+        for name, button in p.presets.items():
+            button.on_click(lambda _, preset=PRESETS[name]: p.apply(preset))
+        p.play.on_click(lambda _: self.start())
+        p.pause.on_click(lambda _: self._set_playing(False))
+        p.reset.on_click(lambda _: self.rewind())
+
+    # -- inputs -------------------------------------------------------------
+    def _on_params(self) -> None:
+        with self._gui_lock:
+            self.panels.follow_n()
+            self.panels.follow_switches()
+        self.request()
+
+    def _on_view(self) -> None:
+        self.view = self.panels.read_view()
+        snap = self.snapshot
+        if snap is not None:
+            self.panels.show_mode(snap, self.view)
+        self._dirty = True
+
+    def request(self) -> None:
+        """Record the newest GUI state; the worker picks it up (older pending ones are dropped)."""
+        with self._cond:
+            params = self.panels.read_params()
+            if params == self._requested:
+                return
+            self._requested = self._pending = params
+            self._cond.notify()
+
+    def start(self) -> None:
+        snap = self.snapshot
+        if snap is not None and self.t_s >= snap.motion.end_s:
+            self.t_s = 0.0
+        if self.view.view != "Control":
+            self.panels.view.value = "Control"
+        self._set_playing(True)
+
+    def rewind(self) -> None:
+        self.t_s, self.playing, self._dirty = 0.0, False, True
+
+    def _set_playing(self, playing: bool) -> None:
+        self.playing, self._dirty = playing, True
+
+    # -- worker -------------------------------------------------------------
+    def wait_idle(self, timeout_s: float = 30.0) -> bool:
+        """Block until every requested recomputation is published (used by tests/benchmarks)."""
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while (self._pending is not None or self._busy) and time.monotonic() < deadline:
+                self._cond.wait(0.01)
+            return self._pending is None and not self._busy
+
+    def _work(self) -> None:
+        while not self._stop.is_set():
+            with self._cond:
+                while self._pending is None and not self._stop.is_set():
+                    self._cond.wait(0.5)
+                params, self._pending = self._pending, None
+                self._busy = params is not None
+            if params is None:
+                continue
+            snap, error = None, ""
+            try:
+                snap = compute(params)
+            except core.BeamAVCError as exc:
+                error = str(exc)
+            except Exception as exc:  # never let bad input kill the laboratory
+                traceback.print_exc()
+                error = f"Could not compute this case ({type(exc).__name__}: {exc})."
+            with self._cond:
+                stale = self._pending is not None
+            if not stale:
+                self._publish(snap, error)
+            with self._cond:
+                self._busy = False
+                self._cond.notify_all()
+
+    def _publish(self, snap: Snapshot | None, error: str) -> None:
+        if snap is None:
+            self.panels.status.content = f"**Not applied:** {error} Showing the last valid result."
+            return
+        self.computations += 1
+        self.panels.status.content = ""
+        self.panels.show(snap, self.view)
+        if snap.motion.end_s < self.t_s:
+            self.t_s = 0.0
+        self.snapshot, self._dirty = snap, True
+
+    # -- frames -------------------------------------------------------------
+    def _animate(self) -> None:
+        last, last_trace = time.monotonic(), 0.0
+        while not self._stop.wait(FRAME_S):
+            now = time.monotonic()
+            snap, view = self.snapshot, self.view
+            if snap is None:
+                continue
+            if self.playing:
+                self._advance(snap, (now - last) * view.speed)
+            last = now
+            if not (self._dirty or self.playing or view.view == "Mode"):
+                continue
+            traces = self._dirty or now - last_trace > TRACE_S
+            self._dirty = False
+            try:
+                self.draw(snap, view, now, traces)
+            except Exception:  # a closing browser can drop mid-frame
+                if self._stop.is_set():
+                    return
+                traceback.print_exc()
+            if traces:
+                last_trace = now
+
+    def _advance(self, snap: Snapshot, dt_s: float) -> None:
+        motion = snap.motion
+        self.t_s = min(self.t_s + dt_s, motion.end_s)
+        if self.t_s >= motion.end_s:
+            self.playing = False
+            if motion.message:
+                self.panels.status.content = (f"**Simulation stopped itself at t = {plots.fmt(motion.end_s)} s:** "
+                                              f"{motion.message}")
+
+    def draw(self, snap: Snapshot, view: ViewParams, wall_s: float, traces: bool = True) -> None:
+        """Hand this frame's displacements to the scene (one atomic update)."""
+        p = snap.params
+        beam = snap.modes.model.beam
+        length = beam.length_m
+        size = (length, beam.width_m, beam.height_m)
+        kw = dict(size=size, sensor=p.sensor, actuator=p.actuator)
+        if view.view == "Static":
+            factor, note = self._factor(view, float(np.max(np.abs(snap.static_y))), length), "self-weight"
+            lay = Layout((-length / 2, 0.0, 0.3), False)
+            w = factor * snap.static_y
+            args = dict(lay_on=lay, lay_off=None, w_on=w, w_off=w, force_fraction=None)
+        elif view.view == "Mode":
+            k = min(view.shown_mode, p.n - 1)
+            shape = snap.modes.shapes[:, k] / max(float(np.max(np.abs(snap.modes.shapes[:, k]))), 1e-300)
+            factor = self._factor(view, 1e-3, length)
+            w = factor * 1e-3 * shape * math.sin(2 * math.pi * plots.DISPLAY_MODE_HZ * wall_s)
+            note = f"mode {k + 1} (1 mm peak), slow motion 1 : {plots.fmt(plots.slow_motion(snap.modes.f_hz[k]), 3)}"
+            args = dict(lay_on=Layout((0.0, 0.0, 0.04), True), lay_off=None, w_on=w, w_off=w, force_fraction=None)
+        else:
+            m = snap.motion
+            y_on, y_off, u = m.at(self.t_s)
+            peak = float(max(np.max(np.abs(m.y_on)), np.max(np.abs(m.y_off))))
+            factor, note = self._factor(view, peak, length), "simulation"
+            u_ref = float(np.max(np.abs(m.force_on)))
+            args = dict(lay_on=Layout((0.3 * length, 0.0, 0.04), True), lay_off=Layout((-0.3 * length, 0.0, 0.04), True),
+                        w_on=factor * y_on, w_off=factor * y_off, force_fraction=u / u_ref if u_ref > 0 else 0.0)
+        with self._atomic():
+            self.scene.show(**args, **kw)
+            self.panels.display_md.content = f"Exaggeration ×{plots.fmt(factor, 3)} ({'auto' if view.auto_exaggeration else 'manual'}, {note})"
+            if traces:
+                self._show_time(snap, view)
+
+    @staticmethod
+    def _factor(view: ViewParams, peak_m: float, length_m: float) -> float:
+        if view.auto_exaggeration:
+            return plots.auto_exaggeration(peak_m, length_m)
+        return 10 ** view.log10_exaggeration
+
+    def _show_time(self, snap: Snapshot, view: ViewParams) -> None:
+        tip, force = plots.trace_data(snap, self.t_s)
+        self.panels.tip_plot.data = tip
+        self.panels.force_plot.data = force
+        state = "playing" if self.playing else "paused"
+        self.panels.time_md.content = (f"t = {self.t_s:.3f} s of {snap.motion.end_s:.3f} s ({state}); "
+                                       f"playback ×{plots.fmt(view.speed, 2)}: one simulated second takes "
+                                       f"{plots.fmt(1 / view.speed, 3)} s")
+
+    def close(self) -> None:
+        """Stop this laboratory's threads (browser closed)."""
+        self._stop.set()
+        with self._cond:
+            self._cond.notify_all()
+        for thread in self._threads:
+            if thread is not threading.current_thread():
+                thread.join(timeout=2.0)

@@ -1,0 +1,172 @@
+"""The GUI of one laboratory: inputs, readouts and plots. GUI numbers are 1-based here only."""
+
+from __future__ import annotations
+
+import numpy as np
+from viser import uplot
+
+from . import plots
+from .compute import Snapshot
+from .params import METHODS, PRESETS, SCENARIOS, VIEWS, Params, ViewParams
+from .params import element_index, gui_number, remap_element
+
+_DAMPING = ("Rayleigh α, β", "Fit to ξ₁ at f₁ and ξ₂ at f₂")
+_NUM = dict(x={"time": False})
+
+
+def _points(color: str, filled: bool) -> uplot.Series:
+    return uplot.Series(label="", stroke="rgba(0,0,0,0)", width=0,
+                        points={"show": True, "size": 7, "stroke": color, "width": 2,
+                                "fill": color if filled else "#ffffff", "space": 0})
+
+
+class Panels:
+    """Builds every control; `read_*` turn them into frozen parameter sets."""
+
+    def __init__(self, gui):
+        self.gui = gui
+        gui.add_markdown("**beamavc** — active vibration control of a cantilever beam "
+                         "(N rigid elements, PD control u = −(F y_r + T ẏ_r))")
+        self.status = gui.add_markdown("")
+        self.view = gui.add_dropdown("Show", VIEWS, initial_value="Control",
+                                     hint="Static: self-weight (horizontal). Mode: free vibration. "
+                                          "Control: AVC on vs off (vertical).")
+        with gui.add_folder("Presets"):
+            self.presets = {name: gui.add_button(name) for name in PRESETS}
+        with gui.add_folder("Beam model"):
+            self.n = gui.add_slider("N elements", 1, 200, 1, 10)
+            self.stiffness = gui.add_dropdown("Joint stiffness", ("paper", "consistent"))
+            self.damping = gui.add_dropdown("Damping", _DAMPING)
+            self.alpha = gui.add_number("α (1/s)", 0.159, min=0.0, step=0.001)
+            self.beta = gui.add_number("β (s)", 4.11e-5, min=0.0, step=1e-6)
+            self.xi1 = gui.add_number("ξ₁", 0.01, min=0.0, step=0.001, visible=False)
+            self.xi2 = gui.add_number("ξ₂", 0.01, min=0.0, step=0.001, visible=False)
+        with gui.add_folder("1 · Static"):
+            self.static_md = gui.add_markdown("")
+        with gui.add_folder("2 · Modes"):
+            self.shown_mode = gui.add_slider("Show mode", 1, 10, 1, 1)
+            self.mode_md = gui.add_markdown("")
+            with gui.add_folder("All frequencies", expand_by_default=False):
+                self.freq_md = gui.add_markdown("")
+        with gui.add_folder("3 · Control"):
+            self.sensor = gui.add_slider("Sensor r", 1, 10, 1, 10)
+            self.actuator = gui.add_slider("Actuator q", 1, 10, 1, 1)
+            self.mode = gui.add_slider("Control mode d", 1, 10, 1, 1)
+            self.sigma = gui.add_slider("Target σ (1/s)", 0.1, 50.0, 0.1, 5.0)
+            self.omega_auto = gui.add_checkbox("Ω = ω_d", True)
+            self.omega = gui.add_number("Ω (rad/s)", 100.0, min=0.0, step=0.1, disabled=True)
+            self.design_md = gui.add_markdown("")
+            self.verdict_md = gui.add_markdown("")
+            self.decay_plot = gui.add_uplot(
+                (np.arange(1.0, 3.0), np.zeros(2), np.zeros(2)),
+                (uplot.Series(label="mode"), {**_points("#888888", False), "label": "σ open"},
+                 {**_points("#1f6fc0", True), "label": "σ closed"}),
+                title="Decay rate σ = −Re s per mode (1/s, asinh scale)",
+                scales={**_NUM, "y": {"distr": 4, "asinh": 1}}, aspect=1.6)
+            with gui.add_folder("Poles per mode", expand_by_default=False):
+                self.pole_md = gui.add_markdown("")
+        with gui.add_folder("4 · Simulation"):
+            self.scenario = gui.add_dropdown("Load case", tuple(SCENARIOS))
+            self.force = gui.add_number("Force (N) / impulse (N s)", 9.81, step=0.01)
+            self.frequency = gui.add_number("Harmonic frequency (Hz)", 10.0, min=0.0, step=0.1, visible=False)
+            self.method = gui.add_dropdown("Integrator", tuple(METHODS))
+            self.duration = gui.add_slider("Duration (s)", 0.2, 5.0, 0.1, 1.0)
+            self.play = gui.add_button("▶ Play")
+            self.pause = gui.add_button("❚❚ Pause")
+            self.reset = gui.add_button("↺ Reset")
+            self.speed = gui.add_slider("Playback speed (log₁₀)", -3.0, 0.0, 0.1, -1.3)
+            self.time_md = gui.add_markdown("")
+            self.tip_plot = gui.add_uplot(
+                (np.zeros(2), np.zeros(2), np.zeros(2)),
+                (uplot.Series(label="t (s)"), uplot.Series(label="tip, AVC on (mm)", stroke="#1f6fc0", width=2),
+                 uplot.Series(label="tip, AVC off (mm)", stroke="#999999", width=1.5)),
+                title="Tip displacement", scales=_NUM, aspect=1.6)
+            self.force_plot = gui.add_uplot(
+                (np.zeros(2), np.zeros(2)),
+                (uplot.Series(label="t (s)"), uplot.Series(label="control force (N)", stroke="#d0501e", width=2)),
+                title="Control force u(t)", scales=_NUM, aspect=2.0)
+        with gui.add_folder("Display"):
+            self.auto_exaggeration = gui.add_checkbox("Automatic exaggeration", True)
+            self.exaggeration = gui.add_slider("Exaggeration (log₁₀)", 0.0, 6.0, 0.1, 2.0)
+            self.display_md = gui.add_markdown("")
+        with gui.add_folder("Advanced: geometry and material", expand_by_default=False):
+            self.length = gui.add_number("Length L (m)", 0.5, min=0.01, step=0.01)
+            self.width = gui.add_number("Width b (m)", 0.04, min=0.001, step=0.001)
+            self.height = gui.add_number("Thickness h (m)", 0.005, min=0.0001, step=0.0001)
+            self.youngs = gui.add_number("Young's modulus E (GPa)", 210.0, min=0.001, step=1.0)
+            self.density = gui.add_number("Density ρ (kg/m³)", 7800.0, min=1.0, step=10.0)
+            self.gravity = gui.add_number("Gravity g (m/s²)", 9.81, min=0.0, step=0.01)
+        self.params_inputs = (self.n, self.stiffness, self.damping, self.alpha, self.beta, self.xi1,
+                              self.xi2, self.sensor, self.actuator, self.mode, self.sigma, self.omega_auto,
+                              self.omega, self.scenario, self.force, self.frequency, self.method,
+                              self.duration, self.length, self.width, self.height, self.youngs,
+                              self.density, self.gravity)
+        self.view_inputs = (self.view, self.shown_mode, self.auto_exaggeration, self.exaggeration, self.speed)
+        self._n_shown = 10
+
+    def read_params(self) -> Params:
+        beam = (float(self.length.value), float(self.width.value), float(self.height.value),
+                float(self.youngs.value) * 1e9, float(self.density.value), float(self.gravity.value))
+        return Params(
+            n=int(round(self.n.value)), stiffness=self.stiffness.value, beam=beam,
+            damping_fit=self.damping.value == _DAMPING[1], alpha_per_s=float(self.alpha.value),
+            beta_s=float(self.beta.value), xi1=float(self.xi1.value), xi2=float(self.xi2.value),
+            sensor=element_index(self.sensor.value), actuator=element_index(self.actuator.value),
+            mode=element_index(self.mode.value), sigma_per_s=float(self.sigma.value),
+            omega_rad_s=None if self.omega_auto.value else float(self.omega.value),
+            scenario=SCENARIOS[self.scenario.value], force_n=float(self.force.value),
+            frequency_hz=float(self.frequency.value), method=METHODS[self.method.value],
+            duration_s=float(self.duration.value))
+
+    def read_view(self) -> ViewParams:
+        return ViewParams(view=self.view.value, shown_mode=element_index(self.shown_mode.value),
+                          auto_exaggeration=bool(self.auto_exaggeration.value),
+                          log10_exaggeration=float(self.exaggeration.value), speed=10 ** float(self.speed.value))
+
+    def follow_n(self) -> None:
+        """Keep r, q, d and the shown mode at the same place along the beam when N changes."""
+        new_n, old_n = int(round(self.n.value)), self._n_shown
+        if not 1 <= new_n <= 200 or new_n == old_n:
+            return
+        self._n_shown = new_n
+        for handle in (self.sensor, self.actuator, self.mode, self.shown_mode):
+            handle.max = new_n
+            is_place = handle in (self.sensor, self.actuator)
+            number = int(round(handle.value))
+            handle.value = remap_element(number, old_n, new_n) if is_place else min(number, new_n)
+
+    def follow_switches(self) -> None:
+        fit = self.damping.value == _DAMPING[1]
+        self.alpha.visible = self.beta.visible = not fit
+        self.xi1.visible = self.xi2.visible = fit
+        self.omega.disabled = bool(self.omega_auto.value)
+        self.frequency.visible = self.scenario.value == "Harmonic force at tip"
+
+    def apply(self, p: Params) -> None:
+        """Set the inputs to a preset (each assignment fires its callbacks)."""
+        self.n.value = p.n
+        self.stiffness.value = p.stiffness
+        self.damping.value = _DAMPING[1] if p.damping_fit else _DAMPING[0]
+        self.alpha.value, self.beta.value = p.alpha_per_s, p.beta_s
+        self.sensor.value, self.actuator.value = gui_number(p.sensor), gui_number(p.actuator)
+        self.mode.value, self.sigma.value = gui_number(p.mode), p.sigma_per_s
+        self.omega_auto.value = p.omega_rad_s is None
+        length, width, height, youngs, density, gravity = p.beam
+        for handle, value in ((self.length, length), (self.width, width), (self.height, height),
+                              (self.youngs, youngs / 1e9), (self.density, density), (self.gravity, gravity)):
+            handle.value = value
+
+    def show(self, snap: Snapshot, view: ViewParams) -> None:
+        """All readouts that depend only on the snapshot."""
+        self.static_md.content = plots.static_md(snap)
+        self.show_mode(snap, view)
+        self.freq_md.content = plots.frequency_table_md(snap)
+        self.design_md.content = plots.design_md(snap)
+        self.verdict_md.content = plots.verdict_md(snap)
+        self.pole_md.content = plots.pole_table_md(snap)
+        self.decay_plot.data = plots.decay_data(snap)
+        if self.omega_auto.value:
+            self.omega.value = round(float(snap.modes.omega_rad_s[snap.params.mode]), 3)
+
+    def show_mode(self, snap: Snapshot, view: ViewParams) -> None:
+        self.mode_md.content = plots.mode_md(snap, min(view.shown_mode, snap.params.n - 1))

@@ -1,0 +1,127 @@
+"""Pure functions: Snapshot -> markdown readouts and uPlot data (always finite)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .compute import Snapshot
+from .params import gui_number
+from .scene import finite
+
+DISPLAY_MODE_HZ = 0.5  # an animated mode is slowed down to this apparent frequency
+MAX_TRACE_POINTS = 400
+
+
+def fmt(x: float, digits: int = 4) -> str:
+    """Number for display; never 'nan' or 'inf'."""
+    x = float(x)
+    if not math.isfinite(x):
+        return "—"
+    return f"{x:.{digits}g}"
+
+
+def static_md(snap: Snapshot) -> str:
+    b = snap.modes.model.beam
+    area, inertia = b.width_m * b.height_m, b.width_m * b.height_m ** 3 / 12
+    eb = -b.density_kg_m3 * area * b.gravity_m_s2 * b.length_m ** 4 / (8 * b.youngs_modulus_pa * inertia)
+    tip = float(snap.static_y[-1])
+    return (f"**Tip deflection (self-weight):** {fmt(tip * 1e3)} mm  \n"
+            f"Euler–Bernoulli (q L⁴ / 8EI): {fmt(eb * 1e3)} mm  \n"
+            f"N = {snap.params.n}, joint stiffness: {snap.params.stiffness}")
+
+
+def slow_motion(f_hz: float) -> float:
+    """Factor by which an animated mode is slowed down."""
+    return max(float(f_hz) / DISPLAY_MODE_HZ, 1.0)
+
+
+def mode_md(snap: Snapshot, k: int) -> str:
+    f, eb = float(snap.modes.f_hz[k]), float(snap.eb_hz[k])
+    return (f"**Mode {gui_number(k)}:** f = {fmt(f)} Hz  \n"
+            f"Euler–Bernoulli: {fmt(eb)} Hz ({fmt(100 * (f - eb) / eb, 3)} %)  \n"
+            f"Nodes (excluding the clamp): {int(snap.modes.node_counts[k])}  \n"
+            f"Shown in slow motion 1 : {fmt(slow_motion(f), 3)}")
+
+
+def frequency_table_md(snap: Snapshot) -> str:
+    rows = ["| mode | f (Hz) | E–B (Hz) | nodes |", "|---:|---:|---:|---:|"]
+    for k, f in enumerate(snap.modes.f_hz):
+        rows.append(f"| {gui_number(k)} | {fmt(f)} | {fmt(snap.eb_hz[k])} | {int(snap.modes.node_counts[k])} |")
+    return "\n".join(rows)
+
+
+def design_md(snap: Snapshot) -> str:
+    p, d = snap.params, snap.design
+    head = f"r = {gui_number(p.sensor)}, q = {gui_number(p.actuator)}, d = {gui_number(p.mode)}"
+    if d is None:
+        return f"{head}  \n**No controller:** {snap.design_error}"
+    return (f"{head}  \n**F = {fmt(d.F)} N/m, T = {fmt(d.T)} N s/m**  \n"
+            f"target pole s = −{fmt(d.sigma_per_s)} ± {fmt(d.omega_rad_s)} i s⁻¹  \n"
+            f"(single-mode estimate: F = {fmt(d.single_mode_F)}, T = {fmt(d.single_mode_T)})")
+
+
+def verdict_md(snap: Snapshot) -> str:
+    cl = snap.loop
+    if cl is None:
+        return "No closed loop (design impossible): the beam is shown without control."
+    names = lambda ks: ", ".join(str(gui_number(k)) for k in ks)  # noqa: E731
+    if cl.stable:
+        text = f"### Closed loop STABLE\nspectral abscissa {fmt(cl.spectral_abscissa)} s⁻¹"
+    else:
+        spill = f" — spillover destabilises mode(s) {names(cl.unstable_modes)}" if cl.unstable_modes else ""
+        text = f"### Closed loop UNSTABLE{spill}\nspectral abscissa {fmt(cl.spectral_abscissa)} s⁻¹"
+    if cl.worse_modes:
+        text += f"  \nDecay got worse in mode(s) {names(cl.worse_modes)}."
+    return text
+
+
+def pole_table_md(snap: Snapshot) -> str:
+    cl = snap.loop
+    if cl is None:
+        return ""
+    rows = ["| mode | σ open (s⁻¹) | ξ open | σ closed (s⁻¹) | ξ closed | ω closed (rad/s) |",
+            "|---:|---:|---:|---:|---:|---:|"]
+    for k in range(len(cl.sigma_open)):
+        warn = " (unstable)" if k in cl.unstable_modes else ""
+        rows.append(f"| {gui_number(k)}{warn} | {fmt(cl.sigma_open[k])} | {fmt(cl.xi_open[k], 3)} | "
+                    f"{fmt(cl.sigma_closed[k])} | {fmt(cl.xi_closed[k], 3)} | {fmt(cl.omega_closed_rad_s[k])} |")
+    return "\n".join(rows)
+
+
+def decay_data(snap: Snapshot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(mode number, σ open, σ closed): the real parts of all poles, mode by mode."""
+    n = snap.params.n
+    modes = np.arange(1, n + 1, dtype=float)
+    if snap.loop is None:
+        sigma = finite(snap.damping.sigma(snap.modes.omega_rad_s))
+        return modes, sigma, sigma
+    return modes, finite(snap.loop.sigma_open), finite(snap.loop.sigma_closed)
+
+
+def trace_data(snap: Snapshot, t_now: float) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+    """Tip displacement (mm, AVC on/off) and control force (N) up to t_now, decimated."""
+    m = snap.motion
+    k = max(int(np.searchsorted(m.t_s, t_now, side="right")), 2)
+    step = max(1, math.ceil(k / MAX_TRACE_POINTS))
+    idx = np.arange(0, k, step)
+    t = m.t_s[idx]
+    tip = (t, finite(m.y_on[idx, -1] * 1e3), finite(m.y_off[idx, -1] * 1e3))
+    return tip, (t, finite(m.force_on[idx]))
+
+
+def nice(x: float) -> float:
+    """Round down to 1, 2 or 5 times a power of ten."""
+    if not math.isfinite(x) or x <= 0:
+        return 1.0
+    e = math.floor(math.log10(x))
+    m = x / 10 ** e
+    return (5 if m >= 5 else 2 if m >= 2 else 1) * 10.0 ** e
+
+
+def auto_exaggeration(max_abs_m: float, length_m: float) -> float:
+    """Factor that makes the largest displacement about 15 % of the beam length."""
+    if not math.isfinite(max_abs_m) or max_abs_m <= 0:
+        return 1.0
+    return max(nice(0.15 * length_m / max_abs_m), 1.0)

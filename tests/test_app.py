@@ -1,0 +1,276 @@
+"""In-process tests: a real ViserServer, GUI values set from Python, readouts checked against the core."""
+
+from __future__ import annotations
+
+import math
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+import viser
+
+import beamavc_core as core
+from app import plots
+from app.compute import compute
+from app.params import PRESETS, Params, element_index, remap_element
+from app.server import Labs
+
+FIG7 = "Paper Fig. 7 (N = 5, r = 5, q = 1)"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def server():
+    srv = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    yield srv
+    srv.stop()
+
+
+@pytest.fixture
+def lab(server):
+    labs = Labs(server, shared=True)
+    lab = labs.by_client[0]
+    assert lab.wait_idle()
+    yield lab
+    labs.close()
+
+
+def settle(lab, seconds: float = 0.0):
+    time.sleep(seconds)
+    assert lab.wait_idle()
+
+
+def reference(n, r, q, d, sigma=5.0):
+    beam = core.Beam()
+    modes = core.modal_analysis(core.build_model(beam, n))
+    return modes, core.design_pd(modes, sensor=r, actuator=q, mode=d, sigma_per_s=sigma)
+
+
+def number_after(text: str, key: str) -> float:
+    tail = text.split(key, 1)[1].strip()
+    return float(tail.split()[0].replace("−", "-"))
+
+
+def test_fig7_preset_gives_paper_gains(lab):
+    lab.panels.presets[FIG7].value = True
+    settle(lab)
+    p = lab.panels
+    assert (p.n.value, p.sensor.value, p.actuator.value, p.mode.value) == (5, 5, 1, 1)
+    _, design = reference(5, 4, 0, 0)
+    md = p.design_md.content
+    assert number_after(md, "F =") == pytest.approx(design.F, rel=1e-3)
+    assert number_after(md, "T =") == pytest.approx(design.T, rel=1e-3)
+    assert number_after(md, "F =") == pytest.approx(70.9, abs=0.05)
+    assert number_after(md, "T =") == pytest.approx(20.7, abs=0.05)
+
+
+def test_verdict_names_spillover_modes(lab):
+    lab.panels.presets[FIG7].value = True
+    settle(lab)
+    modes, design = reference(5, 4, 0, 0)
+    cl = core.closed_loop(modes, core.Rayleigh(), sensor=4, actuator=0, F=design.F, T=design.T)
+    text = lab.panels.verdict_md.content
+    assert ("UNSTABLE" in text) == (not cl.stable)
+    for k in cl.unstable_modes:
+        assert str(k + 1) in text.split("mode(s)")[1]
+    lab.panels.presets["Collocated at the tip"].value = True
+    settle(lab)
+    assert "STABLE" in lab.panels.verdict_md.content and "UNSTABLE" not in lab.panels.verdict_md.content
+
+
+def test_pole_table_matches_closed_loop(lab):
+    lab.panels.presets["Paper Tab. 1 (N = 10)"].value = True
+    settle(lab)
+    modes, design = reference(10, 9, 0, 0)
+    cl = core.closed_loop(modes, core.Rayleigh(), sensor=9, actuator=0, F=design.F, T=design.T)
+    rows = [r for r in lab.panels.pole_md.content.splitlines()[2:]]
+    assert len(rows) == 10
+    for k, row in enumerate(rows):
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        assert float(cells[1]) == pytest.approx(cl.sigma_open[k], rel=1e-3)
+        assert float(cells[3].replace("−", "-")) == pytest.approx(cl.sigma_closed[k], rel=1e-3, abs=1e-9)
+    x, s_open, s_closed = lab.panels.decay_plot.data
+    np.testing.assert_allclose(s_closed, cl.sigma_closed)
+    np.testing.assert_allclose(x, np.arange(1, 11))
+
+
+def test_mode_readout_and_table_match_modal_analysis(lab):
+    lab.panels.n.value = 7
+    settle(lab)
+    lab.panels.shown_mode.value = 3
+    modes = core.modal_analysis(core.build_model(core.Beam(), 7))
+    eb = core.euler_bernoulli_frequencies_hz(core.Beam(), 7)
+    md = lab.panels.mode_md.content
+    assert "Mode 3" in md
+    assert number_after(md, "f =") == pytest.approx(modes.f_hz[2], rel=1e-3)
+    assert number_after(md, "Euler–Bernoulli:") == pytest.approx(eb[2], rel=1e-3)
+    assert f"clamp): {modes.node_counts[2]}" in md
+    assert number_after(md, "1 :") == pytest.approx(modes.f_hz[2] / plots.DISPLAY_MODE_HZ, rel=1e-2)
+    table = lab.panels.freq_md.content.splitlines()[2:]
+    assert len(table) == 7
+    assert float(table[6].split("|")[2]) == pytest.approx(modes.f_hz[6], rel=1e-3)
+
+
+def test_static_tip_readout(lab):
+    lab.panels.n.value = 20
+    settle(lab)
+    y = core.self_weight_deflection(core.build_model(core.Beam(), 20))
+    assert number_after(lab.panels.static_md.content, "(self-weight):**") == pytest.approx(y[-1] * 1e3, rel=1e-3)
+    assert y[-1] < 0
+
+
+def test_r_and_q_follow_n_along_the_beam(lab):
+    p = lab.panels
+    p.n.value = 10
+    p.sensor.value, p.actuator.value, p.mode.value = 10, 3, 7
+    settle(lab)
+    p.n.value = 5
+    settle(lab)
+    assert (p.sensor.value, p.actuator.value) == (5, 2)
+    assert p.mode.value == 5 and p.sensor.max == p.actuator.max == p.mode.max == 5
+    assert lab.snapshot.params.sensor == 4 and lab.snapshot.params.actuator == 1
+    p.n.value = 200
+    settle(lab)
+    assert (p.sensor.value, p.actuator.value) == (200, 80)
+    assert lab.snapshot.params.n == 200 and lab.snapshot.design is not None
+
+
+def test_r_beyond_n_is_rejected_with_message(lab):
+    lab.panels.sensor.value = 50  # bypassing the slider's max, as a hostile client could
+    settle(lab)
+    status = lab.panels.status.content
+    assert "Sensor r = 50" in status and "1…N = 10" in status
+    assert lab.snapshot.params.sensor == 9  # last valid result still shown
+
+
+def test_nan_sigma_is_rejected_and_recovers(lab):
+    before = lab.panels.design_md.content
+    lab.panels.sigma.value = float("nan")
+    settle(lab)
+    assert "σ" in lab.panels.status.content and "finite" in lab.panels.status.content
+    assert lab.panels.design_md.content == before
+    lab.panels.sigma.value = 7.0
+    settle(lab)
+    assert lab.panels.status.content == ""
+    assert lab.snapshot.design.sigma_per_s == 7.0
+
+
+def test_impossible_design_is_explained_and_beam_still_shown(lab):
+    modes = core.modal_analysis(core.build_model(core.Beam(), 3))
+    with pytest.raises(core.DesignError) as exc:
+        core.design_pd(modes, sensor=0, actuator=0, mode=0, sigma_per_s=500.0)
+    p = lab.panels
+    p.n.value = 3
+    p.sensor.value, p.actuator.value, p.mode.value = 1, 1, 1
+    p.sigma.value = 500.0  # beyond the slider, as typed by a hostile client
+    settle(lab)
+    assert lab.snapshot.design is None and lab.snapshot.params.n == 3
+    assert str(exc.value) in p.design_md.content and "No controller" in p.design_md.content
+    assert "No closed loop" in p.verdict_md.content
+    assert lab.snapshot.motion.end_s == pytest.approx(lab.snapshot.params.duration_s)
+
+
+def test_play_moves_the_beam_and_force_arrow(lab):
+    lab.panels.view.value = "Control"
+    settle(lab, 0.2)
+    before = np.array(lab.scene.on.mesh.batched_positions)
+    lab.panels.speed.value = -1.0
+    lab.panels.play.value = True
+    time.sleep(0.6)
+    after = np.array(lab.scene.on.mesh.batched_positions)
+    assert lab.t_s > 0 and lab.playing
+    assert np.all(np.isfinite(after)) and not np.allclose(before, after)
+    tip_t, tip_on, tip_off = lab.panels.tip_plot.data
+    y_on, y_off, _ = lab.snapshot.motion.at(float(tip_t[-1]))
+    assert tip_on[-1] == pytest.approx(y_on[-1] * 1e3, rel=1e-6, abs=1e-9)
+    assert tip_off[-1] == pytest.approx(y_off[-1] * 1e3, rel=1e-6, abs=1e-9)
+    lab.panels.pause.value = True
+    t = lab.t_s
+    time.sleep(0.2)
+    assert lab.t_s == t
+    lab.panels.reset.value = True
+    assert lab.t_s == 0.0
+
+
+def test_diverging_simulation_stops_itself(lab):
+    p = lab.panels
+    p.presets[FIG7].value = True
+    p.sigma.value = 50.0
+    p.duration.value = 2.0
+    settle(lab)
+    motion = lab.snapshot.motion
+    assert motion.end_s < 2.0 and "grows" in motion.message
+    p.speed.value = 0.0
+    p.play.value = True
+    deadline = time.monotonic() + 5
+    while lab.playing and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not lab.playing and lab.t_s == pytest.approx(motion.end_s)
+    assert "stopped itself" in p.status.content
+    assert all(np.all(np.isfinite(a)) for a in p.tip_plot.data)
+
+
+def test_scene_is_one_batched_mesh_resized_with_n(lab):
+    lab.panels.n.value = 37
+    settle(lab)
+    deadline = time.monotonic() + 5
+    while len(lab.scene.ghost.mesh.batched_positions) != 37 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    for drawing in (lab.scene.on, lab.scene.off, lab.scene.ghost):
+        assert len(drawing.mesh.batched_positions) == 37
+        assert np.all(np.isfinite(drawing.mesh.batched_wxyzs))
+
+
+def test_views_switch_orientation(lab):
+    for view, vertical in (("Static", False), ("Mode", True), ("Control", True)):
+        lab.panels.view.value = view
+        settle(lab, 0.2)
+        pos = np.array(lab.scene.on.mesh.batched_positions)
+        spread = np.ptp(pos, axis=0)
+        assert (spread[2] > spread[0]) == vertical, view
+        assert "Exaggeration ×" in lab.panels.display_md.content
+
+
+def test_newest_params_win_under_concurrent_callbacks(lab):
+    values = list(range(2, 60, 3))
+
+    def drag(v):
+        lab.panels.n.value = v
+    threads = [threading.Thread(target=drag, args=(v,)) for v in values]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    settle(lab, 0.1)
+    lab.request()
+    settle(lab)
+    assert lab.snapshot.params.n == lab.panels.n.value
+    assert lab.snapshot.params == lab.panels.read_params()
+
+
+def test_no_non_finite_text_reaches_the_browser(lab):
+    lab.panels.presets[FIG7].value = True
+    lab.panels.alpha.value = float("inf")
+    settle(lab, 0.2)
+    for md in (lab.panels.status, lab.panels.design_md, lab.panels.pole_md, lab.panels.verdict_md):
+        assert "nan" not in md.content.lower() or "= nan" in md.content
+    assert "α = inf" in lab.panels.status.content
+
+
+def test_pure_helpers():
+    assert element_index(1) == 0 and element_index(10.0) == 9
+    assert remap_element(10, 10, 5) == 5 and remap_element(1, 10, 200) == 20
+    assert all(1 <= remap_element(r, 7, n) <= n for r in range(1, 8) for n in (1, 3, 200))
+    assert plots.fmt(math.nan) == "—" and plots.fmt(math.inf) == "—"
+    assert plots.nice(0.0) == 1.0 and plots.nice(730.0) == 500.0
+    snap = compute(PRESETS["Reset"])
+    assert snap.params == Params()
+    tip, force = plots.trace_data(snap, 10.0)
+    assert len(tip[0]) <= plots.MAX_TRACE_POINTS + 1 and tip[0][-1] <= snap.motion.end_s
