@@ -4,12 +4,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 from scipy.optimize import linear_sum_assignment
 
 from .damping import Rayleigh, modal_decay
 from .modal import ModalResult
-from .state import closed_loop_matrix
+from .state import Eigensystem, gains, loop_eigensystem
 
 
 @dataclass(frozen=True, eq=False)
@@ -43,10 +42,10 @@ class ModalPoles:
         return tuple(int(i) for i in np.nonzero(self.mode_poles.real > tol)[0])
 
 
-def modal_poles(A: np.ndarray) -> ModalPoles:
+def modal_poles(eig: Eigensystem) -> ModalPoles:
     """Eigenvalues of a scaled-modal state matrix, each mode given its own pole."""
-    n = A.shape[0] // 2
-    lam, X = sla.eig(A)
+    lam, X = eig.lam, eig.X
+    n = len(lam) // 2
     weight = np.abs(X[:n]) ** 2 + np.abs(X[n:]) ** 2
     weight /= weight.sum(axis=0)
     upper = np.nonzero(lam.imag >= 0)[0]
@@ -129,8 +128,9 @@ class ClosedLoop:
 def closed_loop(modes: ModalResult, damping: Rayleigh | None, sensor: int, actuator: int,
                 F: float, T: float) -> ClosedLoop:
     """All poles of the PD loop u = −(F y_r + T ẏ_r) at coordinate q, damped and undamped."""
-    damped = modal_poles(closed_loop_matrix(modes, damping, sensor, actuator, F, T))
+    F, T = gains(F, T)
+    damped = modal_poles(loop_eigensystem(modes, damping, sensor, actuator, F, T))
     undamped = damped if damping is None else modal_poles(
-        closed_loop_matrix(modes, None, sensor, actuator, F, T))
+        loop_eigensystem(modes, None, sensor, actuator, F, T))
     return ClosedLoop(sensor=sensor, actuator=actuator, F=float(F), T=float(T), damped=damped,
                       undamped=undamped, open_loop_mode_poles=open_loop_poles(modes, damping))

@@ -16,7 +16,7 @@ from . import _validate as v
 from .damping import Rayleigh
 from .modal import ModalResult
 from .scenario import Scenario
-from .state import (feedback_vectors, force_input, open_loop_matrix, output_maps,
+from .state import (feedback_vectors, force_input, loop_eigensystem, output_maps,
                     state_from_physical)
 
 METHODS = ("newmark", "exact")
@@ -68,10 +68,10 @@ class ClosedFormResponse:
         self.method = v.choice("method", method, METHODS)
         self.avc = bool(avc)
         self.limit_m = modes.model.beam.length_m
-        b, k = feedback_vectors(modes, sensor, actuator, F, T)
-        A = open_loop_matrix(modes, damping) + (np.outer(b, k) if self.avc else 0.0)
-        lam, X = sla.eig(A)
-        Xinv = sla.solve(X, np.eye(len(lam)))
+        _, k = feedback_vectors(modes, sensor, actuator, F, T)
+        F, T = (float(F), float(T)) if self.avc else (0.0, 0.0)
+        eig = loop_eigensystem(modes, damping, sensor, actuator, F, T)
+        lam, X = eig.lam, eig.X
         self.growth_rate = float(np.max(lam.real))
         y0, v0 = scenario.initial_state(modes)
         z0 = state_from_physical(modes, y0, v0)
@@ -87,7 +87,7 @@ class ClosedFormResponse:
         zp = np.zeros(len(lam), dtype=complex)
         if self._forcing is not None:
             a, sf = self._forcing
-            fm = Xinv @ force_input(modes, scenario.force_vector(modes)) * a
+            fm = eig.coordinates(force_input(modes, scenario.force_vector(modes)).astype(complex)) * a
             if self.method == "newmark":
                 e = np.exp(sf * h)
                 gap = e - rho
@@ -100,7 +100,7 @@ class ClosedFormResponse:
                     f"frequency_hz = {abs(sf) / (2 * np.pi):.6g} is a natural frequency of the "
                     "undamped loop: the response grows linearly forever; add damping or move it")
             zp = X @ (gain * fm)
-        xi0 = Xinv @ (z0 - zp.real)
+        xi0 = eig.coordinates((z0 - zp.real).astype(complex))
         keep = lam.imag >= 0
         wgt = np.where(lam.imag > 0, 2.0, 1.0)[keep] * xi0[keep]
         Xk = X[:, keep]

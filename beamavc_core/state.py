@@ -6,7 +6,11 @@ update, so eigen-decompositions stay accurate up to N = 200.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+from functools import cached_property, lru_cache
+
 import numpy as np
+import scipy.linalg as sla
 
 from . import _validate as v
 from .damping import Rayleigh, modal_decay
@@ -64,3 +68,46 @@ def state_from_physical(modes: ModalResult, y_m: np.ndarray, v_m_s: np.ndarray) 
     """z for given displacements and velocities (η = Vᵀ M y)."""
     VtM = modes.shapes.T @ modes.model.M
     return np.concatenate([modes.omega_rad_s * (VtM @ y_m), VtM @ v_m_s])
+
+
+@dataclass(frozen=True, eq=False)
+class Eigensystem:
+    """A = X diag(lam) X⁻¹ of a scaled-modal state matrix (read-only arrays)."""
+
+    lam: np.ndarray
+    X: np.ndarray
+
+    @cached_property
+    def _lu(self):
+        return sla.lu_factor(self.X, check_finite=False)
+
+    def coordinates(self, z: np.ndarray) -> np.ndarray:
+        """X⁻¹ z: a state in eigen-coordinates."""
+        return sla.lu_solve(self._lu, z, check_finite=False)
+
+
+def _open_loop_eigensystem(modes: ModalResult, damping: Rayleigh | None) -> Eigensystem:
+    """Analytic: each mode's block [[0, ω], [−ω, −2σ]] has λ = −σ ± √(σ² − ω²), x = [ω, λ]."""
+    n, w = modes.n, modes.omega_rad_s
+    sigma = modal_decay(w, damping)
+    root = np.sqrt((sigma ** 2 - w ** 2).astype(complex))
+    if np.any(np.abs(root) <= 1e-9 * w):  # critically damped: a defective block
+        return Eigensystem(*sla.eig(open_loop_matrix(modes, damping)))
+    lam = np.concatenate([-sigma + root, -sigma - root])
+    idx = np.arange(n)
+    X = np.zeros((2 * n, 2 * n), dtype=complex)
+    for half in (0, n):
+        col = np.hypot(w, np.abs(lam[half + idx]))
+        X[idx, half + idx] = w / col
+        X[n + idx, half + idx] = lam[half + idx] / col
+    return Eigensystem(lam, X)
+
+
+@lru_cache(maxsize=8)
+def loop_eigensystem(modes: ModalResult, damping: Rayleigh | None, sensor: int, actuator: int,
+                     F: float, T: float) -> Eigensystem:
+    """Eigen-decomposition of A0 + b kᵀ (cached: the dashboard asks for poles and responses)."""
+    if F == 0.0 and T == 0.0:
+        return _open_loop_eigensystem(modes, damping)
+    return Eigensystem(*sla.eig(closed_loop_matrix(modes, damping, sensor, actuator, F, T),
+                                check_finite=False))

@@ -221,7 +221,8 @@ def test_scene_is_one_batched_mesh_resized_with_n(lab):
     lab.panels.n.value = 37
     settle(lab)
     deadline = time.monotonic() + 5
-    while len(lab.scene.ghost.mesh.batched_positions) != 37 and time.monotonic() < deadline:
+    mesh = lambda: lab.scene.ghost.mesh  # noqa: E731 (drawn by the frame loop)
+    while (mesh() is None or len(mesh().batched_positions) != 37) and time.monotonic() < deadline:
         time.sleep(0.02)
     for drawing in (lab.scene.on, lab.scene.off, lab.scene.ghost):
         assert len(drawing.mesh.batched_positions) == 37
