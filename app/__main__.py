@@ -3,9 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import os
 import socket
 import sys
 import time
+
+# Small dense eigenproblems: one BLAS thread is ~10× faster on a 2-core machine and leaves the
+# other core to the other laboratories (set before numpy is imported).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 
 def port_is_free(host: str, port: int) -> bool:

@@ -11,7 +11,7 @@ import beamavc_core as core
 
 from .params import BEAM_FIELDS, Params, problems
 
-TRACE_SAMPLES = 1001
+TRACE_SAMPLES = 1001  # samples of the 1 s traces (the frame loop interpolates)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,10 +67,17 @@ def _padded(a, n: int, keep: int, width: int) -> np.ndarray:
     return np.concatenate([a, np.repeat(hold, keep - n, axis=0)]).reshape(keep, width)
 
 
+def trace_times(p: Params) -> np.ndarray:
+    """About TRACE_SAMPLES times on [0, duration], each a whole number of Newmark steps."""
+    steps = max(1, round(p.duration_s / (TRACE_SAMPLES - 1) / p.newmark_dt_s))
+    return p.newmark_dt_s * steps * np.arange(int(p.duration_s / (p.newmark_dt_s * steps) + 1e-9) + 1)
+
+
 def _evaluate(p: Params, modes, damping, F: float, T: float, avc: bool):
-    t = np.linspace(0.0, p.duration_s, TRACE_SAMPLES)
+    """The closed-form response at the trace times (Newmark: exactly its steps there)."""
+    t = trace_times(p)
     resp = core.closed_form_response(modes, damping, _scenario(p), sensor=p.sensor, actuator=p.actuator,
-                                     F=F, T=T, avc=avc, method=p.method, dt_s=t[1])
+                                     F=F, T=T, avc=avc, method=p.method, dt_s=p.newmark_dt_s)
     return t, resp.evaluate(t)
 
 
@@ -102,12 +109,14 @@ def compute(p: Params) -> Snapshot:
     bad = problems(p)
     if bad:
         raise core.BeamAVCError(" ".join(bad))
-    neutral = dataclasses.replace(p, sensor=0, actuator=0, mode=0, sigma_per_s=1.0, omega_rad_s=None)
+    neutral = dataclasses.replace(p, sensor=0, actuator=0, mode=0, sigma_per_s=1.0, omega_rad_s=None,
+                                  design_on_damped=False)
     modes, eb_hz, static_y, damping, off = _uncontrolled(neutral)
     design, error, loop = None, "", None
-    try:  # designed on the undamped model, as in the paper; judged with damping
+    try:  # designed on the undamped model as in the paper (or on the damped); judged with damping
         design = core.design_pd(modes, sensor=p.sensor, actuator=p.actuator, mode=p.mode,
-                                sigma_per_s=p.sigma_per_s, omega_rad_s=p.omega_rad_s, damping=None)
+                                sigma_per_s=p.sigma_per_s, omega_rad_s=p.omega_rad_s,
+                                damping=damping if p.design_on_damped else None)
         loop = core.closed_loop(modes, damping, sensor=p.sensor, actuator=p.actuator,
                                 F=design.F, T=design.T)
     except core.BeamAVCError as exc:  # DesignError or an out-of-range σ/Ω: model still shown

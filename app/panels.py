@@ -55,12 +55,17 @@ class Panels:
             self.sigma = gui.add_slider("Target σ (1/s)", 0.1, 50.0, 0.1, 5.0)
             self.omega_auto = gui.add_checkbox("Ω = ω_d", True)
             self.omega = gui.add_number("Ω (rad/s)", 100.0, min=0.0, step=0.1, disabled=True)
+            self.design_damped = gui.add_checkbox(
+                "Design on damped model", False,
+                hint="Off: against the undamped receptance, as the paper (the pole lands exactly "
+                     "only without damping). On: the pole lands exactly in the damped loop.")
             self.design_md = gui.add_markdown("")
             self.verdict_md = gui.add_markdown("")
             self.decay_plot = gui.add_uplot(
-                (np.arange(1.0, 3.0), np.zeros(2), np.zeros(2)),
+                (np.arange(1.0, 3.0), np.zeros(2), np.zeros(2), np.zeros(2)),
                 (uplot.Series(label="mode"), {**_points("#888888", False), "label": "σ open"},
-                 {**_points("#1f6fc0", True), "label": "σ closed"}),
+                 {**_points("#1f6fc0", True), "label": "σ closed"},
+                 {**_points("#d0501e", False), "label": "σ closed, no damping"}),
                 title="Decay rate σ = −Re s per mode (1/s, asinh scale)",
                 scales={**_NUM, "y": {"distr": 4, "asinh": 1}}, aspect=1.6)
             with gui.add_folder("Poles per mode", expand_by_default=False):
@@ -70,6 +75,7 @@ class Panels:
             self.force = gui.add_number("Force (N) / impulse (N s)", 9.81, step=0.01)
             self.frequency = gui.add_number("Harmonic frequency (Hz)", 10.0, min=0.0, step=0.1, visible=False)
             self.method = gui.add_dropdown("Integrator", tuple(METHODS))
+            self.newmark_dt = gui.add_number("Newmark step (s)", 1e-4, min=1e-6, max=1e-3, step=1e-5)
             self.duration = gui.add_slider("Duration (s)", 0.2, 5.0, 0.1, 1.0)
             self.play = gui.add_button("▶ Play")
             self.pause = gui.add_button("❚❚ Pause")
@@ -98,7 +104,8 @@ class Panels:
             self.gravity = gui.add_number("Gravity g (m/s²)", 9.81, min=0.0, step=0.01)
         self.params_inputs = (self.n, self.stiffness, self.damping, self.alpha, self.beta, self.xi1,
                               self.xi2, self.sensor, self.actuator, self.mode, self.sigma, self.omega_auto,
-                              self.omega, self.scenario, self.force, self.frequency, self.method,
+                              self.omega, self.design_damped, self.scenario, self.force, self.frequency,
+                              self.method, self.newmark_dt,
                               self.duration, self.length, self.width, self.height, self.youngs,
                               self.density, self.gravity)
         self.view_inputs = (self.view, self.shown_mode, self.auto_exaggeration, self.exaggeration, self.speed)
@@ -116,6 +123,7 @@ class Panels:
             omega_rad_s=None if self.omega_auto.value else float(self.omega.value),
             scenario=SCENARIOS[self.scenario.value], force_n=float(self.force.value),
             frequency_hz=float(self.frequency.value), method=METHODS[self.method.value],
+            newmark_dt_s=float(self.newmark_dt.value), design_on_damped=bool(self.design_damped.value),
             duration_s=float(self.duration.value))
 
     def read_view(self) -> ViewParams:
@@ -141,6 +149,7 @@ class Panels:
         self.xi1.visible = self.xi2.visible = fit
         self.omega.disabled = bool(self.omega_auto.value)
         self.frequency.visible = self.scenario.value == "Harmonic force at tip"
+        self.newmark_dt.visible = METHODS[self.method.value] == "newmark"
 
     def apply(self, p: Params) -> None:
         """Set the inputs to a preset (each assignment fires its callbacks)."""
@@ -151,6 +160,7 @@ class Panels:
         self.sensor.value, self.actuator.value = gui_number(p.sensor), gui_number(p.actuator)
         self.mode.value, self.sigma.value = gui_number(p.mode), p.sigma_per_s
         self.omega_auto.value = p.omega_rad_s is None
+        self.design_damped.value = p.design_on_damped
         length, width, height, youngs, density, gravity = p.beam
         for handle, value in ((self.length, length), (self.width, width), (self.height, height),
                               (self.youngs, youngs / 1e9), (self.density, density), (self.gravity, gravity)):

@@ -57,6 +57,8 @@ class Params:
     force_n: float = 9.81
     frequency_hz: float = 10.0
     method: str = "newmark"
+    newmark_dt_s: float = 1e-4
+    design_on_damped: bool = False
     duration_s: float = 1.0
 
 
@@ -84,7 +86,7 @@ def problems(p: Params) -> list[str]:
     out = []
     floats = {"σ (target decay)": p.sigma_per_s, "α": p.alpha_per_s, "β": p.beta_s,
               "ξ₁": p.xi1, "ξ₂": p.xi2, "force": p.force_n, "harmonic frequency": p.frequency_hz,
-              "duration": p.duration_s}
+              "duration": p.duration_s, "Newmark time step": p.newmark_dt_s}
     floats.update(zip(BEAM_FIELDS, p.beam))
     if p.omega_rad_s is not None:
         floats["Ω"] = p.omega_rad_s
@@ -98,4 +100,6 @@ def problems(p: Params) -> list[str]:
             out.append(f"{name} = {gui_number(idx)} is outside 1…N = {p.n}.")
     if not 0.05 <= p.duration_s <= 10:
         out.append(f"Duration = {p.duration_s} s is outside 0.05…10 s.")
+    if not 1e-6 <= p.newmark_dt_s <= 1e-3:
+        out.append(f"Newmark time step = {p.newmark_dt_s} s is outside 1e-6…1e-3 s.")
     return out

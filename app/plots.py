@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 
+from beamavc_core import euler_bernoulli_tip_deflection_m
+
 from .compute import Snapshot
 from .params import gui_number
 from .scene import finite
@@ -23,9 +25,7 @@ def fmt(x: float, digits: int = 4) -> str:
 
 
 def static_md(snap: Snapshot) -> str:
-    b = snap.modes.model.beam
-    area, inertia = b.width_m * b.height_m, b.width_m * b.height_m ** 3 / 12
-    eb = -b.density_kg_m3 * area * b.gravity_m_s2 * b.length_m ** 4 / (8 * b.youngs_modulus_pa * inertia)
+    eb = euler_bernoulli_tip_deflection_m(snap.modes.model.beam, self_weight=True)
     tip = float(snap.static_y[-1])
     return (f"**Tip deflection (self-weight):** {fmt(tip * 1e3)} mm  \n"
             f"Euler–Bernoulli (q L⁴ / 8EI): {fmt(eb * 1e3)} mm  \n"
@@ -74,6 +74,9 @@ def verdict_md(snap: Snapshot) -> str:
         text = f"### Closed loop UNSTABLE{spill}\nspectral abscissa {fmt(cl.spectral_abscissa)} s⁻¹"
     if cl.worse_modes:
         text += f"  \nDecay got worse in mode(s) {names(cl.worse_modes)}."
+    bare = cl.unstable_modes_undamped
+    text += ("  \nWithout the Rayleigh damping: " +
+             (f"mode(s) {names(bare)} would grow." if bare else "no mode would grow."))
     return text
 
 
@@ -81,23 +84,25 @@ def pole_table_md(snap: Snapshot) -> str:
     cl = snap.loop
     if cl is None:
         return ""
-    rows = ["| mode | σ open (s⁻¹) | ξ open | σ closed (s⁻¹) | ξ closed | ω closed (rad/s) |",
-            "|---:|---:|---:|---:|---:|---:|"]
+    rows = ["| mode | σ open (s⁻¹) | ξ open | σ closed (s⁻¹) | ξ closed | ω closed (rad/s) | σ closed, no damping |",
+            "|---:|---:|---:|---:|---:|---:|---:|"]
     for k in range(len(cl.sigma_open)):
         warn = " (unstable)" if k in cl.unstable_modes else ""
         rows.append(f"| {gui_number(k)}{warn} | {fmt(cl.sigma_open[k])} | {fmt(cl.xi_open[k], 3)} | "
-                    f"{fmt(cl.sigma_closed[k])} | {fmt(cl.xi_closed[k], 3)} | {fmt(cl.omega_closed_rad_s[k])} |")
+                    f"{fmt(cl.sigma_closed[k])} | {fmt(cl.xi_closed[k], 3)} | {fmt(cl.omega_closed_rad_s[k])} | "
+                    f"{fmt(cl.sigma_closed_undamped[k])} |")
     return "\n".join(rows)
 
 
-def decay_data(snap: Snapshot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(mode number, σ open, σ closed): the real parts of all poles, mode by mode."""
+def decay_data(snap: Snapshot) -> tuple[np.ndarray, ...]:
+    """(mode number, σ open, σ closed, σ closed without damping), mode by mode."""
     n = snap.params.n
     modes = np.arange(1, n + 1, dtype=float)
     if snap.loop is None:
         sigma = finite(snap.damping.sigma(snap.modes.omega_rad_s))
-        return modes, sigma, sigma
-    return modes, finite(snap.loop.sigma_open), finite(snap.loop.sigma_closed)
+        return modes, sigma, sigma, np.zeros(n)
+    cl = snap.loop
+    return modes, finite(cl.sigma_open), finite(cl.sigma_closed), finite(cl.sigma_closed_undamped)
 
 
 def trace_data(snap: Snapshot, t_now: float) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:

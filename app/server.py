@@ -15,8 +15,8 @@ class Labs:
     def __init__(self, server: viser.ViserServer, shared: bool):
         self.by_client: dict[int, Laboratory] = {}
         self._lock = threading.Lock()
-        server.initial_camera.position = (0.12, -0.9, 0.42)
-        server.initial_camera.look_at = (0.12, 0.0, 0.26)
+        server.initial_camera.position = (0.0, -0.95, 0.32)
+        server.initial_camera.look_at = (0.0, 0.0, 0.26)
         server.gui.configure_theme(control_width="large", show_share_button=False)
         if shared:
             self.by_client[0] = Laboratory(server.gui, server.scene, server.atomic)

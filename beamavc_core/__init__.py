@@ -15,13 +15,13 @@ from .receptance import (Margins, closed_loop_ss, frequency_response, loop_margi
                          receptance)
 from .scenario import Scenario
 from .simulate import ClosedFormResponse, SimulationResult, closed_form_response, simulate
-from .statics import self_weight_deflection, tip_force_deflection
+from .statics import euler_bernoulli_tip_deflection_m, self_weight_deflection, tip_force_deflection
 
 __all__ = [
     "BeamAVCError", "DesignError", "ParameterError", "ParameterTypeError", "Beam", "ClosedLoop",
     "closed_loop", "Rayleigh", "PDDesign", "design_pd", "ModalResult",
     "euler_bernoulli_frequencies_hz", "modal_analysis", "LumpedModel", "build_model", "Margins",
     "closed_loop_ss", "frequency_response", "loop_margins", "open_loop_ss", "receptance",
-    "self_weight_deflection", "tip_force_deflection", "Scenario", "ClosedFormResponse",
+    "self_weight_deflection", "tip_force_deflection", "euler_bernoulli_tip_deflection_m", "Scenario", "ClosedFormResponse",
     "SimulationResult", "closed_form_response", "simulate",
 ]

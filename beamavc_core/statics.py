@@ -32,3 +32,14 @@ def tip_force_deflection(model: LumpedModel, force_n: float = 9.81,
                          element: int | None = None) -> np.ndarray:
     """Deflection under a point force at one coordinate, default the free end [m]."""
     return static_deflection(model, point_force(model, force_n, element))
+
+
+def euler_bernoulli_tip_deflection_m(beam, force_n: float = 0.0, self_weight: bool = False) -> float:
+    """Tip deflection of the continuous cantilever: P L³/3EI (+ down q L⁴/8EI for self-weight)."""
+    force_n = v.real("force_n", force_n, low=-1e6, high=1e6)
+    ei, length = beam.bending_stiffness_n_m2, beam.length_m
+    y = force_n * length ** 3 / (3.0 * ei)
+    if self_weight:
+        q = beam.density_kg_m3 * beam.area_m2 * beam.gravity_m_s2
+        y -= q * length ** 4 / (8.0 * ei)
+    return y

@@ -96,9 +96,45 @@ def test_pole_table_matches_closed_loop(lab):
         cells = [c.strip() for c in row.strip("|").split("|")]
         assert float(cells[1]) == pytest.approx(cl.sigma_open[k], rel=1e-3)
         assert float(cells[3].replace("−", "-")) == pytest.approx(cl.sigma_closed[k], rel=1e-3, abs=1e-9)
-    x, s_open, s_closed = lab.panels.decay_plot.data
+        bare = core.closed_loop(modes, None, sensor=9, actuator=0, F=design.F, T=design.T).sigma_closed
+        assert float(cells[6].replace("−", "-")) == pytest.approx(bare[k], rel=1e-3, abs=1e-9)
+    x, s_open, s_closed, s_bare = lab.panels.decay_plot.data
     np.testing.assert_allclose(s_closed, cl.sigma_closed)
+    np.testing.assert_allclose(s_bare, core.closed_loop(modes, None, 9, 0, design.F, design.T).sigma_closed)
     np.testing.assert_allclose(x, np.arange(1, 11))
+
+
+def test_fig7_verdict_names_spillover_with_and_without_damping(lab):
+    lab.panels.presets["Paper Fig. 7 (N = 5, r = 5, q = 1)"].value = True
+    settle(lab)
+    text = lab.panels.verdict_md.content
+    assert "UNSTABLE" in text and "destabilises mode(s) 2" in text
+    assert "Without the Rayleigh damping: mode(s) 2, 4 would grow" in text
+
+
+def test_design_on_damped_model_places_the_pole_in_the_damped_loop(lab):
+    lab.panels.presets["Paper Fig. 7 (N = 5, r = 5, q = 1)"].value = True
+    lab.panels.design_damped.value = True
+    settle(lab)
+    modes = core.modal_analysis(core.build_model(core.Beam(), 5))
+    ref = core.design_pd(modes, 4, 0, 0, 5.0, damping=core.Rayleigh())
+    assert lab.snapshot.design.F == pytest.approx(ref.F) and ref.F == pytest.approx(66.89, rel=1e-3)
+    assert "F = 66.89" in lab.panels.design_md.content
+    assert lab.snapshot.loop.damped.mode_poles[0] == pytest.approx(complex(-5.0, modes.omega_rad_s[0]), rel=1e-8)
+
+
+def test_newmark_traces_are_newmark_steps(lab):
+    """The traces sit on whole Newmark steps: equal to stepping Newmark at dt = 1e-4 s."""
+    from beamavc_core.simulate import newmark_stepping
+    lab.panels.presets["Paper Fig. 7 (N = 5, r = 5, q = 1)"].value = True
+    lab.panels.duration.value = 0.2
+    settle(lab)
+    m, d = lab.snapshot.motion, lab.snapshot.design
+    ref = newmark_stepping(lab.snapshot.modes, core.Rayleigh(), core.Scenario(), 4, 0, d.F, d.T,
+                           duration_s=0.2, dt_s=1e-4)
+    idx = np.rint(m.t_s / 1e-4).astype(int)
+    np.testing.assert_allclose(m.t_s, idx * 1e-4, atol=1e-12)
+    np.testing.assert_allclose(m.y_on, ref.y_m[idx], atol=1e-9 * np.abs(ref.y_m).max())
 
 
 def test_mode_readout_and_table_match_modal_analysis(lab):

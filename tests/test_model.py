@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from beamavc_core import Beam, build_model, self_weight_deflection, tip_force_deflection
+from beamavc_core import (Beam, build_model, euler_bernoulli_tip_deflection_m, self_weight_deflection,
+                          tip_force_deflection)
 
 
 @pytest.mark.parametrize("n", [1, 2, 5, 10, 50, 200])
@@ -77,6 +78,7 @@ def test_self_weight_deflection_equals_unit_load_method(n):
 def test_consistent_statics_converge_to_euler_bernoulli(beam):
     """Consistent K_δ = EI/ΔL: tip deflection = PL³/3EI·(1 + 1/N)(1 + 1/2N) → PL³/3EI."""
     eb = 9.81 * beam.length_m ** 3 / (3 * beam.bending_stiffness_n_m2)
+    assert euler_bernoulli_tip_deflection_m(beam, 9.81) == pytest.approx(eb, rel=1e-14)
     errors = []
     for n in (10, 50, 200):
         y = tip_force_deflection(build_model(beam, n, "consistent"), 9.81)[-1]
@@ -86,6 +88,8 @@ def test_consistent_statics_converge_to_euler_bernoulli(beam):
     q = beam.density_kg_m3 * beam.area_m2 * beam.gravity_m_s2
     sw = self_weight_deflection(build_model(beam, 200, "consistent"))[-1]
     assert sw == pytest.approx(-q * beam.length_m ** 4 / (8 * beam.bending_stiffness_n_m2), rel=0.011)
+    assert euler_bernoulli_tip_deflection_m(beam, self_weight=True) == pytest.approx(
+        -q * beam.length_m ** 4 / (8 * beam.bending_stiffness_n_m2), rel=1e-14)
 
 
 def test_beam_derived_values(beam):
