@@ -38,12 +38,13 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse(argv)
+    everyone = args.host in ("0.0.0.0", "::")
+    if everyone:
+        print("warning: listening on all interfaces — anyone on the network can connect.", file=sys.stderr)
     if not port_is_free(args.host, args.port):
         print(f"error: port {args.port} on {args.host} is already in use; choose another with --port.",
               file=sys.stderr)
         return 1
-    if args.host in ("0.0.0.0", "::"):
-        print("warning: listening on all interfaces — anyone on the network can connect.", file=sys.stderr)
     import viser
 
     from .server import Labs
@@ -53,6 +54,9 @@ def main(argv: list[str] | None = None) -> int:
     shown = "localhost" if args.host in ("127.0.0.1", "0.0.0.0", "::") else args.host
     mode = "shared laboratory" if args.shared else "one laboratory per browser"
     print(f"beamavc laboratory ({mode}): open http://{shown}:{args.port}", flush=True)
+    if everyone:
+        print(f"on other machines: http://{socket.gethostname()}:{args.port} (or this machine's "
+              "network address)", flush=True)
     try:
         while True:
             time.sleep(3600)
