@@ -57,7 +57,7 @@ def _damping(p: Params, f_hz: np.ndarray, eb_hz: np.ndarray) -> core.Rayleigh:
 
 def _scenario(p: Params) -> core.Scenario:
     freq = p.frequency_hz if p.scenario == "harmonic" else None
-    return core.Scenario(kind=p.scenario, element=None, force_n=p.force_n, frequency_hz=freq)
+    return core.Scenario(kind=p.scenario, element=p.load_element, force_n=p.force_n, frequency_hz=freq)
 
 
 def _padded(a, n: int, keep: int, width: int) -> np.ndarray:

@@ -14,8 +14,8 @@ import beamavc_core as core
 from . import plots
 from .compute import Snapshot, compute
 from .panels import Panels
-from .params import PRESETS, Params, ViewParams
-from .scene import LabScene, Layout
+from .params import PRESETS, SCENARIOS, Params, ViewParams
+from .scene import LabScene, Layout, control_layouts
 
 FRAME_S = 1 / 30
 TRACE_S = 0.1
@@ -26,7 +26,7 @@ class Laboratory:
 
     def __init__(self, gui, scene, atomic):
         self.panels = Panels(gui)
-        self.scene = LabScene(scene)
+        self.scene = LabScene(scene, on_drag=self._on_drag)
         self._atomic = atomic
         self._cond = threading.Condition()
         self._gui_lock = threading.RLock()
@@ -36,6 +36,9 @@ class Laboratory:
         self.snapshot: Snapshot | None = None
         self.view: ViewParams = self.panels.read_view()
         self.t_s, self.playing, self._dirty = 0.0, False, True
+        self._held: np.ndarray | None = None  # static shape while the beam is dragged [m]
+        self._play_when: Params | None = None  # start playing once this is computed
+        self._factor = 1.0  # the exaggeration last drawn
         self.computations = 0
         self._stop = threading.Event()
         self._wire()
@@ -70,6 +73,29 @@ class Laboratory:
         if snap is not None:
             self.panels.show_mode(snap, self.view)
         self._dirty = True
+
+    async def _on_drag(self, event) -> None:
+        """Bend the controlled beam by dragging one element; let go to release it.
+
+        async: viser awaits these in order, so "end" always comes after the last "update".
+        """
+        snap, e = self.snapshot, event.instance_index
+        if snap is None or e is None or self.view.view != "Control":
+            return
+        model, lay = snap.modes.model, control_layouts(snap.modes.model.beam.length_m)[0]
+        w = (np.dot(event.end_position, lay.lateral) - np.dot(lay.origin, lay.lateral)) / self._factor
+        w = float(np.clip(np.nan_to_num(w), -0.2 * model.beam.length_m, 0.2 * model.beam.length_m))
+        unit = core.tip_force_deflection(model, 1.0, element=int(e))
+        if event.phase != "end":
+            self.playing, self._held, self._dirty = False, unit * (w / unit[e]), True
+            return
+        self._held = None
+        with self._gui_lock:
+            p = self.panels
+            p.scenario.value = next(k for k, v in SCENARIOS.items() if v == "release")
+            p.load_element.value = e + 1
+            p.force.value = round(w / unit[e], 6)
+        self.t_s, self._play_when = 0.0, self.panels.read_params()
 
     def request(self) -> None:
         """Record the newest GUI state; the worker picks it up (older pending ones are dropped)."""
@@ -138,6 +164,8 @@ class Laboratory:
         if snap.motion.end_s < self.t_s:
             self.t_s = 0.0
         self.snapshot, self._dirty = snap, True
+        if snap.params == self._play_when:
+            self._play_when, self.t_s, self.playing = None, 0.0, True
 
     # -- frames -------------------------------------------------------------
     def _animate(self) -> None:
@@ -180,25 +208,28 @@ class Laboratory:
         size = (length, beam.width_m, beam.height_m)
         kw = dict(size=size, sensor=p.sensor, actuator=p.actuator)
         if view.view == "Static":
-            factor, note = self._factor(view, float(np.max(np.abs(snap.static_y))), length), "self-weight"
+            factor, note = self._exaggeration(view, float(np.max(np.abs(snap.static_y))), length), "self-weight"
             lay = Layout((-length / 2, 0.0, 0.3), False)
             w = factor * snap.static_y
             args = dict(lay_on=lay, lay_off=None, w_on=w, w_off=w, force_fraction=None)
         elif view.view == "Mode":
             k = min(view.shown_mode, p.n - 1)
             shape = snap.modes.shapes[:, k] / max(float(np.max(np.abs(snap.modes.shapes[:, k]))), 1e-300)
-            factor = self._factor(view, 1e-3, length)
+            factor = self._exaggeration(view, 1e-3, length)
             w = factor * 1e-3 * shape * math.sin(2 * math.pi * plots.DISPLAY_MODE_HZ * wall_s)
             note = f"mode {k + 1} (1 mm peak), slow motion 1 : {plots.fmt(plots.slow_motion(snap.modes.f_hz[k]), 3)}"
             args = dict(lay_on=Layout((0.0, 0.0, 0.04), True), lay_off=None, w_on=w, w_off=w, force_fraction=None)
         else:
-            m = snap.motion
-            y_on, y_off, u = m.at(self.t_s)
+            m, held = snap.motion, self._held
+            y_on, y_off, u = m.at(self.t_s) if held is None else (held, held, 0.0)
             peak = float(max(np.max(np.abs(m.y_on)), np.max(np.abs(m.y_off))))
-            factor, note = self._factor(view, peak, length), "simulation"
+            factor = self._factor if held is not None else self._exaggeration(view, peak, length)
+            note = "simulation" if held is None else "held — let go to release"
             u_ref = float(np.max(np.abs(m.force_on)))
-            args = dict(lay_on=Layout((0.3 * length, 0.0, 0.04), True), lay_off=Layout((-0.3 * length, 0.0, 0.04), True),
-                        w_on=factor * y_on, w_off=factor * y_off, force_fraction=u / u_ref if u_ref > 0 else 0.0)
+            lay_on, lay_off = control_layouts(length)
+            args = dict(lay_on=lay_on, lay_off=lay_off, w_on=factor * y_on, w_off=factor * y_off,
+                        force_fraction=u / u_ref if u_ref > 0 else 0.0)
+        self._factor = factor
         with self._atomic():
             self.scene.show(**args, **kw)
             self.panels.display_md.content = f"Exaggeration ×{plots.fmt(factor, 3)} ({'auto' if view.auto_exaggeration else 'manual'}, {note})"
@@ -206,7 +237,7 @@ class Laboratory:
                 self._show_time(snap, view)
 
     @staticmethod
-    def _factor(view: ViewParams, peak_m: float, length_m: float) -> float:
+    def _exaggeration(view: ViewParams, peak_m: float, length_m: float) -> float:
         if view.auto_exaggeration:
             return plots.auto_exaggeration(peak_m, length_m)
         return 10 ** view.log10_exaggeration

@@ -20,6 +20,11 @@ def _points(color: str, filled: bool) -> uplot.Series:
                                 "fill": color if filled else "#ffffff", "space": 0})
 
 
+def _key(choices: dict[str, str], value: str) -> str:
+    """The dropdown label of a core value."""
+    return next(label for label, v in choices.items() if v == value)
+
+
 class Panels:
     """Builds every control; `read_*` turn them into frozen parameter sets."""
 
@@ -71,7 +76,9 @@ class Panels:
             with gui.add_folder("Poles per mode", expand_by_default=False):
                 self.pole_md = gui.add_markdown("")
         with gui.add_folder("4 · Simulation"):
-            self.scenario = gui.add_dropdown("Load case", tuple(SCENARIOS))
+            self.scenario = gui.add_dropdown("Load case", tuple(SCENARIOS),
+                                             hint="Or drag the blue beam sideways and let go.")
+            self.load_element = gui.add_slider("Load at element", 1, 10, 1, 10)
             self.force = gui.add_number("Force (N) / impulse (N s)", 9.81, step=0.01)
             self.frequency = gui.add_number("Harmonic frequency (Hz)", 10.0, min=0.0, step=0.1, visible=False)
             self.method = gui.add_dropdown("Integrator", tuple(METHODS))
@@ -104,7 +111,7 @@ class Panels:
             self.gravity = gui.add_number("Gravity g (m/s²)", 9.81, min=0.0, step=0.01)
         self.params_inputs = (self.n, self.stiffness, self.damping, self.alpha, self.beta, self.xi1,
                               self.xi2, self.sensor, self.actuator, self.mode, self.sigma, self.omega_auto,
-                              self.omega, self.design_damped, self.scenario, self.force, self.frequency,
+                              self.omega, self.design_damped, self.scenario, self.load_element, self.force, self.frequency,
                               self.method, self.newmark_dt,
                               self.duration, self.length, self.width, self.height, self.youngs,
                               self.density, self.gravity)
@@ -122,6 +129,7 @@ class Panels:
             mode=element_index(self.mode.value), sigma_per_s=float(self.sigma.value),
             omega_rad_s=None if self.omega_auto.value else float(self.omega.value),
             scenario=SCENARIOS[self.scenario.value], force_n=float(self.force.value),
+            load_element=element_index(self.load_element.value),
             frequency_hz=float(self.frequency.value), method=METHODS[self.method.value],
             newmark_dt_s=float(self.newmark_dt.value), design_on_damped=bool(self.design_damped.value),
             duration_s=float(self.duration.value))
@@ -137,9 +145,9 @@ class Panels:
         if not 1 <= new_n <= 200 or new_n == old_n:
             return
         self._n_shown = new_n
-        for handle in (self.sensor, self.actuator, self.mode, self.shown_mode):
+        for handle in (self.sensor, self.actuator, self.load_element, self.mode, self.shown_mode):
             handle.max = new_n
-            is_place = handle in (self.sensor, self.actuator)
+            is_place = handle in (self.sensor, self.actuator, self.load_element)
             number = int(round(handle.value))
             handle.value = remap_element(number, old_n, new_n) if is_place else min(number, new_n)
 
@@ -148,7 +156,7 @@ class Panels:
         self.alpha.visible = self.beta.visible = not fit
         self.xi1.visible = self.xi2.visible = fit
         self.omega.disabled = bool(self.omega_auto.value)
-        self.frequency.visible = self.scenario.value == "Harmonic force at tip"
+        self.frequency.visible = SCENARIOS[self.scenario.value] == "harmonic"
         self.newmark_dt.visible = METHODS[self.method.value] == "newmark"
 
     def apply(self, p: Params) -> None:
@@ -158,9 +166,15 @@ class Panels:
         self.damping.value = _DAMPING[1] if p.damping_fit else _DAMPING[0]
         self.alpha.value, self.beta.value = p.alpha_per_s, p.beta_s
         self.sensor.value, self.actuator.value = gui_number(p.sensor), gui_number(p.actuator)
+        self.load_element.value = gui_number(p.load_element)
         self.mode.value, self.sigma.value = gui_number(p.mode), p.sigma_per_s
         self.omega_auto.value = p.omega_rad_s is None
         self.design_damped.value = p.design_on_damped
+        self.xi1.value, self.xi2.value = p.xi1, p.xi2
+        self.scenario.value = _key(SCENARIOS, p.scenario)
+        self.method.value = _key(METHODS, p.method)
+        self.force.value, self.frequency.value = p.force_n, p.frequency_hz
+        self.newmark_dt.value, self.duration.value = p.newmark_dt_s, p.duration_s
         length, width, height, youngs, density, gravity = p.beam
         for handle, value in ((self.length, length), (self.width, width), (self.height, height),
                               (self.youngs, youngs / 1e9), (self.density, density), (self.gravity, gravity)):

@@ -8,10 +8,10 @@ import math
 from beamavc_core import Beam
 
 SCENARIOS = {
-    "Release from tip load": "release",
-    "Kick (impulse) at tip": "impulse",
-    "Step force at tip": "step",
-    "Harmonic force at tip": "harmonic",
+    "Release from a held load": "release",
+    "Kick (impulse)": "impulse",
+    "Step force": "step",
+    "Harmonic force": "harmonic",
 }
 METHODS = {"Newmark (as the paper)": "newmark", "Exact (closed form)": "exact"}
 VIEWS = ("Static", "Mode", "Control")
@@ -54,6 +54,7 @@ class Params:
     sigma_per_s: float = 5.0
     omega_rad_s: float | None = None
     scenario: str = "release"
+    load_element: int = 9
     force_n: float = 9.81
     frequency_hz: float = 10.0
     method: str = "newmark"
@@ -75,7 +76,8 @@ class ViewParams:
 
 PRESETS = {
     "Paper Tab. 1 (N = 10)": Params(n=10, sensor=9, actuator=0),
-    "Paper Fig. 7 (N = 5, r = 5, q = 1)": Params(n=5, sensor=4, actuator=0, mode=0, sigma_per_s=5.0),
+    "Paper Fig. 7 (N = 5, r = 5, q = 1)": Params(n=5, sensor=4, actuator=0, mode=0, sigma_per_s=5.0,
+                                                 load_element=4),
     "Collocated at the tip": Params(n=10, sensor=9, actuator=9),
     "Reset": Params(),
 }
@@ -95,7 +97,8 @@ def problems(p: Params) -> list[str]:
             out.append(f"{name} = {value} is not a finite number; enter a real value.")
     if not 1 <= p.n <= 200:
         out.append(f"N = {p.n} is outside 1…200.")
-    for name, idx in (("Sensor r", p.sensor), ("Actuator q", p.actuator), ("Mode d", p.mode)):
+    for name, idx in (("Sensor r", p.sensor), ("Actuator q", p.actuator), ("Mode d", p.mode),
+                      ("Load element", p.load_element)):
         if not 0 <= idx < p.n:
             out.append(f"{name} = {gui_number(idx)} is outside 1…N = {p.n}.")
     if not 0.05 <= p.duration_s <= 10:

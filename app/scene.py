@@ -41,6 +41,11 @@ class Layout:
         return _FRAMES[self.vertical][1]
 
 
+def control_layouts(length_m: float) -> tuple[Layout, Layout]:
+    """The vertical AVC-on and AVC-off beams of the control view, side by side."""
+    return Layout((0.3 * length_m, 0.0, 0.04), True), Layout((-0.3 * length_m, 0.0, 0.04), True)
+
+
 def finite(a, fallback: float = 0.0) -> np.ndarray:
     """Copy of a with every NaN/inf replaced: nothing non-finite reaches a browser."""
     return np.nan_to_num(np.asarray(a, dtype=float), nan=fallback, posinf=fallback, neginf=fallback)
@@ -64,9 +69,10 @@ def element_poses(lay: Layout, length_m: float, w_m: np.ndarray):
 class BeamDrawing:
     """One beam: all N elements in ONE batched mesh, plus its clamp and a caption."""
 
-    def __init__(self, scene, name: str, colors, caption: str, opacity: float | None = None):
+    def __init__(self, scene, name: str, colors, caption: str, opacity: float | None = None,
+                 on_drag=None):
         self._scene, self._name, self._colors = scene, name, colors
-        self._opacity = opacity
+        self._opacity, self._on_drag = opacity, on_drag
         self.mesh = None
         self.clamp = scene.add_box(f"{name}/clamp", color=(70, 70, 78), dimensions=(0.1, 0.1, 0.04))
         self.caption = scene.add_label(f"{name}/caption", caption, font_screen_scale=0.8)
@@ -86,6 +92,8 @@ class BeamDrawing:
                 f"{self._name}/elements", _CUBE_V, _CUBE_F, batched_wxyzs=wxyz, batched_positions=pos,
                 batched_scales=scales, batched_colors=self._colors_for(len(w_m)),
                 opacity=self._opacity, lod="off", flat_shading=True)
+            if self._on_drag is not None:
+                self.mesh.on_drag(self._on_drag)
         else:
             self.mesh.batched_positions = pos
             self.mesh.batched_wxyzs = wxyz
@@ -105,12 +113,13 @@ class BeamDrawing:
 class LabScene:
     """Everything in one laboratory's 3D view; `show` updates it in place."""
 
-    def __init__(self, scene):
+    def __init__(self, scene, on_drag=None):
+        """on_drag(event) receives drags of the controlled beam (its elements are instances)."""
         scene.add_grid("/grid", width=2.0, height=2.0, cell_size=0.05, section_size=0.25,
                        plane="xy", position=(0.0, 0.0, 0.0))
         self.ghost = BeamDrawing(scene, "/ghost", ((200, 200, 200), (200, 200, 200)), "", opacity=0.25)
         self.ghost.caption.visible = False
-        self.on = BeamDrawing(scene, "/beam_on", ON_COLORS, "AVC on")
+        self.on = BeamDrawing(scene, "/beam_on", ON_COLORS, "AVC on", on_drag=on_drag)
         self.off = BeamDrawing(scene, "/beam_off", OFF_COLORS, "AVC off")
         self.sensor = scene.add_icosphere("/sensor", radius=0.008, color=(40, 180, 80))
         self.sensor_label = scene.add_label("/sensor/label", "sensor r", font_screen_scale=0.7,

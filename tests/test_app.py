@@ -311,3 +311,32 @@ def test_pure_helpers():
     assert snap.params == Params()
     tip, force = plots.trace_data(snap, 10.0)
     assert len(tip[0]) <= plots.MAX_TRACE_POINTS + 1 and tip[0][-1] <= snap.motion.end_s
+
+
+def test_drag_bends_the_beam_and_release_simulates_from_there(lab):
+    """Drag element 7 sideways: the beam holds the static shape of a point load there; letting
+    go releases it — the simulation starts from K⁻¹ p with p at element 7."""
+    import asyncio
+    from types import SimpleNamespace
+
+    from app.scene import control_layouts
+
+    settle(lab, 0.2)
+    snap = lab.snapshot
+    lay = control_layouts(snap.modes.model.beam.length_m)[0]
+    w_shown = 0.03  # metres on screen, i.e. 0.03 / exaggeration of real deflection
+    factor = lab._factor
+    pos = tuple(lay.origin + lay.lateral * w_shown + lay.axis * 0.3)
+    drag = lambda phase: asyncio.run(lab._on_drag(SimpleNamespace(phase=phase, instance_index=6, end_position=pos)))  # noqa: E731
+    drag("update")
+    K = snap.modes.model.K
+    unit = np.linalg.solve(K, np.eye(10)[6])
+    np.testing.assert_allclose(lab._held, unit * (w_shown / factor) / unit[6], rtol=1e-9)
+    assert not lab.playing
+    drag("end")
+    settle(lab, 0.1)
+    p = lab.snapshot.params
+    assert p.scenario == "release" and p.load_element == 6
+    assert p.force_n == pytest.approx((w_shown / factor) / unit[6], rel=1e-5)
+    np.testing.assert_allclose(lab.snapshot.motion.y_on[0], unit * p.force_n, rtol=1e-9)
+    assert lab.playing and lab._held is None
