@@ -7,6 +7,7 @@ import os
 import socket
 import sys
 import time
+import warnings
 
 # Small dense eigenproblems: one BLAS thread is ~10× faster on a 2-core machine and leaves the
 # other core to the other laboratories (set before numpy is imported).
@@ -48,6 +49,10 @@ def main(argv: list[str] | None = None) -> int:
     import viser
 
     from .server import Labs
+
+    # A browser that leaves while its laboratory is still being built makes viser warn once per
+    # message it can no longer deliver; that is expected, not an error.
+    warnings.filterwarnings("ignore", message=r"Queued a \w+ on a closed connection")
 
     server = viser.ViserServer(host=args.host, port=args.port, verbose=False)
     labs = Labs(server, shared=args.shared)

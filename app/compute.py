@@ -24,13 +24,15 @@ class Motion:
     force_on: np.ndarray
     end_s: float
     message: str
+    peak_m: float  # the largest displacement of either beam (for the exaggeration)
+    peak_force_n: float
 
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray, float]:
-        """Linear interpolation of (y_on, y_off, control force) at time t."""
+        """Linear interpolation of (y_on, y_off, control force) at time t (uniform t_s)."""
         t = min(max(t, 0.0), self.end_s)
-        k = int(np.searchsorted(self.t_s, t, side="right")) - 1
-        k = min(max(k, 0), len(self.t_s) - 2)
-        w = (t - self.t_s[k]) / (self.t_s[k + 1] - self.t_s[k])
+        step = self.t_s[1] - self.t_s[0]
+        k = min(max(int(t / step), 0), len(self.t_s) - 2)
+        w = (t - self.t_s[k]) / step
         lerp = lambda a: a[k] + w * (a[k + 1] - a[k])  # noqa: E731
         return lerp(self.y_on), lerp(self.y_off), float(lerp(self.force_on))
 
@@ -98,10 +100,12 @@ def _motion(p: Params, modes, damping, off, F: float, T: float) -> Motion:
     n = min(len(on.t_s), len(off.t_s))
     keep = max(n, 2)
     message = on.message if on.diverged else off.message if off.diverged else ""
-    return Motion(
-        t_s=t[:keep], y_on=_padded(on.y_m, n, keep, p.n), y_off=_padded(off.y_m, n, keep, p.n),
-        force_on=_padded(on.control_force_n, n, keep, 1)[:, 0],
-        end_s=float(t[n - 1]) if n else 0.0, message=message)
+    y_on, y_off = _padded(on.y_m, n, keep, p.n), _padded(off.y_m, n, keep, p.n)
+    force = _padded(on.control_force_n, n, keep, 1)[:, 0]
+    return Motion(t_s=t[:keep], y_on=y_on, y_off=y_off, force_on=force,
+                  end_s=float(t[n - 1]) if n else 0.0, message=message,
+                  peak_m=float(max(np.abs(y_on).max(), np.abs(y_off).max())),
+                  peak_force_n=float(np.abs(force).max()))
 
 
 def compute(p: Params) -> Snapshot:

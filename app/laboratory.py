@@ -17,21 +17,25 @@ from .panels import Panels
 from .params import PRESETS, SCENARIOS, Params, ViewParams
 from .scene import LabScene, Layout, control_layouts
 
-FRAME_S = 1 / 30
-TRACE_S = 0.1
+TRACE_S = 0.25
 
 
 class Laboratory:
-    """GUI callbacks only record the newest Params; one worker recomputes; one loop draws."""
+    """GUI callbacks only record the newest Params; a pool job recomputes; `tick` draws.
 
-    def __init__(self, gui, scene, atomic):
+    The server (`Labs`) owns the worker pool and the one frame loop that ticks every
+    laboratory, so a laboratory owns no thread and a closed one leaves nothing running.
+    """
+
+    def __init__(self, gui, scene, atomic, pool):
         self.panels = Panels(gui)
         self.scene = LabScene(scene, on_drag=self._on_drag)
         self._atomic = atomic
+        self._pool = pool
         self._cond = threading.Condition()
         self._gui_lock = threading.RLock()
         self._pending: Params | None = None
-        self._busy = False
+        self._queued = False  # a recomputation job is in the pool or running
         self._requested: Params | None = None
         self.snapshot: Snapshot | None = None
         self.view: ViewParams = self.panels.read_view()
@@ -40,12 +44,9 @@ class Laboratory:
         self._play_when: Params | None = None  # start playing once this is computed
         self._factor = 1.0  # the exaggeration last drawn
         self.computations = 0
-        self._stop = threading.Event()
+        self.closed = False
+        self._last_tick, self._last_trace = time.monotonic(), 0.0
         self._wire()
-        self._threads = [threading.Thread(target=self._work, daemon=True, name="beamavc-worker"),
-                         threading.Thread(target=self._animate, daemon=True, name="beamavc-frames")]
-        for thread in self._threads:
-            thread.start()
         self.request()
 
     def _wire(self) -> None:
@@ -100,11 +101,15 @@ class Laboratory:
     def request(self) -> None:
         """Record the newest GUI state; the worker picks it up (older pending ones are dropped)."""
         with self._cond:
+            if self.closed:
+                return
             params = self.panels.read_params()
             if params == self._requested:
                 return
             self._requested = self._pending = params
-            self._cond.notify()
+            if not self._queued:
+                self._queued = True
+                self._pool.submit(self._work)
 
     def start(self) -> None:
         snap = self.snapshot
@@ -125,20 +130,16 @@ class Laboratory:
         """Block until every requested recomputation is published (used by tests/benchmarks)."""
         deadline = time.monotonic() + timeout_s
         with self._cond:
-            while (self._pending is not None or self._busy) and time.monotonic() < deadline:
+            while self._queued and time.monotonic() < deadline:
                 self._cond.wait(0.01)
-            return self._pending is None and not self._busy
+            return not self._queued
 
     def _work(self) -> None:
-        while not self._stop.is_set():
-            with self._cond:
-                while self._pending is None and not self._stop.is_set():
-                    self._cond.wait(0.5)
-                params, self._pending = self._pending, None
-                self._busy = params is not None
-            if params is None:
-                continue
-            snap, error = None, ""
+        """One recomputation of the newest Params; requeued behind other laboratories if newer came."""
+        with self._cond:
+            params, self._pending = self._pending, None
+        snap, error = None, ""
+        if params is not None and not self.closed:
             try:
                 snap = compute(params)
             except core.BeamAVCError as exc:
@@ -146,12 +147,15 @@ class Laboratory:
             except Exception as exc:  # never let bad input kill the laboratory
                 traceback.print_exc()
                 error = f"Could not compute this case ({type(exc).__name__}: {exc})."
-            with self._cond:
-                stale = self._pending is not None
-            if not stale:
-                self._publish(snap, error)
-            with self._cond:
-                self._busy = False
+        with self._cond:
+            stale = self._pending is not None
+        if params is not None and not stale and not self.closed:
+            self._publish(snap, error)
+        with self._cond:  # newer Params may have arrived at any point above
+            if self._pending is not None and not self.closed:
+                self._pool.submit(self._work)
+            else:
+                self._queued = False
                 self._cond.notify_all()
 
     def _publish(self, snap: Snapshot | None, error: str) -> None:
@@ -168,28 +172,25 @@ class Laboratory:
             self._play_when, self.t_s, self.playing = None, 0.0, True
 
     # -- frames -------------------------------------------------------------
-    def _animate(self) -> None:
-        last, last_trace = time.monotonic(), 0.0
-        while not self._stop.wait(FRAME_S):
-            now = time.monotonic()
-            snap, view = self.snapshot, self.view
-            if snap is None:
-                continue
-            if self.playing:
-                self._advance(snap, (now - last) * view.speed)
-            last = now
-            if not (self._dirty or self.playing or view.view == "Mode"):
-                continue
-            traces = self._dirty or now - last_trace > TRACE_S
-            self._dirty = False
-            try:
-                self.draw(snap, view, now, traces)
-            except Exception:  # a closing browser can drop mid-frame
-                if self._stop.is_set():
-                    return
+    def tick(self, now: float) -> None:
+        """One frame: advance the simulation clock and redraw what changed."""
+        last, self._last_tick = self._last_tick, now
+        snap, view = self.snapshot, self.view
+        if snap is None or self.closed:
+            return
+        if self.playing:
+            self._advance(snap, (now - last) * view.speed)
+        if not (self._dirty or self.playing or view.view == "Mode"):
+            return
+        traces = self._dirty or now - self._last_trace > TRACE_S
+        self._dirty = False
+        try:
+            self.draw(snap, view, now, traces)
+        except Exception:  # a closing browser can drop mid-frame
+            if not self.closed:
                 traceback.print_exc()
-            if traces:
-                last_trace = now
+        if traces:
+            self._last_trace = now
 
     def _advance(self, snap: Snapshot, dt_s: float) -> None:
         motion = snap.motion
@@ -222,10 +223,9 @@ class Laboratory:
         else:
             m, held = snap.motion, self._held
             y_on, y_off, u = m.at(self.t_s) if held is None else (held, held, 0.0)
-            peak = float(max(np.max(np.abs(m.y_on)), np.max(np.abs(m.y_off))))
-            factor = self._factor if held is not None else self._exaggeration(view, peak, length)
+            factor = self._factor if held is not None else self._exaggeration(view, m.peak_m, length)
             note = "simulation" if held is None else "held — let go to release"
-            u_ref = float(np.max(np.abs(m.force_on)))
+            u_ref = m.peak_force_n
             lay_on, lay_off = control_layouts(length)
             args = dict(lay_on=lay_on, lay_off=lay_off, w_on=factor * y_on, w_off=factor * y_off,
                         force_fraction=u / u_ref if u_ref > 0 else 0.0)
@@ -252,10 +252,8 @@ class Laboratory:
                                        f"{plots.fmt(1 / view.speed, 3)} s")
 
     def close(self) -> None:
-        """Stop this laboratory's threads (browser closed)."""
-        self._stop.set()
+        """Stop drawing and computing (browser closed); pending jobs return at once."""
         with self._cond:
+            self.closed = True
+            self._pending = None
             self._cond.notify_all()
-        for thread in self._threads:
-            if thread is not threading.current_thread():
-                thread.join(timeout=2.0)

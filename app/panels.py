@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from viser import uplot
 
 from . import plots
 from .compute import Snapshot
 from .params import METHODS, PRESETS, SCENARIOS, VIEWS, Params, ViewParams
-from .params import element_index, gui_number, remap_element
+from .params import element_index, gui_number, number, remap_element, whole
 
 _DAMPING = ("Rayleigh α, β", "Fit to ξ₁ at f₁ and ξ₂ at f₂")
 _NUM = dict(x={"time": False})
@@ -119,45 +121,49 @@ class Panels:
         self._n_shown = 10
 
     def read_params(self) -> Params:
-        beam = (float(self.length.value), float(self.width.value), float(self.height.value),
-                float(self.youngs.value) * 1e9, float(self.density.value), float(self.gravity.value))
+        v = lambda handle: number(handle.value)  # noqa: E731
+        beam = (v(self.length), v(self.width), v(self.height), v(self.youngs) * 1e9, v(self.density),
+                v(self.gravity))
         return Params(
-            n=int(round(self.n.value)), stiffness=self.stiffness.value, beam=beam,
-            damping_fit=self.damping.value == _DAMPING[1], alpha_per_s=float(self.alpha.value),
-            beta_s=float(self.beta.value), xi1=float(self.xi1.value), xi2=float(self.xi2.value),
+            n=whole(self.n.value), stiffness=str(self.stiffness.value), beam=beam,
+            damping_fit=self.damping.value == _DAMPING[1], alpha_per_s=v(self.alpha),
+            beta_s=v(self.beta), xi1=v(self.xi1), xi2=v(self.xi2),
             sensor=element_index(self.sensor.value), actuator=element_index(self.actuator.value),
-            mode=element_index(self.mode.value), sigma_per_s=float(self.sigma.value),
-            omega_rad_s=None if self.omega_auto.value else float(self.omega.value),
-            scenario=SCENARIOS[self.scenario.value], force_n=float(self.force.value),
-            load_element=element_index(self.load_element.value),
-            frequency_hz=float(self.frequency.value), method=METHODS[self.method.value],
-            newmark_dt_s=float(self.newmark_dt.value), design_on_damped=bool(self.design_damped.value),
-            duration_s=float(self.duration.value))
+            mode=element_index(self.mode.value), sigma_per_s=v(self.sigma),
+            omega_rad_s=None if self.omega_auto.value else v(self.omega),
+            scenario=SCENARIOS.get(self.scenario.value, str(self.scenario.value)), force_n=v(self.force),
+            load_element=element_index(self.load_element.value), frequency_hz=v(self.frequency),
+            method=METHODS.get(self.method.value, str(self.method.value)), newmark_dt_s=v(self.newmark_dt),
+            design_on_damped=bool(self.design_damped.value), duration_s=v(self.duration))
 
     def read_view(self) -> ViewParams:
-        return ViewParams(view=self.view.value, shown_mode=element_index(self.shown_mode.value),
+        view = self.view.value if self.view.value in VIEWS else "Control"
+        speed = number(self.speed.value)
+        exaggeration = number(self.exaggeration.value)
+        return ViewParams(view=view, shown_mode=element_index(self.shown_mode.value),
                           auto_exaggeration=bool(self.auto_exaggeration.value),
-                          log10_exaggeration=float(self.exaggeration.value), speed=10 ** float(self.speed.value))
+                          log10_exaggeration=min(max(exaggeration, 0.0), 6.0) if math.isfinite(exaggeration) else 2.0,
+                          speed=10 ** min(max(speed, -3.0), 0.0) if math.isfinite(speed) else 0.05)
 
     def follow_n(self) -> None:
         """Keep r, q, d and the shown mode at the same place along the beam when N changes."""
-        new_n, old_n = int(round(self.n.value)), self._n_shown
+        new_n, old_n = whole(self.n.value), self._n_shown
         if not 1 <= new_n <= 200 or new_n == old_n:
             return
         self._n_shown = new_n
         for handle in (self.sensor, self.actuator, self.load_element, self.mode, self.shown_mode):
             handle.max = new_n
             is_place = handle in (self.sensor, self.actuator, self.load_element)
-            number = int(round(handle.value))
-            handle.value = remap_element(number, old_n, new_n) if is_place else min(number, new_n)
+            k = whole(handle.value)
+            handle.value = remap_element(k, old_n, new_n) if is_place else min(max(k, 1), new_n)
 
     def follow_switches(self) -> None:
         fit = self.damping.value == _DAMPING[1]
         self.alpha.visible = self.beta.visible = not fit
         self.xi1.visible = self.xi2.visible = fit
         self.omega.disabled = bool(self.omega_auto.value)
-        self.frequency.visible = SCENARIOS[self.scenario.value] == "harmonic"
-        self.newmark_dt.visible = METHODS[self.method.value] == "newmark"
+        self.frequency.visible = SCENARIOS.get(self.scenario.value) == "harmonic"
+        self.newmark_dt.visible = METHODS.get(self.method.value) == "newmark"
 
     def apply(self, p: Params) -> None:
         """Set the inputs to a preset (each assignment fires its callbacks)."""

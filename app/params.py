@@ -17,9 +17,23 @@ METHODS = {"Newmark (as the paper)": "newmark", "Exact (closed form)": "exact"}
 VIEWS = ("Static", "Mode", "Control")
 
 
-def element_index(gui_number: float) -> int:
+def whole(value) -> int:
+    """A GUI number as an integer; anything that is not a finite number becomes 0 (rejected later)."""
+    x = number(value)
+    return int(round(x)) if math.isfinite(x) else 0
+
+
+def number(value) -> float:
+    """A GUI value as a float; anything that is not a number becomes NaN (rejected later)."""
+    try:
+        return float(value)
+    except (TypeError, ValueError, OverflowError):
+        return math.nan
+
+
+def element_index(gui_number) -> int:
     """GUI element/mode number (1-based) to core index (0-based): the one conversion."""
-    return int(round(gui_number)) - 1
+    return whole(gui_number) - 1
 
 
 def gui_number(index: int) -> int:
@@ -96,11 +110,16 @@ def problems(p: Params) -> list[str]:
         if not math.isfinite(value):
             out.append(f"{name} = {value} is not a finite number; enter a real value.")
     if not 1 <= p.n <= 200:
-        out.append(f"N = {p.n} is outside 1…200.")
+        out.append(f"N = {p.n:.6g} is outside 1…200.")
+    for name, value, allowed in (("Load case", p.scenario, SCENARIOS.values()),
+                                 ("Integrator", p.method, METHODS.values()),
+                                 ("Joint stiffness", p.stiffness, ("paper", "consistent"))):
+        if value not in allowed:
+            out.append(f"{name} {str(value)[:40]!r} is not one of {', '.join(allowed)}.")
     for name, idx in (("Sensor r", p.sensor), ("Actuator q", p.actuator), ("Mode d", p.mode),
                       ("Load element", p.load_element)):
         if not 0 <= idx < p.n:
-            out.append(f"{name} = {gui_number(idx)} is outside 1…N = {p.n}.")
+            out.append(f"{name} = {gui_number(idx):.6g} is outside 1…N = {p.n:.6g}.")
     if not 0.05 <= p.duration_s <= 10:
         out.append(f"Duration = {p.duration_s} s is outside 0.05…10 s.")
     if not 1e-6 <= p.newmark_dt_s <= 1e-3:

@@ -52,7 +52,7 @@ def finite(a, fallback: float = 0.0) -> np.ndarray:
 
 
 def element_poses(lay: Layout, length_m: float, w_m: np.ndarray):
-    """Positions, wxyz and per-axis scale lengths of N rigid elements with lateral offsets w_m."""
+    """Centres and orientations (wxyz) of N rigid elements with lateral offsets w_m."""
     n = len(w_m)
     h = length_m / n
     w = np.concatenate([[0.0], finite(w_m)])
@@ -63,7 +63,7 @@ def element_poses(lay: Layout, length_m: float, w_m: np.ndarray):
     c, sn = np.cos(half), np.sin(half)
     w1, x1, y1, z1 = _FRAMES[lay.vertical][2]
     wxyz = np.stack([w1 * c - y1 * sn, x1 * c - z1 * sn, w1 * sn + y1 * c, x1 * sn + z1 * c], axis=1)
-    return centres, wxyz, np.hypot(h, dw)
+    return centres, wxyz
 
 
 class BeamDrawing:
@@ -73,21 +73,27 @@ class BeamDrawing:
                  on_drag=None):
         self._scene, self._name, self._colors = scene, name, colors
         self._opacity, self._on_drag = opacity, on_drag
-        self.mesh = None
+        self.mesh, self._mesh_key = None, None
         self.clamp = scene.add_box(f"{name}/clamp", color=(70, 70, 78), dimensions=(0.1, 0.1, 0.04))
         self.caption = scene.add_label(f"{name}/caption", caption, font_screen_scale=0.8)
 
     def _colors_for(self, n: int) -> np.ndarray:
         return np.array([self._colors[i % 2] for i in range(n)], dtype=np.uint8)
 
-    def bend(self, lay: Layout, size: tuple[float, float, float], w_m: np.ndarray):
-        """Draw with lateral offsets w_m (already exaggerated); rebuild only if N changed."""
+    def bend(self, lay: Layout, size: tuple[float, float, float], w_m: np.ndarray) -> np.ndarray:
+        """Draw with lateral offsets w_m (already exaggerated); returns the element centres.
+
+        The mesh is rebuilt only when N or the beam's size changes; per frame only positions
+        and orientations are sent (an element's stretch under exaggeration is not drawn).
+        """
         length, width, height = size
-        pos, wxyz, lengths = element_poses(lay, length, w_m)
-        scales = np.column_stack([lengths, np.full(len(w_m), width), np.full(len(w_m), height)])
-        if self.mesh is None or len(self.mesh.batched_positions) != len(w_m):
+        pos, wxyz = element_poses(lay, length, w_m)
+        key = (len(w_m), size)
+        if self.mesh is None or key != self._mesh_key:
             if self.mesh is not None:
                 self.mesh.remove()
+            self._mesh_key = key
+            scales = np.tile([length / len(w_m), width, height], (len(w_m), 1))
             self.mesh = self._scene.add_batched_meshes_simple(
                 f"{self._name}/elements", _CUBE_V, _CUBE_F, batched_wxyzs=wxyz, batched_positions=pos,
                 batched_scales=scales, batched_colors=self._colors_for(len(w_m)),
@@ -97,7 +103,7 @@ class BeamDrawing:
         else:
             self.mesh.batched_positions = pos
             self.mesh.batched_wxyzs = wxyz
-            self.mesh.batched_scales = scales
+        return pos
 
     def arrange(self, lay: Layout, size, visible: bool, caption: bool):
         """Clamp, caption and visibility: only when the layout changes."""
@@ -132,7 +138,7 @@ class LabScene:
              sensor: int, actuator: int, force_fraction: float | None):
         """Redraw: lateral offsets w_on/w_off (metres, exaggerated); force_fraction in [-1, 1]."""
         n = len(w_on)
-        self.on.bend(lay_on, size, w_on)
+        pos = self.on.bend(lay_on, size, w_on)
         key = (lay_on, lay_off, size, n, force_fraction is None)
         if lay_off is not None or key != self._key:
             self.off.bend(lay_off or lay_on, size, w_off if lay_off is not None else w_on)
@@ -146,7 +152,6 @@ class LabScene:
             self.actuator.visible = force_fraction is not None
         if force_fraction is None:
             return
-        pos, _, _ = element_poses(lay_on, size[0], w_on)
         self.sensor.position = tuple(pos[sensor] - np.array([0.0, size[1] / 2 + 0.01, 0.0]))
         frac = float(np.clip(finite(force_fraction), -1.0, 1.0))
         sign = 1.0 if frac >= 0 else -1.0

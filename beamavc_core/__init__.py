@@ -9,10 +9,14 @@ from .beam import Beam
 from .closed_loop import ClosedLoop, closed_loop
 from .damping import Rayleigh
 from .design import PDDesign, design_pd
+from .export import design_to_json, lab_state, load_lab_state, modal_csv, simulation_csv
+from .fidelity import FidelityCurves, fidelity_curves
 from .modal import ModalResult, euler_bernoulli_frequencies_hz, modal_analysis
 from .model import LumpedModel, build_model
+from .placement import PlacementMap, placement_map
 from .receptance import (Margins, closed_loop_ss, frequency_response, loop_margins, open_loop_ss,
                          receptance)
+from .region import StabilityRegion, default_ranges, stability_region
 from .scenario import Scenario
 from .simulate import ClosedFormResponse, SimulationResult, closed_form_response, simulate
 from .statics import euler_bernoulli_tip_deflection_m, self_weight_deflection, tip_force_deflection
@@ -23,5 +27,7 @@ __all__ = [
     "euler_bernoulli_frequencies_hz", "modal_analysis", "LumpedModel", "build_model", "Margins",
     "closed_loop_ss", "frequency_response", "loop_margins", "open_loop_ss", "receptance",
     "self_weight_deflection", "tip_force_deflection", "euler_bernoulli_tip_deflection_m", "Scenario", "ClosedFormResponse",
-    "SimulationResult", "closed_form_response", "simulate",
+    "SimulationResult", "closed_form_response", "simulate", "PlacementMap", "placement_map",
+    "StabilityRegion", "default_ranges", "stability_region", "FidelityCurves", "fidelity_curves",
+    "design_to_json", "lab_state", "load_lab_state", "modal_csv", "simulation_csv",
 ]

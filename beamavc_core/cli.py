@@ -1,8 +1,7 @@
-"""`python -m beamavc_core`: modes, design, simulate, report (1-based numbers, as the paper)."""
+"""`python -m beamavc_core`: modes, design, simulate, report, sweep, export, load (1-based numbers, as the paper)."""
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 
@@ -13,9 +12,11 @@ from .beam import STIFFNESS_CHOICES, Beam
 from .closed_loop import closed_loop
 from .damping import Rayleigh
 from .design import design_pd
+from .export import complex_pairs, design_to_json, load_lab_state, modal_csv, simulation_csv
 from .modal import euler_bernoulli_frequencies_hz, modal_analysis
 from .model import build_model
 from .numbering import from_paper, to_paper
+from .placement import placement_map
 from .receptance import loop_margins
 from .report import paper_report
 from .scenario import SCENARIO_KINDS, Scenario
@@ -26,10 +27,6 @@ from .statics import self_weight_deflection, tip_force_deflection
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, no usage dump
         self.exit(2, f"beamavc_core: error: {message}\n")
-
-
-def _pairs(z) -> list[list[float]]:
-    return [[float(p.real), float(p.imag)] for p in np.asarray(z)]
 
 
 def _modes(args):
@@ -71,8 +68,9 @@ def _loop_summary(modes, damping, r, q, F, T) -> dict:
                   "sigma_closed_undamped": float(cl.sigma_closed_undamped[i])}
                  for i in range(modes.n)]
     finite = lambda x: x if np.isfinite(x) else None
-    return {"closed_loop_poles": _pairs(cl.poles), "closed_loop_poles_undamped": _pairs(cl.poles_undamped),
-            "open_loop_poles": _pairs(cl.open_loop_poles), "stable": cl.stable,
+    return {"closed_loop_poles": complex_pairs(cl.poles),
+            "closed_loop_poles_undamped": complex_pairs(cl.poles_undamped),
+            "open_loop_poles": complex_pairs(cl.open_loop_poles), "stable": cl.stable,
             "stable_undamped": cl.stable_undamped,
             "unstable_modes": [to_paper(i) for i in cl.unstable_modes],
             "unstable_modes_undamped": [to_paper(i) for i in cl.unstable_modes_undamped],
@@ -111,11 +109,7 @@ def cmd_simulate(args) -> dict:
                    duration_s=args.duration, dt_s=args.dt, method=args.method,
                    force_limit_n=args.force_limit)
     if args.csv:
-        with open(args.csv, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["t_s"] + [f"y{to_paper(i)}_m" for i in range(modes.n)] + ["control_force_newton"])
-            for row in np.column_stack([res.t_s, res.y_m, res.control_force_n]):
-                w.writerow([repr(float(x)) for x in row])
+        _write(args.csv, simulation_csv(res))
     tip = res.y_m[:, -1]
     return {"n": modes.n, "F": F, "T": T, "avc": args.avc, "method": res.method,
             "samples": int(res.t_s.size), "duration_s": float(res.t_s[-1]) if res.t_s.size else 0.0,
@@ -124,6 +118,44 @@ def cmd_simulate(args) -> dict:
             "final_tip_displacement_m": float(tip[-1]) if tip.size else 0.0,
             "peak_control_force_n": float(np.max(np.abs(res.control_force_n))) if tip.size else 0.0,
             "csv": args.csv}
+
+
+def _write(path: str, text: str) -> None:
+    with open(path, "w", newline="") as fh:
+        fh.write(text)
+
+
+def cmd_sweep(args) -> dict:
+    modes = _modes(args)
+    pm = placement_map(modes, _damping(args), from_paper(args.mode), args.sigma, args.omega,
+                       args.design_on)
+    cells = lambda a: [[float(x) if ok else None for x, ok in zip(row, oks)]
+                       for row, oks in zip(a, pm.feasible)]
+    numbers = [to_paper(i) for i in range(modes.n)]
+    return {"n": modes.n, "mode": args.mode, "sigma": pm.sigma_per_s, "omega": pm.omega_rad_s,
+            "designed_on": pm.designed_on, "sensor": numbers, "actuator": numbers,
+            "F": cells(pm.F), "T": cells(pm.T), "spectral_abscissa": cells(pm.spectral_abscissa),
+            "feasible": pm.feasible.tolist()}
+
+
+def cmd_export_modes(args) -> dict:
+    _write(args.out, modal_csv(_modes(args)))
+    return {"out": args.out, "what": "modes"}
+
+
+def cmd_export_design(args) -> dict:
+    modes = _modes(args)
+    _write(args.out, design_to_json(modes, _damping(args), _design(args, modes)))
+    return {"out": args.out, "what": "design"}
+
+
+def cmd_load(args) -> dict:
+    with open(args.path) as fh:
+        state = load_lab_state(fh.read())
+    return {"n": state["n"], "stiffness": state["stiffness"], "sensor": to_paper(state["sensor"]),
+            "actuator": to_paper(state["actuator"]), "mode": to_paper(state["mode"]),
+            "sigma": state["sigma_per_s"], "omega": state["omega_rad_s"],
+            "design_on": state["design_on"], "F": state["F"], "T": state["T"]}
 
 
 def cmd_report(args) -> str:
@@ -176,10 +208,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--csv", default=None, help="write the time histories here")
     p = sub.add_parser("report", help="the paper's tables beside ours")
     _common(p, model_only=True)
+    p = sub.add_parser("sweep", help="placement map: the design at every (sensor, actuator) pair")
+    _common(p, model_only=True)
+    p.add_argument("--mode", type=int, default=1, help="mode d to place, 1..N")
+    p.add_argument("--sigma", type=float, required=True, help="target decay rate [1/s]")
+    p.add_argument("--omega", type=float, default=None, help="target Omega [rad/s], default omega_d")
+    p.add_argument("--design-on", choices=("undamped", "damped"), default="undamped")
+    p = sub.add_parser("export-modes", help="modal CSV: frequencies, nodes, shapes")
+    _common(p, model_only=True)
+    p.add_argument("--out", required=True, help="CSV file to write")
+    p = sub.add_parser("export-design", help="lab-state JSON of a design (loadable)")
+    _common(p)
+    p.add_argument("--sigma", type=float, required=True, help="target decay rate [1/s]")
+    p.add_argument("--out", required=True, help="JSON file to write")
+    p = sub.add_parser("load", help="validate a lab-state JSON file and show its parameters")
+    p.add_argument("path")
+    p.add_argument("--json", action="store_true", help="print JSON")
     return parser
 
 
-COMMANDS = {"modes": cmd_modes, "design": cmd_design, "simulate": cmd_simulate, "report": cmd_report}
+COMMANDS = {"modes": cmd_modes, "design": cmd_design, "simulate": cmd_simulate, "report": cmd_report,
+            "sweep": cmd_sweep, "export-modes": cmd_export_modes, "export-design": cmd_export_design,
+            "load": cmd_load}
 
 
 def main(argv=None) -> int:

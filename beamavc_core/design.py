@@ -50,11 +50,21 @@ def solve_gains(h_mu: complex, mu: complex) -> tuple[complex, complex]:
     return F, T
 
 
+def is_zero_of_h(h_mu, max_residue, mu: complex, omega_d: float):
+    """|H_rq(μ)| negligible against the size of its terms: μ is a zero, no gains place it."""
+    return np.abs(h_mu) < 1e-14 * max_residue / (abs(mu) ** 2 + omega_d ** 2)
+
+
+def lands_at(pole, mu: complex):
+    """The followed pole ends at μ (to 1e-6 relative): the design moved the mode it meant to."""
+    return np.abs(pole - mu) <= 1e-6 * abs(mu)
+
+
 def _dragged(modes, damping, r, q, F, T, d, mu, tries=6) -> str:
     """Which mode's pole the gains actually bring to μ (nearest candidates first)."""
     order = [m for m in np.argsort(np.abs(modes.omega_rad_s - mu.imag)) if m != d][:tries]
     for m in order:
-        if abs(track_pole(modes, damping, r, q, F, T, int(m)) - mu) <= 1e-6 * abs(mu):
+        if lands_at(track_pole(modes, damping, r, q, F, T, int(m)), mu):
             return mode_label(int(m))
     return "another mode"
 
@@ -82,7 +92,7 @@ def design_pd(modes: ModalResult, sensor: int, actuator: int, mode: int, sigma_p
     res = modes.residue(r, q)
     kd = float(res[d])
     where = f"sensor at {element_label(r)}, actuator at {element_label(q)}"
-    if abs(h_mu) < 1e-14 * np.max(np.abs(res)) / (abs(mu) ** 2 + wd ** 2):
+    if is_zero_of_h(h_mu, np.max(np.abs(res)), mu, wd):
         raise v.DesignError(f"the target μ = {mu:.4g} is a zero of H_rq ({where}); "
                             "no finite PD gains place a pole there — change σ or Ω")
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
@@ -91,7 +101,7 @@ def design_pd(modes: ModalResult, sensor: int, actuator: int, mode: int, sigma_p
     if not (np.isfinite(F) and np.isfinite(T)):
         raise v.DesignError(f"the design for {mode_label(d)} ({where}) has no finite gains")
     end = track_pole(modes, damping, r, q, F, T, d)
-    if not abs(end - mu) <= 1e-6 * abs(mu):
+    if not lands_at(end, mu):
         share = abs(kd) / np.max(np.abs(res))
         raise v.DesignError(
             f"{mode_label(d)} cannot be moved to μ = {mu:.4g} with the {where}: its residue "

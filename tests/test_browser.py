@@ -139,3 +139,32 @@ def test_simulate_moves_the_beam(browser, url):
     page.screenshot(path=str(ROOT / "assets" / "screenshot.png"), animations="disabled")
     assert errors == []
     page.close()
+
+
+def test_dragging_the_beam_bends_it_and_letting_go_plays(browser, url):
+    """A real pointer drag on the blue (AVC on) beam: it bends while held, then rings."""
+    from PIL import Image
+
+    page, errors = open_lab(browser, url)
+    time.sleep(1.0)
+    img = np.asarray(Image.open(BytesIO(page.screenshot())).convert("RGB")).astype(int)
+    blue = (np.abs(img[..., 0] - 50) < 40) & (np.abs(img[..., 1] - 125) < 40) & (img[..., 2] > 160)
+    blue[:, BEAM_REGION[2]:] = False  # not the GUI panel
+    ys, xs = np.nonzero(blue)
+    assert ys.size > 100, "the blue beam is not on screen"
+    upper = ys < ys.min() + 0.35 * (ys.max() - ys.min())
+    x0, y0 = int(np.median(xs[upper])), int(np.median(ys[upper]))
+    before = beam_pixels(page)
+    page.mouse.move(x0, y0)
+    page.mouse.down()
+    for k in range(1, 11):
+        page.mouse.move(x0 + 8 * k, y0)
+        time.sleep(0.05)
+    time.sleep(0.5)
+    held = beam_pixels(page)
+    assert np.abs(held - before).mean() > 0.5, "the beam did not bend while dragged"
+    page.mouse.up()
+    page.get_by_text("(playing)").first.wait_for(timeout=15000)
+    # viser 1.1.1's own drag handler logs this Chromium notice on pointer drags; nothing else may
+    assert not [e for e in errors if "preventDefault inside passive event listener" not in e], errors
+    page.close()

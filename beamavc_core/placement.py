@@ -1,0 +1,164 @@
+"""Placement map: the PD design for mode d at every (sensor r, actuator q) pair at once.
+
+H_rq(μ) for all pairs is V diag(g) Vᵀ; F, T follow from `design.solve_gains`. H_rq = H_qr,
+so (r, q) and (q, r) share F, T and poles and only r ≤ q is computed. Feasibility is
+design_pd's own criterion (finite gains, μ not a zero of H_rq, and the pole continued from
+mode d's open-loop pole ends at μ), with the continuation run for all pairs in lockstep.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _validate as v
+from .damping import Rayleigh, modal_decay
+from .design import MAX_RATE, MIN_RATE, is_zero_of_h, lands_at, solve_gains
+from .modal import ModalResult
+from .scenario import Scenario
+from .simulate import time_grid
+from .state import open_loop_matrix, state_from_physical
+from .tracking import track_poles
+
+DESIGN_ON = ("undamped", "damped")
+BATCH_ENTRIES = 200_000  # loops per batch × (2N)²: bounds the memory of one batch
+_CHUNK_SAMPLES = 2_000_000  # pairs per batch × 2N poles × time samples, with a scenario
+
+
+@dataclass(frozen=True, eq=False)
+class PlacementMap:
+    """Mode `mode`'s design at every pair; arrays are (N, N), indexed [sensor r, actuator q].
+
+    feasible: design_pd would succeed. F [N/m], T [N s/m], spectral_abscissa (max Re of all
+    closed-loop poles with the damping given, [1/s]) and peak_control_force_n [N] are 0
+    where not feasible (use the mask). residue: v_rd v_qd [1/kg] everywhere.
+    peak_control_force_n: max |u| in the scenario over the horizon, or None if not asked.
+    """
+
+    mode: int
+    sigma_per_s: float
+    omega_rad_s: float
+    designed_on: str
+    feasible: np.ndarray
+    F: np.ndarray
+    T: np.ndarray
+    residue: np.ndarray
+    spectral_abscissa: np.ndarray
+    peak_control_force_n: np.ndarray | None
+
+    @property
+    def target(self) -> complex:
+        return complex(-self.sigma_per_s, self.omega_rad_s)
+
+    @property
+    def stable(self) -> np.ndarray:
+        """Feasible and every closed-loop pole strictly in the left half-plane."""
+        return self.feasible & (self.spectral_abscissa < 0)
+
+
+def feedback_rows(V: np.ndarray, w: np.ndarray, r, F, T) -> np.ndarray:
+    """The k of state.feedback_vectors for loops (r[i], F[i], T[i]), one a row."""
+    return -np.concatenate([F[:, None] * V[r] / w, T[:, None] * V[r]], axis=1)
+
+
+def loop_stack(A0: np.ndarray, V: np.ndarray, q, kk: np.ndarray) -> np.ndarray:
+    """A0 + outer(b, k) for each loop, b = [0; V[q]] (state.closed_loop_matrix, batched)."""
+    n = V.shape[0]
+    A = np.repeat(A0[None], len(kk), axis=0)
+    A[:, n:, :] += V[q][:, :, None] * kk[:, None, :]
+    return A
+
+
+def _peak_force(lam, X, kk: np.ndarray, z0: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """max_t |kᵀ e^{A t} z0| for a stack of loops from A = X diag(λ) X⁻¹ (inf if it overflows)."""
+    coef = np.einsum("pi,pij->pj", kk, X) * np.linalg.solve(X, np.broadcast_to(z0, lam.shape)[..., None])[..., 0]
+    with np.errstate(over="ignore", invalid="ignore"):
+        u = np.einsum("pj,pjt->pt", coef, np.exp(lam[:, :, None] * t)).real
+        peak = np.max(np.abs(u), axis=1)
+    return np.where(np.isnan(peak), np.inf, peak)
+
+
+def placement_map(modes: ModalResult, damping: Rayleigh | None, mode: int, sigma_per_s: float,
+                  omega_rad_s: float | None = None, design_on: str = "undamped",
+                  scenario: Scenario | None = None, duration_s: float = 0.5, dt_s: float = 1e-3,
+                  progress: Callable[[float], None] | None = None, workers: int = 2) -> PlacementMap:
+    """design_pd(modes, r, q, mode, σ, Ω, damping if design_on == "damped") for every pair.
+
+    With a free-vibration `scenario` (release or impulse) also the peak control force on
+    0, dt, …, duration (exact closed form, AVC on). `progress(fraction)` after each batch,
+    in the calling thread; `workers` threads share the batches.
+    """
+    if not isinstance(modes, ModalResult):
+        raise v.ParameterTypeError(f"modes must be a ModalResult, got {type(modes).__name__}")
+    n, V, w = modes.n, modes.shapes, modes.omega_rad_s
+    d = v.index("mode", mode, n, what="mode")
+    sigma = v.real("sigma_per_s", sigma_per_s, low=MIN_RATE, high=MAX_RATE)
+    omega = float(w[d]) if omega_rad_s is None else v.real("omega_rad_s", omega_rad_s, low=MIN_RATE, high=MAX_RATE)
+    design_on = v.choice("design_on", design_on, DESIGN_ON)
+    A0 = open_loop_matrix(modes, damping)  # validates damping
+    c = 2.0 * modal_decay(w, damping if design_on == "damped" else None)
+    workers = v.integer("workers", workers, 1, 64)
+    if progress is not None and not callable(progress):
+        raise v.ParameterTypeError(f"progress must be callable or None, got {progress!r}")
+    if scenario is not None:
+        if not isinstance(scenario, Scenario):
+            raise v.ParameterTypeError(f"scenario must be a Scenario or None, got {type(scenario).__name__}")
+        if scenario.forcing() is not None:
+            raise v.ParameterError(f"scenario kind {scenario.kind!r} is forced; the peak-force map "
+                                   "needs free vibration: release or impulse")
+        t = time_grid(duration_s, dt_s, n * n)
+        z0 = state_from_physical(modes, *scenario.initial_state(modes))
+
+    mu = complex(-sigma, omega)
+    H = (V / (mu * mu + c * mu + w ** 2)) @ V.T
+    res_d = np.outer(V[:, d], V[:, d])
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        F_all, T_all = solve_gains(H, mu)
+    F_all, T_all = F_all.real, T_all.real
+    r, q = np.triu_indices(n)
+    maxres = np.max(np.abs(V[r] * V[q]), axis=1)
+    candidate = (~is_zero_of_h(H[r, q], maxres, mu, w[d])
+                 & np.isfinite(F_all[r, q]) & np.isfinite(T_all[r, q]))
+
+    chunk = BATCH_ENTRIES // (4 * n * n)
+    if scenario is not None:
+        chunk = min(chunk, _CHUNK_SAMPLES // (4 * n * t.size))
+    chunk = max(1, chunk)
+
+    def batch(start):
+        """(r, q, spectral abscissa) of the feasible pairs in one batch, and their peak forces."""
+        sl = slice(start, start + chunk)
+        rc, qc = r[sl][candidate[sl]], q[sl][candidate[sl]]
+        Fc, Tc = F_all[rc, qc], T_all[rc, qc]
+        end = track_poles(V[rc] * V[qc], c, w ** 2, Fc, Tc, d)
+        ok = lands_at(end, mu)
+        rc, qc, Fc, Tc = rc[ok], qc[ok], Fc[ok], Tc[ok]
+        if scenario is None:
+            kk = feedback_rows(V, w, rc, Fc, Tc)
+            return rc, qc, np.linalg.eigvals(loop_stack(A0, V, qc, kk)).real.max(axis=1), None
+        # u = kᵀ z is not symmetric in (r, q): both orders
+        r2, q2, F2, T2 = (np.concatenate([x, y]) for x, y in ((rc, qc), (qc, rc), (Fc, Fc), (Tc, Tc)))
+        kk = feedback_rows(V, w, r2, F2, T2)
+        lam, X = np.linalg.eig(loop_stack(A0, V, q2, kk))
+        return rc, qc, lam[:rc.size].real.max(axis=1), _peak_force(lam, X, kk, z0, t)
+
+    feasible = np.zeros((n, n), dtype=bool)
+    abscissa = np.zeros((n, n))
+    peak = None if scenario is None else np.zeros((n, n))
+    starts = range(0, r.size, chunk)
+    with ThreadPoolExecutor(workers) as pool:  # LAPACK releases the GIL
+        for i, (rc, qc, sa, pk) in enumerate(pool.map(batch, starts)):
+            feasible[rc, qc] = feasible[qc, rc] = True
+            abscissa[rc, qc] = abscissa[qc, rc] = sa
+            if pk is not None:
+                peak[np.concatenate([rc, qc]), np.concatenate([qc, rc])] = pk
+            if progress is not None:
+                progress((i + 1) / len(starts))
+    F_map, T_map = np.zeros((n, n)), np.zeros((n, n))
+    for full, tri in ((F_map, F_all[r, q]), (T_map, T_all[r, q])):  # exactly symmetric
+        full[r, q] = full[q, r] = np.where(feasible[r, q], tri, 0.0)
+    return PlacementMap(mode=d, sigma_per_s=sigma, omega_rad_s=omega, designed_on=design_on,
+                        feasible=feasible, F=F_map, T=T_map, residue=res_d,
+                        spectral_abscissa=abscissa, peak_control_force_n=peak)

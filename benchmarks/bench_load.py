@@ -1,0 +1,329 @@
+"""Classroom load: K simulated browsers (websocket clients on 127.0.0.1) against `python -m app`.
+
+    python benchmarks/bench_load.py [--clients 1,10,30] [--seconds 20] [--json PATH]
+    python benchmarks/bench_load.py --churn 1000 [--parallel 5]
+    python benchmarks/bench_load.py --soak 120 [--soak-clients 4]
+
+Load: each client gets its own laboratory, sets N = 50, Duration = 5 s and playback speed 10^-2
+(one play lasts 500 s of wall time, longer than any measurement), presses Play, and counts the
+beam frames it receives (SceneNodeUpdateMessage of /beam_on/elements with batched_positions).
+Reported per K: server CPU (from /proc/<pid>/stat) per delivered frame and in cores, frames per
+client per second (min/median), fraction of the app's 30 fps target, worst inter-frame gap, bytes
+per client per second. Everything is bounded: --seconds per K and --timeout overall.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import random
+import re
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from viser_client import (ACTUATOR, DURATION, LAST, N_LABEL, PLAY, SENSOR, SIGMA, SPEED,  # noqa: E402
+                          ViserClient)
+
+ROOT = Path(__file__).resolve().parent.parent
+TARGET_FPS = 30.0
+CLK_TCK = os.sysconf("SC_CLK_TCK")
+MAX_CLIENTS = 64
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Server:
+    """`python -m app` in a subprocess with OPENBLAS_NUM_THREADS=1; stderr kept in a file."""
+
+    def __init__(self, shared: bool = False):
+        self.port = free_port()
+        self.err_path = Path(tempfile.mkstemp(prefix="beamavc-server-", suffix=".err")[1])
+        env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONUNBUFFERED="1", PYTHONFAULTHANDLER="1")
+        cmd = [sys.executable, "-m", "app", "--host", "127.0.0.1", "--port", str(self.port)]
+        if shared:
+            cmd.append("--shared")
+        self._err = open(self.err_path, "w")
+        self.proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=self._err, text=True)
+        seen = ""
+        for _ in range(60):  # viser's banner comes first; our "open http://…" line ends the start-up
+            line = self.proc.stdout.readline()
+            seen += line
+            if "open http" in line or not line:
+                break
+        if "open http" not in line:
+            self.close()
+            raise RuntimeError(f"server did not start: {seen!r} {self.stderr()[-2000:]}")
+        # keep draining stdout so the pipe can never fill up; the drain closes it at EOF
+        self._drain = threading.Thread(target=self._drain_stdout, daemon=True)
+        self._drain.start()
+        self.url = f"ws://127.0.0.1:{self.port}"
+
+    def _drain_stdout(self) -> None:
+        for _ in self.proc.stdout:
+            pass
+        self.proc.stdout.close()
+
+    def cpu_s(self) -> float:
+        fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime, stime
+
+    def status(self) -> dict:
+        if self.proc.poll() is not None:
+            return {"rss_mb": None, "threads": None, "exit_code": self.proc.returncode}
+        text = Path(f"/proc/{self.proc.pid}/status").read_text()
+        rss = int(re.search(r"VmRSS:\s+(\d+) kB", text).group(1))
+        threads = int(re.search(r"Threads:\s+(\d+)", text).group(1))
+        return {"rss_mb": round(rss / 1024, 1), "threads": threads}
+
+    def stderr(self) -> str:
+        if not self._err.closed:
+            self._err.flush()
+        return self.err_path.read_text(errors="replace")
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        drain = getattr(self, "_drain", None)
+        if drain is not None:
+            drain.join(5)
+        elif not self.proc.stdout.closed:
+            self.proc.stdout.close()
+        self._err.close()
+
+
+def stderr_summary(text: str) -> dict:
+    return {"tracebacks": text.count("Traceback (most recent call last)"),
+            "warnings": len(re.findall(r"Warning:", text)),
+            "error_lines": sum(1 for ln in text.splitlines() if re.search(r"\berror\b", ln, re.I)),
+            "bytes": len(text)}
+
+
+async def open_lab(url: str, n: int = 50, scan: bool = False) -> ViserClient:
+    c = await ViserClient(url, scan=scan).connect()
+    await c.wait_for_gui(LAST, timeout_s=30)
+    await c.set(DURATION, 5.0)
+    await c.set(SPEED, -2.0)
+    await c.set(N_LABEL, n)
+    return c
+
+
+async def wait_computed(clients, n: int, timeout_s: float) -> None:
+    """Until every client's sensor slider max follows N (follow_n ran) and a little settle time."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if all(c.by_label[SENSOR].props.get("max") == n for c in clients):
+            break
+        await asyncio.sleep(0.1)
+    await asyncio.sleep(1.0 + 0.05 * len(clients))
+
+
+async def load_case(server: Server, k: int, seconds: float, warmup_s: float = 2.0) -> dict:
+    clients = []
+    for _ in range(k):
+        clients.append(await open_lab(server.url))
+    await wait_computed(clients, 50, 60)
+    for c in clients:
+        await c.click(PLAY)
+    await asyncio.sleep(warmup_s)
+    snap0 = [(c.stats.beam_frames, c.stats.bytes, len(c.stats.frame_times)) for c in clients]
+    cpu0, wall0, me0 = server.cpu_s(), time.monotonic(), time.process_time()
+    await asyncio.sleep(seconds)
+    cpu1, wall1, me1 = server.cpu_s(), time.monotonic(), time.process_time()
+    dt = wall1 - wall0
+    fps, bps, gaps = [], [], []
+    for c, (f0, b0, i0) in zip(clients, snap0):
+        fps.append((c.stats.beam_frames - f0) / dt)
+        bps.append((c.stats.bytes - b0) / dt)
+        times = [t for t in c.stats.frame_times[i0:] if t <= wall1]
+        gaps.extend(b - a for a, b in zip(times, times[1:]))
+    alive = sum(c.alive for c in clients)
+    for c in clients:
+        await c.close()
+    frames = sum(fps) * dt
+    return {
+        "K": k, "seconds": round(dt, 1), "alive": alive,
+        "server_cpu_cores": round((cpu1 - cpu0) / dt, 3),
+        "server_cpu_ms_per_frame": round(1e3 * (cpu1 - cpu0) / frames, 3) if frames else None,
+        "fps_min": round(min(fps), 2), "fps_median": round(statistics.median(fps), 2),
+        "fraction_min": round(min(fps) / TARGET_FPS, 3),
+        "fraction_median": round(statistics.median(fps) / TARGET_FPS, 3),
+        "clients_ge_95pct": sum(f >= 0.95 * TARGET_FPS for f in fps),
+        "gap_p99_ms": round(1e3 * sorted(gaps)[int(0.99 * (len(gaps) - 1))], 1) if gaps else None,
+        "gap_max_ms": round(1e3 * max(gaps), 1) if gaps else None,
+        "kB_per_client_s": round(statistics.mean(bps) / 1e3, 1),
+        "bench_cpu_cores": round((me1 - me0) / dt, 3),
+    }
+
+
+def print_load(rows) -> None:
+    cols = ["K", "alive", "server_cpu_cores", "server_cpu_ms_per_frame", "fps_min", "fps_median",
+            "fraction_min", "clients_ge_95pct", "gap_p99_ms", "gap_max_ms", "kB_per_client_s", "bench_cpu_cores"]
+    print(" | ".join(cols))
+    for r in rows:
+        print(" | ".join(str(r[c]) for c in cols))
+
+
+async def still_answers(server: Server) -> dict:
+    """A fresh client gets its GUI, and frames once it presses Play."""
+    try:
+        c = await open_lab(server.url, n=10)
+        await wait_computed([c], 10, 20)
+        await c.click(PLAY)
+        f0 = c.stats.beam_frames
+        await asyncio.sleep(2.0)
+        frames = c.stats.beam_frames - f0
+        await c.close()
+        return {"answers": frames > 0, "frames_in_2s": frames}
+    except Exception as exc:
+        return {"answers": False, "error": f"{type(exc).__name__}: {exc}"}
+
+
+async def churn(server: Server, cycles: int, parallel: int) -> dict:
+    await asyncio.sleep(1.0)
+    before = server.status()
+    t0 = time.monotonic()
+    failures, done = 0, 0
+
+    async def one() -> None:
+        nonlocal failures
+        c = ViserClient(server.url)
+        try:
+            await c.connect()
+            await c.wait_for_gui(PLAY, timeout_s=30)
+        except Exception:
+            failures += 1
+        finally:
+            await c.close()
+
+    samples = []
+    while done < cycles:
+        batch = min(parallel, cycles - done)
+        await asyncio.gather(*(one() for _ in range(batch)))
+        done += batch
+        if server.proc.poll() is not None:
+            samples.append({"cycles": done, "server_died": True, "exit_code": server.proc.returncode})
+            break
+        if done % 100 < parallel:
+            samples.append({"cycles": done, **server.status()})
+    elapsed = time.monotonic() - t0
+    right_after = server.status()
+    await asyncio.sleep(5.0)
+    settled = server.status()
+    answer = await still_answers(server)
+    return {"cycles": cycles, "cycles_done": done, "parallel": parallel, "seconds": round(elapsed, 1), "failures": failures,
+            "before": before, "right_after": right_after, "after_5s": settled, "samples": samples, **answer}
+
+
+async def soak(server: Server, seconds: float, n_clients: int, seed: int = 1) -> dict:
+    rng = random.Random(seed)
+    clients = [await open_lab(server.url, n=20) for _ in range(n_clients)]
+    await wait_computed(clients, 20, 30)
+    for c in clients:
+        await c.click(PLAY)
+    samples = [{"t_s": 0, **server.status()}]
+    t0 = last = time.monotonic()
+    changes = 0
+    while (now := time.monotonic()) - t0 < seconds:
+        c = rng.choice(clients)
+        what = rng.random()
+        n = int(round(c.value(N_LABEL)))
+        if what < 0.2:
+            await c.set(N_LABEL, rng.randint(2, 80))
+        elif what < 0.4:
+            await c.set(SENSOR, rng.randint(1, max(n, 1)))
+        elif what < 0.55:
+            await c.set(ACTUATOR, rng.randint(1, max(n, 1)))
+        elif what < 0.8:
+            await c.set(SIGMA, round(rng.uniform(0.1, 50.0), 1))
+        elif what < 0.9:
+            await c.set(DURATION, round(rng.uniform(0.5, 5.0), 1))
+        else:
+            await c.click(PLAY)
+        changes += 1
+        await asyncio.sleep(rng.uniform(0.05, 0.4))
+        if now - last >= 10:
+            last = now
+            samples.append({"t_s": round(now - t0), **server.status()})
+    frames = [c.stats.beam_frames for c in clients]
+    alive = sum(c.alive for c in clients)
+    for c in clients:
+        await c.close()
+    await asyncio.sleep(3.0)
+    samples.append({"t_s": "after close +3 s", **server.status()})
+    answer = await still_answers(server)
+    return {"seconds": seconds, "clients": n_clients, "changes": changes, "alive": alive,
+            "frames_per_client": frames, "samples": samples, **answer}
+
+
+async def run(args) -> dict:
+    out: dict = {}
+    server = Server()
+    try:
+        out["start"] = server.status()
+        if args.churn:
+            out["churn"] = await churn(server, args.churn, args.parallel)
+        elif args.soak:
+            out["soak"] = await soak(server, args.soak, args.soak_clients)
+        else:
+            rows = []
+            for k in [int(x) for x in args.clients.split(",")]:
+                if not 1 <= k <= MAX_CLIENTS:
+                    raise SystemExit(f"K = {k} outside 1…{MAX_CLIENTS}")
+                rows.append(await load_case(server, k, args.seconds))
+                print(json.dumps(rows[-1]), flush=True)
+                await asyncio.sleep(3.0)  # let the closed laboratories wind down
+            out["load"] = rows
+            out["end"] = server.status()
+    finally:
+        server.close()
+        err = server.stderr()
+        out["server_stderr"] = stderr_summary(err)
+        out["server_stderr_head"] = err[:3000]
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--clients", default="1,10,30", help="comma-separated K values (default 1,10,30)")
+    parser.add_argument("--seconds", type=float, default=20.0, help="measurement per K (default 20 s)")
+    parser.add_argument("--churn", type=int, default=0, help="connect/disconnect cycles instead of load")
+    parser.add_argument("--parallel", type=int, default=5, help="simultaneous churn clients (default 5)")
+    parser.add_argument("--soak", type=float, default=0, help="soak seconds (clients moving sliders)")
+    parser.add_argument("--soak-clients", type=int, default=4)
+    parser.add_argument("--timeout", type=float, default=1800.0, help="global limit in seconds")
+    parser.add_argument("--json", help="also write the results to this file")
+    args = parser.parse_args()
+    result = asyncio.run(asyncio.wait_for(run(args), args.timeout))
+    if "load" in result:
+        print()
+        print_load(result["load"])
+    for key in ("churn", "soak"):
+        if key in result:
+            print(json.dumps(result[key], indent=1, ensure_ascii=False))
+    print("server stderr:", result["server_stderr"])
+    if result["server_stderr"]["bytes"]:
+        print(result["server_stderr_head"][:1500])
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=1, ensure_ascii=False))
+
+
+if __name__ == "__main__":
+    main()
