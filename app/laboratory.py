@@ -13,6 +13,7 @@ import beamavc_core as core
 
 from . import plots
 from .compute import Snapshot, compute
+from .explore import Explore
 from .panels import Panels
 from .params import PRESETS, SCENARIOS, Params, ViewParams
 from .scene import LabScene, Layout, control_layouts
@@ -27,8 +28,9 @@ class Laboratory:
     laboratory, so a laboratory owns no thread and a closed one leaves nothing running.
     """
 
-    def __init__(self, gui, scene, atomic, pool):
+    def __init__(self, gui, scene, atomic, pool, send_file=lambda name, content: None):
         self.panels = Panels(gui)
+        self.explore = Explore(gui, self, send_file)
         self.scene = LabScene(scene, on_drag=self._on_drag)
         self._atomic = atomic
         self._pool = pool
@@ -126,6 +128,11 @@ class Laboratory:
         self.playing, self._dirty = playing, True
 
     # -- worker -------------------------------------------------------------
+    def run_job(self, fn) -> None:
+        """Run fn in the compute pool (behind recomputations), unless this laboratory has closed."""
+        if not self.closed:
+            self._pool.submit(lambda: None if self.closed else fn())
+
     def wait_idle(self, timeout_s: float = 30.0) -> bool:
         """Block until every requested recomputation is published (used by tests/benchmarks)."""
         deadline = time.monotonic() + timeout_s

@@ -66,6 +66,10 @@ class Panels:
                 "Design on damped model", False,
                 hint="Off: against the undamped receptance, as the paper (the pole lands exactly "
                      "only without damping). On: the pole lands exactly in the damped loop.")
+            self.manual = gui.add_checkbox("Gains by hand", False,
+                                           hint="Use F and T below instead of the pole-placement design.")
+            self.manual_F = gui.add_number("F (N/m)", 70.89, step=0.01, visible=False)
+            self.manual_T = gui.add_number("T (N s/m)", 20.71, step=0.01, visible=False)
             self.design_md = gui.add_markdown("")
             self.verdict_md = gui.add_markdown("")
             self.decay_plot = gui.add_uplot(
@@ -113,7 +117,7 @@ class Panels:
             self.gravity = gui.add_number("Gravity g (m/s²)", 9.81, min=0.0, step=0.01)
         self.params_inputs = (self.n, self.stiffness, self.damping, self.alpha, self.beta, self.xi1,
                               self.xi2, self.sensor, self.actuator, self.mode, self.sigma, self.omega_auto,
-                              self.omega, self.design_damped, self.scenario, self.load_element, self.force, self.frequency,
+                              self.omega, self.design_damped, self.manual, self.manual_F, self.manual_T, self.scenario, self.load_element, self.force, self.frequency,
                               self.method, self.newmark_dt,
                               self.duration, self.length, self.width, self.height, self.youngs,
                               self.density, self.gravity)
@@ -131,6 +135,7 @@ class Panels:
             sensor=element_index(self.sensor.value), actuator=element_index(self.actuator.value),
             mode=element_index(self.mode.value), sigma_per_s=v(self.sigma),
             omega_rad_s=None if self.omega_auto.value else v(self.omega),
+            gains=(v(self.manual_F), v(self.manual_T)) if self.manual.value else None,
             scenario=SCENARIOS.get(self.scenario.value, str(self.scenario.value)), force_n=v(self.force),
             load_element=element_index(self.load_element.value), frequency_hz=v(self.frequency),
             method=METHODS.get(self.method.value, str(self.method.value)), newmark_dt_s=v(self.newmark_dt),
@@ -162,6 +167,7 @@ class Panels:
         self.alpha.visible = self.beta.visible = not fit
         self.xi1.visible = self.xi2.visible = fit
         self.omega.disabled = bool(self.omega_auto.value)
+        self.manual_F.visible = self.manual_T.visible = bool(self.manual.value)
         self.frequency.visible = SCENARIOS.get(self.scenario.value) == "harmonic"
         self.newmark_dt.visible = METHODS.get(self.method.value) == "newmark"
 
@@ -176,6 +182,9 @@ class Panels:
         self.mode.value, self.sigma.value = gui_number(p.mode), p.sigma_per_s
         self.omega_auto.value = p.omega_rad_s is None
         self.design_damped.value = p.design_on_damped
+        self.manual.value = p.gains is not None
+        if p.gains is not None:
+            self.manual_F.value, self.manual_T.value = p.gains
         self.xi1.value, self.xi2.value = p.xi1, p.xi2
         self.scenario.value = _key(SCENARIOS, p.scenario)
         self.method.value = _key(METHODS, p.method)
@@ -185,6 +194,32 @@ class Panels:
         for handle, value in ((self.length, length), (self.width, width), (self.height, height),
                               (self.youngs, youngs / 1e9), (self.density, density), (self.gravity, gravity)):
             handle.value = value
+
+    def apply_state(self, state: dict) -> None:
+        """Set the inputs to a loaded lab state (beamavc_core.export.load_lab_state)."""
+        beam, damping = state["beam"], state["damping"]
+        self.n.value = state["n"]
+        self.stiffness.value = state["stiffness"]
+        self.damping.value = _DAMPING[0]
+        self.alpha.value = 0.0 if damping is None else damping.alpha_per_s
+        self.beta.value = 0.0 if damping is None else damping.beta_s
+        for handle, value in ((self.length, beam.length_m), (self.width, beam.width_m),
+                              (self.height, beam.height_m), (self.youngs, beam.youngs_modulus_pa / 1e9),
+                              (self.density, beam.density_kg_m3), (self.gravity, beam.gravity_m_s2)):
+            handle.value = value
+        self.sensor.value, self.actuator.value = gui_number(state["sensor"]), gui_number(state["actuator"])
+        self.mode.value, self.sigma.value = gui_number(state["mode"]), state["sigma_per_s"]
+        self.omega_auto.value = False
+        self.omega.value = state["omega_rad_s"]
+        self.design_damped.value = state["design_on"] == "damped"
+        self.manual.value = False
+        sc = state["scenario"]
+        if sc is not None:
+            self.scenario.value = _key(SCENARIOS, sc.kind)
+            self.load_element.value = gui_number(state["n"] - 1 if sc.element is None else sc.element)
+            self.force.value = sc.force_n
+            if sc.frequency_hz is not None:
+                self.frequency.value = sc.frequency_hz
 
     def show(self, snap: Snapshot, view: ViewParams) -> None:
         """All readouts that depend only on the snapshot."""
@@ -197,6 +232,8 @@ class Panels:
         self.decay_plot.data = plots.decay_data(snap)
         if self.omega_auto.value:
             self.omega.value = round(float(snap.modes.omega_rad_s[snap.params.mode]), 3)
+        if snap.design is not None and not self.manual.value:  # start hand-tuning from the design
+            self.manual_F.value, self.manual_T.value = round(snap.design.F, 6), round(snap.design.T, 6)
 
     def show_mode(self, snap: Snapshot, view: ViewParams) -> None:
         self.mode_md.content = plots.mode_md(snap, min(view.shown_mode, snap.params.n - 1))

@@ -67,6 +67,7 @@ class Params:
     mode: int = 0
     sigma_per_s: float = 5.0
     omega_rad_s: float | None = None
+    gains: tuple[float, float] | None = None  # (F, T) chosen by hand instead of a design
     scenario: str = "release"
     load_element: int = 9
     force_n: float = 9.81
@@ -106,6 +107,8 @@ def problems(p: Params) -> list[str]:
     floats.update(zip(BEAM_FIELDS, p.beam))
     if p.omega_rad_s is not None:
         floats["Ω"] = p.omega_rad_s
+    if p.gains is not None:
+        floats["F"], floats["T"] = p.gains
     for name, value in floats.items():
         if not math.isfinite(value):
             out.append(f"{name} = {value} is not a finite number; enter a real value.")

@@ -55,6 +55,9 @@ def frequency_table_md(snap: Snapshot) -> str:
 def design_md(snap: Snapshot) -> str:
     p, d = snap.params, snap.design
     head = f"r = {gui_number(p.sensor)}, q = {gui_number(p.actuator)}, d = {gui_number(p.mode)}"
+    if p.gains is not None:
+        return (f"{head}  \n**Gains by hand: F = {fmt(p.gains[0])} N/m, T = {fmt(p.gains[1])} N s/m** "
+                "(no pole placed; uncheck *Gains by hand* to design)")
     if d is None:
         return f"{head}  \n**No controller:** {snap.design_error}"
     return (f"{head}  \n**F = {fmt(d.F)} N/m, T = {fmt(d.T)} N s/m**  \n"

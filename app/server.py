@@ -31,7 +31,8 @@ class Labs:
         server.initial_camera.look_at = (0.0, 0.0, 0.26)
         server.gui.configure_theme(control_width="large", show_share_button=False)
         if shared:
-            self.by_client[0] = Laboratory(server.gui, server.scene, server.atomic, self._pool)
+            self.by_client[0] = Laboratory(server.gui, server.scene, server.atomic, self._pool,
+                                           server.send_file_download)
         else:
             server.on_client_connect(self._connect)
             server.on_client_disconnect(self._disconnect)
@@ -39,7 +40,7 @@ class Labs:
         self._frames.start()
 
     def _connect(self, client: viser.ClientHandle) -> None:
-        lab = Laboratory(client.gui, client.scene, client.atomic, self._pool)
+        lab = Laboratory(client.gui, client.scene, client.atomic, self._pool, client.send_file_download)
         with self._lock:
             left = client.client_id in self._gone
             self._gone.discard(client.client_id)

@@ -1,3 +1,5 @@
+import socket
+
 import numpy as np
 import pytest
 
@@ -34,3 +36,31 @@ def loop_matrices(model, damping, r, q, F, T):
     K[q, r] += F
     C[q, r] += T
     return K, C
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def server():
+    """A real viser server in this process (as viser's own tests do)."""
+    import viser
+
+    srv = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    yield srv
+    srv.stop()
+
+
+@pytest.fixture
+def lab(server):
+    """One shared laboratory on that server, closed after the test."""
+    from app.server import Labs
+
+    labs = Labs(server, shared=True)
+    lab = labs.by_client[0]
+    assert lab.wait_idle()
+    yield lab
+    labs.close()

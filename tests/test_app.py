@@ -3,43 +3,18 @@
 from __future__ import annotations
 
 import math
-import socket
 import threading
 import time
 
 import numpy as np
 import pytest
-import viser
 
 import beamavc_core as core
 from app import plots
 from app.compute import compute
 from app.params import PRESETS, Params, element_index, remap_element
-from app.server import Labs
 
 FIG7 = "Paper Fig. 7 (N = 5, r = 5, q = 1)"
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@pytest.fixture(scope="module")
-def server():
-    srv = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
-    yield srv
-    srv.stop()
-
-
-@pytest.fixture
-def lab(server):
-    labs = Labs(server, shared=True)
-    lab = labs.by_client[0]
-    assert lab.wait_idle()
-    yield lab
-    labs.close()
 
 
 def settle(lab, seconds: float = 0.0):

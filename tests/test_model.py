@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from beamavc_core import (Beam, build_model, euler_bernoulli_tip_deflection_m, self_weight_deflection,
+from beamavc_core import (build_model, euler_bernoulli_tip_deflection_m, self_weight_deflection,
                           tip_force_deflection)
 
 

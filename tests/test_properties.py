@@ -5,7 +5,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from beamavc_core import BeamAVCError, DesignError, Rayleigh, build_model, closed_loop, design_pd, modal_analysis
+from beamavc_core import BeamAVCError, Rayleigh, build_model, closed_loop, design_pd, modal_analysis
 from beamavc_core.scenario import Scenario
 from beamavc_core.simulate import simulate
 

@@ -1,0 +1,255 @@
+"""Beyond the paper: placement maps over (r, q), the stability region in (F, T), model fidelity,
+export and loading of designs. Every computation runs as a job in the laboratory's pool."""
+
+from __future__ import annotations
+
+import traceback
+
+import numpy as np
+from viser import uplot
+
+import beamavc_core as core
+from beamavc_core import export
+from beamavc_core.fidelity import fidelity_curves
+from beamavc_core.placement import placement_map
+from beamavc_core.region import default_ranges, stability_region
+
+from . import heatmap, plots
+from .params import gui_number, number
+from .scene import finite
+
+MAP_VIEWS = {"Worst decay rate (spectral abscissa)": "spectral_abscissa", "|F|": "F", "|T|": "T",
+             "Residue v_rd·v_qd": "residue"}
+REGION_POINTS = 61
+BEST = 8
+FIDELITY_N = tuple(range(3, 41)) + tuple(range(45, 201, 5))
+_MARK = (0, 0, 0)
+_PAPER = (255, 140, 0)
+
+
+class Explore:
+    """The "5 · Explore" folder of one laboratory."""
+
+    def __init__(self, gui, lab, send_file):
+        self.lab, self._send_file = lab, send_file
+        self.map = self.region = None
+        with gui.add_folder("5 · Explore beyond the paper", expand_by_default=False):
+            with gui.add_folder("Placement map (every r, q)"):
+                gui.add_markdown("The current design (mode d, σ, Ω, damping) made at every sensor r "
+                                 "(rows, 1 at the top) and actuator q (columns, 1 at the left). "
+                                 "Grey: no design (r or q at a node of mode d). Black frame: the "
+                                 "current r, q.")
+                self.map_view = gui.add_dropdown("Map shows", tuple(MAP_VIEWS))
+                self.map_button = gui.add_button("Compute placement map")
+                self.map_progress = gui.add_progress_bar(0.0, visible=False)
+                self.map_image = gui.add_image(np.full((2, 2, 3), 255, np.uint8), visible=False)
+                self.map_md = gui.add_markdown("")
+                self.best = gui.add_dropdown("Best placements", ("—",), visible=False)
+                self.use_best = gui.add_button("Use this placement", visible=False)
+            with gui.add_folder("Stability region in (F, T)", expand_by_default=False):
+                gui.add_markdown("Every loop u = −(F y_r + T ẏ_r) for this r, q around the design. "
+                                 "Blue: every mode decays (darker: faster); red: unstable. Black "
+                                 "frame: the design; orange: the paper's F = 66.8, T = 20.7.")
+                self.region_button = gui.add_button("Compute stability region")
+                self.region_image = gui.add_image(np.full((2, 2, 3), 255, np.uint8), visible=False)
+                self.region_md = gui.add_markdown("")
+                self.pick_F = gui.add_slider("Pick F (fraction of range)", -1.0, 1.0, 0.01, 0.0, visible=False)
+                self.pick_T = gui.add_slider("Pick T (fraction of range)", -1.0, 1.0, 0.01, 0.0, visible=False)
+                self.pick_md = gui.add_markdown("")
+                self.use_pick = gui.add_button("Simulate this controller", visible=False)
+            with gui.add_folder("Model fidelity", expand_by_default=False):
+                gui.add_markdown("f_n(N) / f_n Euler–Bernoulli for modes 1–3: the paper's joint "
+                                 "stiffness 3EI/ΔL tends to √3, the consistent EI/ΔL to 1.")
+                self.fidelity_button = gui.add_button("Show convergence with N")
+                self.fidelity_plot = gui.add_uplot(
+                    (np.array([3.0, 200.0]),) + (np.ones(2),) * 6,
+                    (uplot.Series(label="N"),) + tuple(
+                        uplot.Series(label=f"{kind} mode {k}", stroke=color, width=w)
+                        for kind, color, w in (("paper", "#d0501e", 2), ("consistent", "#1f6fc0", 2))
+                        for k in (1, 2, 3)),
+                    title="Frequency ratio to Euler–Bernoulli", scales={"x": {"time": False, "distr": 3}},
+                    aspect=1.4, visible=False)
+            with gui.add_folder("Export and load", expand_by_default=False):
+                self.get_design = gui.add_button("Download design (JSON)")
+                self.get_modes = gui.add_button("Download modes (CSV)")
+                self.get_sim = gui.add_button("Download simulation (CSV)")
+                self.upload = gui.add_upload_button("Load a design file", mime_type="application/json")
+                self.io_md = gui.add_markdown("")
+        self._wire()
+
+    def _wire(self) -> None:
+        job = lambda fn: (lambda _: self.lab.run_job(lambda: self._guard(fn)))  # noqa: E731
+        self.map_button.on_click(job(self._compute_map))
+        self.map_view.on_update(lambda _: self._draw_map())
+        self.use_best.on_click(lambda _: self._apply_best())
+        self.region_button.on_click(job(self._compute_region))
+        for handle in (self.pick_F, self.pick_T):
+            handle.on_update(lambda _: self._draw_region())
+        self.use_pick.on_click(lambda _: self._apply_pick())
+        self.fidelity_button.on_click(job(self._compute_fidelity))
+        self.get_design.on_click(job(self._export_design))
+        self.get_modes.on_click(job(self._export_modes))
+        self.get_sim.on_click(job(self._export_sim))
+        self.upload.on_upload(lambda _: self.lab.run_job(lambda: self._guard(self._load)))
+
+    def _guard(self, fn) -> None:
+        """Run fn; a bad case becomes a message, never a dead laboratory."""
+        try:
+            fn()
+        except core.BeamAVCError as exc:
+            self.io_md.content = f"**Not done:** {exc}"
+        except Exception as exc:
+            traceback.print_exc()
+            self.io_md.content = f"**Not done** ({type(exc).__name__}: {exc})"
+
+    # -- placement map ------------------------------------------------------
+    def _compute_map(self) -> None:
+        snap = self.lab.snapshot
+        p = snap.params
+        self.map_progress.visible, self.map_progress.value = True, 0.0
+        self.map_md.content = f"Computing {p.n * (p.n + 1) // 2} designs, each with all closed-loop poles…"
+        progress = lambda f: setattr(self.map_progress, "value", 100.0 * f)  # noqa: E731
+        self.map = placement_map(snap.modes, snap.damping, p.mode, p.sigma_per_s, p.omega_rad_s,
+                                 "damped" if p.design_on_damped else "undamped", progress=progress, workers=1)
+        self.map_progress.visible = False
+        order = np.argsort(np.where(self.map.feasible, self.map.spectral_abscissa, np.inf), axis=None)[:BEST]
+        options = tuple(f"r = {gui_number(r)}, q = {gui_number(q)}: worst decay {plots.fmt(-self.map.spectral_abscissa[r, q])} 1/s"
+                        for r, q in zip(*np.unravel_index(order, self.map.feasible.shape)) if self.map.feasible[r, q])
+        self.best.options = options or ("no feasible placement",)
+        self.best.visible = self.use_best.visible = bool(options)
+        self._draw_map()
+
+    def _draw_map(self) -> None:
+        m, snap = self.map, self.lab.snapshot
+        if m is None or snap is None:
+            return
+        key = MAP_VIEWS.get(self.map_view.value, "spectral_abscissa")
+        values = getattr(m, key)
+        valid = m.feasible | (key == "residue")
+        p = snap.params
+        marks = ((p.sensor, p.actuator, _MARK),) if p.sensor < m.F.shape[0] and p.actuator < m.F.shape[0] else ()
+        self.map_image.image = heatmap.grid_image(values, valid, diverging=key in ("spectral_abscissa", "residue"),
+                                                  marks=marks)
+        self.map_image.visible = True
+        stable = m.stable
+        self.map_md.content = (
+            f"Mode {gui_number(m.mode)}, σ = {plots.fmt(m.sigma_per_s)} 1/s, Ω = {plots.fmt(m.omega_rad_s)} rad/s "
+            f"({m.designed_on} design): {int(m.feasible.sum())} of {m.feasible.size} placements have a "
+            f"design, {int(stable.sum())} are stable with damping; collocated (diagonal) stable: "
+            f"{int(np.diag(stable).sum())} of {m.F.shape[0]}.")
+
+    def _apply_best(self) -> None:
+        text = str(self.best.value)
+        if not text.startswith("r = "):
+            return
+        r, q = (int(part.split("=")[1]) for part in text.split(":")[0].split(","))
+        self.lab.panels.sensor.value, self.lab.panels.actuator.value = r, q
+        self.lab.panels.manual.value = False
+
+    # -- stability region ---------------------------------------------------
+    def _compute_region(self) -> None:
+        snap = self.lab.snapshot
+        p = snap.params
+        if snap.design is None and p.gains is None:
+            raise core.BeamAVCError("no controller to centre the region on: make a design first")
+        centre = snap.design if snap.design is not None else None
+        if centre is not None:
+            F_range, T_range = default_ranges(centre)
+        else:
+            F, T = p.gains
+            F_range = (-3 * abs(F) - 1.0, 3 * abs(F) + 1.0)
+            T_range = (-3 * abs(T) - 0.01, 3 * abs(T) + 0.01)
+        self.region = stability_region(snap.modes, snap.damping, p.sensor, p.actuator, F_range, T_range,
+                                       points=(REGION_POINTS, REGION_POINTS))
+        self.pick_F.visible = self.pick_T.visible = self.use_pick.visible = True
+        self._draw_region()
+
+    def _pick(self) -> tuple[float, float]:
+        reg = self.region
+        fF, fT = (min(max(np.nan_to_num(number(h.value)), -1.0), 1.0) for h in (self.pick_F, self.pick_T))
+        F = reg.F_values[0] + (fF + 1) / 2 * (reg.F_values[-1] - reg.F_values[0])
+        T = reg.T_values[0] + (fT + 1) / 2 * (reg.T_values[-1] - reg.T_values[0])
+        return float(F), float(T)
+
+    def _cell(self, F: float, T: float) -> tuple[int, int]:
+        """(row, col) of (F, T) in the image: T upwards, F to the right."""
+        reg = self.region
+        col = int(np.argmin(np.abs(reg.F_values - F)))
+        row = len(reg.T_values) - 1 - int(np.argmin(np.abs(reg.T_values - T)))
+        return row, col
+
+    def _draw_region(self) -> None:
+        reg, snap = self.region, self.lab.snapshot
+        if reg is None or snap is None:
+            return
+        sa = reg.spectral_abscissa.T[::-1]  # rows: T from high to low; columns: F
+        F, T = self._pick()
+        marks = [(*self._cell(F, T), (255, 255, 255))]
+        if snap.design is not None:
+            marks.append((*self._cell(snap.design.F, snap.design.T), _MARK))
+        fv, tv = reg.F_values, reg.T_values
+        if fv[0] <= 66.8 <= fv[-1] and tv[0] <= 20.7 <= tv[-1]:
+            marks.append((*self._cell(66.8, 20.7), _PAPER))
+        self.region_image.image = heatmap.grid_image(sa, np.isfinite(sa), diverging=True, marks=tuple(marks))
+        self.region_image.visible = True
+        share = float(reg.stable.mean())
+        self.region_md.content = (f"F from {plots.fmt(fv[0])} to {plots.fmt(fv[-1])} N/m (→), T from "
+                                  f"{plots.fmt(tv[0])} to {plots.fmt(tv[-1])} N s/m (↑); stable in "
+                                  f"{plots.fmt(100 * share, 3)} % of the grid.")
+        cl = core.closed_loop(snap.modes, snap.damping, reg.sensor, reg.actuator, F, T)
+        verdict = "stable" if cl.stable else "UNSTABLE"
+        self.pick_md.content = (f"White frame: F = {plots.fmt(F)}, T = {plots.fmt(T)} → {verdict}, "
+                                f"spectral abscissa {plots.fmt(cl.spectral_abscissa)} 1/s")
+
+    def _apply_pick(self) -> None:
+        if self.region is None:
+            return
+        F, T = self._pick()
+        panels = self.lab.panels
+        panels.manual_F.value, panels.manual_T.value = round(F, 6), round(T, 6)
+        panels.manual.value = True
+        self.lab.start()
+
+    # -- fidelity -----------------------------------------------------------
+    def _compute_fidelity(self) -> None:
+        beam = self.lab.snapshot.modes.model.beam
+        curves = fidelity_curves(beam, FIDELITY_N, modes=3)
+        n = np.asarray(curves.n_values, dtype=float)
+        series = [finite(curves.ratio[kind][:, k]) for kind in ("paper", "consistent") for k in range(3)]
+        self.fidelity_plot.data = (n, *series)
+        self.fidelity_plot.visible = True
+
+    # -- export / load ------------------------------------------------------
+    def _export_design(self) -> None:
+        snap = self.lab.snapshot
+        if snap.design is None:
+            raise core.BeamAVCError("there is no design to export (gains by hand or no feasible design)")
+        p = snap.params
+        scenario = core.Scenario(p.scenario, p.load_element, p.force_n,
+                                 p.frequency_hz if p.scenario == "harmonic" else None)
+        text = export.design_to_json(snap.modes, snap.damping, snap.design, scenario)
+        self._send("beamavc-design.json", text)
+
+    def _export_modes(self) -> None:
+        self._send("beamavc-modes.csv", export.modal_csv(self.lab.snapshot.modes))
+
+    def _export_sim(self) -> None:
+        snap = self.lab.snapshot
+        p = snap.params
+        F, T = (snap.loop.F, snap.loop.T) if snap.loop is not None else (0.0, 0.0)
+        scenario = core.Scenario(p.scenario, p.load_element, p.force_n,
+                                 p.frequency_hz if p.scenario == "harmonic" else None)
+        res = core.simulate(snap.modes, snap.damping, scenario, p.sensor, p.actuator, F, T,
+                            avc=snap.loop is not None, duration_s=p.duration_s, dt_s=p.newmark_dt_s,
+                            method=p.method)
+        self._send("beamavc-simulation.csv", export.simulation_csv(res))
+
+    def _send(self, name: str, text: str) -> None:
+        self._send_file(name, text.encode())
+        self.io_md.content = f"Sent {name} ({len(text) / 1024:.1f} kB) to this browser."
+
+    def _load(self) -> None:
+        state = export.load_lab_state(self.upload.value.content)
+        self.lab.panels.apply_state(state)
+        self.io_md.content = (f"Loaded N = {state['n']}, r = {gui_number(state['sensor'])}, "
+                              f"q = {gui_number(state['actuator'])}, mode {gui_number(state['mode'])}.")
