@@ -27,7 +27,7 @@ class Labs:
         self._lock = threading.Lock()
         self._pool = ThreadPoolExecutor(WORKERS, thread_name_prefix="beamavc-compute")
         self._stop = threading.Event()
-        server.initial_camera.position = (0.0, -0.95, 0.32)
+        server.initial_camera.position = (0.0, -0.75, 0.3)
         server.initial_camera.look_at = (0.0, 0.0, 0.26)
         server.gui.configure_theme(control_width="large", show_share_button=False)
         if shared:

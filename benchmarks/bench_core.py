@@ -48,6 +48,7 @@ import scipy  # noqa: E402
 import scipy.linalg as sla  # noqa: E402
 import scipy.signal as ss  # noqa: E402
 
+from beamavc_core.state import loop_eigensystem  # noqa: E402
 from beamavc_core import (Rayleigh, build_model, closed_loop, closed_loop_ss, design_pd,  # noqa: E402
                           modal_analysis)
 from beamavc_core.scenario import Scenario  # noqa: E402
@@ -85,7 +86,8 @@ def bench_design(n, repeat):
         "build_model": lambda: build_model(n=n),
         "modal_analysis": lambda: modal_analysis(model),
         "design_pd": lambda: design_pd(modes, r, ACTUATOR, MODE, SIGMA),
-        "closed_loop": lambda: closed_loop(modes, damping, r, ACTUATOR, d.F, d.T),
+        "closed_loop": lambda: (loop_eigensystem.cache_clear(),
+                                closed_loop(modes, damping, r, ACTUATOR, d.F, d.T))[1],
     }
     row = {"n": n, **{k: 1e3 * timed(f, repeat, 2.0)[0] for k, f in parts.items()}}
     t, _, cl = timed(pipeline, repeat, 2.0)
@@ -113,7 +115,8 @@ def method_runners(s):
     grid = lambda dur: s["t"][: int(round(dur / DT_S)) + 1]
 
     def ours(method):
-        return lambda dur: simulate(m, dmp, sc, r, ACTUATOR, F, T, True, dur, DT_S, method).y_m
+        return lambda dur: (loop_eigensystem.cache_clear(),  # setup included: no cached eigensystem
+                            simulate(m, dmp, sc, r, ACTUATOR, F, T, True, dur, DT_S, method))[1].y_m
 
     def pyctrl(dur):
         sys_ = closed_loop_ss(m, dmp, r, ACTUATOR, F, T)

@@ -113,7 +113,9 @@ def test_each_browser_has_its_own_laboratory(browser, url):
     second.close()
 
 
-def test_simulate_moves_the_beam(browser, url):
+def test_simulate_moves_the_beam(browser, url, tmp_path):
+    """Play the Fig. 7 preset: the beams move. BEAMAVC_UPDATE_SCREENSHOT=1 also refreshes
+    the README's assets/screenshot.png from this page."""
     page, errors = open_lab(browser, url)
     page.get_by_role("button", name="Paper Fig. 7 (N = 5, r = 5, q = 1)").click(force=True)
     page.get_by_text("F = 70.89").wait_for(timeout=10000)
@@ -131,7 +133,8 @@ def test_simulate_moves_the_beam(browser, url):
     assert after.std() > 5
     for close in page.locator(".mantine-Notification-closeButton").all():
         close.click()
-    page.screenshot(path=str(ROOT / "assets" / "screenshot.png"), animations="disabled")
+    shot = ROOT / "assets" / "screenshot.png" if os.environ.get("BEAMAVC_UPDATE_SCREENSHOT") else tmp_path / "shot.png"
+    page.screenshot(path=str(shot), animations="disabled")
     assert errors == []
     page.close()
 
