@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.linalg as sla
@@ -38,7 +39,7 @@ class ModalResult:
         q = v.index("actuator", actuator, self.n)
         return self.shapes[r] * self.shapes[q]
 
-    @property
+    @cached_property
     def node_counts(self) -> np.ndarray:
         """Number of nodes (sign changes along the beam, clamp excluded) of each shape."""
         tol = 1e-9 * np.abs(self.shapes).max(axis=0)
@@ -47,7 +48,9 @@ class ModalResult:
         for col in signs.T:
             nz = col[col != 0]
             counts.append(int(np.count_nonzero(nz[1:] != nz[:-1])))
-        return np.array(counts, dtype=int)
+        counts = np.array(counts, dtype=int)
+        counts.setflags(write=False)
+        return counts
 
 
 def modal_analysis(model: LumpedModel) -> ModalResult:
