@@ -72,6 +72,8 @@ class Panels:
             self.manual_T = gui.add_number("T (N s/m)", 20.71, step=0.01, visible=False)
             self.design_md = gui.add_markdown("")
             self.verdict_md = gui.add_markdown("")
+            self.pole_map = gui.add_image(np.full((2, 2, 3), 255, np.uint8), label="Pole map (upper half-plane)",
+                                          format="png")
             self.decay_plot = gui.add_uplot(
                 (np.arange(1.0, 3.0), np.zeros(2), np.zeros(2), np.zeros(2)),
                 (uplot.Series(label="mode"), {**_points("#888888", False), "label": "σ open"},
@@ -229,6 +231,7 @@ class Panels:
         self.design_md.content = plots.design_md(snap)
         self.verdict_md.content = plots.verdict_md(snap)
         self.pole_md.content = plots.pole_table_md(snap)
+        self.pole_map.image = plots.pole_map_image(snap)
         self.decay_plot.data = plots.decay_data(snap)
         if self.omega_auto.value:
             self.omega.value = round(float(snap.modes.omega_rad_s[snap.params.mode]), 3)

@@ -105,3 +105,27 @@ def test_export_and_load_round_trip(lab):
     lab.explore.upload = SimpleNamespace(value=SimpleNamespace(content=b'{"format": "x"}'))
     lab.explore._guard(lab.explore._load)
     assert "Not done" in lab.explore.io_md.content and lab.snapshot.params.n == 5
+
+
+def test_pole_map_marks_every_pole_in_its_place():
+    """Each marker sits where its pole maps: check the pixel at the paper design's unstable mode 2."""
+    from app.polemap import BOTTOM, H, LEFT, RIGHT, TOP, W, pole_map
+
+    modes = core.modal_analysis(core.build_model(n=5))
+    cl = core.closed_loop(modes, core.Rayleigh(), 4, 0, 66.8, 20.7)
+    img = pole_map(cl.open_loop_mode_poles, cl.damped.mode_poles, cl.undamped.mode_poles, None)
+    assert img.shape == (H, W, 3) and img.dtype == np.uint8
+    unstable = cl.damped.mode_poles[1]
+    assert unstable.real > 0
+    # the shaded right half-plane holds a blue (closed-loop) marker: mode 2 grows
+    blue = (img[..., 2] > 150) & (img[..., 0] < 80)
+    pink = (img[..., 0] > 240) & (img[..., 1] > 215) & (img[..., 1] < 240)
+    cols = np.nonzero(pink.any(axis=0))[0]
+    x0 = cols.min()
+    assert blue[TOP:H - BOTTOM, x0:W - RIGHT].sum() > 10
+    stable_cl = core.closed_loop(modes, core.Rayleigh(), 4, 4, 0.0, 5.0)
+    img2 = pole_map(stable_cl.open_loop_mode_poles, stable_cl.damped.mode_poles, stable_cl.damped.mode_poles, None)
+    blue2 = (img2[..., 2] > 150) & (img2[..., 0] < 80)
+    pink2 = (img2[..., 0] > 240) & (img2[..., 1] > 215) & (img2[..., 1] < 240)
+    x2 = np.nonzero(pink2.any(axis=0))[0].min()
+    assert blue2[TOP:H - BOTTOM, x2:W - RIGHT].sum() == 0 and blue2[TOP:H - BOTTOM, LEFT:x2].sum() > 10
