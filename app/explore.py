@@ -19,7 +19,8 @@ from .params import gui_number, number
 from .scene import finite
 
 MAP_VIEWS = {"Worst decay rate (spectral abscissa)": "spectral_abscissa", "|F|": "F", "|T|": "T",
-             "Residue v_rd·v_qd": "residue"}
+             "Residue v_rd·v_qd": "residue", "Peak control force, tip release": "peak_control_force_n"}
+PEAK_FORCE_MAX_N = 30  # the peak-force map needs every loop's eigenvectors: ~1 s at N = 30
 REGION_POINTS = 61
 BEST = 8
 FIDELITY_N = tuple(range(3, 41)) + tuple(range(45, 201, 5))
@@ -48,8 +49,9 @@ class Explore:
                 self.use_best = gui.add_button("Use this placement", visible=False)
             with gui.add_folder("Stability region in (F, T)", expand_by_default=False):
                 gui.add_markdown("Every loop u = −(F y_r + T ẏ_r) for this r, q around the design. "
-                                 "Blue: every mode decays (darker: faster); red: unstable. Black "
-                                 "frame: the design; orange: the paper's F = 66.8, T = 20.7.")
+                                 "Blue: every mode decays (darker: faster); red: unstable; green: "
+                                 "stable and the target met. Black frame: the design; orange: the "
+                                 "paper's F = 66.8, T = 20.7; white: your pick.")
                 self.region_button = gui.add_button("Compute stability region")
                 self.region_image = gui.add_image(np.full((2, 2, 3), 255, np.uint8), visible=False)
                 self.region_md = gui.add_markdown("")
@@ -76,6 +78,11 @@ class Explore:
                 self.upload = gui.add_upload_button("Load a design file", mime_type="application/json")
                 self.io_md = gui.add_markdown("")
         self._wire()
+
+    def follow(self, snap) -> None:
+        """A new snapshot: move the map's frame to the current r, q (maps are not recomputed)."""
+        if self.map is not None and self.map.F.shape[0] == snap.params.n:
+            self._draw_map()
 
     def _wire(self) -> None:
         job = lambda fn: (lambda _: self.lab.run_job(lambda: self._guard(fn)))  # noqa: E731
@@ -109,8 +116,10 @@ class Explore:
         self.map_progress.visible, self.map_progress.value = True, 0.0
         self.map_md.content = f"Computing {p.n * (p.n + 1) // 2} designs, each with all closed-loop poles…"
         progress = lambda f: setattr(self.map_progress, "value", 100.0 * f)  # noqa: E731
+        scenario = core.Scenario() if p.n <= PEAK_FORCE_MAX_N else None
         self.map = placement_map(snap.modes, snap.damping, p.mode, p.sigma_per_s, p.omega_rad_s,
-                                 "damped" if p.design_on_damped else "undamped", progress=progress, workers=1)
+                                 "damped" if p.design_on_damped else "undamped", scenario=scenario,
+                                 duration_s=0.5, dt_s=1e-3, progress=progress, workers=1)
         self.map_progress.visible = False
         order = np.argsort(np.where(self.map.feasible, self.map.spectral_abscissa, np.inf), axis=None)[:BEST]
         options = tuple(f"r = {gui_number(r)}, q = {gui_number(q)}: worst decay {plots.fmt(-self.map.spectral_abscissa[r, q])} 1/s"
@@ -124,6 +133,9 @@ class Explore:
         if m is None or snap is None:
             return
         key = MAP_VIEWS.get(self.map_view.value, "spectral_abscissa")
+        if getattr(m, key) is None:
+            self.map_md.content = f"The peak-force map is computed for N ≤ {PEAK_FORCE_MAX_N} only (it is slow)."
+            return
         values = getattr(m, key)
         valid = m.feasible | (key == "residue")
         p = snap.params
@@ -136,7 +148,18 @@ class Explore:
             f"Mode {gui_number(m.mode)}, σ = {plots.fmt(m.sigma_per_s)} 1/s, Ω = {plots.fmt(m.omega_rad_s)} rad/s "
             f"({m.designed_on} design): {int(m.feasible.sum())} of {m.feasible.size} placements have a "
             f"design, {int(stable.sum())} are stable with damping; collocated (diagonal) stable: "
-            f"{int(np.diag(stable).sum())} of {m.F.shape[0]}.")
+            f"{int(np.diag(stable).sum())} of {m.F.shape[0]}. Current r = {gui_number(p.sensor)}, "
+            f"q = {gui_number(p.actuator)}: {self._cell_text(p.sensor, p.actuator)}")
+
+    def _cell_text(self, r: int, q: int) -> str:
+        m = self.map
+        if not (r < m.F.shape[0] and q < m.F.shape[0]):
+            return "outside this map (N changed)."
+        if not m.feasible[r, q]:
+            return "no design."
+        force = "" if m.peak_control_force_n is None else f", peak force {plots.fmt(m.peak_control_force_n[r, q])} N"
+        return (f"F = {plots.fmt(m.F[r, q])}, T = {plots.fmt(m.T[r, q])}, worst decay "
+                f"{plots.fmt(-m.spectral_abscissa[r, q])} 1/s{force}.")
 
     def _apply_best(self) -> None:
         text = str(self.best.value)
@@ -160,7 +183,8 @@ class Explore:
             F_range = (-3 * abs(F) - 1.0, 3 * abs(F) + 1.0)
             T_range = (-3 * abs(T) - 0.01, 3 * abs(T) + 0.01)
         self.region = stability_region(snap.modes, snap.damping, p.sensor, p.actuator, F_range, T_range,
-                                       points=(REGION_POINTS, REGION_POINTS))
+                                       points=(REGION_POINTS, REGION_POINTS), mode=p.mode,
+                                       sigma_per_s=p.sigma_per_s)
         self.pick_F.visible = self.pick_T.visible = self.use_pick.visible = True
         self._draw_region()
 
@@ -190,12 +214,15 @@ class Explore:
         fv, tv = reg.F_values, reg.T_values
         if fv[0] <= 66.8 <= fv[-1] and tv[0] <= 20.7 <= tv[-1]:
             marks.append((*self._cell(66.8, 20.7), _PAPER))
-        self.region_image.image = heatmap.grid_image(sa, np.isfinite(sa), diverging=True, marks=tuple(marks))
+        meets = reg.meets_target.T[::-1] & reg.stable.T[::-1]
+        self.region_image.image = heatmap.grid_image(sa, np.isfinite(sa), diverging=True, marks=tuple(marks),
+                                                     highlight=meets)
         self.region_image.visible = True
         share = float(reg.stable.mean())
         self.region_md.content = (f"F from {plots.fmt(fv[0])} to {plots.fmt(fv[-1])} N/m (→), T from "
                                   f"{plots.fmt(tv[0])} to {plots.fmt(tv[-1])} N s/m (↑); stable in "
-                                  f"{plots.fmt(100 * share, 3)} % of the grid.")
+                                  f"{plots.fmt(100 * share, 3)} % of the grid; green: stable and mode "
+                                  f"{gui_number(reg.mode)} decays at least at σ = {plots.fmt(reg.sigma_per_s)} 1/s.")
         cl = core.closed_loop(snap.modes, snap.damping, reg.sensor, reg.actuator, F, T)
         verdict = "stable" if cl.stable else "UNSTABLE"
         self.pick_md.content = (f"White frame: F = {plots.fmt(F)}, T = {plots.fmt(T)} → {verdict}, "

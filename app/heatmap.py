@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 INVALID = (225, 225, 225)
+HIGHLIGHT = (40, 170, 70)
 _SEQUENTIAL = np.array([(68, 1, 84), (59, 82, 139), (33, 145, 140), (94, 201, 98), (253, 231, 37)], float)
 _BLUE, _RED, _WHITE = np.array([33, 102, 172.0]), np.array([178, 24, 43.0]), np.array([247, 247, 247.0])
 IMAGE_PX = 320
@@ -41,11 +42,16 @@ def colours(values: np.ndarray, valid: np.ndarray, diverging: bool) -> np.ndarra
 
 
 def grid_image(values: np.ndarray, valid: np.ndarray, diverging: bool = True,
-               marks: tuple[tuple[int, int, tuple[int, int, int]], ...] = ()) -> np.ndarray:
-    """values[row, col] drawn row 0 at the top, each cell a square; marks frame (row, col) cells."""
+               marks: tuple[tuple[int, int, tuple[int, int, int]], ...] = (),
+               highlight: np.ndarray | None = None) -> np.ndarray:
+    """values[row, col] drawn row 0 at the top, each cell a square; marks frame (row, col) cells;
+    highlight (a mask) tints its cells green."""
     rows, cols = values.shape
     cell = max(2, IMAGE_PX // max(rows, cols))
-    img = np.repeat(np.repeat(colours(values, valid, diverging), cell, axis=0), cell, axis=1)
+    rgb = colours(values, valid, diverging)
+    if highlight is not None:
+        rgb[highlight] = 0.45 * rgb[highlight] + 0.55 * np.array(HIGHLIGHT, float)
+    img = np.repeat(np.repeat(rgb, cell, axis=0), cell, axis=1)
     edge = max(1, cell // 5)
     for row, col, rgb in marks:
         if 0 <= row < rows and 0 <= col < cols:

@@ -175,6 +175,7 @@ class Laboratory:
         if snap.motion.end_s < self.t_s:
             self.t_s = 0.0
         self.snapshot, self._dirty = snap, True
+        self.explore.follow(snap)
         if snap.params == self._play_when:
             self._play_when, self.t_s, self.playing = None, 0.0, True
 
