@@ -29,10 +29,13 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"beamavc_core: error: {message}\n")
 
 
-def _modes(args):
-    beam = Beam(length_m=args.length, width_m=args.width, height_m=args.height,
+def _beam(args) -> Beam:
+    return Beam(length_m=args.length, width_m=args.width, height_m=args.height,
                 youngs_modulus_pa=args.E, density_kg_m3=args.rho)
-    return modal_analysis(build_model(beam, args.n, args.stiffness))
+
+
+def _modes(args):
+    return modal_analysis(build_model(_beam(args), args.n, args.stiffness))
 
 
 def _damping(args) -> Rayleigh:
@@ -41,9 +44,8 @@ def _damping(args) -> Rayleigh:
 
 def _design(args, modes):
     damp = _damping(args) if args.design_on == "damped" else None
-    omega = None if args.omega is None else args.omega
     return design_pd(modes, from_paper(args.sensor), from_paper(args.actuator),
-                     from_paper(args.mode), args.sigma, omega, damp)
+                     from_paper(args.mode), args.sigma, args.omega, damp)
 
 
 def cmd_modes(args) -> dict:
@@ -77,7 +79,7 @@ def _loop_summary(modes, damping, r, q, F, T) -> dict:
             "worse_modes": [to_paper(i) for i in cl.worse_modes],
             "spectral_abscissa": cl.spectral_abscissa, "modes": mode_rows,
             "gain_margin": finite(m.gain_margin), "phase_margin_deg": finite(m.phase_margin_deg),
-            "stability_margin": m.stability_margin}
+            "stability_margin": finite(m.stability_margin)}
 
 
 def cmd_design(args) -> dict:
@@ -159,12 +161,10 @@ def cmd_load(args) -> dict:
 
 
 def cmd_report(args) -> str:
-    return paper_report(damping=_damping(args))
+    return paper_report(_beam(args), _damping(args))
 
 
-def _common(p, model_only=False):
-    p.add_argument("--n", type=int, default=10, help="number of elements, 1..200")
-    p.add_argument("--stiffness", choices=STIFFNESS_CHOICES, default="paper")
+def _beam_and_damping(p):
     p.add_argument("--length", type=float, default=0.5, help="beam length L [m]")
     p.add_argument("--width", type=float, default=0.04, help="width b [m]")
     p.add_argument("--height", type=float, default=0.005, help="height h [m]")
@@ -173,6 +173,12 @@ def _common(p, model_only=False):
     p.add_argument("--alpha", type=float, default=0.159, help="Rayleigh alpha [1/s]")
     p.add_argument("--beta", type=float, default=4.11e-5, help="Rayleigh beta [s]")
     p.add_argument("--json", action="store_true", help="print JSON")
+
+
+def _common(p, model_only=False):
+    p.add_argument("--n", type=int, default=10, help="number of elements, 1..200")
+    p.add_argument("--stiffness", choices=STIFFNESS_CHOICES, default="paper")
+    _beam_and_damping(p)
     if model_only:
         return
     p.add_argument("--sensor", type=int, required=True, help="sensor element r, 1..N")
@@ -206,8 +212,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frequency", type=float, default=None, help="harmonic force frequency [Hz]")
     p.add_argument("--force-limit", type=float, default=None, help="actuator saturation [N]")
     p.add_argument("--csv", default=None, help="write the time histories here")
-    p = sub.add_parser("report", help="the paper's tables beside ours")
-    _common(p, model_only=True)
+    p = sub.add_parser("report", help="the paper's tables beside ours (N = 10 and N = 5, as the paper)")
+    _beam_and_damping(p)
     p = sub.add_parser("sweep", help="placement map: the design at every (sensor, actuator) pair")
     _common(p, model_only=True)
     p.add_argument("--mode", type=int, default=1, help="mode d to place, 1..N")

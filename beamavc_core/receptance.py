@@ -59,8 +59,15 @@ def frequency_grid(modes: ModalResult, points: int = 4000) -> np.ndarray:
 
 
 def loop_margins(modes, damping, sensor, actuator, F, T) -> Margins:
-    """Gain, phase and stability margins of the PD loop, evaluated in modal form."""
+    """Gain, phase and stability margins of the PD loop, evaluated in modal form.
+
+    Without damping (every ξ_n below 1e-12) the loop has poles on the jω axis and the
+    margins are undefined: NaN.
+    """
     F, T = gains(F, T)
+    if np.all(modal_decay(modes.omega_rad_s, damping) <= 1e-12 * modes.omega_rad_s):
+        nan = float("nan")
+        return Margins(nan, nan, nan, nan, nan)
     loop = lambda w: (F + 1j * T * w) * frequency_response(modes, sensor, actuator, w, damping)
     grid = frequency_grid(modes)
     L = loop(grid)

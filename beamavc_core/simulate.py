@@ -16,7 +16,7 @@ from . import _validate as v
 from .damping import Rayleigh
 from .modal import ModalResult
 from .scenario import Scenario
-from .state import (feedback_vectors, force_input, loop_eigensystem, output_maps,
+from .state import (feedback_vectors, force_input, gains, loop_eigensystem, output_maps,
                     state_from_physical)
 
 METHODS = ("newmark", "exact")
@@ -184,7 +184,7 @@ def newmark_stepping(modes, damping, scenario, sensor, actuator, F, T, avc=True,
     r = v.index("sensor", sensor, n)
     q = v.index("actuator", actuator, n)
     limit = None if force_limit_n is None else v.positive("force_limit_n", force_limit_n, high=1e9)
-    F, T = (float(F), float(T)) if avc else (0.0, 0.0)
+    F, T = gains(F, T) if avc else (0.0, 0.0)
     M, K = model.M, model.K
     C = np.zeros((n, n)) if damping is None else damping.matrix(model)
     Kc, Cc = K.copy(), C.copy()

@@ -19,7 +19,8 @@ ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-f
         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 ROOT = Path(__file__).resolve().parents[1]
 VIEWPORT = {"width": 1500, "height": 950}
-BEAM_REGION = (150, 150, 900, 700)  # left, top, right, bottom: the 3D view beside the panel
+PANEL_LEFT_PX = 1090  # the GUI panel's left edge in VIEWPORT
+BEAM_REGION = (150, 150, PANEL_LEFT_PX, 700)  # left, top, right, bottom: the 3D view beside the panel
 
 pytestmark = pytest.mark.skipif(not os.path.exists(CHROMIUM), reason=f"{CHROMIUM} is not installed")
 
@@ -147,7 +148,7 @@ def test_dragging_the_beam_bends_it_and_letting_go_plays(browser, url):
     time.sleep(1.0)
     img = np.asarray(Image.open(BytesIO(page.screenshot())).convert("RGB")).astype(int)
     blue = (np.abs(img[..., 0] - 50) < 40) & (np.abs(img[..., 1] - 125) < 40) & (img[..., 2] > 160)
-    blue[:, BEAM_REGION[2]:] = False  # not the GUI panel
+    blue[:, PANEL_LEFT_PX:] = False  # not the GUI panel
     ys, xs = np.nonzero(blue)
     assert ys.size > 100, "the blue beam is not on screen"
     upper = ys < ys.min() + 0.35 * (ys.max() - ys.min())
