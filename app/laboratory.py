@@ -45,6 +45,7 @@ class Laboratory:
         self._held: np.ndarray | None = None  # static shape while the beam is dragged [m]
         self._play_when: Params | None = None  # start playing once this is computed
         self._factor = 1.0  # the exaggeration last drawn
+        self._display_text = ""
         self.computations = 0
         self.closed = False
         self._last_tick, self._last_trace = time.monotonic(), 0.0
@@ -240,7 +241,9 @@ class Laboratory:
         self._factor = factor
         with self._atomic():
             self.scene.show(**args, **kw)
-            self.panels.display_md.content = f"Exaggeration ×{plots.fmt(factor, 3)} ({'auto' if view.auto_exaggeration else 'manual'}, {note})"
+            text = f"Exaggeration ×{plots.fmt(factor, 3)} ({'auto' if view.auto_exaggeration else 'manual'}, {note})"
+            if text != self._display_text:
+                self.panels.display_md.content = self._display_text = text
             if traces:
                 self._show_time(snap, view)
 

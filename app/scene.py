@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from functools import lru_cache
 
 import numpy as np
 
@@ -47,22 +48,37 @@ def control_layouts(length_m: float) -> tuple[Layout, Layout]:
 
 
 def finite(a, fallback: float = 0.0) -> np.ndarray:
-    """Copy of a with every NaN/inf replaced: nothing non-finite reaches a browser."""
-    return np.nan_to_num(np.asarray(a, dtype=float), nan=fallback, posinf=fallback, neginf=fallback)
+    """a as floats with every NaN/inf replaced: nothing non-finite reaches a browser."""
+    a = np.asarray(a, dtype=float)
+    if np.isfinite(a).all():
+        return a
+    return np.nan_to_num(a, nan=fallback, posinf=fallback, neginf=fallback)
+
+
+@lru_cache(maxsize=64)
+def _straight(lay: Layout, length_m: float, n: int) -> np.ndarray:
+    """Centres of the N elements of the undeformed beam (float32, read-only)."""
+    h = length_m / n
+    centres = (lay.origin + np.outer(np.arange(n) * h + h / 2, lay.axis)).astype(np.float32)
+    centres.setflags(write=False)
+    return centres
 
 
 def element_poses(lay: Layout, length_m: float, w_m: np.ndarray):
-    """Centres and orientations (wxyz) of N rigid elements with lateral offsets w_m."""
+    """Centres and orientations (wxyz), float32, of N rigid elements with lateral offsets w_m."""
     n = len(w_m)
     h = length_m / n
-    w = np.concatenate([[0.0], finite(w_m)])
-    s = np.arange(n) * h
-    dw = np.diff(w)
-    centres = (lay.origin + np.outer(s + h / 2, lay.axis) + np.outer((w[:-1] + w[1:]) / 2, lay.lateral))
-    half = -np.arctan2(dw, h) / 2
+    w = np.empty(n + 1)
+    w[0] = 0.0
+    w[1:] = finite(w_m)
+    dw = w[1:] - w[:-1]
+    centres = _straight(lay, length_m, n) + np.outer(0.5 * (w[:-1] + w[1:]), lay.lateral).astype(np.float32)
+    half = -0.5 * np.arctan2(dw, h)
     c, sn = np.cos(half), np.sin(half)
     w1, x1, y1, z1 = _FRAMES[lay.vertical][2]
-    wxyz = np.stack([w1 * c - y1 * sn, x1 * c - z1 * sn, w1 * sn + y1 * c, x1 * sn + z1 * c], axis=1)
+    wxyz = np.empty((n, 4), dtype=np.float32)
+    wxyz[:, 0], wxyz[:, 1] = w1 * c - y1 * sn, x1 * c - z1 * sn
+    wxyz[:, 2], wxyz[:, 3] = w1 * sn + y1 * c, x1 * sn + z1 * c
     return centres, wxyz
 
 
@@ -132,7 +148,7 @@ class LabScene:
                                             position=(0.0, 0.0, 0.02))
         self.actuator = scene.add_arrows("/actuator", points=np.zeros((1, 2, 3)), colors=(200, 80, 40),
                                          shaft_radius=0.003, head_radius=0.008, head_length=0.015)
-        self._key = None
+        self._key, self._sensor_at, self._heat = None, None, None
 
     def show(self, *, lay_on: Layout, lay_off: Layout | None, size, w_on, w_off,
              sensor: int, actuator: int, force_fraction: float | None):
@@ -152,12 +168,16 @@ class LabScene:
             self.actuator.visible = force_fraction is not None
         if force_fraction is None:
             return
-        self.sensor.position = tuple(pos[sensor] - np.array([0.0, size[1] / 2 + 0.01, 0.0]))
+        sensor_at = tuple(float(x) for x in pos[sensor] - np.array([0.0, size[1] / 2 + 0.01, 0.0]))
+        if sensor_at != self._sensor_at:  # a marker that did not move is not sent again
+            self.sensor.position = self._sensor_at = sensor_at
         frac = float(np.clip(finite(force_fraction), -1.0, 1.0))
         sign = 1.0 if frac >= 0 else -1.0
         head = pos[actuator] - sign * lay_on.lateral * (size[2] / 2 + 0.002)
         tail = head - sign * lay_on.lateral * (0.02 + 0.1 * abs(frac))
         self.actuator.points = np.array([[tail, head]], dtype=np.float32)
-        heat = abs(frac)
-        self.actuator.colors = np.array([int(120 + 115 * heat), int(120 - 60 * heat), int(120 - 90 * heat)],
-                                        dtype=np.uint8)
+        heat = round(abs(frac) * 8) / 8  # eight shades: the colour is sent only when it changes
+        if heat != self._heat:
+            self._heat = heat
+            self.actuator.colors = np.array([int(120 + 115 * heat), int(120 - 60 * heat),
+                                             int(120 - 90 * heat)], dtype=np.uint8)
