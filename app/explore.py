@@ -104,10 +104,16 @@ class Explore:
         try:
             fn()
         except core.BeamAVCError as exc:
-            self.io_md.content = f"**Not done:** {exc}"
+            self._say(f"**Not done:** {exc}")
         except Exception as exc:
             traceback.print_exc()
-            self.io_md.content = f"**Not done** ({type(exc).__name__}: {exc})"
+            self._say(f"**Not done** ({type(exc).__name__}: {exc})")
+        finally:
+            self.map_progress.visible = False
+
+    def _say(self, text: str) -> None:
+        """A message at the top of the panel and beside the export buttons."""
+        self.lab.panels.status.content = self.io_md.content = text
 
     # -- placement map ------------------------------------------------------
     def _compute_map(self) -> None:
@@ -120,7 +126,6 @@ class Explore:
         self.map = placement_map(snap.modes, snap.damping, p.mode, p.sigma_per_s, p.omega_rad_s,
                                  "damped" if p.design_on_damped else "undamped", scenario=scenario,
                                  duration_s=0.5, dt_s=1e-3, progress=progress, workers=1)
-        self.map_progress.visible = False
         order = np.argsort(np.where(self.map.feasible, self.map.spectral_abscissa, np.inf), axis=None)[:BEST]
         options = tuple(f"r = {gui_number(r)}, q = {gui_number(q)}: worst decay {plots.fmt(-self.map.spectral_abscissa[r, q])} 1/s"
                         for r, q in zip(*np.unravel_index(order, self.map.feasible.shape)) if self.map.feasible[r, q])
@@ -175,9 +180,8 @@ class Explore:
         p = snap.params
         if snap.design is None and p.gains is None:
             raise core.BeamAVCError("no controller to centre the region on: make a design first")
-        centre = snap.design if snap.design is not None else None
-        if centre is not None:
-            F_range, T_range = default_ranges(centre)
+        if snap.design is not None:
+            F_range, T_range = default_ranges(snap.design)
         else:
             F, T = p.gains
             F_range = (-3 * abs(F) - 1.0, 3 * abs(F) + 1.0)
