@@ -125,7 +125,7 @@ class Explore:
         scenario = core.Scenario() if p.n <= PEAK_FORCE_MAX_N else None
         self.map = placement_map(snap.modes, snap.damping, p.mode, p.sigma_per_s, p.omega_rad_s,
                                  "damped" if p.design_on_damped else "undamped", scenario=scenario,
-                                 duration_s=0.5, dt_s=1e-3, progress=progress, workers=1)
+                                 duration_s=0.5, dt_s=1e-3, progress=progress, workers=2)
         order = np.argsort(np.where(self.map.feasible, self.map.spectral_abscissa, np.inf), axis=None)[:BEST]
         options = tuple(f"r = {gui_number(r)}, q = {gui_number(q)}: worst decay {plots.fmt(-self.map.spectral_abscissa[r, q])} 1/s"
                         for r, q in zip(*np.unravel_index(order, self.map.feasible.shape)) if self.map.feasible[r, q])

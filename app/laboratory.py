@@ -38,6 +38,7 @@ class Laboratory:
         self._gui_lock = threading.RLock()
         self._pending: Params | None = None
         self._queued = False  # a recomputation job is in the pool or running
+        self._jobs: set = set()  # explore jobs not finished yet
         self._requested: Params | None = None
         self.snapshot: Snapshot | None = None
         self.view: ViewParams = self.panels.read_view()
@@ -132,11 +133,15 @@ class Laboratory:
     def run_job(self, fn) -> None:
         """Run fn in the compute pool (behind recomputations), unless this laboratory has closed."""
         if not self.closed:
-            self._pool.submit(lambda: None if self.closed else fn())
+            job = self._pool.submit(lambda: None if self.closed else fn())
+            self._jobs.add(job)
+            job.add_done_callback(self._jobs.discard)
 
     def wait_idle(self, timeout_s: float = 30.0) -> bool:
-        """Block until every requested recomputation is published (used by tests/benchmarks)."""
+        """Block until every requested recomputation and job has finished (tests, benchmarks)."""
         deadline = time.monotonic() + timeout_s
+        for job in list(self._jobs):  # explore jobs too
+            job.exception(timeout=max(0.0, deadline - time.monotonic()))
         with self._cond:
             while self._queued and time.monotonic() < deadline:
                 self._cond.wait(0.01)

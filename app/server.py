@@ -12,10 +12,7 @@ import viser
 from .laboratory import Laboratory
 
 FRAME_S = 1 / 30
-# One worker: with two, 1 000 connect/disconnect cycles aborted the server (glibc "malloc():
-# invalid size", inside concurrent LAPACK calls) after 185–545 cycles in 4 of 4 runs; with one,
-# 2 of 2 runs passed 1 000 cycles (benchmarks/bench_load.py --churn 1000).
-WORKERS = 1
+WORKERS = 2  # recomputations of different laboratories run side by side (LAPACK releases the GIL)
 
 
 class Labs:

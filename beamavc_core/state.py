@@ -82,8 +82,14 @@ class Eigensystem:
         return sla.lu_factor(self.X, check_finite=False)
 
     def coordinates(self, z: np.ndarray) -> np.ndarray:
-        """X⁻¹ z: a state in eigen-coordinates."""
-        return sla.lu_solve(self._lu, z, check_finite=False)
+        """X⁻¹ z: a state in eigen-coordinates (safe from many threads at once).
+
+        scipy 1.17's lu_solve writes into the pivot array while it runs: threads sharing one
+        factorisation corrupted the heap (glibc abort within seconds, 4 threads, n = 400), so
+        each call gets its own copy of the pivots (n integers).
+        """
+        lu, piv = self._lu
+        return sla.lu_solve((lu, piv.copy()), z, check_finite=False)
 
 
 def _open_loop_eigensystem(modes: ModalResult, damping: Rayleigh | None) -> Eigensystem:

@@ -1,6 +1,5 @@
 """The Explore folder in-process: maps, region, fidelity, export and load against the core."""
 import json
-import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -12,11 +11,9 @@ from beamavc_core.placement import placement_map
 
 
 def drain(lab):
-    """Wait for every job queued so far (the pool has one worker) and for recomputations."""
+    """Wait for the jobs and recomputations the clicks started (jobs may request recomputations)."""
     for _ in range(3):
-        lab._pool.submit(lambda: None).result(timeout=60)
-        assert lab.wait_idle()
-    time.sleep(0.05)
+        assert lab.wait_idle(60)
 
 
 def click(button):
