@@ -62,7 +62,7 @@ def pole_map(open_loop: np.ndarray, closed: np.ndarray, undamped: np.ndarray,
     d.text(((LEFT + W - RIGHT) / 2, H - BOTTOM + 16), "Re s (1/s, symmetric log)", fill=(40, 40, 40),
            font=small, anchor="ma")
     d.text((4, TOP), "Im s", fill=(40, 40, 40), font=small)
-    for (label, outline, fill, marker), poles in zip(SETS, sets):
+    for (_, outline, fill, marker), poles in zip(SETS, sets):
         for p in poles:
             x = px(float(_symlog(p.real)))
             y = py(math.log10(p.imag)) if p.imag > 0 else H - BOTTOM
