@@ -6,6 +6,7 @@ import dataclasses
 import math
 
 from beamavc_core import Beam
+from beamavc_core.export import BEAM_FIELDS
 
 SCENARIOS = {
     "Release from a held load": "release",
@@ -47,7 +48,6 @@ def remap_element(number: int, old_n: int, new_n: int) -> int:
     return min(max(math.ceil(fraction * new_n - 1e-9), 1), new_n)
 
 
-BEAM_FIELDS = tuple(f.name for f in dataclasses.fields(Beam))
 
 
 @dataclasses.dataclass(frozen=True)
