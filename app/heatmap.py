@@ -26,11 +26,13 @@ def colours(values: np.ndarray, valid: np.ndarray, diverging: bool) -> np.ndarra
     out[:] = INVALID
     if not valid.any():
         return out
-    if diverging:
+    if diverging:  # each sign scaled to its own extreme, so a thin stable band still shows
         mags = np.abs(v[valid])
         scale = max(float(np.median(mags)), 1e-12)
-        top = max(float(np.arcsinh(mags.max() / scale)), 1e-12)
-        x = np.arcsinh(np.abs(v) / scale) / top
+        x = np.arcsinh(np.abs(v) / scale)
+        for side in (v < 0, v >= 0):
+            top = float(x[side & valid].max(initial=0.0))
+            x[side] /= max(top, 1e-12)
         rgb = np.where((v < 0)[..., None], _WHITE + (_BLUE - _WHITE) * x[..., None],
                        _WHITE + (_RED - _WHITE) * x[..., None])
     else:
