@@ -21,6 +21,7 @@ from .scene import finite
 MAP_VIEWS = {"Worst decay rate (spectral abscissa)": "spectral_abscissa", "|F|": "F", "|T|": "T",
              "Residue v_rd·v_qd": "residue", "Peak control force, tip release": "peak_control_force_n"}
 PEAK_FORCE_MAX_N = 30  # the peak-force map needs every loop's eigenvectors: ~1 s at N = 30
+MAP_MAX_N = 60  # the map's cost grows like N⁵: 0.9 s at N = 50, ~20 s at N = 100 (one worker for everyone)
 REGION_POINTS = 61
 BEST = 8
 FIDELITY_N = tuple(range(3, 41)) + tuple(range(45, 201, 5))
@@ -119,6 +120,9 @@ class Explore:
     def _compute_map(self) -> None:
         snap = self.lab.snapshot
         p = snap.params
+        if p.n > MAP_MAX_N:
+            raise core.BeamAVCError(f"placement maps are made for N ≤ {MAP_MAX_N} (N = {p.n} would take "
+                                    "minutes and hold up every other laboratory); reduce N")
         self.map_progress.visible, self.map_progress.value = True, 0.0
         self.map_md.content = f"Computing {p.n * (p.n + 1) // 2} designs, each with all closed-loop poles…"
         progress = lambda f: setattr(self.map_progress, "value", 100.0 * f)  # noqa: E731

@@ -132,3 +132,12 @@ def test_pole_map_marks_every_pole_in_its_place():
     pink2 = (img2[..., 0] > 240) & (img2[..., 1] > 215) & (img2[..., 1] < 240)
     x2 = np.nonzero(pink2.any(axis=0))[0].min()
     assert blue2[TOP:H - BOTTOM, x2:W - RIGHT].sum() == 0 and blue2[TOP:H - BOTTOM, LEFT:x2].sum() > 10
+
+
+def test_placement_map_refuses_large_n_in_words(lab):
+    lab.panels.n.value = 80
+    drain(lab)
+    click(lab.explore.map_button)
+    drain(lab)
+    assert lab.explore.map is None
+    assert "N ≤ 60" in lab.panels.status.content and not lab.explore.map_progress.visible
