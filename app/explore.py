@@ -22,7 +22,9 @@ MAP_VIEWS = {"Worst decay rate (spectral abscissa)": "spectral_abscissa", "|F|":
              "Residue v_rd·v_qd": "residue", "Peak control force, tip release": "peak_control_force_n"}
 PEAK_FORCE_MAX_N = 30  # the peak-force map needs every loop's eigenvectors: ~1 s at N = 30
 MAP_MAX_N = 60  # the map's cost grows like N⁵: 0.9 s at N = 50, ~20 s at N = 100 (one worker for everyone)
-REGION_POINTS = 61
+def region_points(n: int) -> int:
+    """Grid points per axis: every point needs all 2N eigenvectors (N = 60: 25² loops, ~3 s)."""
+    return 61 if n <= 10 else 41 if n <= 30 else 25
 BEST = 8
 FIDELITY_N = tuple(range(3, 41)) + tuple(range(45, 201, 5))
 _MARK = (0, 0, 0)
@@ -184,6 +186,8 @@ class Explore:
         p = snap.params
         if snap.design is None and p.gains is None:
             raise core.BeamAVCError("no controller to centre the region on: make a design first")
+        if p.n > MAP_MAX_N:
+            raise core.BeamAVCError(f"stability regions are made for N ≤ {MAP_MAX_N}; reduce N")
         if snap.design is not None:
             F_range, T_range = default_ranges(snap.design)
         else:
@@ -191,7 +195,7 @@ class Explore:
             F_range = (-3 * abs(F) - 1.0, 3 * abs(F) + 1.0)
             T_range = (-3 * abs(T) - 0.01, 3 * abs(T) + 0.01)
         self.region = stability_region(snap.modes, snap.damping, p.sensor, p.actuator, F_range, T_range,
-                                       points=(REGION_POINTS, REGION_POINTS), mode=p.mode,
+                                       points=(region_points(p.n),) * 2, mode=p.mode,
                                        sigma_per_s=p.sigma_per_s)
         self.pick_F.visible = self.pick_T.visible = self.use_pick.visible = True
         self._draw_region()
