@@ -9,7 +9,7 @@ import numpy as np
 
 import beamavc_core as core
 
-from .params import BEAM_FIELDS, Params, problems
+from .params import BEAM_FIELDS, Params, gui_words, problems
 
 TRACE_SAMPLES = 1001  # samples of the 1 s traces (the frame loop interpolates)
 
@@ -76,8 +76,19 @@ def trace_times(p: Params) -> np.ndarray:
 
 
 def _evaluate(p: Params, modes, damping, F: float, T: float, avc: bool):
-    """The closed-form response at the trace times (Newmark: exactly its steps there)."""
+    """The closed-form response at the trace times (Newmark: exactly its steps there).
+
+    With an actuator force limit (AVC on) Newmark is stepped and sampled at the trace times.
+    """
     t = trace_times(p)
+    if avc and p.force_limit_n is not None:
+        res = core.simulate(modes, damping, _scenario(p), sensor=p.sensor, actuator=p.actuator, F=F, T=T,
+                            avc=True, duration_s=float(t[-1]), dt_s=p.newmark_dt_s, method="newmark",
+                            force_limit_n=p.force_limit_n)
+        steps = round(float(t[1] - t[0]) / p.newmark_dt_s) if len(t) > 1 else 1
+        idx = np.arange(0, len(res.t_s), steps)
+        return t, dataclasses.replace(res, t_s=res.t_s[idx], y_m=res.y_m[idx], v_m_s=res.v_m_s[idx],
+                                      control_force_n=res.control_force_n[idx])
     resp = core.closed_form_response(modes, damping, _scenario(p), sensor=p.sensor, actuator=p.actuator,
                                      F=F, T=T, avc=avc, method=p.method, dt_s=p.newmark_dt_s)
     return t, resp.evaluate(t)
@@ -109,12 +120,19 @@ def _motion(p: Params, modes, damping, off, F: float, T: float) -> Motion:
 
 
 def compute(p: Params) -> Snapshot:
-    """Everything the panels and the scene show. Raises BeamAVCError on bad input."""
+    """Everything the panels and the scene show. Raises BeamAVCError, in the GUI's words, on bad input."""
     bad = problems(p)
     if bad:
         raise core.BeamAVCError(" ".join(bad))
+    try:
+        return _compute(p)
+    except core.BeamAVCError as exc:
+        raise core.BeamAVCError(gui_words(str(exc))) from exc
+
+
+def _compute(p: Params) -> Snapshot:
     neutral = dataclasses.replace(p, sensor=0, actuator=0, mode=0, sigma_per_s=1.0, omega_rad_s=None,
-                                  design_on_damped=False, gains=None)
+                                  design_on_damped=False, gains=None, force_limit_n=None)
     modes, eb_hz, static_y, damping, off = _uncontrolled(neutral)
     design, error, loop = None, "", None
     try:  # designed on the undamped model as in the paper (or on the damped); judged with damping
@@ -125,7 +143,7 @@ def compute(p: Params) -> Snapshot:
         F, T = p.gains if p.gains is not None else (design.F, design.T)
         loop = core.closed_loop(modes, damping, sensor=p.sensor, actuator=p.actuator, F=F, T=T)
     except core.BeamAVCError as exc:  # DesignError or an out-of-range σ/Ω: model still shown
-        design, error, loop = None, str(exc), None
+        design, error, loop = None, gui_words(str(exc)), None
     F, T = (loop.F, loop.T) if loop is not None else (0.0, 0.0)
     return Snapshot(p, modes, eb_hz, static_y, damping, design, error, loop,
                     _motion(p, modes, damping, off, F, T))

@@ -34,10 +34,10 @@ _PAPER = (255, 140, 0)
 class Explore:
     """The "5 · Explore" folder of one laboratory."""
 
-    def __init__(self, gui, lab, send_file):
+    def __init__(self, gui, lab, send_file, container):
         self.lab, self._send_file = lab, send_file
         self.map = self.region = None
-        with gui.add_folder("5 · Explore beyond the paper", expand_by_default=False):
+        with container:  # the Explore tab
             with gui.add_folder("Placement map (every r, q)"):
                 gui.add_markdown("The current design (mode d, σ, Ω, damping) made at every sensor r "
                                  "(rows, 1 at the top) and actuator q (columns, 1 at the left). "

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import io
 import math
 import threading
 import time
@@ -11,14 +14,20 @@ import numpy as np
 
 import beamavc_core as core
 
-from . import plots
+from . import lesson, plots
 from .compute import Snapshot, compute
 from .explore import Explore
 from .panels import Panels
-from .params import PRESETS, SCENARIOS, Params, ViewParams
+from .params import BEAM_FIELDS, PRESETS, Params, ViewParams
+from .params import element_at, gui_number, number, position_of, whole
 from .scene import LabScene, Layout, control_layouts
 
 TRACE_S = 0.25
+MAX_N = 200
+_PLACES = ("sensor", "actuator", "load_element")  # Params fields, and Panels inputs of the same name
+GIF_FRAMES = 36  # an animated GIF: this many browser renders ...
+GIF_WIDTH_PX = 640  # ... at most this wide
+GIF_SECONDS = 6.0  # playing this long
 
 
 class Laboratory:
@@ -29,55 +38,191 @@ class Laboratory:
     """
 
     def __init__(self, gui, scene, atomic, pool, send_file=lambda name, content: None):
-        self.panels = Panels(gui)
-        self.explore = Explore(gui, self, send_file)
+        self.panels = Panels(gui, lesson.TITLES)
+        self.explore = Explore(gui, self, send_file, self.panels.tabs["Explore"])
         self.scene = LabScene(scene, on_drag=self._on_drag)
         self._atomic = atomic
         self._pool = pool
         self._cond = threading.Condition()
-        self._gui_lock = threading.RLock()
+        self._gui_lock = threading.RLock()  # input callbacks, presets and lesson steps, one at a time
         self._pending: Params | None = None
         self._queued = False  # a recomputation job is in the pool or running
         self._jobs: set = set()  # explore jobs not finished yet
         self._requested: Params | None = None
         self.snapshot: Snapshot | None = None
-        self.view: ViewParams = self.panels.read_view()
+        self.params = Params()  # the truth: the GUI's inputs only mirror it
+        self.view = ViewParams()
+        self._positions: dict[str, float] = {}  # sensor/actuator/load: fraction of L, kept across N
+        self._shown_gains = (number(self.panels.manual_F.value), number(self.panels.manual_T.value))
+        self._quiet = False  # True while the Laboratory itself writes inputs (their callbacks are ignored)
+        self.lesson_step: int | None = None
         self.t_s, self.playing, self._dirty = 0.0, False, True
         self._held: np.ndarray | None = None  # static shape while the beam is dragged [m]
         self._play_when: Params | None = None  # start playing once this is computed
         self._factor = 1.0  # the exaggeration last drawn
         self._display_text = ""
         self.computations = 0
+        self.callbacks = 0  # input callbacks received (the ones the Laboratory caused included)
         self.closed = False
         self._last_tick, self._last_trace = time.monotonic(), 0.0
         self._wire()
-        self.request()
+        lesson.apply_step(self, 0)  # the first screen: lesson step 1, a stable design
 
     def _wire(self) -> None:
         p = self.panels
         for handle in p.params_inputs:
-            handle.on_update(lambda _: self._on_params())
+            handle.on_update(self._on_params)
         for handle in p.view_inputs:
-            handle.on_update(lambda _: self._on_view())
+            (handle.on_click if handle is p.tab else handle.on_update)(lambda _: self._on_view())
         for name, button in p.presets.items():
-            button.on_click(lambda _, preset=PRESETS[name]: p.apply(preset))
+            button.on_click(lambda _, preset=PRESETS[name]: self.apply(preset, tab="Control"))
+        for k, button in enumerate(p.lesson_steps):
+            button.on_click(lambda _, k=k: lesson.apply_step(self, k))
+        p.lesson_nav.on_click(lambda event: self._on_lesson_nav(event.target.value))
+        p.on_state = self.load_state
         p.play.on_click(lambda _: self.start())
         p.pause.on_click(lambda _: self._set_playing(False))
         p.reset.on_click(lambda _: self.rewind())
+        p.save_png.on_click(lambda event: self._export(event.client, self._send_png))
+        p.save_gif.on_click(lambda event: self._export(event.client, self._send_gif))
 
-    # -- inputs -------------------------------------------------------------
-    def _on_params(self) -> None:
+    # -- inputs: one user change -> one new Params -> one request ------------
+    def _on_params(self, event) -> None:
         with self._gui_lock:
-            self.panels.follow_n()
-            self.panels.follow_switches()
+            self.callbacks += 1
+            if self._quiet:
+                return
+            p, panels, target = self.panels.read_params(), self.panels, event.target
+            if p.n != self.params.n and 1 <= p.n <= MAX_N:
+                p = self._follow_n(p)
+            elif target in (panels.sensor, panels.actuator, panels.load_element):
+                self._remember(p)
+            if target is panels.manual and p.gains is not None:
+                p = self._start_gains(p)
+            elif target is panels.omega_auto and p.omega_rad_s is not None and self.snapshot is not None:
+                with self._silenced():  # start from the mode's own frequency
+                    omega = float(self.snapshot.modes.omega_rad_s[min(p.mode, self.snapshot.params.n - 1)])
+                    panels.omega.value = round(omega, 3)
+                p = dataclasses.replace(p, omega_rad_s=round(omega, 3))
+            panels.follow_switches()
+            self.params = p
         self.request()
 
-    def _on_view(self) -> None:
-        self.view = self.panels.read_view()
+    def _follow_n(self, p: Params) -> Params:
+        """N changed: r, q and the load stay at their place along the beam; d and the shown mode ≤ N."""
+        n = p.n
+        at = {name: element_at(self._positions[name], n) - 1 for name in _PLACES}
+        p = dataclasses.replace(p, mode=min(max(p.mode, 0), n - 1), **at)
+        with self._silenced():
+            self.panels.set_n(n)
+            for name in _PLACES:
+                getattr(self.panels, name).value = gui_number(getattr(p, name))
+            self.panels.mode.value = gui_number(p.mode)
+            self.panels.shown_mode.value = min(max(whole(self.panels.shown_mode.value), 1), n)
+        self.view = self.panels.read_view(self.view)
+        return p
+
+    def _remember(self, p: Params) -> None:
+        """Record where r, q and the load are along the beam (fractions of L)."""
+        for name in _PLACES:
+            idx = getattr(p, name)
+            if 0 <= idx < p.n:
+                self._positions[name] = position_of(gui_number(idx), p.n)
+
+    def _start_gains(self, p: Params) -> Params:
+        """"Gains by hand" just ticked: start from the current design unless F, T were set meanwhile."""
         snap = self.snapshot
-        if snap is not None:
-            self.panels.show_mode(snap, self.view)
+        if snap is None or snap.design is None or p.gains != self._shown_gains:
+            return p
+        gains = (round(snap.design.F, 6), round(snap.design.T, 6))
+        with self._silenced():
+            self.panels.manual_F.value, self.panels.manual_T.value = gains
+        self._shown_gains = gains
+        return dataclasses.replace(p, gains=gains)
+
+    @contextlib.contextmanager
+    def _silenced(self):
+        """Write inputs without their callbacks asking for recomputations (same thread, under the lock)."""
+        with self._gui_lock:
+            quiet, self._quiet = self._quiet, True
+            try:
+                yield
+            finally:
+                self._quiet = quiet
+
+    def apply(self, params: Params, tab: str | None = None, shown_mode: int | None = None,
+              play: bool = False) -> None:
+        """Many inputs at once (a preset, a lesson step, a loaded file, a drag): one recomputation."""
+        with self._gui_lock:
+            with self._silenced():
+                self.panels.write(params)
+                if shown_mode is not None:
+                    self.panels.shown_mode.value = gui_number(shown_mode)
+                if tab is not None:
+                    self.panels.tab.value = tab
+            self.params = params
+            self._remember(params)
+            if params.gains is not None:
+                self._shown_gains = params.gains
+            self._on_view()
+        if play:
+            self.playing, self.t_s = False, 0.0
+            snap = self.snapshot
+            if snap is not None and snap.params == params:
+                self.start()
+            else:
+                self._play_when = params
+        self.request()
+
+    def load_state(self, state: dict) -> None:
+        """A loaded lab state (beamavc_core.export.load_lab_state) as one change."""
+        beam, damping, sc = state["beam"], state["damping"], state["scenario"]
+        p = dataclasses.replace(
+            self.params, n=state["n"], stiffness=state["stiffness"], damping_fit=False,
+            alpha_per_s=0.0 if damping is None else damping.alpha_per_s,
+            beta_s=0.0 if damping is None else damping.beta_s,
+            beam=tuple(getattr(beam, name) for name in BEAM_FIELDS),
+            sensor=state["sensor"], actuator=state["actuator"], mode=state["mode"],
+            sigma_per_s=state["sigma_per_s"], omega_rad_s=state["omega_rad_s"],
+            design_on_damped=state["design_on"] == "damped", gains=None,
+            load_element=min(self.params.load_element, state["n"] - 1))
+        if sc is not None:
+            p = dataclasses.replace(p, scenario=sc.kind, force_n=sc.force_n,
+                                    load_element=state["n"] - 1 if sc.element is None else sc.element,
+                                    frequency_hz=p.frequency_hz if sc.frequency_hz is None else sc.frequency_hz)
+        self.apply(p)
+
+    def _on_view(self) -> None:
+        with self._gui_lock:
+            if self._quiet:
+                return
+            self.view = self.panels.read_view(self.view)
+            self.panels.show_tab(self.view.tab)
+            snap = self.snapshot
+            if snap is not None:
+                self.panels.show_mode(snap, self.view)
         self._dirty = True
+
+    def set_tab(self, tab: str) -> None:
+        with self._gui_lock:
+            with self._silenced():
+                self.panels.tab.value = tab
+            self._on_view()
+
+    def show_lesson(self, k: int, text: str) -> None:
+        """The lesson box above the tabs: step k's text, Back / Next."""
+        self.lesson_step = k
+        self.panels.lesson_md.content = text
+        self.panels.lesson_md.visible = self.panels.lesson_nav.visible = True
+
+    def _on_lesson_nav(self, choice: str) -> None:
+        if choice.startswith("Close") or self.lesson_step is None:
+            self.lesson_step = None
+            self.panels.lesson_md.visible = self.panels.lesson_nav.visible = False
+            return
+        step = self.lesson_step + (1 if choice.startswith("Next") else -1)
+        if 0 <= step < len(lesson.STEPS):
+            lesson.apply_step(self, step)
 
     async def _on_drag(self, event) -> None:
         """Bend the controlled beam by dragging one element; let go to release it.
@@ -91,23 +236,22 @@ class Laboratory:
         w = (np.dot(event.end_position, lay.lateral) - np.dot(lay.origin, lay.lateral)) / self._factor
         w = float(np.clip(np.nan_to_num(w), -0.2 * model.beam.length_m, 0.2 * model.beam.length_m))
         unit = core.tip_force_deflection(model, 1.0, element=int(e))
+        force = round(w / unit[e], 6)
         if event.phase != "end":
             self.playing, self._held, self._dirty = False, unit * (w / unit[e]), True
+            self.panels.force_md.content = (f"Held by the pointer: {plots.fmt(force)} N at element "
+                                            f"{gui_number(int(e))} — let go to release.")
             return
         self._held = None
-        with self._gui_lock:
-            p = self.panels
-            p.scenario.value = next(k for k, v in SCENARIOS.items() if v == "release")
-            p.load_element.value = e + 1
-            p.force.value = round(w / unit[e], 6)
-        self.t_s, self._play_when = 0.0, self.panels.read_params()
+        self.apply(dataclasses.replace(snap.params, scenario="release", load_element=int(e), force_n=force),
+                   play=True)
 
     def request(self) -> None:
         """Record the newest GUI state; the worker picks it up (older pending ones are dropped)."""
         with self._cond:
             if self.closed:
                 return
-            params = self.panels.read_params()
+            params = self.params
             if params == self._requested:
                 return
             self._requested = self._pending = params
@@ -120,7 +264,7 @@ class Laboratory:
         if snap is not None and self.t_s >= snap.motion.end_s:
             self.t_s = 0.0
         if self.view.view != "Control":
-            self.panels.view.value = "Control"
+            self.set_tab("Simulate")
         self._set_playing(True)
 
     def rewind(self) -> None:
@@ -128,6 +272,64 @@ class Laboratory:
 
     def _set_playing(self, playing: bool) -> None:
         self.playing, self._dirty = playing, True
+
+    # -- export for slides: renders by the clicking browser, sent to it only ----
+    def _export(self, client, make) -> None:
+        if client is not None and self.snapshot is not None:
+            self.panels.export_md.content = "Rendering in this browser…"
+            self.run_job(lambda: self._guard_export(client, make))
+
+    def _guard_export(self, client, make) -> None:
+        try:
+            name, data = make(client)
+        except Exception as exc:  # a browser that leaves or never answers
+            self.panels.export_md.content = f"**Not saved:** the browser did not render ({type(exc).__name__})."
+            return
+        client.send_file_download(name, data)
+        self.panels.export_md.content = f"Sent {name} ({len(data) / 1024:.0f} kB) to this browser."
+
+    @staticmethod
+    def _render_size(client, width_px: int | None = None) -> tuple[int, int]:
+        """(height, width) of a render: the browser's canvas, at most width_px wide."""
+        cam = client.camera
+        h, w = int(cam.image_height or 720), int(cam.image_width or 1280)
+        if width_px is not None and w > width_px:
+            h, w = max(round(h * width_px / w), 1), width_px
+        return h, w
+
+    def _send_png(self, client) -> tuple[str, bytes]:
+        from PIL import Image
+
+        rgba = client.get_render(*self._render_size(client), transport_format="png", timeout=30)
+        img = Image.new("RGB", (rgba.shape[1], rgba.shape[0]), (255, 255, 255))
+        img.paste(Image.fromarray(rgba), mask=Image.fromarray(rgba[..., 3]))
+        out = io.BytesIO()
+        img.save(out, format="PNG")
+        return "beamavc-3d-view.png", out.getvalue()
+
+    def _send_gif(self, client) -> tuple[str, bytes]:
+        """The current simulation, AVC off beside on, as GIF_FRAMES browser renders."""
+        from PIL import Image, ImageDraw, ImageFont
+
+        snap = self.snapshot
+        if self.view.view != "Control":
+            self.set_tab("Simulate")
+        self.playing = False
+        size = self._render_size(client, GIF_WIDTH_PX)
+        font = ImageFont.load_default(size=max(size[0] // 18, 12))
+        frames = []
+        for k in range(GIF_FRAMES):
+            self.t_s = snap.motion.end_s * k / (GIF_FRAMES - 1)
+            self.draw(snap, self.view, time.monotonic())
+            img = Image.fromarray(client.get_render(*size, transport_format="jpeg", timeout=30))
+            ImageDraw.Draw(img).text((10, 8), f"t = {self.t_s:.3f} s   grey: AVC off   blue: AVC on",
+                                     fill=(20, 20, 20), font=font)
+            frames.append(img.convert("P", palette=Image.Palette.ADAPTIVE, colors=128))
+        out = io.BytesIO()
+        frames[0].save(out, format="GIF", save_all=True, append_images=frames[1:], loop=0,
+                       duration=round(1000 * GIF_SECONDS / GIF_FRAMES))
+        self._dirty = True
+        return "beamavc-simulation.gif", out.getvalue()
 
     # -- worker -------------------------------------------------------------
     def run_job(self, fn) -> None:

@@ -1,4 +1,9 @@
-"""The GUI of one laboratory: inputs, readouts and plots. GUI numbers are 1-based here only."""
+"""The GUI of one laboratory: a tab bar, one container per tab, readouts and plots.
+
+GUI numbers are 1-based here only. The inputs mirror the Laboratory's Params (the truth):
+`write` shows a Params, `read_params` turns the inputs into one; results are shown in
+readouts, never written into inputs.
+"""
 
 from __future__ import annotations
 
@@ -9,11 +14,22 @@ from viser import uplot
 
 from . import plots
 from .compute import Snapshot
-from .params import METHODS, PRESETS, SCENARIOS, VIEWS, Params, ViewParams
-from .params import element_index, gui_number, number, remap_element, whole
+from .params import LABELS, METHODS, PRESETS, SCENARIOS, TABS, Params, ViewParams
+from .params import element_index, gui_number, number, whole
 
 _DAMPING = ("Rayleigh α, β", "Fit to ξ₁ at f₁ and ξ₂ at f₂")
 _NUM = dict(x={"time": False})
+L = LABELS
+_INTRO = {
+    "Beam": "the model: N rigid elements joined by springs, clamped at element 1. The 3D view shows "
+            "the horizontal beam sagging under its own weight.",
+    "Modes": "free vibration, one mode at a time, in slow motion (the vertical beam).",
+    "Control": "PD control u = −(F y_r + T ẏ_r): sensor r, actuator q, and the pole it places.",
+    "Simulate": "release, kick or shake the beam: AVC off (grey) beside AVC on (blue). Drag the blue "
+                "beam sideways and let go.",
+    "Explore": "beyond the paper: every placement, the stability region, the model's convergence, files.",
+    "Lesson": "the paper's story in seven clicks, and past it. Each step sets the inputs and the tab.",
+}
 
 
 def _points(color: str, filled: bool) -> uplot.Series:
@@ -28,48 +44,74 @@ def _key(choices: dict[str, str], value: str) -> str:
 
 
 class Panels:
-    """Builds every control; `read_*` turn them into frozen parameter sets."""
+    """Builds every control; `read_*` turn them into frozen parameter sets, `write` shows one."""
 
-    def __init__(self, gui):
+    def __init__(self, gui, lesson_titles: tuple[str, ...] = ()):
         self.gui = gui
         gui.add_markdown("**beamavc** — active vibration control of a cantilever beam "
                          "(N rigid elements, PD control u = −(F y_r + T ẏ_r))")
         self.status = gui.add_markdown("")
-        self.view = gui.add_dropdown("Show", VIEWS, initial_value="Control",
-                                     hint="Static: self-weight (horizontal). Mode: free vibration. "
-                                          "Control: AVC on vs off (vertical).")
-        with gui.add_folder("Presets"):
-            self.presets = {name: gui.add_button(name) for name in PRESETS}
-        with gui.add_folder("Beam model"):
-            self.n = gui.add_slider("N elements", 1, 200, 1, 10)
-            self.stiffness = gui.add_dropdown("Joint stiffness", ("paper", "consistent"))
-            self.damping = gui.add_dropdown("Damping", _DAMPING)
-            self.alpha = gui.add_number("α (1/s)", 0.159, min=0.0, step=0.001)
-            self.beta = gui.add_number("β (s)", 4.11e-5, min=0.0, step=1e-6)
-            self.xi1 = gui.add_number("ξ₁", 0.01, min=0.0, step=0.001, visible=False)
-            self.xi2 = gui.add_number("ξ₂", 0.01, min=0.0, step=0.001, visible=False)
-        with gui.add_folder("1 · Static"):
+        self.tab = gui.add_button_group(
+            "Show", TABS, hint="Each tab holds its inputs with their results; the 3D view follows the tab.")
+        self.lesson_md = gui.add_markdown("", visible=False)
+        self.lesson_nav = gui.add_button_group("Lesson", ("◀ Back", "Next ▶", "Close"), visible=False,
+                                               hint="Step through the lesson; Close hides this box.")
+        self.tabs: dict[str, object] = {}
+        with self._tab("Beam"):
+            self.n = gui.add_slider(L["n"], 1, 200, 1, 10,
+                                    hint="How many rigid elements the beam is cut into (1…200). Element 1 "
+                                         "is at the clamp, element N at the free end.")
+            self.stiffness = gui.add_dropdown(
+                L["stiffness"], ("paper", "consistent"),
+                hint="paper: K_δ = 3EI/ΔL (eq. 1; reproduces Tab. 1, √3 too stiff against beam theory). "
+                     "consistent: K_δ = EI/ΔL, which converges to Euler–Bernoulli as N grows.")
+            self.damping = gui.add_dropdown(
+                "Damping", _DAMPING, hint="Rayleigh damping C = αM + βK, given directly (the paper's α, β) "
+                                          "or fitted to damping ratios ξ₁, ξ₂ of modes 1 and 2.")
+            self.alpha = gui.add_number(L["alpha_per_s"], 0.159, min=0.0, step=0.001,
+                                        hint="Mass-proportional damping α (1/s); the paper's 0.159.")
+            self.beta = gui.add_number(L["beta_s"], 4.11e-5, min=0.0, step=1e-6,
+                                       hint="Stiffness-proportional damping β (s); the paper's 4.11e-5.")
+            self.xi1 = gui.add_number(L["xi1"], 0.01, min=0.0, step=0.001, visible=False,
+                                      hint="Damping ratio of mode 1 (0.01 = 1 % of critical).")
+            self.xi2 = gui.add_number(L["xi2"], 0.01, min=0.0, step=0.001, visible=False,
+                                      hint="Damping ratio of mode 2 (0.01 = 1 % of critical).")
             self.static_md = gui.add_markdown("")
-        with gui.add_folder("2 · Modes"):
-            self.shown_mode = gui.add_slider("Show mode", 1, 10, 1, 1)
+        with self._tab("Modes"):
+            self.shown_mode = gui.add_slider("Show mode", 1, 10, 1, 1,
+                                             hint="Which mode the 3D view animates (1 = the slowest).")
             self.mode_md = gui.add_markdown("")
             with gui.add_folder("All frequencies", expand_by_default=False):
                 self.freq_md = gui.add_markdown("")
-        with gui.add_folder("3 · Control"):
-            self.sensor = gui.add_slider("Sensor r", 1, 10, 1, 10)
-            self.actuator = gui.add_slider("Actuator q", 1, 10, 1, 1)
-            self.mode = gui.add_slider("Control mode d", 1, 10, 1, 1)
-            self.sigma = gui.add_slider("Target σ (1/s)", 0.1, 50.0, 0.1, 5.0)
-            self.omega_auto = gui.add_checkbox("Ω = ω_d", True)
-            self.omega = gui.add_number("Ω (rad/s)", 100.0, min=0.0, step=0.1, disabled=True)
+        with self._tab("Control"):
+            self.sensor = gui.add_slider(L["sensor"], 1, 10, 1, 10,
+                                         hint="Element r whose displacement y_r is measured (1 = at the clamp, "
+                                              "N = free end).")
+            self.actuator = gui.add_slider(L["actuator"], 1, 10, 1, 1,
+                                           hint="Element q where the control force u acts (1 = at the clamp, "
+                                                "N = free end).")
+            self.mode = gui.add_slider(L["mode"], 1, 10, 1, 1,
+                                       hint="Mode d whose pole the design moves (1 = the slowest mode).")
+            self.sigma = gui.add_slider(
+                L["sigma_per_s"], 0.1, 50.0, 0.1, 5.0,
+                hint="Target decay rate σ of mode d: its vibration should die away like e^(−σt). The "
+                     "beam's own damping gives mode 1 about 0.55 1/s.")
+            self.omega_auto = gui.add_checkbox(
+                "Ω = ω_d", True, hint="Place the pole at the mode's own frequency ω_d (as the paper). "
+                                      "Untick to choose Ω yourself.")
+            self.omega = gui.add_number(L["omega_rad_s"], 100.0, min=0.0, step=0.1, visible=False,
+                                        hint="Target damped frequency Ω of mode d: the pole goes to s = −σ ± iΩ.")
             self.design_damped = gui.add_checkbox(
                 "Design on damped model", False,
                 hint="Off: against the undamped receptance, as the paper (the pole lands exactly "
                      "only without damping). On: the pole lands exactly in the damped loop.")
             self.manual = gui.add_checkbox("Gains by hand", False,
-                                           hint="Use F and T below instead of the pole-placement design.")
-            self.manual_F = gui.add_number("F (N/m)", 70.89, step=0.01, visible=False)
-            self.manual_T = gui.add_number("T (N s/m)", 20.71, step=0.01, visible=False)
+                                           hint="Use F and T below instead of the pole-placement design "
+                                                "(they start from the current design).")
+            self.manual_F = gui.add_number(L["F"], 70.89, step=0.01, visible=False,
+                                           hint="Proportional gain F: force per metre of sensor displacement.")
+            self.manual_T = gui.add_number(L["T"], 20.71, step=0.01, visible=False,
+                                           hint="Derivative gain T: force per m/s of sensor velocity.")
             self.design_md = gui.add_markdown("")
             self.verdict_md = gui.add_markdown("")
             self.pole_map = gui.add_image(np.full((2, 2, 3), 255, np.uint8), label="Pole map (upper half-plane)",
@@ -83,20 +125,36 @@ class Panels:
                 scales={**_NUM, "y": {"distr": 4, "asinh": 1}}, aspect=1.6)
             with gui.add_folder("Poles per mode", expand_by_default=False):
                 self.pole_md = gui.add_markdown("")
-        with gui.add_folder("4 · Simulation"):
-            self.scenario = gui.add_dropdown("Load case", tuple(SCENARIOS),
-                                             hint="Or drag the blue beam sideways and let go.")
-            self.load_element = gui.add_slider("Load at element", 1, 10, 1, 10)
-            self.force = gui.add_number("Force (N) / impulse (N s)", 9.81, step=0.01)
-            self.frequency = gui.add_number("Harmonic frequency (Hz)", 10.0, min=0.0, step=0.1, visible=False)
-            self.method = gui.add_dropdown("Integrator", tuple(METHODS))
-            self.newmark_dt = gui.add_number("Newmark step (s)", 1e-4, min=1e-6, max=1e-3, step=1e-5)
-            self.duration = gui.add_slider("Duration (s)", 0.2, 5.0, 0.1, 1.0)
-            self.play = gui.add_button("▶ Play")
-            self.pause = gui.add_button("❚❚ Pause")
-            self.reset = gui.add_button("↺ Reset")
-            self.speed = gui.add_slider("Playback speed (log₁₀)", -3.0, 0.0, 0.1, -1.3)
+        with self._tab("Simulate"):
+            self.summary_md = gui.add_markdown("")
+            self.scenario = gui.add_dropdown(L["scenario"], tuple(SCENARIOS),
+                                             hint="How the beam is set moving: released from a held force "
+                                                  "(the paper's 9.81 N at the tip), a kick, a step or a "
+                                                  "harmonic force. Or drag the blue beam sideways and let go.")
+            self.load_element = gui.add_slider(L["load_element"], 1, 10, 1, 10,
+                                               hint="Element where the load acts (1 = at the clamp, N = tip).")
+            self.force = gui.add_number(L["force_n"], 9.81, step=0.01,
+                                        hint="Size of the load: a force in N (an impulse in N s for a kick).")
+            self.frequency = gui.add_number(L["frequency_hz"], 10.0, min=0.0, step=0.1, visible=False,
+                                            hint="Frequency of the harmonic force.")
+            self.method = gui.add_dropdown(L["method"], tuple(METHODS),
+                                           hint="Newmark's average acceleration (as the paper) or the exact "
+                                                "solution of the linear equations.")
+            self.newmark_dt = gui.add_number(L["newmark_dt_s"], 1e-4, min=1e-6, max=1e-3, step=1e-5,
+                                             hint="Newmark time step (1e-6…1e-3 s); the paper's 1e-4 s.")
+            self.duration = gui.add_slider(L["duration_s"], 0.2, 5.0, 0.1, 1.0,
+                                           hint="Simulated time. 3 s shows the paper's design's spillover.")
+            self.force_limit = gui.add_number(
+                L["force_limit_n"], 0.0, min=0.0, step=0.5,
+                hint="The largest force the actuator can give (N); 0 = no limit. A limit saturates the "
+                     "controller: the loop becomes nonlinear and Newmark is stepped (slower).")
+            self.play = gui.add_button("▶ Play", hint="Play the simulation (AVC off beside on).")
+            self.pause = gui.add_button("❚❚ Pause", hint="Hold the beams where they are.")
+            self.reset = gui.add_button("↺ Reset", hint="Back to t = 0.")
+            self.speed = gui.add_slider("Playback speed (log₁₀)", -3.0, 0.0, 0.1, -1.3,
+                                        hint="Slow motion: −1.3 plays one simulated second in 20 s.")
             self.time_md = gui.add_markdown("")
+            self.force_md = gui.add_markdown("")
             self.tip_plot = gui.add_uplot(
                 (np.zeros(2), np.zeros(2), np.zeros(2)),
                 (uplot.Series(label="t (s)"), uplot.Series(label="tip, AVC on (mm)", stroke="#1f6fc0", width=2),
@@ -106,30 +164,71 @@ class Panels:
                 (np.zeros(2), np.zeros(2)),
                 (uplot.Series(label="t (s)"), uplot.Series(label="control force (N)", stroke="#d0501e", width=2)),
                 title="Control force u(t)", scales=_NUM, aspect=2.0)
-        with gui.add_folder("Display"):
-            self.auto_exaggeration = gui.add_checkbox("Automatic exaggeration", True)
-            self.exaggeration = gui.add_slider("Exaggeration (log₁₀)", 0.0, 6.0, 0.1, 2.0)
+        self._tab("Explore")  # filled by Explore
+        with self._tab("Lesson"):
+            self.lesson_steps = tuple(gui.add_button(title) for title in lesson_titles)
+            with gui.add_folder("Presets", expand_by_default=False):
+                self.presets = {name: gui.add_button(name, hint="Set every input to this case.")
+                                for name in PRESETS}
+        with gui.add_folder("3D view"):
+            self.save_png = gui.add_button("Save 3D view (PNG)",
+                                           hint="The 3D view as this browser draws it, downloaded to it.")
+            self.save_gif = gui.add_button("Save simulation (animated GIF)",
+                                           hint="The current simulation, AVC off beside on, rendered frame by "
+                                                "frame by this browser and downloaded to it (a few seconds).")
+            self.export_md = gui.add_markdown("")
+            self.auto_exaggeration = gui.add_checkbox("Automatic exaggeration", True,
+                                                      hint="Scale displacements so the largest is 15 % of L.")
+            self.exaggeration = gui.add_slider("Exaggeration (log₁₀)", 0.0, 6.0, 0.1, 2.0,
+                                               hint="Displacements drawn 10^x times larger (when not automatic).")
             self.display_md = gui.add_markdown("")
-        with gui.add_folder("Advanced: geometry and material", expand_by_default=False):
-            self.length = gui.add_number("Length L (m)", 0.5, min=0.01, step=0.01)
-            self.width = gui.add_number("Width b (m)", 0.04, min=0.001, step=0.001)
-            self.height = gui.add_number("Thickness h (m)", 0.005, min=0.0001, step=0.0001)
-            self.youngs = gui.add_number("Young's modulus E (GPa)", 210.0, min=0.001, step=1.0)
-            self.density = gui.add_number("Density ρ (kg/m³)", 7800.0, min=1.0, step=10.0)
-            self.gravity = gui.add_number("Gravity g (m/s²)", 9.81, min=0.0, step=0.01)
+        with self.tabs["Beam"]:
+            with gui.add_folder("Geometry and material", expand_by_default=False):
+                self.length = gui.add_number(L["length_m"], 0.5, min=0.01, step=0.01, hint="Beam length.")
+                self.width = gui.add_number(L["width_m"], 0.04, min=0.001, step=0.001, hint="Beam width.")
+                self.height = gui.add_number(L["height_m"], 0.005, min=0.0001, step=0.0001,
+                                             hint="Beam thickness (in the direction it bends).")
+                self.youngs = gui.add_number("Young's modulus E (GPa)", 210.0, min=0.001, step=1.0,
+                                             hint="Steel: 210 GPa (the paper gives no material).")
+                self.density = gui.add_number(L["density_kg_m3"], 7800.0, min=1.0, step=10.0,
+                                              hint="Steel: 7800 kg/m³.")
+                self.gravity = gui.add_number(L["gravity_m_s2"], 9.81, min=0.0, step=0.01,
+                                              hint="Gravity for the self-weight sag (Beam tab only).")
         self.params_inputs = (self.n, self.stiffness, self.damping, self.alpha, self.beta, self.xi1,
                               self.xi2, self.sensor, self.actuator, self.mode, self.sigma, self.omega_auto,
-                              self.omega, self.design_damped, self.manual, self.manual_F, self.manual_T, self.scenario, self.load_element, self.force, self.frequency,
-                              self.method, self.newmark_dt,
-                              self.duration, self.length, self.width, self.height, self.youngs,
-                              self.density, self.gravity)
-        self.view_inputs = (self.view, self.shown_mode, self.auto_exaggeration, self.exaggeration, self.speed)
-        self._n_shown = 10
+                              self.omega, self.design_damped, self.manual, self.manual_F, self.manual_T,
+                              self.scenario, self.load_element, self.force, self.frequency, self.method,
+                              self.newmark_dt, self.duration, self.force_limit, self.length, self.width,
+                              self.height, self.youngs, self.density, self.gravity)
+        self.view_inputs = (self.tab, self.shown_mode, self.auto_exaggeration, self.exaggeration, self.speed)
+        self.shown_tab = ""
+        self.on_state = lambda state: None  # set by the Laboratory: apply a loaded lab state
+
+    def apply_state(self, state: dict) -> None:
+        """Apply a loaded lab state (beamavc_core.export.load_lab_state) as one change."""
+        self.on_state(state)
+
+    def _tab(self, name: str):
+        """An unframed container, shown only while its tab is selected, opened by a one-line intro."""
+        container = self.gui.add_folder(None, visible=False)
+        self.tabs[name] = container
+        with container:
+            self.gui.add_markdown(f"**{name}** — {_INTRO[name]}")
+        return container
+
+    def show_tab(self, name: str) -> None:
+        """Show only the container of tab `name`."""
+        if name == self.shown_tab:
+            return
+        for tab, container in self.tabs.items():
+            container.visible = tab == name
+        self.shown_tab = name
 
     def read_params(self) -> Params:
         v = lambda handle: number(handle.value)  # noqa: E731
         beam = (v(self.length), v(self.width), v(self.height), v(self.youngs) * 1e9, v(self.density),
                 v(self.gravity))
+        limit = v(self.force_limit)
         return Params(
             n=whole(self.n.value), stiffness=str(self.stiffness.value), beam=beam,
             damping_fit=self.damping.value == _DAMPING[1], alpha_per_s=v(self.alpha),
@@ -141,102 +240,75 @@ class Panels:
             scenario=SCENARIOS.get(self.scenario.value, str(self.scenario.value)), force_n=v(self.force),
             load_element=element_index(self.load_element.value), frequency_hz=v(self.frequency),
             method=METHODS.get(self.method.value, str(self.method.value)), newmark_dt_s=v(self.newmark_dt),
-            design_on_damped=bool(self.design_damped.value), duration_s=v(self.duration))
+            design_on_damped=bool(self.design_damped.value), duration_s=v(self.duration),
+            force_limit_n=None if limit == 0 else limit)
 
-    def read_view(self) -> ViewParams:
-        view = self.view.value if self.view.value in VIEWS else "Control"
+    def read_view(self, current: ViewParams) -> ViewParams:
+        """The display settings; an unknown tab name (a hostile client) keeps the current tab."""
+        tab = self.tab.value if self.tab.value in TABS else current.tab
         speed = number(self.speed.value)
         exaggeration = number(self.exaggeration.value)
-        return ViewParams(view=view, shown_mode=element_index(self.shown_mode.value),
+        return ViewParams(tab=tab, shown_mode=element_index(self.shown_mode.value),
                           auto_exaggeration=bool(self.auto_exaggeration.value),
                           log10_exaggeration=min(max(exaggeration, 0.0), 6.0) if math.isfinite(exaggeration) else 2.0,
                           speed=10 ** min(max(speed, -3.0), 0.0) if math.isfinite(speed) else 0.05)
 
-    def follow_n(self) -> None:
-        """Keep r, q, d and the shown mode at the same place along the beam when N changes."""
-        new_n, old_n = whole(self.n.value), self._n_shown
-        if not 1 <= new_n <= 200 or new_n == old_n:
-            return
-        self._n_shown = new_n
+    def set_n(self, n: int) -> None:
+        """Every element/mode slider ends at N."""
         for handle in (self.sensor, self.actuator, self.load_element, self.mode, self.shown_mode):
-            handle.max = new_n
-            is_place = handle in (self.sensor, self.actuator, self.load_element)
-            k = whole(handle.value)
-            handle.value = remap_element(k, old_n, new_n) if is_place else min(max(k, 1), new_n)
+            handle.max = n
 
     def follow_switches(self) -> None:
         fit = self.damping.value == _DAMPING[1]
         self.alpha.visible = self.beta.visible = not fit
         self.xi1.visible = self.xi2.visible = fit
-        self.omega.disabled = bool(self.omega_auto.value)
+        self.omega.visible = not self.omega_auto.value
         self.manual_F.visible = self.manual_T.visible = bool(self.manual.value)
         self.frequency.visible = SCENARIOS.get(self.scenario.value) == "harmonic"
         self.newmark_dt.visible = METHODS.get(self.method.value) == "newmark"
 
-    def apply(self, p: Params) -> None:
-        """Set the inputs to a preset (each assignment fires its callbacks)."""
+    def write(self, p: Params) -> None:
+        """Show Params p in the inputs (the caller silences their callbacks)."""
+        self.set_n(p.n)
         self.n.value = p.n
         self.stiffness.value = p.stiffness
         self.damping.value = _DAMPING[1] if p.damping_fit else _DAMPING[0]
         self.alpha.value, self.beta.value = p.alpha_per_s, p.beta_s
+        self.xi1.value, self.xi2.value = p.xi1, p.xi2
         self.sensor.value, self.actuator.value = gui_number(p.sensor), gui_number(p.actuator)
         self.load_element.value = gui_number(p.load_element)
         self.mode.value, self.sigma.value = gui_number(p.mode), p.sigma_per_s
         self.omega_auto.value = p.omega_rad_s is None
+        if p.omega_rad_s is not None:
+            self.omega.value = p.omega_rad_s
         self.design_damped.value = p.design_on_damped
         self.manual.value = p.gains is not None
         if p.gains is not None:
             self.manual_F.value, self.manual_T.value = p.gains
-        self.xi1.value, self.xi2.value = p.xi1, p.xi2
         self.scenario.value = _key(SCENARIOS, p.scenario)
         self.method.value = _key(METHODS, p.method)
         self.force.value, self.frequency.value = p.force_n, p.frequency_hz
         self.newmark_dt.value, self.duration.value = p.newmark_dt_s, p.duration_s
+        self.force_limit.value = 0.0 if p.force_limit_n is None else p.force_limit_n
         length, width, height, youngs, density, gravity = p.beam
         for handle, value in ((self.length, length), (self.width, width), (self.height, height),
                               (self.youngs, youngs / 1e9), (self.density, density), (self.gravity, gravity)):
             handle.value = value
-
-    def apply_state(self, state: dict) -> None:
-        """Set the inputs to a loaded lab state (beamavc_core.export.load_lab_state)."""
-        beam, damping = state["beam"], state["damping"]
-        self.n.value = state["n"]
-        self.stiffness.value = state["stiffness"]
-        self.damping.value = _DAMPING[0]
-        self.alpha.value = 0.0 if damping is None else damping.alpha_per_s
-        self.beta.value = 0.0 if damping is None else damping.beta_s
-        for handle, value in ((self.length, beam.length_m), (self.width, beam.width_m),
-                              (self.height, beam.height_m), (self.youngs, beam.youngs_modulus_pa / 1e9),
-                              (self.density, beam.density_kg_m3), (self.gravity, beam.gravity_m_s2)):
-            handle.value = value
-        self.sensor.value, self.actuator.value = gui_number(state["sensor"]), gui_number(state["actuator"])
-        self.mode.value, self.sigma.value = gui_number(state["mode"]), state["sigma_per_s"]
-        self.omega_auto.value = False
-        self.omega.value = state["omega_rad_s"]
-        self.design_damped.value = state["design_on"] == "damped"
-        self.manual.value = False
-        sc = state["scenario"]
-        if sc is not None:
-            self.scenario.value = _key(SCENARIOS, sc.kind)
-            self.load_element.value = gui_number(state["n"] - 1 if sc.element is None else sc.element)
-            self.force.value = sc.force_n
-            if sc.frequency_hz is not None:
-                self.frequency.value = sc.frequency_hz
+        self.follow_switches()
 
     def show(self, snap: Snapshot, view: ViewParams) -> None:
-        """All readouts that depend only on the snapshot."""
+        """All readouts that depend only on the snapshot (no input is written)."""
         self.static_md.content = plots.static_md(snap)
         self.show_mode(snap, view)
         self.freq_md.content = plots.frequency_table_md(snap)
         self.design_md.content = plots.design_md(snap)
-        self.verdict_md.content = plots.verdict_md(snap)
+        force = plots.force_md(snap)
+        self.verdict_md.content = plots.verdict_md(snap) + (f"  \n{force}" if "⚠" in force else "")
+        self.summary_md.content = plots.summary_md(snap)
+        self.force_md.content = force
         self.pole_md.content = plots.pole_table_md(snap)
         self.pole_map.image = plots.pole_map_image(snap)
         self.decay_plot.data = plots.decay_data(snap)
-        if self.omega_auto.value:
-            self.omega.value = round(float(snap.modes.omega_rad_s[snap.params.mode]), 3)
-        if snap.design is not None and not self.manual.value:  # start hand-tuning from the design
-            self.manual_F.value, self.manual_T.value = round(snap.design.F, 6), round(snap.design.T, 6)
 
     def show_mode(self, snap: Snapshot, view: ViewParams) -> None:
         self.mode_md.content = plots.mode_md(snap, min(view.shown_mode, snap.params.n - 1))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 
 from beamavc_core import Beam
 from beamavc_core.export import BEAM_FIELDS
@@ -16,6 +17,30 @@ SCENARIOS = {
 }
 METHODS = {"Newmark (as the paper)": "newmark", "Exact (closed form)": "exact"}
 VIEWS = ("Static", "Mode", "Control")
+TABS = ("Beam", "Modes", "Control", "Simulate", "Explore", "Lesson")
+VIEW_OF_TAB = {"Beam": "Static", "Modes": "Mode"}  # every other tab shows AVC on beside off
+LOAD_WARN_FACTOR = 5.0  # a peak control force above this many times the applied load is flagged
+
+# The GUI's label of every Params field (and of the core's argument names), used by the panels
+# and by every message the user reads: errors never show internal names.
+LABELS = {
+    "n": "N elements", "stiffness": "Joint stiffness", "alpha_per_s": "α (1/s)", "beta_s": "β (s)",
+    "xi1": "ξ₁", "xi2": "ξ₂", "sensor": "Sensor r", "actuator": "Actuator q", "mode": "Control mode d",
+    "sigma_per_s": "Target σ (1/s)", "omega_rad_s": "Ω (rad/s)", "F": "F (N/m)", "T": "T (N s/m)",
+    "scenario": "Load case", "load_element": "Load at element", "force_n": "Force (N) / impulse (N s)",
+    "frequency_hz": "Harmonic frequency (Hz)", "method": "Integrator", "newmark_dt_s": "Newmark step (s)",
+    "dt_s": "Newmark step (s)", "duration_s": "Duration (s)", "force_limit_n": "Actuator force limit (N)",
+    "length_m": "Length L (m)", "width_m": "Width b (m)", "height_m": "Thickness h (m)",
+    "youngs_modulus_pa": "Young's modulus E (in Pa)", "density_kg_m3": "Density ρ (kg/m³)",
+    "gravity_m_s2": "Gravity g (m/s²)", "element": "Load at element", "f2_hz": "f₂ (Hz)",
+}
+_CORE_NAMES = sorted((name for name in LABELS if len(name) > 1), key=len, reverse=True)  # F, T stay F, T
+_INTERNAL = re.compile(r"\b(" + "|".join(_CORE_NAMES) + r")\b(?=\s*(=|must|needs))")
+
+
+def gui_words(message: str) -> str:
+    """A core message with its argument names replaced by the GUI's labels."""
+    return _INTERNAL.sub(lambda m: LABELS[m.group(1)], message)
 
 
 def whole(value) -> int:
@@ -42,12 +67,19 @@ def gui_number(index: int) -> int:
     return index + 1
 
 
+def position_of(number: int, n: int) -> float:
+    """Where 1-based element `number` of n ends, as a fraction of the length (its coordinate y)."""
+    return min(max(number, 1), n) / n
+
+
+def element_at(position: float, n: int) -> int:
+    """The 1-based element of n whose end is nearest at or beyond `position` (fraction of L)."""
+    return min(max(math.ceil(position * n - 1e-9), 1), n)
+
+
 def remap_element(number: int, old_n: int, new_n: int) -> int:
     """1-based element number at the same place along the beam after N changes."""
-    fraction = min(max(number, 1), old_n) / old_n
-    return min(max(math.ceil(fraction * new_n - 1e-9), 1), new_n)
-
-
+    return element_at(position_of(number, old_n), new_n)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,17 +108,23 @@ class Params:
     newmark_dt_s: float = 1e-4
     design_on_damped: bool = False
     duration_s: float = 1.0
+    force_limit_n: float | None = None  # actuator saturation [N]; None: no limit
 
 
 @dataclasses.dataclass(frozen=True)
 class ViewParams:
     """Display-only settings: changing them never recomputes."""
 
-    view: str = "Control"
+    tab: str = "Control"
     shown_mode: int = 0
     auto_exaggeration: bool = True
     log10_exaggeration: float = 2.0
     speed: float = 0.05
+
+    @property
+    def view(self) -> str:
+        """What the 3D view shows: "Static", "Mode" or "Control" (AVC on beside off)."""
+        return VIEW_OF_TAB.get(self.tab, "Control")
 
 
 PRESETS = {
@@ -99,32 +137,39 @@ PRESETS = {
 
 
 def problems(p: Params) -> list[str]:
-    """Human messages for values the app rejects before calling the core."""
+    """Human messages, in the GUI's words, for values the app rejects before calling the core."""
+    L = LABELS
     out = []
-    floats = {"σ (target decay)": p.sigma_per_s, "α": p.alpha_per_s, "β": p.beta_s,
-              "ξ₁": p.xi1, "ξ₂": p.xi2, "force": p.force_n, "harmonic frequency": p.frequency_hz,
-              "duration": p.duration_s, "Newmark time step": p.newmark_dt_s}
-    floats.update(zip(BEAM_FIELDS, p.beam))
+    floats = {L[name]: getattr(p, name) for name in ("sigma_per_s", "alpha_per_s", "beta_s", "xi1", "xi2",
+                                                     "force_n", "frequency_hz", "duration_s", "newmark_dt_s")}
+    floats.update((L[name], value) for name, value in zip(BEAM_FIELDS, p.beam))
     if p.omega_rad_s is not None:
-        floats["Ω"] = p.omega_rad_s
+        floats[L["omega_rad_s"]] = p.omega_rad_s
     if p.gains is not None:
-        floats["F"], floats["T"] = p.gains
+        floats[L["F"]], floats[L["T"]] = p.gains
+    if p.force_limit_n is not None:
+        floats[L["force_limit_n"]] = p.force_limit_n
     for name, value in floats.items():
         if not math.isfinite(value):
             out.append(f"{name} = {value} is not a finite number; enter a real value.")
     if not 1 <= p.n <= 200:
-        out.append(f"N = {p.n:.6g} is outside 1…200.")
-    for name, value, allowed in (("Load case", p.scenario, SCENARIOS.values()),
-                                 ("Integrator", p.method, METHODS.values()),
-                                 ("Joint stiffness", p.stiffness, ("paper", "consistent"))):
+        out.append(f"{L['n']} = {p.n:.6g} is outside 1…200.")
+    for name, value, allowed in ((L["scenario"], p.scenario, SCENARIOS.values()),
+                                 (L["method"], p.method, METHODS.values()),
+                                 (L["stiffness"], p.stiffness, ("paper", "consistent"))):
         if value not in allowed:
             out.append(f"{name} {str(value)[:40]!r} is not one of {', '.join(allowed)}.")
-    for name, idx in (("Sensor r", p.sensor), ("Actuator q", p.actuator), ("Mode d", p.mode),
-                      ("Load element", p.load_element)):
+    for name in ("sensor", "actuator", "mode", "load_element"):
+        idx = getattr(p, name)
         if not 0 <= idx < p.n:
-            out.append(f"{name} = {gui_number(idx):.6g} is outside 1…N = {p.n:.6g}.")
+            out.append(f"{L[name]} = {gui_number(idx):.6g} is outside 1…N = {p.n:.6g}.")
     if not 0.05 <= p.duration_s <= 10:
-        out.append(f"Duration = {p.duration_s} s is outside 0.05…10 s.")
+        out.append(f"{L['duration_s']} = {p.duration_s} s is outside 0.05…10 s.")
     if not 1e-6 <= p.newmark_dt_s <= 1e-3:
-        out.append(f"Newmark time step = {p.newmark_dt_s} s is outside 1e-6…1e-3 s.")
+        out.append(f"{L['newmark_dt_s']} = {p.newmark_dt_s} s is outside 1e-6…1e-3 s.")
+    if p.force_limit_n is not None and p.force_limit_n < 0:
+        out.append(f"{L['force_limit_n']} = {p.force_limit_n} N is negative; enter 0 for no limit or a force > 0.")
+    if p.force_limit_n is not None and p.method != "newmark":
+        out.append(f"{L['force_limit_n']} needs {L['method']} = Newmark: a saturating actuator makes the "
+                   "loop nonlinear, so there is no closed form.")
     return out

@@ -8,10 +8,11 @@ import numpy as np
 
 from beamavc_core import euler_bernoulli_tip_deflection_m
 from beamavc_core.closed_loop import open_loop_poles
+from beamavc_core.report import PAPER_SECTION5, PAPER_TAB1_HZ
 
 from .compute import Snapshot
 from .polemap import pole_map
-from .params import gui_number
+from .params import LOAD_WARN_FACTOR, Params, gui_number
 from .scene import finite
 
 DISPLAY_MODE_HZ = 0.5  # an animated mode is slowed down to this apparent frequency
@@ -48,9 +49,14 @@ def mode_md(snap: Snapshot, k: int) -> str:
 
 
 def frequency_table_md(snap: Snapshot) -> str:
-    rows = ["| mode | f (Hz) | E–B (Hz) | nodes |", "|---:|---:|---:|---:|"]
+    """Every mode's frequency beside Euler–Bernoulli's (and the paper's printed Tab. 1 for its case)."""
+    p = snap.params
+    paper = p.n == len(PAPER_TAB1_HZ) and p.beam == Params().beam and p.stiffness == "paper"
+    rows = ["| mode | f (Hz) | E–B (Hz) | nodes |" + (" paper Tab. 1 (Hz) |" if paper else ""),
+            "|---:|---:|---:|---:|" + ("---:|" if paper else "")]
     for k, f in enumerate(snap.modes.f_hz):
-        rows.append(f"| {gui_number(k)} | {fmt(f)} | {fmt(snap.eb_hz[k])} | {int(snap.modes.node_counts[k])} |")
+        rows.append(f"| {gui_number(k)} | {fmt(f)} | {fmt(snap.eb_hz[k])} | {int(snap.modes.node_counts[k])} |"
+                    + (f" {fmt(PAPER_TAB1_HZ[k])} |" if paper else ""))
     return "\n".join(rows)
 
 
@@ -62,9 +68,54 @@ def design_md(snap: Snapshot) -> str:
                 "(no pole placed; uncheck *Gains by hand* to design)")
     if d is None:
         return f"{head}  \n**No controller:** {snap.design_error}"
-    return (f"{head}  \n**F = {fmt(d.F)} N/m, T = {fmt(d.T)} N s/m**  \n"
-            f"target pole s = −{fmt(d.sigma_per_s)} ± {fmt(d.omega_rad_s)} i s⁻¹  \n"
+    text = (f"{head}  \n**F = {fmt(d.F)} N/m, T = {fmt(d.T)} N s/m**  \n"
+            f"target pole s = −{fmt(d.sigma_per_s)} ± {fmt(d.omega_rad_s)} i s⁻¹ "
+            f"(Ω = {fmt(d.omega_rad_s)} rad/s{' = ω_d' if p.omega_rad_s is None else ''})  \n"
             f"(single-mode estimate: F = {fmt(d.single_mode_F)}, T = {fmt(d.single_mode_T)})")
+    if _is_paper_case(p):
+        text += (f"  \nThe paper printed F = {PAPER_SECTION5['F']}, T = {PAPER_SECTION5['T']}: its F matches "
+                 "the design on the damped model, its T the undamped one (Lesson step 3).")
+    return text
+
+
+def _is_paper_case(p) -> bool:
+    """The paper's Section 5 case: N = 5, r = 5, q = 1, mode 1, σ = 5 at Ω = ω₁, default beam."""
+    case = PAPER_SECTION5
+    return (p.n, p.sensor, p.actuator, p.mode, p.sigma_per_s, p.omega_rad_s, p.beam, p.stiffness) == (
+        case["n"], case["sensor"], case["actuator"], case["mode"], 5.0, None, Params().beam, "paper")
+
+
+def summary_md(snap: Snapshot) -> str:
+    """One line on the controller the simulation uses (its design is in the Control tab)."""
+    p, cl = snap.params, snap.loop
+    head = f"r = {gui_number(p.sensor)}, q = {gui_number(p.actuator)}"
+    if cl is None:
+        return f"{head}: **no controller** (see the Control tab) — the blue beam is uncontrolled."
+    verdict = "stable" if cl.stable else "**UNSTABLE**"
+    return f"{head}, F = {fmt(cl.F)} N/m, T = {fmt(cl.T)} N s/m: closed loop {verdict}."
+
+
+def force_md(snap: Snapshot) -> str:
+    """Peak control force against the applied load and the actuator limit, with warnings."""
+    p, m = snap.params, snap.motion
+    if snap.loop is None:
+        return ""
+    peak = m.peak_force_n
+    load = abs(p.force_n) if p.scenario != "impulse" else 0.0
+    unit = "N s" if p.scenario == "impulse" else "N"
+    text = (f"Load: {p.scenario} of {fmt(p.force_n)} {unit} at element {gui_number(p.load_element)}.  \n"
+            f"Peak control force {fmt(peak)} N")
+    limit = p.force_limit_n
+    if limit is not None:
+        saturated = float(np.mean(np.abs(m.force_on[: max(len(m.t_s), 1)]) >= limit * (1 - 1e-9)))
+        text += f" (actuator limit {fmt(limit)} N)"
+        if saturated > 0:
+            text += (f"  \n⚠ The controller asks for more than the actuator's {fmt(limit)} N: it is "
+                     f"saturated {fmt(100 * saturated, 3)} % of the time.")
+    if load > 0 and peak > LOAD_WARN_FACTOR * load:
+        text += (f"  \n⚠ The peak control force is {fmt(peak / load, 3)}× the applied load: a real "
+                 "actuator may not give it. Set an actuator force limit in the Simulate tab.")
+    return text
 
 
 def verdict_md(snap: Snapshot) -> str:

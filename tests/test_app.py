@@ -149,7 +149,7 @@ def test_r_and_q_follow_n_along_the_beam(lab):
     assert lab.snapshot.params.sensor == 4 and lab.snapshot.params.actuator == 1
     p.n.value = 200
     settle(lab)
-    assert (p.sensor.value, p.actuator.value) == (200, 80)
+    assert (p.sensor.value, p.actuator.value) == (200, 60)  # q = 3 of 10 is at 0.3 L, kept through N = 5
     assert lab.snapshot.params.n == 200 and lab.snapshot.design is not None
 
 
@@ -189,7 +189,7 @@ def test_impossible_design_is_explained_and_beam_still_shown(lab):
 
 
 def test_play_moves_the_beam_and_force_arrow(lab):
-    lab.panels.view.value = "Control"
+    lab.panels.tab.value = "Simulate"
     settle(lab, 0.2)
     before = np.array(lab.scene.on.mesh.batched_positions)
     lab.panels.speed.value = -1.0
@@ -241,12 +241,12 @@ def test_scene_is_one_batched_mesh_resized_with_n(lab):
 
 
 def test_views_switch_orientation(lab):
-    for view, vertical in (("Static", False), ("Mode", True), ("Control", True)):
-        lab.panels.view.value = view
+    for tab, vertical in (("Beam", False), ("Modes", True), ("Control", True), ("Simulate", True)):
+        lab.panels.tab.value = tab
         settle(lab, 0.2)
         pos = np.array(lab.scene.on.mesh.batched_positions)
         spread = np.ptp(pos, axis=0)
-        assert (spread[2] > spread[0]) == vertical, view
+        assert (spread[2] > spread[0]) == vertical, tab
         assert "Exaggeration ×" in lab.panels.display_md.content
 
 
@@ -273,7 +273,7 @@ def test_no_non_finite_text_reaches_the_browser(lab):
     settle(lab, 0.2)
     for md in (lab.panels.status, lab.panels.design_md, lab.panels.pole_md, lab.panels.verdict_md):
         assert "nan" not in md.content.lower() or "= nan" in md.content
-    assert "α = inf" in lab.panels.status.content
+    assert "α (1/s) = inf" in lab.panels.status.content  # the GUI's label
 
 
 def test_pure_helpers():
@@ -296,6 +296,7 @@ def test_drag_bends_the_beam_and_release_simulates_from_there(lab):
 
     from app.scene import control_layouts
 
+    lab.panels.tab.value = "Simulate"
     settle(lab, 0.2)
     snap = lab.snapshot
     lay = control_layouts(snap.modes.model.beam.length_m)[0]

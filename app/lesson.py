@@ -1,0 +1,205 @@
+"""The guided lesson: steps as data, one function applies a step.
+
+Every number a step states is computed here from `beamavc_core` when the step is shown, or
+is one of the paper's printed values (named as such, from `beamavc_core.report`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from typing import Callable
+
+import numpy as np
+
+import beamavc_core as core
+from beamavc_core.placement import placement_map
+from beamavc_core.report import PAPER_SECTION5, PAPER_TAB1_HZ
+
+from .params import Params, gui_number
+from .plots import fmt
+
+PAPER = Params(n=PAPER_SECTION5["n"], sensor=PAPER_SECTION5["sensor"], actuator=PAPER_SECTION5["actuator"],
+               mode=PAPER_SECTION5["mode"], sigma_per_s=5.0, load_element=PAPER_SECTION5["n"] - 1)
+PAPER_GAINS = (PAPER_SECTION5["F"], PAPER_SECTION5["T"])
+COLLOCATED = Params(n=10, sensor=9, actuator=9, load_element=9)
+LIMIT_N = 0.5  # the actuator force limit of step 7 [N]
+
+
+@dataclasses.dataclass(frozen=True)
+class Step:
+    """One click of the lesson: the inputs, the tab, and what to look at (computed lines)."""
+
+    title: str
+    tab: str
+    params: Params
+    lines: Callable[[], list[str]]
+    shown_mode: int = 0  # 0-based mode the Modes tab animates
+    play: bool = False  # start the simulation once computed
+
+
+def _modes(p: Params, stiffness: str = "paper"):
+    return core.modal_analysis(core.build_model(core.Beam(), p.n, stiffness=stiffness))
+
+
+def _beam() -> list[str]:
+    model = core.build_model(core.Beam(), COLLOCATED.n)
+    tip = float(core.self_weight_deflection(model)[-1])
+    eb = core.euler_bernoulli_tip_deflection_m(core.Beam(), self_weight=True)
+    beam = core.Beam()
+    return [f"A steel strip {fmt(beam.length_m * 1e3)} × {fmt(beam.width_m * 1e3)} × "
+            f"{fmt(beam.height_m * 1e3)} mm cut into N = {COLLOCATED.n} rigid elements joined by springs; "
+            "element 1 is at the clamp, element N at the free end.",
+            f"Lying flat it sags under its own weight: the tip drops {fmt(-tip * 1e3)} mm "
+            f"(Euler–Bernoulli beam theory, q L⁴ / 8EI: {fmt(-eb * 1e3)} mm).",
+            f"The paper's joints make the chain {fmt(eb / tip, 3)}× stiffer than beam theory: step 2 says why.",
+            "The grey ghost is the straight beam; the sag is drawn exaggerated (factor in the 3D view box)."]
+
+
+def _modes_lines() -> list[str]:
+    n = COLLOCATED.n
+    ours = _modes(COLLOCATED).f_hz
+    eb = core.euler_bernoulli_frequencies_hz(core.Beam(), n)
+    consistent = _modes(COLLOCATED, "consistent").f_hz
+    rows = ["| mode | paper Tab. 1 (Hz) | ours (Hz) | Euler–Bernoulli (Hz) |", "|---:|---:|---:|---:|"]
+    rows += [f"| {k + 1} | {fmt(PAPER_TAB1_HZ[k])} | {fmt(ours[k])} | {fmt(eb[k])} |" for k in range(4)]
+    return [f"Our N = {n} chain beside the paper's printed Tab. 1 (modes 1–4; all {n} under *All frequencies*):",
+            "\n".join(rows),
+            f"Mode 1 is {fmt(ours[0] / eb[0], 3)}× beam theory here (the paper's printed value "
+            f"{fmt(PAPER_TAB1_HZ[0] / eb[0], 3)}×): the paper's joint stiffness "
+            f"K_δ = 3EI/ΔL is 3× too stiff, so its frequencies tend to √3 = {fmt(math.sqrt(3), 4)}× "
+            f"Euler–Bernoulli. With K_δ = EI/ΔL (*consistent*, Beam tab) mode 1 is {fmt(consistent[0], 4)} Hz.",
+            "Move *Show mode*: mode n has n − 1 nodes; Explore › Model fidelity shows both kinds converging."]
+
+
+def _designs():
+    modes = _modes(PAPER)
+    kw = dict(sensor=PAPER.sensor, actuator=PAPER.actuator, mode=PAPER.mode, sigma_per_s=PAPER.sigma_per_s)
+    return (modes, core.design_pd(modes, **kw),
+            core.design_pd(modes, damping=core.Rayleigh(), **kw))
+
+
+def _paper_design() -> list[str]:
+    modes, und, dam = _designs()
+    sigma1 = float(core.Rayleigh().sigma(modes.omega_rad_s)[0])
+    pf, pt = PAPER_GAINS
+    return [f"The paper's Section 5: N = {PAPER.n}, sensor r = {gui_number(PAPER.sensor)} (tip), actuator "
+            f"q = {gui_number(PAPER.actuator)} (at the clamp), mode 1's decay raised to σ = "
+            f"{fmt(PAPER.sigma_per_s)} 1/s ({fmt(PAPER.sigma_per_s / sigma1, 3)}× its own {fmt(sigma1, 3)} 1/s), Ω = ω₁.",
+            f"Designed as the paper does (undamped receptance): F = {fmt(und.F)} N/m, T = {fmt(und.T)} N s/m. "
+            f"The paper printed F = {pf}, T = {pt}.",
+            f"Designed on the damped receptance: F = {fmt(dam.F)}, T = {fmt(dam.T)}. The paper's F matches this "
+            "design, its T the undamped one: no single design gives both printed numbers.",
+            "Look at the verdict and the decay plot: mode 1 is where it was asked to be — and the other modes?"]
+
+
+def _loop(p: Params, F: float, T: float, damping=core.Rayleigh()):
+    return core.closed_loop(_modes(p), damping, sensor=p.sensor, actuator=p.actuator, F=F, T=T)
+
+
+def _names(ks) -> str:
+    return ", ".join(str(gui_number(k)) for k in ks) or "none"
+
+
+def _spillover() -> list[str]:
+    F, T = PAPER_GAINS
+    cl, bare = _loop(PAPER, F, T), _loop(PAPER, F, T, None)
+    grow = [k for k in cl.unstable_modes]
+    rate = " ".join(f"mode {gui_number(k)}: σ = {fmt(cl.sigma_closed[k], 3)} 1/s (it grows ×e every "
+                    f"{fmt(-1 / cl.sigma_closed[k], 3)} s)." for k in grow)
+    return [f"The paper's printed gains F = {F}, T = {T} over {fmt(SPILL.duration_s)} s, AVC off (grey) "
+            "beside on (blue).",
+            f"Mode 1 decays at σ = {fmt(cl.sigma_closed[0], 3)} 1/s, but the controller pushes other modes "
+            f"the wrong way — spillover. Growing with the Rayleigh damping: {_names(grow)}. {rate}",
+            f"Without the damping modes {_names(bare.unstable_modes)} would grow.",
+            "Watch the blue tip trace: it calms first, then a faster oscillation builds up (mode 2). "
+            "A short simulation hides this."]
+
+
+def _collocated() -> list[str]:
+    modes = _modes(FIX)
+    d = core.design_pd(modes, sensor=FIX.sensor, actuator=FIX.actuator, mode=FIX.mode, sigma_per_s=FIX.sigma_per_s)
+    cl = _loop(FIX, d.F, d.T)
+    faster = bool(np.all(cl.sigma_closed >= cl.sigma_open - 1e-12))
+    return [f"Put the actuator where the sensor is (r = q = {gui_number(FIX.sensor)}, the tip): "
+            f"F = {fmt(d.F)} N/m, T = {fmt(d.T)} N s/m for the same target.",
+            "Collocated, every mode's residue v_r·v_q = v_r² is ≥ 0: velocity feedback removes energy from "
+            "every mode, so spillover cannot destabilise one.",
+            f"Closed loop {'stable' if cl.stable else 'UNSTABLE'}; spectral abscissa "
+            f"{fmt(cl.spectral_abscissa, 3)} 1/s; every mode decays at least as fast as uncontrolled: "
+            f"{'yes' if faster else 'no'}.",
+            "Compare the two tip traces over 3 s; the Control tab lists every mode's σ before and after."]
+
+
+def _placement() -> list[str]:
+    p = COLLOCATED
+    m = placement_map(_modes(p), core.Rayleigh(), p.mode, p.sigma_per_s, workers=1)
+    stable = m.feasible & m.stable
+    return [f"Where should sensor and actuator go? Press *Compute placement map*: the same target (mode 1, "
+            f"σ = {fmt(p.sigma_per_s)} 1/s) designed for every (r, q) of N = {p.n}.",
+            f"Of the {m.feasible.size} pairs, {int(m.feasible.sum())} have a design and {int(stable.sum())} "
+            f"give a stable loop with damping; collocated (the diagonal): {int(np.diag(stable).sum())} of {p.n}.",
+            "Switch *Map shows* to |F|, |T| or the peak force: a stable placement can still need a huge force.",
+            "Pick one from the best placements and press *Use this placement*, then simulate it."]
+
+
+def _settling_s(res) -> float | None:
+    """The time after which the tip stays within 10 % of its starting deflection (None: not within the run)."""
+    y = np.abs(res.y_m[:, -1])
+    late = np.nonzero(y > 0.1 * y[0])[0]
+    if not late.size:
+        return 0.0
+    return float(res.t_s[late[-1] + 1]) if late[-1] + 1 < len(res.t_s) else None
+
+
+def _saturation() -> list[str]:
+    p = LIMITED
+    modes = _modes(p)
+    d = core.design_pd(modes, sensor=p.sensor, actuator=p.actuator, mode=p.mode, sigma_per_s=p.sigma_per_s)
+    kw = dict(sensor=p.sensor, actuator=p.actuator, F=d.F, T=d.T, duration_s=p.duration_s, dt_s=p.newmark_dt_s)
+    runs = {"unlimited": core.simulate(modes, core.Rayleigh(), core.Scenario(), **kw),
+            "saturated": core.simulate(modes, core.Rayleigh(), core.Scenario(), force_limit_n=LIMIT_N, **kw),
+            "without control": core.simulate(modes, core.Rayleigh(), core.Scenario(), avc=False, **kw)}
+    settle = ", ".join(f"{name} {fmt(t, 3) + ' s' if t is not None else f'not within {fmt(p.duration_s)} s'}"
+                       for name, t in ((name, _settling_s(res)) for name, res in runs.items()))
+    peak = float(np.abs(runs["unlimited"].control_force_n).max())
+    return [f"Beyond the paper: σ = {fmt(p.sigma_per_s)} 1/s at the collocated tip (F = {fmt(d.F)}, "
+            f"T = {fmt(d.T)}) asks for up to {fmt(peak, 3)} N against the {fmt(p.force_n)} N load.",
+            f"A real actuator has a limit: here ±{fmt(LIMIT_N)} N (Simulate tab, *Actuator force limit*).",
+            f"The tip settles within 10 % of its start after: {settle}.",
+            "Watch the control force trace flatten at the limit: saturated, the controller still calms the "
+            "beam, only more slowly."]
+
+
+SPILL = dataclasses.replace(PAPER, gains=PAPER_GAINS, duration_s=3.0)
+FIX = dataclasses.replace(PAPER, actuator=PAPER.sensor, duration_s=3.0)
+LIMITED = dataclasses.replace(COLLOCATED, sigma_per_s=50.0, duration_s=1.0, force_limit_n=LIMIT_N)
+
+STEPS = (
+    Step("1 · The beam and its weight", "Beam", COLLOCATED, _beam),
+    Step("2 · Its modes, beside the paper's Tab. 1", "Modes", COLLOCATED, _modes_lines),
+    Step("3 · The paper's design", "Control", PAPER, _paper_design),
+    Step("4 · Spillover: the paper's gains over 3 s", "Simulate", SPILL, _spillover, play=True),
+    Step("5 · The collocated fix", "Simulate", FIX, _collocated, play=True),
+    Step("6 · Find a placement on the map", "Explore", COLLOCATED, _placement),
+    Step("7 · A real actuator saturates", "Simulate", LIMITED, _saturation, play=True),
+)
+TITLES = tuple(step.title for step in STEPS)
+
+
+@functools.lru_cache(maxsize=None)
+def text(k: int) -> str:
+    """The lesson box of step k (0-based): title and what to look at."""
+    step = STEPS[k]
+    lines = step.lines()
+    body = "\n".join(f"\n{line}\n" if line.startswith("|") else f"- {line}" for line in lines)
+    return f"**Lesson {k + 1} of {len(STEPS)} — {step.title.split(' · ', 1)[1]}**\n\n{body}"
+
+
+def apply_step(lab, k: int) -> None:
+    """One click: the step's inputs and tab (one recomputation), its text in the lesson box."""
+    k = min(max(k, 0), len(STEPS) - 1)
+    step = STEPS[k]
+    lab.apply(step.params, tab=step.tab, shown_mode=step.shown_mode, play=step.play)
+    lab.show_lesson(k, text(k))
