@@ -316,3 +316,169 @@ def test_drag_bends_the_beam_and_release_simulates_from_there(lab):
     assert p.force_n == pytest.approx((w_shown / factor) / unit[6], rel=1e-5)
     np.testing.assert_allclose(lab.snapshot.motion.y_on[0], unit * p.force_n, rtol=1e-9)
     assert lab.playing and lab._held is None
+
+
+# -- one source of state, tabs, lesson, honest states (issue 9) -------------------------------
+
+def counts(lab):
+    assert lab.wait_idle()
+    return lab.callbacks, lab.computations
+
+
+def test_one_user_change_is_one_callback_and_one_computation(lab):
+    before = counts(lab)
+    omega, F, T = lab.panels.omega.value, lab.panels.manual_F.value, lab.panels.manual_T.value
+    lab.panels.sigma.value = 7.5
+    after = counts(lab)
+    assert (after[0] - before[0], after[1] - before[1]) == (1, 1)
+    assert lab.snapshot.design.sigma_per_s == 7.5
+    # results are readouts: the Ω, F and T inputs still hold what they held
+    assert (lab.panels.omega.value, lab.panels.manual_F.value, lab.panels.manual_T.value) == (omega, F, T)
+    modes = core.modal_analysis(core.build_model(core.Beam(), lab.params.n))
+    assert f"Ω = {plots.fmt(modes.omega_rad_s[0])} rad/s = ω_d" in lab.panels.design_md.content
+    lab.panels.n.value = 7  # N moves r, q, d and the load with it: still one computation
+    assert counts(lab)[1] == after[1] + 1
+
+
+@pytest.mark.parametrize("name", list(PRESETS))
+def test_a_preset_is_one_computation(lab, name):
+    _, computed = counts(lab)
+    unchanged = lab.params == PRESETS[name]
+    lab.panels.presets[name].value = True
+    assert counts(lab)[1] == computed + (0 if unchanged else 1)
+    assert lab.snapshot.params == PRESETS[name] == lab.params
+
+
+def test_r_and_q_round_trip_through_n(lab):
+    p = lab.panels
+    lab.apply(Params(n=10, sensor=9, actuator=0))
+    for n in (1, 10, 3, 200, 10):
+        p.n.value = n
+    assert counts(lab)
+    assert (p.sensor.value, p.actuator.value) == (10, 1) and (lab.params.sensor, lab.params.actuator) == (9, 0)
+    lab.apply(Params(n=10, sensor=2, actuator=6))  # r = 3, q = 7: at 0.3 L and 0.7 L
+    p.n.value = 1
+    p.n.value = 10
+    assert counts(lab) and (p.sensor.value, p.actuator.value) == (3, 7)
+
+
+def test_lesson_steps_set_inputs_tab_and_recompute_once(lab):
+    from app import lesson
+
+    expected = {  # (tab, N, r, q) each step should set, 1-based as in the paper
+        0: ("Beam", 10, 10, 10), 1: ("Modes", 10, 10, 10), 2: ("Control", 5, 5, 1),
+        3: ("Simulate", 5, 5, 1), 4: ("Simulate", 5, 5, 5), 5: ("Explore", 10, 10, 10),
+        6: ("Simulate", 10, 10, 10)}
+    assert len(lesson.STEPS) >= 6
+    for k, (tab, n, r, q) in expected.items():
+        _, computed = counts(lab)
+        lab.panels.lesson_steps[k].value = True
+        assert counts(lab)[1] <= computed + 1  # one recomputation (none if nothing changed)
+        p = lab.panels
+        assert (p.tab.value, p.n.value, p.sensor.value, p.actuator.value) == (tab, n, r, q)
+        assert lab.snapshot.params == lab.params and lab.view.tab == tab
+        assert [name for name, c in p.tabs.items() if c.visible] == [tab]
+        assert p.lesson_md.visible and f"Lesson {k + 1} of" in p.lesson_md.content
+        assert 3 <= p.lesson_md.content.count("\n- ") <= 6
+    lab.panels.lesson_nav.value = "◀ Back"
+    assert lab.lesson_step == 5 and lab.panels.tab.value == "Explore"
+
+
+def test_lesson_numbers_come_from_the_core_and_the_paper(lab):
+    from app import lesson
+
+    text = lesson.text(2)
+    modes = core.modal_analysis(core.build_model(core.Beam(), 5))
+    und = core.design_pd(modes, sensor=4, actuator=0, mode=0, sigma_per_s=5.0)
+    dam = core.design_pd(modes, sensor=4, actuator=0, mode=0, sigma_per_s=5.0, damping=core.Rayleigh())
+    assert f"F = {plots.fmt(und.F)} N/m, T = {plots.fmt(und.T)}" in text
+    assert f"F = {plots.fmt(dam.F)}, T = {plots.fmt(dam.T)}" in text
+    assert "printed F = 66.8, T = 20.7" in text  # the paper's Section 5, as printed
+    assert und.T == pytest.approx(20.7, abs=0.05) and dam.F == pytest.approx(66.8, abs=0.1)
+    table = lesson.text(1)
+    for paper_hz in ("26.6", "167", "470", "922"):  # the paper's Tab. 1 as printed
+        assert f"| {paper_hz} |" in table
+    spill = lesson.text(3)
+    cl = core.closed_loop(modes, core.Rayleigh(), sensor=4, actuator=0, F=66.8, T=20.7)
+    assert cl.unstable_modes == [1] or list(cl.unstable_modes) == [1]
+    assert f"σ = {plots.fmt(cl.sigma_closed[1], 3)} 1/s" in spill
+
+
+def test_first_screen_is_stable_and_the_modes_tab_has_no_verdict(lab):
+    assert lab.lesson_step == 0 and lab.view.tab == "Beam"
+    assert lab.snapshot.loop.stable
+    assert "UNSTABLE" not in lab.panels.verdict_md.content
+    verdict_parent = lab.panels.verdict_md._impl.parent_container_id
+    assert verdict_parent == lab.panels.tabs["Control"]._impl.uuid
+
+
+def test_every_input_has_a_hint(lab):
+    p = lab.panels
+    inputs = p.params_inputs + p.view_inputs + (p.play, p.pause, p.reset, p.save_png, p.save_gif)
+    missing = [h.label for h in inputs if not h.hint]
+    assert missing == []
+    for word in ("σ", "Ω", "clamp"):
+        assert any(word in (h.hint or "") for h in inputs), word
+
+
+def test_force_limit_saturates_the_actuator(lab):
+    from beamavc_core.simulate import newmark_stepping
+
+    lab.panels.lesson_steps[6].value = True  # collocated, σ = 50, limit 0.5 N
+    assert counts(lab)
+    p, snap = lab.params, lab.snapshot
+    assert p.force_limit_n == 0.5 and lab.panels.force_limit.value == 0.5
+    ref = newmark_stepping(snap.modes, core.Rayleigh(), core.Scenario(), sensor=9, actuator=9,
+                           F=snap.loop.F, T=snap.loop.T, duration_s=p.duration_s, dt_s=p.newmark_dt_s,
+                           force_limit_n=0.5)
+    m = snap.motion
+    np.testing.assert_allclose(m.force_on, np.interp(m.t_s, ref.t_s, ref.control_force_n), atol=1e-9)
+    assert np.abs(m.force_on).max() <= 0.5 + 1e-12
+    assert "⚠" in lab.panels.force_md.content and "saturated" in lab.panels.force_md.content
+    lab.panels.method.value = "Exact (closed form)"
+    assert counts(lab)
+    assert "Actuator force limit (N) needs Integrator = Newmark" in lab.panels.status.content
+
+
+def test_a_large_control_force_is_flagged(lab):
+    """r = 8, q = 10, d = 2, σ = 50 (N = 10): stable, but the actuator works far harder than the load."""
+    lab.apply(Params(n=10, sensor=7, actuator=9, mode=1, sigma_per_s=50.0))
+    assert counts(lab)
+    snap = lab.snapshot
+    res = core.simulate(snap.modes, core.Rayleigh(), core.Scenario(), sensor=7, actuator=9, F=snap.loop.F,
+                        T=snap.loop.T, duration_s=1.0, dt_s=1e-4)
+    peak = float(np.abs(res.control_force_n[::10]).max())  # on the traces' grid: every 10th step
+    assert peak > 5 * 9.81
+    text = lab.panels.force_md.content
+    assert f"{plots.fmt(peak / 9.81, 3)}× the applied load" in text and "⚠" in text
+    assert "⚠" in lab.panels.verdict_md.content
+
+
+def test_errors_use_the_gui_labels(lab):
+    lab.panels.sigma.value = -1.0  # below the slider, as a hostile client could send
+    assert counts(lab)
+    text = lab.panels.design_md.content + lab.panels.status.content
+    assert "Target σ (1/s)" in text and "sigma_per_s" not in text
+    lab.panels.density.value = -5.0
+    assert counts(lab)
+    assert "Density ρ (kg/m³)" in lab.panels.status.content and "density_kg_m3" not in lab.panels.status.content
+
+
+def test_a_dragged_load_shows_its_force(lab):
+    import asyncio
+    from types import SimpleNamespace
+
+    from app.scene import control_layouts
+
+    lab.panels.tab.value = "Simulate"
+    assert counts(lab)
+    lay = control_layouts(lab.snapshot.modes.model.beam.length_m)[0]
+    pos = tuple(lay.origin + lay.lateral * 0.05 + lay.axis * 0.3)
+    for phase in ("update", "end"):
+        asyncio.run(lab._on_drag(SimpleNamespace(phase=phase, instance_index=6, end_position=pos)))
+        if phase == "update":
+            assert "Held by the pointer" in lab.panels.force_md.content
+    assert counts(lab)
+    force = lab.params.force_n
+    assert lab.panels.force.value == pytest.approx(force)
+    assert f"release of {plots.fmt(force)} N at element 7" in lab.panels.force_md.content
