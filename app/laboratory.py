@@ -285,7 +285,7 @@ class Laboratory:
         except Exception as exc:  # a browser that leaves or never answers
             self.panels.export_md.content = f"**Not saved:** the browser did not render ({type(exc).__name__})."
             return
-        client.send_file_download(name, data)
+        client.send_file_download(name, data, save_immediately=True)
         self.panels.export_md.content = f"Sent {name} ({len(data) / 1024:.0f} kB) to this browser."
 
     @staticmethod

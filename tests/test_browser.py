@@ -58,8 +58,14 @@ def open_lab(browser, url):
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(url)
     page.get_by_text("N elements").first.wait_for(timeout=30000)
-    page.get_by_text("F =").first.wait_for(timeout=30000)
+    page.get_by_text("Lesson 1 of").first.wait_for(timeout=30000)
     return page, errors
+
+
+def show_tab(page, tab: str):
+    """Click a tab of the tab bar and wait for its intro line."""
+    page.get_by_role("button", name=tab, exact=True).first.click()
+    page.get_by_text(f"{tab} —").first.wait_for(timeout=15000)
 
 
 def set_number(page, label: str, value: str):
@@ -79,14 +85,87 @@ def beam_pixels(page) -> np.ndarray:
     return np.asarray(Image.open(BytesIO(png)).convert("RGB").crop(BEAM_REGION), dtype=float)
 
 
-def test_page_loads_with_controls_and_no_console_errors(browser, url):
+TAB_INPUTS = {  # labels that belong to one tab only
+    "Beam": ("N elements", "Joint stiffness", "Damping"),
+    "Modes": ("Show mode",),
+    "Control": ("Sensor r", "Actuator q", "Control mode d", "Target σ (1/s)"),
+    "Simulate": ("Load case", "Playback speed (log₁₀)", "Actuator force limit (N)"),
+    "Explore": ("Map shows",),
+}
+
+
+def test_tabs_switch_and_show_only_their_inputs(browser, url):
+    from playwright.sync_api import expect
+
     page, errors = open_lab(browser, url)
-    for label in ("N elements", "Sensor r", "Actuator q", "Control mode d", "Target σ (1/s)", "Show",
-                  "Load case", "Playback speed (log₁₀)", "Exaggeration (log₁₀)"):
-        assert page.locator("label", has_text=label).count() >= 1, label
+    for tab in ("Modes", "Control", "Simulate", "Explore", "Lesson", "Beam"):
+        show_tab(page, tab)
+        for other, labels in TAB_INPUTS.items():
+            for label in labels:
+                expect(page.locator("label", has_text=label)).to_have_count(1 if other == tab else 0)
+    show_tab(page, "Simulate")
     for button in ("▶ Play", "❚❚ Pause", "↺ Reset"):
         assert page.get_by_role("button", name=button).count() == 1
-    page.wait_for_timeout(500)
+    assert page.locator("h3", has_text="Closed loop").count() == 0  # the verdict lives in the Control tab
+    show_tab(page, "Modes")
+    assert page.locator("h3", has_text="Closed loop").count() == 0
+    show_tab(page, "Control")
+    expect(page.locator("h3", has_text="Closed loop STABLE")).to_have_count(1)
+    assert errors == []
+    page.close()
+
+
+def number_box(page, label: str):
+    target = page.locator("label", has_text=label).first.get_attribute("for")
+    box = page.locator(f"[id='{target}']")
+    if box.evaluate("e => e.tagName") != "INPUT":
+        box = box.locator("xpath=..").locator("input:not([type=hidden])").first
+    return box
+
+
+def test_lesson_steps_set_the_inputs_and_the_tab(browser, url):
+    from playwright.sync_api import expect
+
+    page, errors = open_lab(browser, url)
+    show_tab(page, "Lesson")
+    page.get_by_role("button", name="3 · The paper's design").click()
+    page.get_by_text("Lesson 3 of 7").first.wait_for(timeout=15000)
+    page.get_by_text("Control —").first.wait_for(timeout=15000)
+    expect(number_box(page, "Sensor r")).to_have_value("5")
+    expect(number_box(page, "Actuator q")).to_have_value("1")
+    page.get_by_text("F = 70.89 N/m, T = 20.71 N s/m").first.wait_for(timeout=15000)
+    page.get_by_role("button", name="Next ▶").click()
+    page.get_by_text("Lesson 4 of 7").first.wait_for(timeout=15000)
+    page.get_by_text("Simulate —").first.wait_for(timeout=15000)
+    expect(number_box(page, "Duration (s)")).to_have_value("3")
+    page.get_by_text("(playing)").first.wait_for(timeout=30000)  # the step plays the spillover
+    page.get_by_role("button", name="◀ Back").click()
+    page.get_by_text("Lesson 3 of 7").first.wait_for(timeout=15000)
+    page.get_by_text("Control —").first.wait_for(timeout=15000)
+    assert errors == []
+    page.close()
+
+
+def test_png_and_gif_downloads(browser, url):
+    from PIL import Image
+
+    page, errors = open_lab(browser, url)
+    show_tab(page, "Simulate")
+    with page.expect_download(timeout=60000) as png:
+        page.get_by_role("button", name="Save 3D view (PNG)").click()
+    data = Path(png.value.path()).read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and png.value.suggested_filename.endswith(".png")
+    img = Image.open(BytesIO(data))
+    assert img.size[0] > 300 and np.asarray(img.convert("RGB")).std() > 5  # not blank
+    with page.expect_download(timeout=180000) as gif:
+        page.get_by_role("button", name="Save simulation (animated GIF)").click()
+    anim = Image.open(BytesIO(Path(gif.value.path()).read_bytes()))
+    assert anim.format == "GIF" and anim.n_frames >= 10 and anim.size[0] <= 640
+    frames = []
+    for k in (0, anim.n_frames // 3):
+        anim.seek(k)
+        frames.append(np.asarray(anim.convert("RGB"), dtype=float))
+    assert np.abs(frames[0] - frames[1]).max() > 30  # the beams moved between frames
     assert errors == []
     page.close()
 
@@ -96,9 +175,10 @@ def test_moving_n_and_r_changes_readouts(browser, url):
     assert page.get_by_text("N = 10, joint stiffness").count() == 1
     set_number(page, "N elements", "5")
     page.get_by_text("N = 5, joint stiffness").wait_for(timeout=10000)
-    page.get_by_text("r = 5, q = 1, d = 1").wait_for(timeout=10000)
+    show_tab(page, "Control")
+    page.get_by_text("r = 5, q = 5, d = 1").wait_for(timeout=10000)
     set_number(page, "Sensor r", "2")
-    page.get_by_text("r = 2, q = 1, d = 1").wait_for(timeout=10000)
+    page.get_by_text("r = 2, q = 5, d = 1").wait_for(timeout=10000)
     assert errors == []
     page.close()
 
@@ -118,8 +198,8 @@ def test_simulate_moves_the_beam(browser, url, tmp_path):
     """Play the Fig. 7 preset: the beams move. BEAMAVC_UPDATE_SCREENSHOT=1 also refreshes
     the README's assets/screenshot.png from this page."""
     page, errors = open_lab(browser, url)
-    page.get_by_role("button", name="Paper Fig. 7 (N = 5, r = 5, q = 1)").click(force=True)
-    page.get_by_text("F = 70.89").wait_for(timeout=10000)
+    show_tab(page, "Simulate")
+    page.get_by_text("F = 4.481 N/m").first.wait_for(timeout=10000)
     page.wait_for_timeout(800)
     before = beam_pixels(page)
     assert before.std() > 5, "the 3D view is blank"
@@ -145,6 +225,7 @@ def test_dragging_the_beam_bends_it_and_letting_go_plays(browser, url):
     from PIL import Image
 
     page, errors = open_lab(browser, url)
+    show_tab(page, "Simulate")
     time.sleep(1.0)
     img = np.asarray(Image.open(BytesIO(page.screenshot())).convert("RGB")).astype(int)
     blue = (np.abs(img[..., 0] - 50) < 40) & (np.abs(img[..., 1] - 125) < 40) & (img[..., 2] > 160)
