@@ -17,7 +17,7 @@ import beamavc_core as core
 from . import lesson, plots
 from .compute import Snapshot, compute
 from .explore import Explore
-from .panels import Panels
+from .panels import SAVE, Panels
 from .params import BEAM_FIELDS, PRESETS, Params, ViewParams
 from .params import element_at, gui_number, number, position_of, whole
 from .scene import LabScene, Layout, control_layouts
@@ -83,8 +83,8 @@ class Laboratory:
         p.play.on_click(lambda _: self.start())
         p.pause.on_click(lambda _: self._set_playing(False))
         p.reset.on_click(lambda _: self.rewind())
-        p.save_png.on_click(lambda event: self._export(event.client, self._send_png))
-        p.save_gif.on_click(lambda event: self._export(event.client, self._send_gif))
+        p.save.on_click(lambda event: self._export(
+            event.client, self._send_gif if event.target.value == SAVE[1] else self._send_png))
 
     # -- inputs: one user change -> one new Params -> one request ------------
     def _on_params(self, event) -> None:

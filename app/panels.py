@@ -18,17 +18,16 @@ from .params import LABELS, METHODS, PRESETS, SCENARIOS, TABS, Params, ViewParam
 from .params import element_index, gui_number, number, whole
 
 _DAMPING = ("Rayleigh α, β", "Fit to ξ₁ at f₁ and ξ₂ at f₂")
+SAVE = ("3D view (PNG)", "Animation (GIF)")
 _NUM = dict(x={"time": False})
 L = LABELS
 _INTRO = {
-    "Beam": "the model: N rigid elements joined by springs, clamped at element 1. The 3D view shows "
-            "the horizontal beam sagging under its own weight.",
-    "Modes": "free vibration, one mode at a time, in slow motion (the vertical beam).",
-    "Control": "PD control u = −(F y_r + T ẏ_r): sensor r, actuator q, and the pole it places.",
-    "Simulate": "release, kick or shake the beam: AVC off (grey) beside AVC on (blue). Drag the blue "
-                "beam sideways and let go.",
-    "Explore": "beyond the paper: every placement, the stability region, the model's convergence, files.",
-    "Lesson": "the paper's story in seven clicks, and past it. Each step sets the inputs and the tab.",
+    "Beam": "N rigid elements on springs, clamped at element 1, sagging under its own weight.",
+    "Modes": "free vibration, one mode at a time, in slow motion.",
+    "Control": "u = −(F y_r + T ẏ_r): sensor r, actuator q, the pole placed.",
+    "Simulate": "AVC off (grey) beside on (blue). Drag the blue beam and let go.",
+    "Explore": "beyond the paper: placements, stability region, convergence, files.",
+    "Lesson": "the paper's story in seven clicks, and past it; each sets inputs and tab.",
 }
 
 
@@ -48,8 +47,7 @@ class Panels:
 
     def __init__(self, gui, lesson_titles: tuple[str, ...] = ()):
         self.gui = gui
-        gui.add_markdown("**beamavc** — active vibration control of a cantilever beam "
-                         "(N rigid elements, PD control u = −(F y_r + T ẏ_r))")
+        gui.add_markdown("**beamavc** — active vibration control of a cantilever beam")
         self.status = gui.add_markdown("")
         self.tab = gui.add_button_group(
             "Show", TABS, hint="Each tab holds its inputs with their results; the 3D view follows the tab.")
@@ -122,7 +120,7 @@ class Panels:
                  {**_points("#1f6fc0", True), "label": "σ closed"},
                  {**_points("#d0501e", False), "label": "σ closed, no damping"}),
                 title="Decay rate σ = −Re s per mode (1/s, asinh scale)",
-                scales={**_NUM, "y": {"distr": 4, "asinh": 1}}, aspect=1.6)
+                scales={**_NUM, "y": {"distr": 4, "asinh": 1}}, aspect=2.2)
             with gui.add_folder("Poles per mode", expand_by_default=False):
                 self.pole_md = gui.add_markdown("")
         with self._tab("Simulate"):
@@ -159,29 +157,27 @@ class Panels:
                 (np.zeros(2), np.zeros(2), np.zeros(2)),
                 (uplot.Series(label="t (s)"), uplot.Series(label="tip, AVC on (mm)", stroke="#1f6fc0", width=2),
                  uplot.Series(label="tip, AVC off (mm)", stroke="#999999", width=1.5)),
-                title="Tip displacement", scales=_NUM, aspect=1.6)
+                title="Tip displacement", scales=_NUM, aspect=2.2)
             self.force_plot = gui.add_uplot(
                 (np.zeros(2), np.zeros(2)),
                 (uplot.Series(label="t (s)"), uplot.Series(label="control force (N)", stroke="#d0501e", width=2)),
-                title="Control force u(t)", scales=_NUM, aspect=2.0)
+                title="Control force u(t)", scales=_NUM, aspect=3.0)
         self._tab("Explore")  # filled by Explore
         with self._tab("Lesson"):
             self.lesson_steps = tuple(gui.add_button(title) for title in lesson_titles)
             with gui.add_folder("Presets", expand_by_default=False):
                 self.presets = {name: gui.add_button(name, hint="Set every input to this case.")
                                 for name in PRESETS}
-        with gui.add_folder("3D view"):
-            self.save_png = gui.add_button("Save 3D view (PNG)",
-                                           hint="The 3D view as this browser draws it, downloaded to it.")
-            self.save_gif = gui.add_button("Save simulation (animated GIF)",
-                                           hint="The current simulation, AVC off beside on, rendered frame by "
-                                                "frame by this browser and downloaded to it (a few seconds).")
-            self.export_md = gui.add_markdown("")
+        self.save = gui.add_button_group(
+            "Save for slides", SAVE, hint="The 3D view (PNG), or the current simulation, AVC off beside on, as "
+                                          "an animated GIF (a few seconds): rendered by this browser, sent to it only.")
+        self.export_md = gui.add_markdown("")
+        self.display_md = gui.add_markdown("")
+        with gui.add_folder("3D view", expand_by_default=False):
             self.auto_exaggeration = gui.add_checkbox("Automatic exaggeration", True,
                                                       hint="Scale displacements so the largest is 15 % of L.")
             self.exaggeration = gui.add_slider("Exaggeration (log₁₀)", 0.0, 6.0, 0.1, 2.0,
                                                hint="Displacements drawn 10^x times larger (when not automatic).")
-            self.display_md = gui.add_markdown("")
         with self.tabs["Beam"]:
             with gui.add_folder("Geometry and material", expand_by_default=False):
                 self.length = gui.add_number(L["length_m"], 0.5, min=0.01, step=0.01, hint="Beam length.")

@@ -152,13 +152,13 @@ def test_png_and_gif_downloads(browser, url):
     page, errors = open_lab(browser, url)
     show_tab(page, "Simulate")
     with page.expect_download(timeout=60000) as png:
-        page.get_by_role("button", name="Save 3D view (PNG)").click()
+        page.get_by_role("button", name="3D view (PNG)").click()
     data = Path(png.value.path()).read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and png.value.suggested_filename.endswith(".png")
     img = Image.open(BytesIO(data))
     assert img.size[0] > 300 and np.asarray(img.convert("RGB")).std() > 5  # not blank
     with page.expect_download(timeout=180000) as gif:
-        page.get_by_role("button", name="Save simulation (animated GIF)").click()
+        page.get_by_role("button", name="Animation (GIF)").click()
     anim = Image.open(BytesIO(Path(gif.value.path()).read_bytes()))
     assert anim.format == "GIF" and anim.n_frames >= 10 and anim.size[0] <= 640
     frames = []
