@@ -54,7 +54,8 @@ def _beam() -> list[str]:
             f"Lying flat it sags under its own weight: the tip drops {fmt(-tip * 1e3)} mm "
             f"(Euler–Bernoulli beam theory, q L⁴ / 8EI: {fmt(-eb * 1e3)} mm).",
             f"The paper's joints make the chain {fmt(eb / tip, 3)}× stiffer than beam theory: step 2 says why.",
-            "The grey ghost is the straight beam; the sag is drawn exaggerated (the factor is printed at the foot of the panel)."]
+            "The grey ghost is the straight beam; the sag is drawn exaggerated (the factor is printed "
+            "at the foot of the panel)."]
 
 
 def _modes_lines() -> list[str]:
@@ -86,7 +87,8 @@ def _paper_design() -> list[str]:
     pf, pt = PAPER_GAINS
     return [f"The paper's Section 5: N = {PAPER.n}, sensor r = {gui_number(PAPER.sensor)} (tip), actuator "
             f"q = {gui_number(PAPER.actuator)} (at the clamp), mode 1's decay raised to σ = "
-            f"{fmt(PAPER.sigma_per_s)} 1/s ({fmt(PAPER.sigma_per_s / sigma1, 3)}× its own {fmt(sigma1, 3)} 1/s), Ω = ω₁.",
+            f"{fmt(PAPER.sigma_per_s)} 1/s ({fmt(PAPER.sigma_per_s / sigma1, 3)}× its own "
+            f"{fmt(sigma1, 3)} 1/s), Ω = ω₁.",
             f"Designed as the paper does (undamped receptance): F = {fmt(und.F)} N/m, T = {fmt(und.T)} N s/m. "
             f"The paper printed F = {pf}, T = {pt}.",
             f"Designed on the damped receptance: F = {fmt(dam.F)}, T = {fmt(dam.T)}. The paper's F matches this "

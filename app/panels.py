@@ -49,11 +49,9 @@ class Panels:
         self.gui = gui
         gui.add_markdown("**beamavc** — active vibration control of a cantilever beam")
         self.status = gui.add_markdown("")
-        self.tab = gui.add_button_group(
-            "Show", TABS, hint="Each tab holds its inputs with their results; the 3D view follows the tab.")
+        self.tab = gui.add_button_group("Show", TABS)  # no hint: its tooltip would cover the buttons
         self.lesson_md = gui.add_markdown("", visible=False)
-        self.lesson_nav = gui.add_button_group("Lesson", ("◀ Back", "Next ▶", "Close"), visible=False,
-                                               hint="Step through the lesson; Close hides this box.")
+        self.lesson_nav = gui.add_button_group("Lesson", ("◀ Back", "Next ▶", "Close"), visible=False)
         self.tabs: dict[str, object] = {}
         with self._tab("Beam"):
             self.n = gui.add_slider(L["n"], 1, 200, 1, 10,

@@ -414,7 +414,7 @@ def test_first_screen_is_stable_and_the_modes_tab_has_no_verdict(lab):
 
 def test_every_input_has_a_hint(lab):
     p = lab.panels
-    inputs = p.params_inputs + p.view_inputs + (p.play, p.pause, p.reset, p.save)
+    inputs = p.params_inputs + p.view_inputs[1:] + (p.play, p.pause, p.reset, p.save)  # not the tab bar
     missing = [h.label for h in inputs if not h.hint]
     assert missing == []
     for word in ("σ", "Ω", "clamp"):

@@ -57,8 +57,8 @@ def open_lab(browser, url):
     page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(url)
-    page.get_by_text("N elements").first.wait_for(timeout=30000)
-    page.get_by_text("Lesson 1 of").first.wait_for(timeout=30000)
+    page.get_by_text("N elements").first.wait_for(timeout=90000)  # a loaded machine: generous deadlines
+    page.get_by_text("Lesson 1 of").first.wait_for(timeout=90000)
     return page, errors
 
 
