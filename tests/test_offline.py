@@ -100,7 +100,7 @@ def test_offline_and_no_files_written(browser, app_in):
     page.on("websocket", on_ws)
     page.goto(url, wait_until="networkidle")
     page.get_by_text("N elements").first.wait_for(timeout=30000)
-    page.get_by_text("F =").first.wait_for(timeout=30000)
+    page.get_by_text("Lesson 1 of").first.wait_for(timeout=30000)
 
     before = len(frames)
     page.get_by_role("button", name="▶ Play").click()
