@@ -63,8 +63,8 @@ def open_lab(browser, url):
 
 
 def show_tab(page, tab: str):
-    """Click a tab of the tab bar and wait for its intro line."""
-    page.get_by_role("button", name=tab, exact=True).first.click()
+    """Click a tab of the tab bar and wait for its intro line (a DOM click: toasts may cover the bar)."""
+    page.get_by_role("button", name=tab, exact=True).first.dispatch_event("click")
     page.get_by_text(f"{tab} —").first.wait_for(timeout=15000)
 
 

@@ -103,13 +103,15 @@ def test_offline_and_no_files_written(browser, app_in):
     page.get_by_text("Lesson 1 of").first.wait_for(timeout=30000)
 
     before = len(frames)
+    page.get_by_role("button", name="Simulate", exact=True).dispatch_event("click")  # the tab
     page.get_by_role("button", name="▶ Play").click()
     page.wait_for_timeout(2000)
     assert len(frames) - before > 10, "the websocket carried (almost) no frames while playing"
     page.get_by_role("button", name="❚❚ Pause").click()
 
     # the export buttons stream a file to the browser: nothing may land in the server's cwd
-    open_folder(page, "5 · Explore beyond the paper")
+    page.get_by_role("button", name="Explore", exact=True).dispatch_event("click")  # the tab
+    page.get_by_text("Explore —").first.wait_for(timeout=30000)
     open_folder(page, "Export and load")
     downloads = []
     for name in ("Download design (JSON)", "Download modes (CSV)", "Download simulation (CSV)"):
@@ -128,6 +130,7 @@ def test_offline_and_no_files_written(browser, app_in):
             info.value.delete()
     if page.get_by_text("Export and load", exact=True).count():
         assert len(downloads) == 3, downloads
+    page.get_by_role("button", name="Simulate", exact=True).dispatch_event("click")  # the tab
     page.get_by_role("button", name="↺ Reset").click()
     page.wait_for_timeout(500)
     page.close()
