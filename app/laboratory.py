@@ -25,8 +25,9 @@ from .scene import LabScene, Layout, control_layouts
 TRACE_S = 0.25
 MAX_N = 200
 _PLACES = ("sensor", "actuator", "load_element")  # Params fields, and Panels inputs of the same name
-GIF_FRAMES = 36  # an animated GIF: this many browser renders ...
-GIF_WIDTH_PX = 640  # ... at most this wide
+GIF_FRAMES = 30  # an animated GIF: this many browser renders ...
+GIF_WIDTH_PX = 640  # ... at most this wide after cropping ...
+GIF_CROP = (0.2, 0.12, 0.8, 0.8)  # ... to this part of the canvas (left, top, right, bottom): the two beams
 GIF_SECONDS = 6.0  # playing this long
 
 
@@ -315,13 +316,16 @@ class Laboratory:
         if self.view.view != "Control":
             self.set_tab("Simulate")
         self.playing = False
-        size = self._render_size(client, GIF_WIDTH_PX)
-        font = ImageFont.load_default(size=max(size[0] // 18, 12))
+        size = self._render_size(client, round(GIF_WIDTH_PX / (GIF_CROP[2] - GIF_CROP[0])))
+        h, w = size
+        left, top, right, bottom = (round(f * d) for f, d in zip(GIF_CROP, (w, h, w, h)))
+        box = (left, top, min(right, left + GIF_WIDTH_PX), bottom)
+        font = ImageFont.load_default(size=max((box[3] - box[1]) // 16, 12))
         frames = []
         for k in range(GIF_FRAMES):
             self.t_s = snap.motion.end_s * k / (GIF_FRAMES - 1)
             self.draw(snap, self.view, time.monotonic())
-            img = Image.fromarray(client.get_render(*size, transport_format="jpeg", timeout=30))
+            img = Image.fromarray(client.get_render(*size, transport_format="jpeg", timeout=30)).crop(box)
             ImageDraw.Draw(img).text((10, 8), f"t = {self.t_s:.3f} s   grey: AVC off   blue: AVC on",
                                      fill=(20, 20, 20), font=font)
             frames.append(img.convert("P", palette=Image.Palette.ADAPTIVE, colors=128))
