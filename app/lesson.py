@@ -107,13 +107,12 @@ def _names(ks) -> str:
 def _spillover() -> list[str]:
     F, T = PAPER_GAINS
     cl, bare = _loop(PAPER, F, T), _loop(PAPER, F, T, None)
-    grow = [k for k in cl.unstable_modes]
-    rate = " ".join(f"mode {gui_number(k)}: σ = {fmt(cl.sigma_closed[k], 3)} 1/s (it grows ×e every "
-                    f"{fmt(-1 / cl.sigma_closed[k], 3)} s)." for k in grow)
+    grow = "; ".join(f"mode {gui_number(k)}, σ = {fmt(cl.sigma_closed[k], 3)} 1/s (it grows ×e every "
+                     f"{fmt(-1 / cl.sigma_closed[k], 3)} s)" for k in cl.unstable_modes) or "none"
     return [f"The paper's printed gains F = {F}, T = {T} over {fmt(SPILL.duration_s)} s, AVC off (grey) "
             "beside on (blue).",
             f"Mode 1 decays at σ = {fmt(cl.sigma_closed[0], 3)} 1/s, but the controller pushes other modes "
-            f"the wrong way — spillover. Growing with the Rayleigh damping: {_names(grow)}. {rate}",
+            f"the wrong way — spillover. Growing even with the Rayleigh damping: {grow}.",
             f"Without the damping modes {_names(bare.unstable_modes)} would grow.",
             "Watch the blue tip trace: it calms first, then a faster oscillation builds up (mode 2). "
             "A short simulation hides this."]

@@ -1,0 +1,143 @@
+"""Measured in a real browser (headless Chromium, page clock): the panel's height per tab, and the
+time from a σ change to the updated readout at N = 10, 50, 200. Optionally refreshes assets/.
+
+    python benchmarks/bench_browser.py [--json PATH] [--screenshots]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CHROMIUM = "/usr/bin/chromium"
+TABS = ("Beam", "Modes", "Control", "Simulate", "Explore", "Lesson")
+SIZES = ((1600, 1000), (1280, 720))
+N_VALUES = (10, 50, 200)
+REPEATS = 5
+
+# The tallest scrolling element inside the control panel: its content height in pixels.
+PANEL_HEIGHT_JS = """() => {
+  const els = [...document.querySelectorAll('*')].filter(e => {
+    const s = getComputedStyle(e);
+    return (s.overflowY === 'auto' || s.overflowY === 'scroll') && e.clientHeight > 100
+        && e.getBoundingClientRect().left > window.innerWidth / 2;
+  });
+  return Math.max(...els.map(e => e.scrollHeight), 0);
+}"""
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def show_tab(page, tab: str) -> None:
+    page.get_by_role("button", name=tab, exact=True).first.dispatch_event("click")
+    page.get_by_text(f"{tab} —").first.wait_for(timeout=15000)
+    page.wait_for_timeout(300)  # the plots lay out after their container appears
+
+
+def number_box(page, label: str):
+    target = page.locator("label", has_text=label).first.get_attribute("for")
+    box = page.locator(f"[id='{target}']")
+    if box.evaluate("e => e.tagName") != "INPUT":
+        box = box.locator("xpath=..").locator("input:not([type=hidden])").first
+    return box
+
+
+def change_ms(page, label: str, value: str, expect: str) -> float:
+    """Page-clock time from typing `value` into `label` until the page shows the text `expect`."""
+    page.evaluate("() => { window.__t0 = performance.now(); }")
+    box = number_box(page, label)
+    box.fill(value)
+    box.press("Enter")
+    page.wait_for_function("""(text) => {
+        if (document.body.innerText.includes(text)) { window.__t1 = performance.now(); return true; }
+        return false; }""", arg=expect, timeout=60000, polling="raf")
+    return page.evaluate("() => window.__t1 - window.__t0")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--json", type=Path)
+    parser.add_argument("--screenshots", action="store_true", help="refresh assets/screenshot.png and assets/tab-*.png")
+    args = parser.parse_args()
+    from playwright.sync_api import sync_playwright
+
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "app", "--port", str(port)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    for line in proc.stdout:
+        if "open http" in line:
+            break
+    out = {"panel_px": {}, "change_ms": {}}
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=["--headless", "--no-sandbox", "--disable-gpu"])
+            for width, height in SIZES:
+                page = browser.new_page(viewport={"width": width, "height": height})
+                page.goto(f"http://127.0.0.1:{port}")
+                page.get_by_text("Lesson 1 of").first.wait_for(timeout=60000)
+                page.wait_for_timeout(1500)
+                shots = args.screenshots and width == 1600
+                if shots:
+                    for close in page.locator(".mantine-Notification-closeButton").all():
+                        close.dispatch_event("click")
+                    page.screenshot(path=str(ROOT / "assets" / "screenshot.png"))
+                for lesson_box in ("open", "closed"):
+                    if lesson_box == "closed":
+                        page.get_by_role("button", name="Close", exact=True).first.dispatch_event("click")
+                        page.get_by_text("Lesson 1 of").first.wait_for(state="hidden", timeout=15000)
+                    for tab in TABS:
+                        show_tab(page, tab)
+                        key = f"{tab}, {width}×{height}, lesson box {lesson_box}"
+                        out["panel_px"][key] = (page.evaluate(PANEL_HEIGHT_JS), height)
+                        if shots and lesson_box == "closed":
+                            page.wait_for_timeout(1200)
+                            page.screenshot(path=str(ROOT / "assets" / f"tab-{tab.lower()}.png"))
+                if shots:  # the lesson at its most telling step: the paper's gains over 3 s
+                    show_tab(page, "Lesson")
+                    page.get_by_role("button", name="4 · Spillover: the paper's gains over 3 s").dispatch_event("click")
+                    page.get_by_text("(playing)").first.wait_for(timeout=60000)
+                    page.wait_for_timeout(8000)
+                    page.screenshot(path=str(ROOT / "assets" / "tab-lesson.png"))
+                if width == 1600:
+                    show_tab(page, "Lesson")  # back to the first screen's design (collocated, N = 10)
+                    page.get_by_role("button", name="1 · The beam and its weight").dispatch_event("click")
+                    page.get_by_text("Lesson 1 of").first.wait_for(timeout=60000)
+                    for n in N_VALUES:
+                        show_tab(page, "Beam")
+                        number_box(page, "N elements").fill(str(n))
+                        number_box(page, "N elements").press("Enter")
+                        page.get_by_text(f"N = {n}, joint stiffness").first.wait_for(timeout=60000)
+                        show_tab(page, "Control")
+                        times = []
+                        for k in range(REPEATS):
+                            sigma = f"{4.1 + 0.2 * k:.1f}"
+                            times.append(change_ms(page, "Target σ (1/s)", sigma, f"s = −{sigma} ±"))
+                        out["change_ms"][n] = times
+                page.close()
+            browser.close()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+    print("| tab, viewport | panel height (px) | screens |\n| --- | ---: | ---: |")
+    for key, (px, h) in out["panel_px"].items():
+        print(f"| {key} | {px} | {px / h:.2f} |")
+    print("\n| N | σ change → readout (page clock, median of 5) | min–max |\n| ---: | ---: | ---: |")
+    for n, times in out["change_ms"].items():
+        print(f"| {n} | {statistics.median(times):.0f} ms | {min(times):.0f}–{max(times):.0f} ms |")
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
