@@ -114,14 +114,14 @@ def compute(p: Params) -> Snapshot:
     if bad:
         raise core.BeamAVCError(" ".join(bad))
     neutral = dataclasses.replace(p, sensor=0, actuator=0, mode=0, sigma_per_s=1.0, omega_rad_s=None,
-                                  design_on_damped=False, gains=None)
+                                  design_on=core.defaults.DEFAULT_DESIGN_ON, gains=None)
     modes, eb_hz, static_y, damping, off = _uncontrolled(neutral)
     design, error, loop = None, "", None
     try:  # designed on the undamped model as in the paper (or on the damped); judged with damping
         if p.gains is None:
-            design = core.design_pd(modes, sensor=p.sensor, actuator=p.actuator, mode=p.mode,
+            design = core.design_pd(modes, damping, sensor=p.sensor, actuator=p.actuator, mode=p.mode,
                                     sigma_per_s=p.sigma_per_s, omega_rad_s=p.omega_rad_s,
-                                    damping=damping if p.design_on_damped else None)
+                                    design_on=p.design_on)
         F, T = p.gains if p.gains is not None else (design.F, design.T)
         loop = core.closed_loop(modes, damping, sensor=p.sensor, actuator=p.actuator, F=F, T=T)
     except core.BeamAVCError as exc:  # DesignError or an out-of-range σ/Ω: model still shown

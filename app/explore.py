@@ -26,7 +26,7 @@ def region_points(n: int) -> int:
     """Grid points per axis: every point needs all 2N eigenvectors (N = 60: 25² loops, ~3 s)."""
     return 61 if n <= 10 else 41 if n <= 30 else 25
 BEST = 8
-FIDELITY_N = tuple(range(3, 41)) + tuple(range(45, 201, 5))
+FIDELITY_N = tuple(range(3, 41)) + tuple(range(45, core.defaults.MAX_ELEMENTS + 1, 5))
 _MARK = (0, 0, 0)
 _PAPER = (255, 140, 0)
 
@@ -54,7 +54,8 @@ class Explore:
                 gui.add_markdown("Every loop u = −(F y_r + T ẏ_r) for this r, q around the design. "
                                  "Blue: every mode decays (darker: faster); red: unstable; green: "
                                  "stable and the target met. Black frame: the design; orange: the "
-                                 "paper's F = 66.8, T = 20.7; white: your pick.")
+                                 f"paper's F = {core.defaults.PAPER_F_N_M:g}, T = "
+                                 f"{core.defaults.PAPER_T_N_S_M:g}; white: your pick.")
                 self.region_button = gui.add_button("Compute stability region")
                 self.region_image = gui.add_image(np.full((2, 2, 3), 255, np.uint8), visible=False)
                 self.region_md = gui.add_markdown("")
@@ -67,7 +68,7 @@ class Explore:
                                  "stiffness 3EI/ΔL tends to √3, the consistent EI/ΔL to 1.")
                 self.fidelity_button = gui.add_button("Show convergence with N")
                 self.fidelity_plot = gui.add_uplot(
-                    (np.array([3.0, 200.0]),) + (np.ones(2),) * 6,
+                    (np.array([3.0, core.defaults.MAX_ELEMENTS]),) + (np.ones(2),) * 6,
                     (uplot.Series(label="N"),) + tuple(
                         uplot.Series(label=f"{kind} mode {k}", stroke=color, width=w)
                         for kind, color, w in (("paper", "#d0501e", 2), ("consistent", "#1f6fc0", 2))
@@ -129,8 +130,8 @@ class Explore:
         self.map_md.content = f"Computing {p.n * (p.n + 1) // 2} designs, each with all closed-loop poles…"
         progress = lambda f: setattr(self.map_progress, "value", 100.0 * f)  # noqa: E731
         scenario = core.Scenario() if p.n <= PEAK_FORCE_MAX_N else None
-        self.map = placement_map(snap.modes, snap.damping, p.mode, p.sigma_per_s, p.omega_rad_s,
-                                 "damped" if p.design_on_damped else "undamped", scenario=scenario,
+        self.map = placement_map(snap.modes, snap.damping, mode=p.mode, sigma_per_s=p.sigma_per_s,
+                                 omega_rad_s=p.omega_rad_s, design_on=p.design_on, scenario=scenario,
                                  duration_s=0.5, dt_s=1e-3, progress=progress, workers=2)
         order = np.argsort(np.where(self.map.feasible, self.map.spectral_abscissa, np.inf), axis=None)[:BEST]
         options = tuple(f"r = {gui_number(r)}, q = {gui_number(q)}: worst decay {plots.fmt(-self.map.spectral_abscissa[r, q])} 1/s"
@@ -157,7 +158,7 @@ class Explore:
         stable = m.stable
         self.map_md.content = (
             f"Mode {gui_number(m.mode)}, σ = {plots.fmt(m.sigma_per_s)} 1/s, Ω = {plots.fmt(m.omega_rad_s)} rad/s "
-            f"({m.designed_on} design): {int(m.feasible.sum())} of {m.feasible.size} placements have a "
+            f"({m.design_on} design): {int(m.feasible.sum())} of {m.feasible.size} placements have a "
             f"design, {int(stable.sum())} are stable with damping; collocated (diagonal) stable: "
             f"{int(np.diag(stable).sum())} of {m.F.shape[0]}. Current r = {gui_number(p.sensor)}, "
             f"q = {gui_number(p.actuator)}: {self._cell_text(p.sensor, p.actuator)}")
@@ -194,7 +195,8 @@ class Explore:
             F, T = p.gains
             F_range = (-3 * abs(F) - 1.0, 3 * abs(F) + 1.0)
             T_range = (-3 * abs(T) - 0.01, 3 * abs(T) + 0.01)
-        self.region = stability_region(snap.modes, snap.damping, p.sensor, p.actuator, F_range, T_range,
+        self.region = stability_region(snap.modes, snap.damping, sensor=p.sensor, actuator=p.actuator,
+                                       F_range=F_range, T_range=T_range,
                                        points=(region_points(p.n),) * 2, mode=p.mode,
                                        sigma_per_s=p.sigma_per_s)
         self.pick_F.visible = self.pick_T.visible = self.use_pick.visible = True
@@ -224,8 +226,9 @@ class Explore:
         if snap.design is not None:
             marks.append((*self._cell(snap.design.F, snap.design.T), _MARK))
         fv, tv = reg.F_values, reg.T_values
-        if fv[0] <= 66.8 <= fv[-1] and tv[0] <= 20.7 <= tv[-1]:
-            marks.append((*self._cell(66.8, 20.7), _PAPER))
+        paper_F, paper_T = core.defaults.PAPER_F_N_M, core.defaults.PAPER_T_N_S_M
+        if fv[0] <= paper_F <= fv[-1] and tv[0] <= paper_T <= tv[-1]:
+            marks.append((*self._cell(paper_F, paper_T), _PAPER))
         meets = reg.meets_target.T[::-1] & reg.stable.T[::-1]
         self.region_image.image = heatmap.grid_image(sa, np.isfinite(sa), diverging=True, marks=tuple(marks),
                                                      highlight=meets)
@@ -235,7 +238,7 @@ class Explore:
                                   f"{plots.fmt(tv[0])} to {plots.fmt(tv[-1])} N s/m (↑); stable in "
                                   f"{plots.fmt(100 * share, 3)} % of the grid; green: stable and mode "
                                   f"{gui_number(reg.mode)} decays at least at σ = {plots.fmt(reg.sigma_per_s)} 1/s.")
-        cl = core.closed_loop(snap.modes, snap.damping, reg.sensor, reg.actuator, F, T)
+        cl = core.closed_loop(snap.modes, snap.damping, sensor=reg.sensor, actuator=reg.actuator, F=F, T=T)
         verdict = "stable" if cl.stable else "UNSTABLE"
         self.pick_md.content = (f"White frame: F = {plots.fmt(F)}, T = {plots.fmt(T)} → {verdict}, "
                                 f"spectral abscissa {plots.fmt(cl.spectral_abscissa)} 1/s")
@@ -278,7 +281,7 @@ class Explore:
         F, T = (snap.loop.F, snap.loop.T) if snap.loop is not None else (0.0, 0.0)
         scenario = core.Scenario(p.scenario, p.load_element, p.force_n,
                                  p.frequency_hz if p.scenario == "harmonic" else None)
-        res = core.simulate(snap.modes, snap.damping, scenario, p.sensor, p.actuator, F, T,
+        res = core.simulate(snap.modes, snap.damping, scenario, sensor=p.sensor, actuator=p.actuator, F=F, T=T,
                             avc=snap.loop is not None, duration_s=p.duration_s, dt_s=p.newmark_dt_s,
                             method=p.method)
         self._send("beamavc-simulation.csv", export.simulation_csv(res))

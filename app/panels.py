@@ -7,6 +7,8 @@ import math
 import numpy as np
 from viser import uplot
 
+from beamavc_core import defaults as D
+
 from . import plots
 from .compute import Snapshot
 from .params import METHODS, PRESETS, SCENARIOS, VIEWS, Params, ViewParams
@@ -41,11 +43,11 @@ class Panels:
         with gui.add_folder("Presets"):
             self.presets = {name: gui.add_button(name) for name in PRESETS}
         with gui.add_folder("Beam model"):
-            self.n = gui.add_slider("N elements", 1, 200, 1, 10)
+            self.n = gui.add_slider("N elements", D.MIN_ELEMENTS, D.MAX_ELEMENTS, 1, D.DEFAULT_ELEMENTS)
             self.stiffness = gui.add_dropdown("Joint stiffness", ("paper", "consistent"))
             self.damping = gui.add_dropdown("Damping", _DAMPING)
-            self.alpha = gui.add_number("α (1/s)", 0.159, min=0.0, step=0.001)
-            self.beta = gui.add_number("β (s)", 4.11e-5, min=0.0, step=1e-6)
+            self.alpha = gui.add_number("α (1/s)", D.ALPHA_PER_S, min=0.0, step=0.001)
+            self.beta = gui.add_number("β (s)", D.BETA_S, min=0.0, step=1e-6)
             self.xi1 = gui.add_number("ξ₁", 0.01, min=0.0, step=0.001, visible=False)
             self.xi2 = gui.add_number("ξ₂", 0.01, min=0.0, step=0.001, visible=False)
         with gui.add_folder("1 · Static"):
@@ -68,8 +70,8 @@ class Panels:
                      "only without damping). On: the pole lands exactly in the damped loop.")
             self.manual = gui.add_checkbox("Gains by hand", False,
                                            hint="Use F and T below instead of the pole-placement design.")
-            self.manual_F = gui.add_number("F (N/m)", 70.89, step=0.01, visible=False)
-            self.manual_T = gui.add_number("T (N s/m)", 20.71, step=0.01, visible=False)
+            self.manual_F = gui.add_number("F (N/m)", D.PAPER_F_N_M, step=0.01, visible=False)
+            self.manual_T = gui.add_number("T (N s/m)", D.PAPER_T_N_S_M, step=0.01, visible=False)
             self.design_md = gui.add_markdown("")
             self.verdict_md = gui.add_markdown("")
             self.pole_map = gui.add_image(np.full((2, 2, 3), 255, np.uint8), label="Pole map (upper half-plane)",
@@ -90,8 +92,9 @@ class Panels:
             self.force = gui.add_number("Force (N) / impulse (N s)", 9.81, step=0.01)
             self.frequency = gui.add_number("Harmonic frequency (Hz)", 10.0, min=0.0, step=0.1, visible=False)
             self.method = gui.add_dropdown("Integrator", tuple(METHODS))
-            self.newmark_dt = gui.add_number("Newmark step (s)", 1e-4, min=1e-6, max=1e-3, step=1e-5)
-            self.duration = gui.add_slider("Duration (s)", 0.2, 5.0, 0.1, 1.0)
+            self.newmark_dt = gui.add_number("Newmark step (s)", D.DT_S, min=D.DASHBOARD_DT_RANGE_S[0],
+                                             max=D.DASHBOARD_DT_RANGE_S[1], step=1e-5)
+            self.duration = gui.add_slider("Duration (s)", *D.DASHBOARD_DURATION_RANGE_S, 0.1, D.DURATION_S)
             self.play = gui.add_button("▶ Play")
             self.pause = gui.add_button("❚❚ Pause")
             self.reset = gui.add_button("↺ Reset")
@@ -141,7 +144,7 @@ class Panels:
             scenario=SCENARIOS.get(self.scenario.value, str(self.scenario.value)), force_n=v(self.force),
             load_element=element_index(self.load_element.value), frequency_hz=v(self.frequency),
             method=METHODS.get(self.method.value, str(self.method.value)), newmark_dt_s=v(self.newmark_dt),
-            design_on_damped=bool(self.design_damped.value), duration_s=v(self.duration))
+            design_on="damped" if self.design_damped.value else "undamped", duration_s=v(self.duration))
 
     def read_view(self) -> ViewParams:
         view = self.view.value if self.view.value in VIEWS else "Control"
@@ -155,7 +158,7 @@ class Panels:
     def follow_n(self) -> None:
         """Keep r, q, d and the shown mode at the same place along the beam when N changes."""
         new_n, old_n = whole(self.n.value), self._n_shown
-        if not 1 <= new_n <= 200 or new_n == old_n:
+        if not D.MIN_ELEMENTS <= new_n <= D.MAX_ELEMENTS or new_n == old_n:
             return
         self._n_shown = new_n
         for handle in (self.sensor, self.actuator, self.load_element, self.mode, self.shown_mode):
@@ -183,7 +186,7 @@ class Panels:
         self.load_element.value = gui_number(p.load_element)
         self.mode.value, self.sigma.value = gui_number(p.mode), p.sigma_per_s
         self.omega_auto.value = p.omega_rad_s is None
-        self.design_damped.value = p.design_on_damped
+        self.design_damped.value = p.design_on == "damped"
         self.manual.value = p.gains is not None
         if p.gains is not None:
             self.manual_F.value, self.manual_T.value = p.gains

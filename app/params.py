@@ -5,8 +5,12 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from beamavc_core import Beam
+from beamavc_core import Beam, BeamAVCError, Scenario
+from beamavc_core import _validate as check
+from beamavc_core import defaults as D
+from beamavc_core.beam import STIFFNESS_CHOICES
 from beamavc_core.export import BEAM_FIELDS
+from beamavc_core.state import gains
 
 SCENARIOS = {
     "Release from a held load": "release",
@@ -54,28 +58,28 @@ def remap_element(number: int, old_n: int, new_n: int) -> int:
 class Params:
     """Everything that needs a recomputation. Indices are 0-based."""
 
-    n: int = 10
+    n: int = D.DEFAULT_ELEMENTS
     stiffness: str = "paper"
     beam: tuple[float, ...] = tuple(getattr(Beam(), name) for name in BEAM_FIELDS)
     damping_fit: bool = False
-    alpha_per_s: float = 0.159
-    beta_s: float = 4.11e-5
+    alpha_per_s: float = D.ALPHA_PER_S
+    beta_s: float = D.BETA_S
     xi1: float = 0.01
     xi2: float = 0.01
     sensor: int = 9
     actuator: int = 0
     mode: int = 0
-    sigma_per_s: float = 5.0
+    sigma_per_s: float = D.PAPER_SIGMA_PER_S
     omega_rad_s: float | None = None
     gains: tuple[float, float] | None = None  # (F, T) chosen by hand instead of a design
     scenario: str = "release"
     load_element: int = 9
-    force_n: float = 9.81
+    force_n: float = D.LOAD_N
     frequency_hz: float = 10.0
-    method: str = "newmark"
-    newmark_dt_s: float = 1e-4
-    design_on_damped: bool = False
-    duration_s: float = 1.0
+    method: str = D.DEFAULT_METHOD
+    newmark_dt_s: float = D.DT_S
+    design_on: str = D.DEFAULT_DESIGN_ON  # "undamped" (as the paper) or "damped"
+    duration_s: float = D.DURATION_S
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,40 +95,50 @@ class ViewParams:
 
 PRESETS = {
     "Paper Tab. 1 (N = 10)": Params(n=10, sensor=9, actuator=0),
-    "Paper Fig. 7 (N = 5, r = 5, q = 1)": Params(n=5, sensor=4, actuator=0, mode=0, sigma_per_s=5.0,
-                                                 load_element=4),
+    "Paper Fig. 7 (N = 5, r = 5, q = 1)": Params(n=D.PAPER_N, sensor=D.PAPER_SENSOR,
+                                                 actuator=D.PAPER_ACTUATOR, mode=D.PAPER_MODE,
+                                                 sigma_per_s=D.PAPER_SIGMA_PER_S,
+                                                 load_element=D.PAPER_N - 1),
     "Collocated at the tip": Params(n=10, sensor=9, actuator=9),
     "Reset": Params(),
 }
 
 
 def problems(p: Params) -> list[str]:
-    """Human messages for values the app rejects before calling the core."""
+    """Human messages for values the app rejects before calling the core: the core's own
+    checks (beamavc_core._validate) with the sliders' ranges from beamavc_core.defaults."""
     out = []
-    floats = {"σ (target decay)": p.sigma_per_s, "α": p.alpha_per_s, "β": p.beta_s,
-              "ξ₁": p.xi1, "ξ₂": p.xi2, "force": p.force_n, "harmonic frequency": p.frequency_hz,
-              "duration": p.duration_s, "Newmark time step": p.newmark_dt_s}
-    floats.update(zip(BEAM_FIELDS, p.beam))
+
+    def ask(test) -> None:
+        try:
+            test()
+        except BeamAVCError as exc:
+            out.append(f"{exc}.")
+
+    rate, duration, dt = D.RATE_RANGE_PER_S, D.DASHBOARD_DURATION_RANGE_S, D.DASHBOARD_DT_RANGE_S
+    ask(lambda: check.integer("N elements", p.n, D.MIN_ELEMENTS, D.MAX_ELEMENTS))
+    ask(lambda: check.choice("Joint stiffness", p.stiffness, STIFFNESS_CHOICES))
+    ask(lambda: Beam(**dict(zip(BEAM_FIELDS, p.beam))))
+    if p.damping_fit:
+        for name, xi in (("ξ₁", p.xi1), ("ξ₂", p.xi2)):
+            ask(lambda name=name, xi=xi: check.real(name, xi, low=D.XI_RANGE[0], high=D.XI_RANGE[1]))
+    else:
+        ask(lambda: check.real("α", p.alpha_per_s, low=D.ALPHA_RANGE_PER_S[0], high=D.ALPHA_RANGE_PER_S[1]))
+        ask(lambda: check.real("β", p.beta_s, low=D.BETA_RANGE_S[0], high=D.BETA_RANGE_S[1]))
+    for label, idx in (("Sensor r", p.sensor), ("Actuator q", p.actuator), ("Mode d", p.mode),
+                       ("Load element", p.load_element)):  # 1-based, as the sliders show them
+        ask(lambda label=label, idx=idx: check.integer(label, gui_number(idx), 1, max(p.n, 1)))
+    ask(lambda: check.real("Target σ", p.sigma_per_s, low=rate[0], high=rate[1]))
     if p.omega_rad_s is not None:
-        floats["Ω"] = p.omega_rad_s
+        ask(lambda: check.real("Ω", p.omega_rad_s, low=rate[0], high=rate[1]))
     if p.gains is not None:
-        floats["F"], floats["T"] = p.gains
-    for name, value in floats.items():
-        if not math.isfinite(value):
-            out.append(f"{name} = {value} is not a finite number; enter a real value.")
-    if not 1 <= p.n <= 200:
-        out.append(f"N = {p.n:.6g} is outside 1…200.")
-    for name, value, allowed in (("Load case", p.scenario, SCENARIOS.values()),
-                                 ("Integrator", p.method, METHODS.values()),
-                                 ("Joint stiffness", p.stiffness, ("paper", "consistent"))):
-        if value not in allowed:
-            out.append(f"{name} {str(value)[:40]!r} is not one of {', '.join(allowed)}.")
-    for name, idx in (("Sensor r", p.sensor), ("Actuator q", p.actuator), ("Mode d", p.mode),
-                      ("Load element", p.load_element)):
-        if not 0 <= idx < p.n:
-            out.append(f"{name} = {gui_number(idx):.6g} is outside 1…N = {p.n:.6g}.")
-    if not 0.05 <= p.duration_s <= 10:
-        out.append(f"Duration = {p.duration_s} s is outside 0.05…10 s.")
-    if not 1e-6 <= p.newmark_dt_s <= 1e-3:
-        out.append(f"Newmark time step = {p.newmark_dt_s} s is outside 1e-6…1e-3 s.")
+        ask(lambda: gains(*p.gains))
+    ask(lambda: check.choice("Design on", p.design_on, D.DESIGN_ON))
+    ask(lambda: check.choice("Load case", p.scenario, tuple(SCENARIOS.values())))
+    ask(lambda: Scenario(kind=p.scenario if p.scenario in SCENARIOS.values() else "release",
+                         force_n=p.force_n,
+                         frequency_hz=p.frequency_hz if p.scenario == "harmonic" else None))
+    ask(lambda: check.choice("Integrator", p.method, tuple(METHODS.values())))
+    ask(lambda: check.real("Duration (s)", p.duration_s, low=duration[0], high=duration[1]))
+    ask(lambda: check.real("Newmark time step (s)", p.newmark_dt_s, low=dt[0], high=dt[1]))
     return out

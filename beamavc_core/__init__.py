@@ -4,6 +4,7 @@ Lumped model (eqs. 1–8), modes (eq. 14), Rayleigh damping, receptance (eqs. 15
 PD design by partial pole placement (eqs. 23–25), closed loop (eq. 28), simulation.
 Indices are 0-based; the paper's 1-based numbers exist only in `numbering`.
 """
+from . import defaults
 from ._validate import BeamAVCError, DesignError, ParameterError, ParameterTypeError
 from .beam import Beam
 from .closed_loop import ClosedLoop, closed_loop
@@ -22,6 +23,7 @@ from .simulate import ClosedFormResponse, SimulationResult, closed_form_response
 from .statics import euler_bernoulli_tip_deflection_m, self_weight_deflection, tip_force_deflection
 
 __all__ = [
+    "defaults",
     "BeamAVCError", "DesignError", "ParameterError", "ParameterTypeError", "Beam", "ClosedLoop",
     "closed_loop", "Rayleigh", "PDDesign", "design_pd", "ModalResult",
     "euler_bernoulli_frequencies_hz", "modal_analysis", "LumpedModel", "build_model", "Margins",

@@ -52,16 +52,18 @@ def positive(name: str, value, *, high: float | None = None) -> float:
     return real(name, value, low=0.0, low_open=True, high=high)
 
 
+def _int_text(value: int) -> str:
+    """An integer for a message: digits, or 6 significant figures when huge."""
+    return str(value) if abs(value) < 10 ** 15 else f"{float(value):.6g}"
+
+
 def integer(name: str, value, low: int, high: int) -> int:
-    """An integer in [low, high]."""
+    """An integer in [low, high] (an int, not a float that happens to be whole)."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        if isinstance(value, float) and value.is_integer():
-            value = int(value)
-        else:
-            raise ParameterTypeError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
+        raise ParameterTypeError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
     value = int(value)
     if not low <= value <= high:
-        raise ParameterError(f"{name} = {value} is out of range; allowed: integers {low} to {high}")
+        raise ParameterError(f"{name} = {_int_text(value)} is out of range; allowed: integers {_int_text(low)} to {_int_text(high)}")
     return value
 
 
@@ -71,14 +73,41 @@ def index(name: str, value, n: int, what: str = "element") -> int:
         raise ParameterTypeError(f"{name} must be an integer {what} index, got {value!r}")
     if not 0 <= int(value) < n:
         raise ParameterError(
-            f"{name} = {int(value)} (0-based; {what} {to_paper(int(value))}) is out of range; "
+            f"{name} = {_int_text(int(value))} (0-based; {what} {_int_text(to_paper(int(value)))}) is out of range; "
             f"allowed: 0 to {n - 1} ({what}s 1 to {n})")
     return int(value)
 
 
+def flag(name: str, value) -> bool:
+    """A bool (numpy's included); 'off', 0 or None are refused, not read as truth values."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ParameterTypeError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def instance(name: str, value, cls, optional: bool = False):
+    """An instance of cls (or None where optional)."""
+    if (value is None and optional) or isinstance(value, cls):
+        return value
+    allowed = f"a {cls.__name__}" + (" or None" if optional else "")
+    raise ParameterTypeError(f"{name} must be {allowed}, got {type(value).__name__}")
+
+
+def modal(value):
+    """A ModalResult (the `modes` argument of every analysis)."""
+    from .modal import ModalResult
+    return instance("modes", value, ModalResult)
+
+
+def rayleigh(value):
+    """A Rayleigh damping or None (undamped)."""
+    from .damping import Rayleigh
+    return instance("damping", value, Rayleigh, optional=True)
+
+
 def choice(name: str, value, allowed: tuple[str, ...]) -> str:
     """One of a fixed set of strings."""
-    if value not in allowed:
+    if not isinstance(value, str) or value not in allowed:
         raise ParameterError(f"{name} = {value!r} is not allowed; choose one of {', '.join(allowed)}")
     return value
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from . import _validate as v
+from . import defaults as D
 
 STIFFNESS_CHOICES = ("paper", "consistent")
 _JOINT_FACTOR = {"paper": 3.0, "consistent": 1.0}
@@ -19,19 +20,17 @@ class Beam:
     the paper omits but which reproduces its Tab. 1.
     """
 
-    length_m: float = 0.5
-    width_m: float = 0.04
-    height_m: float = 0.005
-    youngs_modulus_pa: float = 210e9
-    density_kg_m3: float = 7800.0
-    gravity_m_s2: float = 9.81
+    length_m: float = D.LENGTH_M
+    width_m: float = D.WIDTH_M
+    height_m: float = D.HEIGHT_M
+    youngs_modulus_pa: float = D.YOUNGS_MODULUS_PA
+    density_kg_m3: float = D.DENSITY_KG_M3
+    gravity_m_s2: float = D.GRAVITY_M_S2
 
     def __post_init__(self):
-        for name, high in (("length_m", 100.0), ("width_m", 10.0), ("height_m", 10.0),
-                           ("youngs_modulus_pa", 1e13), ("density_kg_m3", 1e5)):
-            object.__setattr__(self, name, v.positive(name, getattr(self, name), high=high))
-        object.__setattr__(self, "gravity_m_s2",
-                           v.real("gravity_m_s2", self.gravity_m_s2, low=0.0, high=1e3))
+        """Each field within `defaults.BEAM_RANGES` (physical; outside, the numbers break down)."""
+        for name, (low, high) in D.BEAM_RANGES.items():
+            object.__setattr__(self, name, v.real(name, getattr(self, name), low=low, high=high))
 
     @property
     def area_m2(self) -> float:
@@ -55,7 +54,7 @@ class Beam:
 
     def element_length_m(self, n: int) -> float:
         """ΔL = L / N [m]."""
-        return self.length_m / v.integer("n", n, 1, 200)
+        return self.length_m / v.integer("n", n, D.MIN_ELEMENTS, D.MAX_ELEMENTS)
 
     def element_mass_kg(self, n: int) -> float:
         """Δm = ρ b h ΔL [kg]."""

@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 
+from . import defaults as D
 from ._validate import BeamAVCError
 from .beam import STIFFNESS_CHOICES, Beam
 from .closed_loop import closed_loop
@@ -43,9 +44,9 @@ def _damping(args) -> Rayleigh:
 
 
 def _design(args, modes):
-    damp = _damping(args) if args.design_on == "damped" else None
-    return design_pd(modes, from_paper(args.sensor), from_paper(args.actuator),
-                     from_paper(args.mode), args.sigma, args.omega, damp)
+    return design_pd(modes, _damping(args), sensor=from_paper(args.sensor),
+                     actuator=from_paper(args.actuator), mode=from_paper(args.mode),
+                     sigma_per_s=args.sigma, omega_rad_s=args.omega, design_on=args.design_on)
 
 
 def cmd_modes(args) -> dict:
@@ -62,8 +63,8 @@ def cmd_modes(args) -> dict:
 
 
 def _loop_summary(modes, damping, r, q, F, T) -> dict:
-    cl = closed_loop(modes, damping, r, q, F, T)
-    m = loop_margins(modes, damping, r, q, F, T)
+    cl = closed_loop(modes, damping, sensor=r, actuator=q, F=F, T=T)
+    m = loop_margins(modes, damping, sensor=r, actuator=q, F=F, T=T)
     mode_rows = [{"mode": to_paper(i), "sigma_open": float(cl.sigma_open[i]),
                   "sigma_closed": float(cl.sigma_closed[i]), "xi_open": float(cl.xi_open[i]),
                   "xi_closed": float(cl.xi_closed[i]),
@@ -76,6 +77,8 @@ def _loop_summary(modes, damping, r, q, F, T) -> dict:
             "stable_undamped": cl.stable_undamped,
             "unstable_modes": [to_paper(i) for i in cl.unstable_modes],
             "unstable_modes_undamped": [to_paper(i) for i in cl.unstable_modes_undamped],
+            "marginal_modes": [to_paper(i) for i in cl.marginal_modes],
+            "marginal_modes_undamped": [to_paper(i) for i in cl.marginal_modes_undamped],
             "worse_modes": [to_paper(i) for i in cl.worse_modes],
             "spectral_abscissa": cl.spectral_abscissa, "modes": mode_rows,
             "gain_margin": finite(m.gain_margin), "phase_margin_deg": finite(m.phase_margin_deg),
@@ -86,7 +89,7 @@ def cmd_design(args) -> dict:
     modes = _modes(args)
     d = _design(args, modes)
     out = {"n": modes.n, "sensor": args.sensor, "actuator": args.actuator, "mode": args.mode,
-           "sigma": d.sigma_per_s, "omega": d.omega_rad_s, "designed_on": d.designed_on,
+           "sigma": d.sigma_per_s, "omega": d.omega_rad_s, "design_on": d.design_on,
            "F": d.F, "T": d.T, "target": [d.target.real, d.target.imag], "residue": d.residue,
            "single_mode_F": d.single_mode_F, "single_mode_T": d.single_mode_T}
     out.update(_loop_summary(modes, _damping(args), d.sensor, d.actuator, d.F, d.T))
@@ -107,8 +110,8 @@ def cmd_simulate(args) -> dict:
         raise BeamAVCError("give the controller: --F and --T, or --sigma (and --mode) to design it")
     element = None if args.element is None else from_paper(args.element)
     scenario = Scenario(args.scenario, element, args.force, args.frequency)
-    res = simulate(modes, _damping(args), scenario, r, q, F, T, avc=args.avc == "on",
-                   duration_s=args.duration, dt_s=args.dt, method=args.method,
+    res = simulate(modes, _damping(args), scenario, sensor=r, actuator=q, F=F, T=T,
+                   avc=args.avc == "on", duration_s=args.duration, dt_s=args.dt, method=args.method,
                    force_limit_n=args.force_limit)
     if args.csv:
         _write(args.csv, simulation_csv(res))
@@ -129,13 +132,13 @@ def _write(path: str, text: str) -> None:
 
 def cmd_sweep(args) -> dict:
     modes = _modes(args)
-    pm = placement_map(modes, _damping(args), from_paper(args.mode), args.sigma, args.omega,
-                       args.design_on)
+    pm = placement_map(modes, _damping(args), mode=from_paper(args.mode), sigma_per_s=args.sigma,
+                       omega_rad_s=args.omega, design_on=args.design_on)
     cells = lambda a: [[float(x) if ok else None for x, ok in zip(row, oks)]
                        for row, oks in zip(a, pm.feasible)]
     numbers = [to_paper(i) for i in range(modes.n)]
     return {"n": modes.n, "mode": args.mode, "sigma": pm.sigma_per_s, "omega": pm.omega_rad_s,
-            "designed_on": pm.designed_on, "sensor": numbers, "actuator": numbers,
+            "design_on": pm.design_on, "sensor": numbers, "actuator": numbers,
             "F": cells(pm.F), "T": cells(pm.T), "spectral_abscissa": cells(pm.spectral_abscissa),
             "feasible": pm.feasible.tolist()}
 
@@ -165,18 +168,19 @@ def cmd_report(args) -> str:
 
 
 def _beam_and_damping(p):
-    p.add_argument("--length", type=float, default=0.5, help="beam length L [m]")
-    p.add_argument("--width", type=float, default=0.04, help="width b [m]")
-    p.add_argument("--height", type=float, default=0.005, help="height h [m]")
-    p.add_argument("--E", type=float, default=210e9, help="Young's modulus [Pa]")
-    p.add_argument("--rho", type=float, default=7800.0, help="density [kg/m3]")
-    p.add_argument("--alpha", type=float, default=0.159, help="Rayleigh alpha [1/s]")
-    p.add_argument("--beta", type=float, default=4.11e-5, help="Rayleigh beta [s]")
+    p.add_argument("--length", type=float, default=D.LENGTH_M, help="beam length L [m]")
+    p.add_argument("--width", type=float, default=D.WIDTH_M, help="width b [m]")
+    p.add_argument("--height", type=float, default=D.HEIGHT_M, help="height h [m]")
+    p.add_argument("--E", type=float, default=D.YOUNGS_MODULUS_PA, help="Young's modulus [Pa]")
+    p.add_argument("--rho", type=float, default=D.DENSITY_KG_M3, help="density [kg/m3]")
+    p.add_argument("--alpha", type=float, default=D.ALPHA_PER_S, help="Rayleigh alpha [1/s]")
+    p.add_argument("--beta", type=float, default=D.BETA_S, help="Rayleigh beta [s]")
     p.add_argument("--json", action="store_true", help="print JSON")
 
 
 def _common(p, model_only=False):
-    p.add_argument("--n", type=int, default=10, help="number of elements, 1..200")
+    p.add_argument("--n", type=int, default=D.DEFAULT_ELEMENTS,
+                   help=f"number of elements, {D.MIN_ELEMENTS}..{D.MAX_ELEMENTS}")
     p.add_argument("--stiffness", choices=STIFFNESS_CHOICES, default="paper")
     _beam_and_damping(p)
     if model_only:
@@ -185,7 +189,7 @@ def _common(p, model_only=False):
     p.add_argument("--actuator", type=int, required=True, help="actuator element q, 1..N")
     p.add_argument("--mode", type=int, default=1, help="mode d to place, 1..N")
     p.add_argument("--omega", type=float, default=None, help="target Omega [rad/s], default omega_d")
-    p.add_argument("--design-on", choices=("undamped", "damped"), default="undamped")
+    p.add_argument("--design-on", choices=D.DESIGN_ON, default=D.DEFAULT_DESIGN_ON)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -193,7 +197,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     p = sub.add_parser("modes", help="natural frequencies and statics")
     _common(p, model_only=True)
-    p.add_argument("--force", type=float, default=9.81, help="tip force for the static deflection [N]")
+    p.add_argument("--force", type=float, default=D.LOAD_N, help="tip force for the static deflection [N]")
     p = sub.add_parser("design", help="PD design by partial pole placement")
     _common(p)
     p.add_argument("--sigma", type=float, required=True, help="target decay rate [1/s]")
@@ -202,12 +206,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sigma", type=float, default=None)
     p.add_argument("--F", type=float, default=None, help="proportional gain [N/m]")
     p.add_argument("--T", type=float, default=None, help="derivative gain [N s/m]")
-    p.add_argument("--duration", type=float, default=1.0, help="[s]")
-    p.add_argument("--dt", type=float, default=1e-4, help="[s]")
-    p.add_argument("--method", choices=METHODS, default="newmark")
+    p.add_argument("--duration", type=float, default=D.DURATION_S, help="[s]")
+    p.add_argument("--dt", type=float, default=D.DT_S, help="[s]")
+    p.add_argument("--method", choices=METHODS, default=D.DEFAULT_METHOD)
     p.add_argument("--avc", choices=("on", "off"), default="on")
     p.add_argument("--scenario", choices=SCENARIO_KINDS, default="release")
-    p.add_argument("--force", type=float, default=9.81, help="[N] (impulse: [N s])")
+    p.add_argument("--force", type=float, default=D.LOAD_N, help="[N] (impulse: [N s])")
     p.add_argument("--element", type=int, default=None, help="where the force acts, 1..N (default tip)")
     p.add_argument("--frequency", type=float, default=None, help="harmonic force frequency [Hz]")
     p.add_argument("--force-limit", type=float, default=None, help="actuator saturation [N]")
@@ -219,7 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", type=int, default=1, help="mode d to place, 1..N")
     p.add_argument("--sigma", type=float, required=True, help="target decay rate [1/s]")
     p.add_argument("--omega", type=float, default=None, help="target Omega [rad/s], default omega_d")
-    p.add_argument("--design-on", choices=("undamped", "damped"), default="undamped")
+    p.add_argument("--design-on", choices=D.DESIGN_ON, default=D.DEFAULT_DESIGN_ON)
     p = sub.add_parser("export-modes", help="modal CSV: frequencies, nodes, shapes")
     _common(p, model_only=True)
     p.add_argument("--out", required=True, help="CSV file to write")

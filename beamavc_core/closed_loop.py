@@ -1,4 +1,7 @@
-"""The closed loop of eq. 28: all 2N poles, per-mode decay before and after, spillover."""
+"""The closed loop of eq. 28: all 2N poles, each attributed to a mode, decay before and after.
+
+Stability follows `stability` (stable: no pole grows; marginal poles listed apart).
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -6,54 +9,115 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from . import stability
 from .damping import Rayleigh, modal_decay
 from .modal import ModalResult
-from .state import Eigensystem, gains, loop_eigensystem
+from .state import Eigensystem, loop_eigensystem, loop_inputs
+
+_ENUMERATE_REAL_PAIRS = 4  # up to this many modes with real poles, every pairing is tried
 
 
 @dataclass(frozen=True, eq=False)
 class ModalPoles:
-    """Poles of one loop, and the pole (Im ≥ 0) that belongs to each mode.
+    """Poles of one loop, every one attributed to the mode it belongs to.
 
-    poles: all 2N, sorted by |s| [1/s]; mode_poles[n]: the pole whose eigenvector is
-    mostly mode n (one-to-one assignment).
+    poles: all 2N, sorted by |s| [1/s]. Each mode owns two poles: a complex pair s, s*, or
+    two real poles (a pair split on the real axis, e.g. a static divergence). mode_poles[n]:
+    mode n's representative — the upper pole of its pair, or the rightmost (worst) of its
+    real poles; mode_partner_poles[n]: its other pole (s* or the other real pole). The
+    attribution maximises the eigenvectors' participation (one-to-one).
     """
 
     poles: np.ndarray
     mode_poles: np.ndarray
+    mode_partner_poles: np.ndarray
 
     @property
     def sigma(self) -> np.ndarray:
-        """Decay rate −Re s per mode [1/s]."""
+        """Decay rate −Re s per mode [1/s] (of the worst pole)."""
         return -self.mode_poles.real
 
     @property
     def xi(self) -> np.ndarray:
-        """Damping ratio −Re s / |s| per mode."""
-        return -self.mode_poles.real / np.abs(self.mode_poles)
+        """Damping ratio −Re s / |s| per mode (0 for a pole at s = 0)."""
+        size = np.abs(self.mode_poles)
+        return np.divide(-self.mode_poles.real, size, out=np.zeros(size.shape), where=size > 0)
 
     @property
     def spectral_abscissa(self) -> float:
         return float(np.max(self.poles.real))
 
+    @property
+    def stable(self) -> bool:
+        """No pole grows (`stability`): equivalent to unstable_modes() being empty."""
+        return bool(stability.stable(self.poles))
+
     def unstable_modes(self) -> tuple[int, ...]:
-        """Modes whose pole lies in the right half-plane (beyond rounding)."""
-        tol = 1e-9 * np.abs(self.mode_poles)
-        return tuple(int(i) for i in np.nonzero(self.mode_poles.real > tol)[0])
+        """Modes with a pole in the right half-plane (beyond rounding), real poles included."""
+        return tuple(int(i) for i in np.nonzero(stability.growing(self.mode_poles))[0])
+
+    def marginal_modes(self) -> tuple[int, ...]:
+        """Modes whose worst pole is on the jω axis (neither decays nor grows)."""
+        return tuple(int(i) for i in np.nonzero(stability.marginal(self.mode_poles))[0])
+
+
+def _pairings(items: list[int]):
+    """Every way of splitting an even list into unordered pairs."""
+    if not items:
+        yield []
+        return
+    first, rest = items[0], items[1:]
+    for i, other in enumerate(rest):
+        for tail in _pairings(rest[:i] + rest[i + 1:]):
+            yield [(first, other)] + tail
+
+
+def _assign(weight: np.ndarray, units: list[tuple[int, int]]) -> tuple[float, np.ndarray, np.ndarray]:
+    """(total weight, mode rows, unit columns) of the best one-to-one assignment."""
+    w = np.stack([weight[:, a] + weight[:, b] for a, b in units], axis=1)
+    rows, cols = linear_sum_assignment(-w)
+    return float(w[rows, cols].sum()), rows, cols
 
 
 def modal_poles(eig: Eigensystem) -> ModalPoles:
-    """Eigenvalues of a scaled-modal state matrix, each mode given its own pole."""
+    """Eigenvalues of a scaled-modal state matrix, each mode given its own two poles."""
     lam, X = eig.lam, eig.X
     n = len(lam) // 2
     weight = np.abs(X[:n]) ** 2 + np.abs(X[n:]) ** 2
     weight /= weight.sum(axis=0)
-    upper = np.nonzero(lam.imag >= 0)[0]
-    rows, cols = linear_sum_assignment(-weight[:, upper])
+    tol = 1e-12 * np.abs(lam)
+    upper = np.nonzero(lam.imag > tol)[0]
+    lower = np.nonzero(lam.imag < -tol)[0]
+    real = sorted(np.nonzero(np.abs(lam.imag) <= tol)[0].tolist(), key=lambda i: -lam[i].real)
+    partner = {}  # each upper pole's conjugate: the lower pole nearest to it
+    for i in upper:
+        partner[i] = int(lower[np.argmin(np.abs(lam[lower] - np.conj(lam[i])))]) if lower.size else i
+    pairs = [(int(i), partner[i]) for i in upper]
+    if len(real) % 2:  # rounding put one pole of a pair off the axis: keep the count even
+        real = real[:-1]
+    m = len(real) // 2
+    if m <= _ENUMERATE_REAL_PAIRS:
+        best = max((_assign(weight, pairs + split) + (split,) for split in _pairings(real)),
+                   key=lambda t: t[0])
+        _, rows, cols, split = best
+        units = pairs + split
+    else:  # many real pairs: the complex pairs first, then the real poles two per free mode
+        rows_c, cols_c = _assign(weight, pairs)[1:] if pairs else (np.zeros(0, int), np.zeros(0, int))
+        free = np.setdiff1d(np.arange(n), rows_c)
+        r2, c2 = linear_sum_assignment(-np.repeat(weight[free][:, real], 2, axis=0))
+        owner = {real[c]: int(free[r // 2]) for r, c in zip(r2, c2)}
+        split = [tuple(i for i in real if owner[i] == k) for k in free]
+        units = pairs + split
+        rows = np.concatenate([rows_c, free])
+        cols = np.concatenate([cols_c, len(pairs) + np.arange(len(free))])
     mode_poles = np.empty(n, dtype=complex)
-    mode_poles[rows] = lam[upper[cols]]
+    partners = np.empty(n, dtype=complex)
+    for row, col in zip(rows, cols):
+        a, b = units[col]
+        a, b = (a, b) if lam[a].real >= lam[b].real or col < len(pairs) else (b, a)
+        mode_poles[row], partners[row] = lam[a], lam[b]
     poles = lam[np.lexsort((lam.imag, np.abs(lam)))]
-    return ModalPoles(poles=poles, mode_poles=mode_poles)
+    return ModalPoles(poles=poles, mode_poles=mode_poles, mode_partner_poles=partners)
 
 
 def open_loop_poles(modes: ModalResult, damping: Rayleigh | None) -> np.ndarray:
@@ -66,8 +130,10 @@ def open_loop_poles(modes: ModalResult, damping: Rayleigh | None) -> np.ndarray:
 class ClosedLoop:
     """Eq. 28 with and without the Rayleigh damping, mode by mode.
 
-    sigma_* [1/s], xi_* [-], omega_closed_rad_s: per mode, 0-based mode index.
-    worse_modes: decay slower than without control; unstable_modes: growing.
+    sigma_* [1/s], xi_* [-], omega_closed_rad_s: per mode (its worst pole), 0-based mode
+    index. stable: no pole grows (`stability`; poles on the jω axis are marginal, listed in
+    marginal_modes); unstable_modes: the modes with a growing pole, non-empty exactly when
+    not stable; worse_modes: decay slower than without control (spillover).
     """
 
     sensor: int
@@ -99,24 +165,13 @@ class ClosedLoop:
     omega_closed_rad_s = property(lambda self: np.abs(self.damped.mode_poles.imag))
     sigma_closed_undamped = property(lambda self: self.undamped.sigma)
     spectral_abscissa = property(lambda self: self.damped.spectral_abscissa)
-
-    @property
-    def stable(self) -> bool:
-        """Every pole of the damped loop strictly in the left half-plane."""
-        return bool(np.all(self.damped.poles.real < 0))
-
-    @property
-    def stable_undamped(self) -> bool:
-        """No pole of the loop without Rayleigh damping in the right half-plane."""
-        return not self.undamped.unstable_modes()
-
-    @property
-    def unstable_modes(self) -> tuple[int, ...]:
-        return self.damped.unstable_modes()
-
-    @property
-    def unstable_modes_undamped(self) -> tuple[int, ...]:
-        return self.undamped.unstable_modes()
+    stable = property(lambda self: self.damped.stable, doc="No pole of the damped loop grows.")
+    stable_undamped = property(lambda self: self.undamped.stable,
+                               doc="No pole of the loop without Rayleigh damping grows.")
+    unstable_modes = property(lambda self: self.damped.unstable_modes())
+    unstable_modes_undamped = property(lambda self: self.undamped.unstable_modes())
+    marginal_modes = property(lambda self: self.damped.marginal_modes())
+    marginal_modes_undamped = property(lambda self: self.undamped.marginal_modes())
 
     @property
     def worse_modes(self) -> tuple[int, ...]:
@@ -125,12 +180,11 @@ class ClosedLoop:
         return tuple(int(i) for i in np.nonzero(self.sigma_closed < self.sigma_open - tol)[0])
 
 
-def closed_loop(modes: ModalResult, damping: Rayleigh | None, sensor: int, actuator: int,
+def closed_loop(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, actuator: int,
                 F: float, T: float) -> ClosedLoop:
     """All poles of the PD loop u = −(F y_r + T ẏ_r) at coordinate q, damped and undamped."""
-    F, T = gains(F, T)
-    damped = modal_poles(loop_eigensystem(modes, damping, sensor, actuator, F, T))
-    undamped = damped if damping is None else modal_poles(
-        loop_eigensystem(modes, None, sensor, actuator, F, T))
-    return ClosedLoop(sensor=sensor, actuator=actuator, F=float(F), T=float(T), damped=damped,
+    r, q, F, T = loop_inputs(modes, damping, sensor, actuator, F, T)
+    damped = modal_poles(loop_eigensystem(modes, damping, r, q, F, T))
+    undamped = damped if damping is None else modal_poles(loop_eigensystem(modes, None, r, q, F, T))
+    return ClosedLoop(sensor=r, actuator=q, F=F, T=T, damped=damped,
                       undamped=undamped, open_loop_mode_poles=open_loop_poles(modes, damping))

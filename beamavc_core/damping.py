@@ -6,19 +6,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _validate as v
+from . import defaults as D
 from .model import LumpedModel
 
 
 @dataclass(frozen=True)
 class Rayleigh:
-    """Proportional damping. alpha_per_s: α [1/s]; beta_s: β [s]. Paper: 0.159, 4.11e-5."""
+    """Proportional damping. alpha_per_s: α [1/s]; beta_s: β [s]. Defaults: the paper's."""
 
-    alpha_per_s: float = 0.159
-    beta_s: float = 4.11e-5
+    alpha_per_s: float = D.ALPHA_PER_S
+    beta_s: float = D.BETA_S
 
     def __post_init__(self):
-        object.__setattr__(self, "alpha_per_s", v.real("alpha_per_s", self.alpha_per_s, low=0.0, high=1e4))
-        object.__setattr__(self, "beta_s", v.real("beta_s", self.beta_s, low=0.0, high=1.0))
+        (a_lo, a_hi), (b_lo, b_hi) = D.ALPHA_RANGE_PER_S, D.BETA_RANGE_S
+        object.__setattr__(self, "alpha_per_s", v.real("alpha_per_s", self.alpha_per_s, low=a_lo, high=a_hi))
+        object.__setattr__(self, "beta_s", v.real("beta_s", self.beta_s, low=b_lo, high=b_hi))
 
     def matrix(self, model: LumpedModel) -> np.ndarray:
         """C = αM + βK [N s/m]."""
@@ -42,8 +44,8 @@ class Rayleigh:
     def fit(cls, f1_hz: float, xi1: float, f2_hz: float, xi2: float) -> "Rayleigh":
         """α, β that give damping ratio ξ1 at f1 and ξ2 at f2."""
         f1, f2 = v.positive("f1_hz", f1_hz, high=1e7), v.positive("f2_hz", f2_hz, high=1e7)
-        xi1 = v.real("xi1", xi1, low=0.0, high=10.0)
-        xi2 = v.real("xi2", xi2, low=0.0, high=10.0)
+        xi1 = v.real("xi1", xi1, low=D.XI_RANGE[0], high=D.XI_RANGE[1])
+        xi2 = v.real("xi2", xi2, low=D.XI_RANGE[0], high=D.XI_RANGE[1])
         if abs(f1 - f2) <= 1e-9 * max(f1, f2):
             raise v.ParameterError(f"f1_hz = f2_hz = {f1:g}: two different frequencies are needed")
         w1, w2 = 2.0 * np.pi * f1, 2.0 * np.pi * f2
@@ -58,8 +60,6 @@ class Rayleigh:
 
 def modal_decay(omega_rad_s: np.ndarray, damping: Rayleigh | None) -> np.ndarray:
     """σ_n per mode for optional damping (None = undamped) [1/s]."""
-    if damping is None:
+    if v.rayleigh(damping) is None:
         return np.zeros_like(np.asarray(omega_rad_s, dtype=float))
-    if not isinstance(damping, Rayleigh):
-        raise v.ParameterTypeError(f"damping must be a Rayleigh or None, got {type(damping).__name__}")
     return damping.sigma(omega_rad_s)

@@ -7,12 +7,13 @@ import numpy as np
 
 from . import _validate as v
 from .damping import Rayleigh
+from .defaults import DEFAULT_DESIGN_ON, DESIGN_ON, RATE_RANGE_PER_S
 from .modal import ModalResult
 from .numbering import element_label, mode_label
 from .receptance import receptance
 from .tracking import track_pole
 
-MIN_RATE, MAX_RATE = 1e-6, 1e7  # [1/s]: σ and Ω outside are not physical for any beam here
+MIN_RATE, MAX_RATE = RATE_RANGE_PER_S  # [1/s]: σ and Ω outside are not physical for any beam here
 
 
 @dataclass(frozen=True)
@@ -22,6 +23,7 @@ class PDDesign:
     F: proportional gain [N/m]; T: derivative gain ("time constant") [N s/m];
     u = −(F y_r + T ẏ_r) acts at coordinate `actuator`. single_mode_F/T: eq. 22's
     one-mode approximation for comparison. residue: K_d = v_rd v_qd [1/kg].
+    design_on: "undamped" (against the undamped receptance, as the paper) or "damped".
     """
 
     sensor: int
@@ -34,7 +36,7 @@ class PDDesign:
     residue: float
     single_mode_F: float
     single_mode_T: float
-    designed_on: str
+    design_on: str
 
     @property
     def target(self) -> complex:
@@ -69,26 +71,37 @@ def _dragged(modes, damping, r, q, F, T, d, mu, tries=6) -> str:
     return "another mode"
 
 
-def design_pd(modes: ModalResult, sensor: int, actuator: int, mode: int, sigma_per_s: float,
-              omega_rad_s: float | None = None, damping: Rayleigh | None = None) -> PDDesign:
+def design_target(modes, damping, mode, sigma_per_s, omega_rad_s, design_on):
+    """(d, σ, Ω, damping the design is made against) validated; Ω defaults to ω_d."""
+    n = v.modal(modes).n
+    v.rayleigh(damping)
+    d = v.index("mode", mode, n, what="mode")
+    sigma = v.real("sigma_per_s", sigma_per_s, low=MIN_RATE, high=MAX_RATE)
+    omega = float(modes.omega_rad_s[d]) if omega_rad_s is None else v.real(
+        "omega_rad_s", omega_rad_s, low=MIN_RATE, high=MAX_RATE)
+    design_on = v.choice("design_on", design_on, DESIGN_ON)
+    if design_on == "damped" and damping is None:
+        raise v.ParameterError("design_on = 'damped' needs a damping (Rayleigh); got damping = None")
+    return d, sigma, omega, damping if design_on == "damped" else None
+
+
+def design_pd(modes: ModalResult, damping: Rayleigh | None = None, *, sensor: int, actuator: int,
+              mode: int, sigma_per_s: float, omega_rad_s: float | None = None,
+              design_on: str = DEFAULT_DESIGN_ON) -> PDDesign:
     """Place mode `mode`'s poles at −σ ± jΩ (Ω defaults to ω_d).
 
-    Designed against the undamped receptance (as the paper) unless `damping` is given,
-    in which case the pole lands exactly in the damped loop. Raises DesignError when the
-    pole that reaches μ is not the one that comes from mode d (sensor or actuator at a
-    node of that mode), or when μ is a zero of H_rq.
+    design_on = "undamped": against the undamped receptance (as the paper; the pole lands
+    exactly only without damping); "damped": against the receptance with `damping`, so the
+    pole lands exactly in the damped loop. Raises DesignError when the pole that reaches μ
+    is not the one that comes from mode d, or when μ is a zero of H_rq.
     """
-    if not isinstance(modes, ModalResult):
-        raise v.ParameterTypeError(f"modes must be a ModalResult, got {type(modes).__name__}")
+    d, sigma, omega, damping = design_target(modes, damping, mode, sigma_per_s, omega_rad_s, design_on)
     n = modes.n
     r = v.index("sensor", sensor, n)
     q = v.index("actuator", actuator, n)
-    d = v.index("mode", mode, n, what="mode")
-    sigma = v.real("sigma_per_s", sigma_per_s, low=MIN_RATE, high=MAX_RATE)
     wd = float(modes.omega_rad_s[d])
-    omega = wd if omega_rad_s is None else v.real("omega_rad_s", omega_rad_s, low=MIN_RATE, high=MAX_RATE)
     mu = complex(-sigma, omega)
-    h_mu = complex(receptance(modes, r, q, mu, damping))
+    h_mu = complex(receptance(modes, damping, sensor=r, actuator=q, s=mu))
     res = modes.residue(r, q)
     kd = float(res[d])
     where = f"sensor at {element_label(r)}, actuator at {element_label(q)}"
@@ -113,4 +126,4 @@ def design_pd(modes: ModalResult, sensor: int, actuator: int, mode: int, sigma_p
     single_F = (omega ** 2 + sigma ** 2 - wd ** 2) / kd if kd != 0 else float("inf")
     return PDDesign(sensor=r, actuator=q, mode=d, sigma_per_s=sigma, omega_rad_s=omega, F=F, T=T,
                     residue=kd, single_mode_F=float(single_F), single_mode_T=float(single_T),
-                    designed_on="undamped" if damping is None else "damped")
+                    design_on="undamped" if damping is None else "damped")

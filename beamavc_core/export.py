@@ -18,9 +18,8 @@ from .closed_loop import closed_loop
 from .damping import Rayleigh
 from .design import MAX_RATE, MIN_RATE, PDDesign
 from .modal import ModalResult, euler_bernoulli_frequencies_hz
-from .model import MAX_ELEMENTS
+from .defaults import DESIGN_ON, MAX_ELEMENTS
 from .numbering import from_paper, to_paper
-from .placement import DESIGN_ON
 from .scenario import SCENARIO_KINDS, Scenario
 from .simulate import SimulationResult
 from .state import gains
@@ -71,7 +70,7 @@ def lab_state(modes: ModalResult, damping: Rayleigh | None, design: PDDesign,
     """A JSON-ready dict: beam, N, damping, the design (1-based numbers), all closed-loop poles."""
     if not isinstance(design, PDDesign):
         raise v.ParameterTypeError(f"design must be a PDDesign, got {type(design).__name__}")
-    cl = closed_loop(modes, damping, design.sensor, design.actuator, design.F, design.T)
+    cl = closed_loop(modes, damping, sensor=design.sensor, actuator=design.actuator, F=design.F, T=design.T)
     model = modes.model
     out = {"format": FORMAT, "version": VERSION,
            "beam": {name: getattr(model.beam, name) for name in BEAM_FIELDS},
@@ -79,7 +78,7 @@ def lab_state(modes: ModalResult, damping: Rayleigh | None, design: PDDesign,
            "damping": None if damping is None else {"alpha_per_s": damping.alpha_per_s, "beta_s": damping.beta_s},
            "design": {"sensor": to_paper(design.sensor), "actuator": to_paper(design.actuator),
                       "mode": to_paper(design.mode), "sigma_per_s": design.sigma_per_s,
-                      "omega_rad_s": design.omega_rad_s, "design_on": design.designed_on,
+                      "omega_rad_s": design.omega_rad_s, "design_on": design.design_on,
                       "F": design.F, "T": design.T, "target": complex_pairs([design.target])[0]},
            "closed_loop_poles": complex_pairs(cl.poles), "stable": cl.stable}
     if scenario is not None:

@@ -9,7 +9,8 @@ import scipy.linalg as sla
 from . import _validate as v
 from .beam import STIFFNESS_CHOICES, Beam
 from .modal import euler_bernoulli_frequencies_hz
-from .model import MAX_ELEMENTS, build_model
+from .defaults import MAX_ELEMENTS
+from .model import build_model
 
 
 @dataclass(frozen=True, eq=False)

@@ -55,6 +55,7 @@ class ModalResult:
 
 def modal_analysis(model: LumpedModel) -> ModalResult:
     """Solve (K − ω² M) u = 0 and normalise the shapes so that Vᵀ M V = I."""
+    v.instance("model", model, LumpedModel)
     lam, shapes = sla.eigh(model.K, model.M)
     signs = np.where(shapes[-1] < 0, -1.0, 1.0)
     shapes = shapes * signs

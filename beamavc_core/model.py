@@ -7,8 +7,7 @@ import numpy as np
 
 from . import _validate as v
 from .beam import STIFFNESS_CHOICES, Beam
-
-MAX_ELEMENTS = 200
+from .defaults import DEFAULT_ELEMENTS, MAX_ELEMENTS, MIN_ELEMENTS
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,12 +48,10 @@ def second_difference(n: int) -> np.ndarray:
     return np.eye(n) - 2.0 * np.eye(n, k=-1) + np.eye(n, k=-2)
 
 
-def build_model(beam: Beam | None = None, n: int = 10, stiffness: str = "paper") -> LumpedModel:
+def build_model(beam: Beam | None = None, n: int = DEFAULT_ELEMENTS, stiffness: str = "paper") -> LumpedModel:
     """Assemble M, K, G (eqs. 7–8) for N elements."""
-    beam = Beam() if beam is None else beam
-    if not isinstance(beam, Beam):
-        raise v.ParameterTypeError(f"beam must be a Beam, got {type(beam).__name__}")
-    n = v.integer("n", n, 1, MAX_ELEMENTS)
+    beam = Beam() if beam is None else v.instance("beam", beam, Beam)
+    n = v.integer("n", n, MIN_ELEMENTS, MAX_ELEMENTS)
     stiffness = v.choice("stiffness", stiffness, STIFFNESS_CHOICES)
     dl, dm = beam.element_length_m(n), beam.element_mass_kg(n)
     rot = (1.0 + (beam.height_m / dl) ** 2) / 3.0

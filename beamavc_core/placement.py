@@ -14,15 +14,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _validate as v
+from . import stability
 from .damping import Rayleigh, modal_decay
-from .design import MAX_RATE, MIN_RATE, is_zero_of_h, lands_at, solve_gains
+from .defaults import DEFAULT_DESIGN_ON
+from .design import design_target, is_zero_of_h, lands_at, solve_gains
 from .modal import ModalResult
 from .scenario import Scenario
 from .simulate import time_grid
 from .state import open_loop_matrix, state_from_physical
 from .tracking import track_poles
 
-DESIGN_ON = ("undamped", "damped")
 BATCH_ENTRIES = 200_000  # loops per batch × (2N)²: bounds the memory of one batch
 _CHUNK_SAMPLES = 2_000_000  # pairs per batch × 2N poles × time samples, with a scenario
 
@@ -33,29 +34,26 @@ class PlacementMap:
 
     feasible: design_pd would succeed. F [N/m], T [N s/m], spectral_abscissa (max Re of all
     closed-loop poles with the damping given, [1/s]) and peak_control_force_n [N] are 0
-    where not feasible (use the mask). residue: v_rd v_qd [1/kg] everywhere.
+    where not feasible (use the mask). stable: feasible and no pole grows (`stability`).
+    residue: v_rd v_qd [1/kg] everywhere.
     peak_control_force_n: max |u| in the scenario over the horizon, or None if not asked.
     """
 
     mode: int
     sigma_per_s: float
     omega_rad_s: float
-    designed_on: str
+    design_on: str
     feasible: np.ndarray
     F: np.ndarray
     T: np.ndarray
     residue: np.ndarray
     spectral_abscissa: np.ndarray
+    stable: np.ndarray
     peak_control_force_n: np.ndarray | None
 
     @property
     def target(self) -> complex:
         return complex(-self.sigma_per_s, self.omega_rad_s)
-
-    @property
-    def stable(self) -> np.ndarray:
-        """Feasible and every closed-loop pole strictly in the left half-plane."""
-        return self.feasible & (self.spectral_abscissa < 0)
 
 
 def feedback_rows(V: np.ndarray, w: np.ndarray, r, F, T) -> np.ndarray:
@@ -80,25 +78,21 @@ def _peak_force(lam, X, kk: np.ndarray, z0: np.ndarray, t: np.ndarray) -> np.nda
     return np.where(np.isnan(peak), np.inf, peak)
 
 
-def placement_map(modes: ModalResult, damping: Rayleigh | None, mode: int, sigma_per_s: float,
-                  omega_rad_s: float | None = None, design_on: str = "undamped",
+def placement_map(modes: ModalResult, damping: Rayleigh | None, *, mode: int, sigma_per_s: float,
+                  omega_rad_s: float | None = None, design_on: str = DEFAULT_DESIGN_ON,
                   scenario: Scenario | None = None, duration_s: float = 0.5, dt_s: float = 1e-3,
                   progress: Callable[[float], None] | None = None, workers: int = 2) -> PlacementMap:
-    """design_pd(modes, r, q, mode, σ, Ω, damping if design_on == "damped") for every pair.
+    """design_pd(modes, damping, sensor=r, actuator=q, mode=…, design_on=…) for every pair.
 
     With a free-vibration `scenario` (release or impulse) also the peak control force on
     0, dt, …, duration (exact closed form, AVC on). `progress(fraction)` after each batch,
     in the calling thread; `workers` threads share the batches.
     """
-    if not isinstance(modes, ModalResult):
-        raise v.ParameterTypeError(f"modes must be a ModalResult, got {type(modes).__name__}")
+    d, sigma, omega, design_damping = design_target(modes, damping, mode, sigma_per_s, omega_rad_s,
+                                                    design_on)
     n, V, w = modes.n, modes.shapes, modes.omega_rad_s
-    d = v.index("mode", mode, n, what="mode")
-    sigma = v.real("sigma_per_s", sigma_per_s, low=MIN_RATE, high=MAX_RATE)
-    omega = float(w[d]) if omega_rad_s is None else v.real("omega_rad_s", omega_rad_s, low=MIN_RATE, high=MAX_RATE)
-    design_on = v.choice("design_on", design_on, DESIGN_ON)
-    A0 = open_loop_matrix(modes, damping)  # validates damping
-    c = 2.0 * modal_decay(w, damping if design_on == "damped" else None)
+    A0 = open_loop_matrix(modes, damping)
+    c = 2.0 * modal_decay(w, design_damping)
     workers = v.integer("workers", workers, 1, 64)
     if progress is not None and not callable(progress):
         raise v.ParameterTypeError(f"progress must be callable or None, got {progress!r}")
@@ -137,20 +131,24 @@ def placement_map(modes: ModalResult, damping: Rayleigh | None, mode: int, sigma
         rc, qc, Fc, Tc = rc[ok], qc[ok], Fc[ok], Tc[ok]
         if scenario is None:
             kk = feedback_rows(V, w, rc, Fc, Tc)
-            return rc, qc, np.linalg.eigvals(loop_stack(A0, V, qc, kk)).real.max(axis=1), None
+            lam = np.linalg.eigvals(loop_stack(A0, V, qc, kk))
+            return rc, qc, lam.real.max(axis=1), stability.stable(lam), None
         # u = kᵀ z is not symmetric in (r, q): both orders
         r2, q2, F2, T2 = (np.concatenate([x, y]) for x, y in ((rc, qc), (qc, rc), (Fc, Fc), (Tc, Tc)))
         kk = feedback_rows(V, w, r2, F2, T2)
         lam, X = np.linalg.eig(loop_stack(A0, V, q2, kk))
-        return rc, qc, lam[:rc.size].real.max(axis=1), _peak_force(lam, X, kk, z0, t)
+        own = lam[:rc.size]
+        return rc, qc, own.real.max(axis=1), stability.stable(own), _peak_force(lam, X, kk, z0, t)
 
     feasible = np.zeros((n, n), dtype=bool)
+    stable = np.zeros((n, n), dtype=bool)
     abscissa = np.zeros((n, n))
     peak = None if scenario is None else np.zeros((n, n))
     starts = range(0, r.size, chunk)
     with ThreadPoolExecutor(workers) as pool:  # LAPACK releases the GIL
-        for i, (rc, qc, sa, pk) in enumerate(pool.map(batch, starts)):
+        for i, (rc, qc, sa, st, pk) in enumerate(pool.map(batch, starts)):
             feasible[rc, qc] = feasible[qc, rc] = True
+            stable[rc, qc] = stable[qc, rc] = st
             abscissa[rc, qc] = abscissa[qc, rc] = sa
             if pk is not None:
                 peak[np.concatenate([rc, qc]), np.concatenate([qc, rc])] = pk
@@ -159,6 +157,6 @@ def placement_map(modes: ModalResult, damping: Rayleigh | None, mode: int, sigma
     F_map, T_map = np.zeros((n, n)), np.zeros((n, n))
     for full, tri in ((F_map, F_all[r, q]), (T_map, T_all[r, q])):  # exactly symmetric
         full[r, q] = full[q, r] = np.where(feasible[r, q], tri, 0.0)
-    return PlacementMap(mode=d, sigma_per_s=sigma, omega_rad_s=omega, designed_on=design_on,
+    return PlacementMap(mode=d, sigma_per_s=sigma, omega_rad_s=omega, design_on=design_on,
                         feasible=feasible, F=F_map, T=T_map, residue=res_d,
-                        spectral_abscissa=abscissa, peak_control_force_n=peak)
+                        spectral_abscissa=abscissa, stable=stable, peak_control_force_n=peak)

@@ -8,30 +8,36 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import control
 import numpy as np
 import scipy.optimize as so
 
 from . import _validate as v
 from .damping import Rayleigh, modal_decay
 from .modal import ModalResult
-from .state import gains
+from .state import loop_inputs
 
 
-def receptance(modes: ModalResult, sensor: int, actuator: int, s, damping: Rayleigh | None = None):
+def receptance(modes: ModalResult, damping: Rayleigh | None = None, *, sensor: int, actuator: int, s):
     """H_rq(s) = Σ v_rn v_qn / (s² + 2σ_n s + ω_n²) [m/N]; σ_n = 0 without damping."""
-    res = modes.residue(sensor, actuator)
-    s = np.asarray(s, dtype=complex)
+    v.rayleigh(damping)
+    res = v.modal(modes).residue(sensor, actuator)
+    try:
+        s = np.asarray(s, dtype=complex)
+    except (TypeError, ValueError):
+        raise v.ParameterTypeError(f"s must be a complex number or an array of them, got {s!r}") from None
+    if not np.all(np.isfinite(s)):
+        raise v.ParameterError("s contains NaN or inf; all entries must be finite")
     w2 = modes.omega_rad_s ** 2
     two_sigma = 2.0 * modal_decay(modes.omega_rad_s, damping)
     den = s[..., None] ** 2 + two_sigma * s[..., None] + w2
     return np.sum(res / den, axis=-1)
 
 
-def frequency_response(modes, sensor, actuator, omega_rad_s, damping=None):
+def frequency_response(modes: ModalResult, damping: Rayleigh | None = None, *, sensor: int,
+                       actuator: int, omega_rad_s):
     """H_rq(jω) on an array of angular frequencies [rad/s]."""
     w = v.finite_array("omega_rad_s", omega_rad_s)
-    return receptance(modes, sensor, actuator, 1j * w, damping)
+    return receptance(modes, damping, sensor=sensor, actuator=actuator, s=1j * w)
 
 
 @dataclass(frozen=True)
@@ -58,17 +64,19 @@ def frequency_grid(modes: ModalResult, points: int = 4000) -> np.ndarray:
     return np.unique(np.concatenate([base, near]))
 
 
-def loop_margins(modes, damping, sensor, actuator, F, T) -> Margins:
+def loop_margins(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, actuator: int,
+                 F: float, T: float) -> Margins:
     """Gain, phase and stability margins of the PD loop, evaluated in modal form.
 
     Without damping (every ξ_n below 1e-12) the loop has poles on the jω axis and the
     margins are undefined: NaN.
     """
-    F, T = gains(F, T)
+    sensor, actuator, F, T = loop_inputs(modes, damping, sensor, actuator, F, T)
     if np.all(modal_decay(modes.omega_rad_s, damping) <= 1e-12 * modes.omega_rad_s):
         nan = float("nan")
         return Margins(nan, nan, nan, nan, nan)
-    loop = lambda w: (F + 1j * T * w) * frequency_response(modes, sensor, actuator, w, damping)
+    loop = lambda w: (F + 1j * T * w) * frequency_response(modes, damping, sensor=sensor,
+                                                           actuator=actuator, omega_rad_s=w)
     grid = frequency_grid(modes)
     L = loop(grid)
 
@@ -101,6 +109,8 @@ def _coordinates(name: str, value, n: int) -> list[int]:
 
 
 def _physical_ss(modes, K, C, inputs, outputs):
+    import control  # 2 s to import: only for the users of these systems
+
     model, n = modes.model, modes.n
     Minv = np.linalg.inv(model.M)
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ C]])
@@ -112,20 +122,21 @@ def _physical_ss(modes, K, C, inputs, outputs):
     return control.ss(A, B, Cy, np.zeros((len(rows), len(cols))))
 
 
-def open_loop_ss(modes: ModalResult, damping: Rayleigh | None = None, inputs=None, outputs=None):
+def open_loop_ss(modes: ModalResult, damping: Rayleigh | None = None, *, inputs=None, outputs=None):
     """python-control StateSpace from forces at `inputs` to displacements at `outputs` (eq. 13).
 
     inputs/outputs: a 0-based coordinate, a list of them, or None for all.
     """
+    v.modal(modes)
+    v.rayleigh(damping)
     C = np.zeros((modes.n, modes.n)) if damping is None else damping.matrix(modes.model)
     return _physical_ss(modes, modes.model.K, C, inputs, outputs)
 
 
-def closed_loop_ss(modes, damping, sensor, actuator, F, T, inputs=None, outputs=None):
+def closed_loop_ss(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, actuator: int,
+                   F: float, T: float, inputs=None, outputs=None):
     """StateSpace of eq. 28: M ÿ + (C + b Tᵀ) ẏ + (K + b Fᵀ) y = p."""
-    r = v.index("sensor", sensor, modes.n)
-    q = v.index("actuator", actuator, modes.n)
-    F, T = gains(F, T)
+    r, q, F, T = loop_inputs(modes, damping, sensor, actuator, F, T)
     K = np.array(modes.model.K)
     C = np.zeros_like(K) if damping is None else damping.matrix(modes.model)
     K[q, r] += F

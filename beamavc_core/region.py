@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _validate as v
+from . import stability
 from .closed_loop import modal_poles
 from .damping import Rayleigh
 from .design import MAX_RATE, MIN_RATE, PDDesign
@@ -22,7 +23,7 @@ TARGET_RTOL = 1e-9  # a design placed exactly at σ meets it despite rounding
 class StabilityRegion:
     """The loop (sensor, actuator) on the grid F_values × T_values; arrays are (nF, nT).
 
-    spectral_abscissa: max Re of all closed-loop poles [1/s]; stable: all strictly < 0.
+    spectral_abscissa: max Re of all closed-loop poles [1/s]; stable: no pole grows (`stability`).
     mode_decay_per_s / meets_target (None without a target): −Re of the pole labelled mode
     `mode` by eigenvector participation (closed_loop.modal_poles), and whether it is ≥ σ
     (to TARGET_RTOL).
@@ -63,7 +64,7 @@ def default_ranges(design: PDDesign, factor: float = 3.0) -> tuple[tuple[float, 
     return (-f_span, f_span), (-t_span, t_span)
 
 
-def stability_region(modes: ModalResult, damping: Rayleigh | None, sensor: int, actuator: int,
+def stability_region(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, actuator: int,
                      F_range, T_range, points=(81, 81), mode: int | None = None,
                      sigma_per_s: float | None = None,
                      progress: Callable[[float], None] | None = None) -> StabilityRegion:
@@ -71,9 +72,8 @@ def stability_region(modes: ModalResult, damping: Rayleigh | None, sensor: int, 
 
     The target needs each pole's mode label, so then eigenvectors are computed too.
     """
-    if not isinstance(modes, ModalResult):
-        raise v.ParameterTypeError(f"modes must be a ModalResult, got {type(modes).__name__}")
-    n = modes.n
+    n = v.modal(modes).n
+    v.rayleigh(damping)
     r = v.index("sensor", sensor, n)
     q = v.index("actuator", actuator, n)
     (f_lo, f_hi), (t_lo, t_hi) = _range("F_range", F_range), _range("T_range", T_range)
@@ -93,6 +93,7 @@ def stability_region(modes: ModalResult, damping: Rayleigh | None, sensor: int, 
         decay = np.empty(FF.size)
     A0 = open_loop_matrix(modes, damping)
     abscissa = np.empty(FF.size)
+    stable = np.empty(FF.size, dtype=bool)
     batch = max(1, BATCH_ENTRIES // (4 * n * n))
     for start in range(0, FF.size, batch):
         sl = slice(start, start + batch)
@@ -100,18 +101,18 @@ def stability_region(modes: ModalResult, damping: Rayleigh | None, sensor: int, 
         kk = feedback_rows(modes.shapes, modes.omega_rad_s, np.full(m, r), FF[sl], TT[sl])
         A = loop_stack(A0, modes.shapes, np.full(m, q), kk)
         if decay is None:
-            abscissa[sl] = np.linalg.eigvals(A).real.max(axis=1)
+            lam = np.linalg.eigvals(A)
         else:  # the labels of closed_loop.modal_poles, point by point
             lam, X = np.linalg.eig(A)
-            abscissa[sl] = lam.real.max(axis=1)
-            decay[sl] = [modal_poles(Eigensystem(l, x)).sigma[d] for l, x in zip(lam, X)]
+            decay[sl] = [modal_poles(Eigensystem(lm, x)).sigma[d] for lm, x in zip(lam, X)]
+        abscissa[sl], stable[sl] = lam.real.max(axis=1), stability.stable(lam)
         if progress is not None:
             progress(min(1.0, (start + batch) / FF.size))
     shape = (nf, nt)
     abscissa = abscissa.reshape(shape)
     return StabilityRegion(
         sensor=r, actuator=q, F_values=F_values, T_values=T_values, spectral_abscissa=abscissa,
-        stable=abscissa < 0, mode=None if decay is None else d,
+        stable=stable.reshape(shape), mode=None if decay is None else d,
         sigma_per_s=None if decay is None else sigma,
         mode_decay_per_s=None if decay is None else decay.reshape(shape),
         meets_target=None if decay is None else decay.reshape(shape) >= sigma * (1.0 - TARGET_RTOL))

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import defaults as D
 from .beam import Beam
 from .closed_loop import closed_loop
 from .damping import Rayleigh
@@ -11,9 +12,9 @@ from .modal import modal_analysis
 from .model import build_model
 from .numbering import mode_list, to_paper
 
-PAPER_TAB1_HZ = (26.6, 167, 470, 922, 1522, 2256, 3093, 3965, 4755, 5309)
-PAPER_SECTION5 = {"n": 5, "sensor": 4, "actuator": 0, "mode": 0, "F": 66.8, "T": 20.7}
-PAPER_SIGMA_PER_S = 5.0  # ≈ 10 × the natural decay of mode 1 (0.55 1/s)
+PAPER_TAB1_HZ, PAPER_SIGMA_PER_S = D.PAPER_TAB1_HZ, D.PAPER_SIGMA_PER_S
+PAPER_SECTION5 = {"n": D.PAPER_N, "sensor": D.PAPER_SENSOR, "actuator": D.PAPER_ACTUATOR,
+                  "mode": D.PAPER_MODE, "F": D.PAPER_F_N_M, "T": D.PAPER_T_N_S_M}
 
 
 def paper_report(beam: Beam | None = None, damping: Rayleigh | None = None) -> str:
@@ -31,11 +32,12 @@ def paper_report(beam: Beam | None = None, damping: Rayleigh | None = None) -> s
     lines += ["", f"Section 5 — PD design, N = 5, sensor r = 5, actuator q = 1, mode 1, "
               f"sigma = {PAPER_SIGMA_PER_S:g} 1/s, Omega = omega_1",
               f"{'design on':>10} {'F':>8} {'paper F':>8} {'diff %':>7} {'T':>8} {'paper T':>8} {'diff %':>7}"]
-    for label, damp in (("undamped", None), ("damped", damping)):
-        d = design_pd(m5, p["sensor"], p["actuator"], p["mode"], PAPER_SIGMA_PER_S, damping=damp)
+    for label in D.DESIGN_ON:
+        d = design_pd(m5, damping, sensor=p["sensor"], actuator=p["actuator"], mode=p["mode"],
+                      sigma_per_s=PAPER_SIGMA_PER_S, design_on=label)
         lines.append(f"{label:>10} {d.F:>8.2f} {p['F']:>8.1f} {100 * (d.F / p['F'] - 1):>+7.2f} "
                      f"{d.T:>8.2f} {p['T']:>8.1f} {100 * (d.T / p['T'] - 1):>+7.2f}")
-    cl = closed_loop(m5, damping, p["sensor"], p["actuator"], p["F"], p["T"])
+    cl = closed_loop(m5, damping, sensor=p["sensor"], actuator=p["actuator"], F=p["F"], T=p["T"])
     lines += ["", "The paper's F = 66.8, T = 20.7 in the closed loop (eq. 28), per mode:",
               f"{'mode':>4} {'sigma open':>11} {'sigma closed':>13} {'undamped loop':>14}"]
     for i in range(m5.n):

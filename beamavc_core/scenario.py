@@ -6,11 +6,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _validate as v
+from .defaults import LOAD_N, MAX_ELEMENTS, MAX_FORCE_N, MAX_FREQUENCY_HZ
 from .modal import ModalResult
 from .statics import point_force
 
 SCENARIO_KINDS = ("release", "impulse", "step", "harmonic")
-MAX_FORCE = 1e6
+MAX_FORCE = MAX_FORCE_N
 
 
 @dataclass(frozen=True)
@@ -18,20 +19,28 @@ class Scenario:
     """kind: release (static force_n [N] at `element` held, let go at t = 0), impulse
     (force_n is an impulse [N s] at t = 0), step (force_n [N] switched on at t = 0) or
     harmonic (force_n·sin(2π f t) [N] from t = 0). element: 0-based, None = free end.
+    frequency_hz [Hz]: for harmonic only (required there, refused for the other kinds).
     """
 
     kind: str = "release"
     element: int | None = None
-    force_n: float = 9.81
+    force_n: float = LOAD_N
     frequency_hz: float | None = None
 
     def __post_init__(self):
         v.choice("kind", self.kind, SCENARIO_KINDS)
+        if self.element is not None:  # the upper end is checked against the model's N
+            object.__setattr__(self, "element", v.integer("element", self.element, 0, MAX_ELEMENTS - 1))
         object.__setattr__(self, "force_n", v.real("force_n", self.force_n, low=-MAX_FORCE, high=MAX_FORCE))
         if self.kind == "harmonic":
             if self.frequency_hz is None:
-                raise v.ParameterError("frequency_hz is required for a harmonic force; allowed: (0, 1e6] Hz")
-            object.__setattr__(self, "frequency_hz", v.positive("frequency_hz", self.frequency_hz, high=1e6))
+                raise v.ParameterError(f"frequency_hz is required for a harmonic force; allowed: "
+                                       f"(0, {MAX_FREQUENCY_HZ:g}] Hz")
+            object.__setattr__(self, "frequency_hz",
+                               v.positive("frequency_hz", self.frequency_hz, high=MAX_FREQUENCY_HZ))
+        elif self.frequency_hz is not None:
+            raise v.ParameterError(f"frequency_hz = {self.frequency_hz!r} is only for kind 'harmonic'; "
+                                   f"kind {self.kind!r} takes none (None)")
 
     def force_vector(self, modes: ModalResult) -> np.ndarray:
         """The spatial force pattern p [N] (or [N s] for an impulse)."""

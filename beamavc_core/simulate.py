@@ -13,14 +13,14 @@ import numpy as np
 import scipy.linalg as sla
 
 from . import _validate as v
+from . import defaults as D
 from .damping import Rayleigh
 from .modal import ModalResult
 from .scenario import Scenario
-from .state import (feedback_vectors, force_input, gains, loop_eigensystem, output_maps,
+from .state import (feedback_vectors, force_input, loop_eigensystem, loop_inputs, output_maps,
                     state_from_physical)
 
-METHODS = ("newmark", "exact")
-MAX_SAMPLES = 20_000_000  # time samples × coordinates in one result
+METHODS, MAX_SAMPLES = D.METHODS, D.MAX_SAMPLES
 _BLOCK = 4096
 
 
@@ -62,11 +62,13 @@ class ClosedFormResponse:
     For method="newmark", evaluating at t = k·dt_s gives Newmark's step k exactly.
     """
 
-    def __init__(self, modes: ModalResult, damping: Rayleigh | None, scenario: Scenario,
+    def __init__(self, modes: ModalResult, damping: Rayleigh | None, scenario: Scenario, *,
                  sensor: int, actuator: int, F: float, T: float, avc: bool = True,
-                 method: str = "exact", dt_s: float | None = None):
+                 method: str = D.DEFAULT_METHOD, dt_s: float = D.DT_S):
+        sensor, actuator, F, T = loop_inputs(modes, damping, sensor, actuator, F, T)
+        v.instance("scenario", scenario, Scenario)
         self.method = v.choice("method", method, METHODS)
-        self.avc = bool(avc)
+        self.avc = v.flag("avc", avc)
         self.limit_m = modes.model.beam.length_m
         _, k = feedback_vectors(modes, sensor, actuator, F, T)
         F, T = (float(F), float(T)) if self.avc else (0.0, 0.0)
@@ -76,7 +78,7 @@ class ClosedFormResponse:
         y0, v0 = scenario.initial_state(modes)
         z0 = state_from_physical(modes, y0, v0)
         if self.method == "newmark":
-            h = v.positive("dt_s", dt_s, high=10.0)
+            h = v.real("dt_s", dt_s, low=D.DT_RANGE_S[0], high=D.DT_RANGE_S[1])
             rho = (1.0 + h * lam / 2.0) / (1.0 - h * lam / 2.0)
             self._rate = np.log(rho.astype(complex)) / h
         else:
@@ -154,16 +156,17 @@ class ClosedFormResponse:
         return self._result(t, blocks())
 
 
-def closed_form_response(modes, damping, scenario, sensor, actuator, F, T, avc=True,
-                         method="exact", dt_s=None) -> ClosedFormResponse:
+def closed_form_response(modes, damping, scenario, *, sensor, actuator, F, T, avc=True,
+                         method=D.DEFAULT_METHOD, dt_s=D.DT_S) -> ClosedFormResponse:
     """Set up the closed-form response once; evaluate it at any times."""
-    return ClosedFormResponse(modes, damping, scenario, sensor, actuator, F, T, avc, method, dt_s)
+    return ClosedFormResponse(modes, damping, scenario, sensor=sensor, actuator=actuator, F=F, T=T,
+                              avc=avc, method=method, dt_s=dt_s)
 
 
 def time_grid(duration_s: float, dt_s: float, n: int) -> np.ndarray:
     """0, dt, …, duration (validated so the result fits in memory)."""
-    duration = v.positive("duration_s", duration_s, high=1e5)
-    dt = v.positive("dt_s", dt_s, high=duration)
+    duration = v.real("duration_s", duration_s, low=D.DURATION_RANGE_S[0], high=D.DURATION_RANGE_S[1])
+    dt = v.real("dt_s", dt_s, low=D.DT_RANGE_S[0], high=min(D.DT_RANGE_S[1], duration))
     steps = int(round(duration / dt))
     if (steps + 1) * n > MAX_SAMPLES:
         raise v.ParameterError(
@@ -172,19 +175,34 @@ def time_grid(duration_s: float, dt_s: float, n: int) -> np.ndarray:
     return dt * np.arange(steps + 1)
 
 
-def newmark_stepping(modes, damping, scenario, sensor, actuator, F, T, avc=True,
-                     duration_s=1.0, dt_s=1e-4, force_limit_n=None) -> SimulationResult:
+def stepping_cost_s(n: int, steps: int) -> float:
+    """A generous estimate of newmark_stepping's run time [s] (two n×n solves and a
+    Python step each; measured ~25 µs + 4 ns·n² per step on a loaded 2-core machine)."""
+    return steps * (25e-6 + 4e-9 * n * n)
+
+
+def newmark_stepping(modes, damping, scenario, *, sensor, actuator, F, T, avc=True,
+                     duration_s=D.DURATION_S, dt_s=D.DT_S, force_limit_n=None) -> SimulationResult:
     """Newmark's average-acceleration method stepped in physical coordinates.
 
     With force_limit_n the actuator force saturates at ±limit [N]: a step whose linear
-    force would exceed it is solved again with the force held at the limit.
+    force would exceed it is solved again with the force held at the limit. Runs whose
+    estimated time (`stepping_cost_s`) exceeds defaults.STEPPING_BUDGET_S are refused.
     """
+    r, q, F, T = loop_inputs(modes, damping, sensor, actuator, F, T)
+    v.instance("scenario", scenario, Scenario)
+    avc = v.flag("avc", avc)
     t = time_grid(duration_s, dt_s, modes.n)
-    model, n, h = modes.model, modes.n, dt_s
-    r = v.index("sensor", sensor, n)
-    q = v.index("actuator", actuator, n)
-    limit = None if force_limit_n is None else v.positive("force_limit_n", force_limit_n, high=1e9)
-    F, T = gains(F, T) if avc else (0.0, 0.0)
+    model, n, h = modes.model, modes.n, float(dt_s)
+    cost = stepping_cost_s(n, t.size)
+    if cost > D.STEPPING_BUDGET_S:
+        raise v.ParameterError(
+            f"duration_s / dt_s = {t.size - 1} Newmark steps at N = {n} would take about "
+            f"{cost:.0f} s (allowed: {D.STEPPING_BUDGET_S:g} s); use a larger dt_s, a shorter "
+            "duration or a smaller N")
+    limit = None if force_limit_n is None else v.real(
+        "force_limit_n", force_limit_n, low=D.FORCE_LIMIT_RANGE_N[0], high=D.FORCE_LIMIT_RANGE_N[1])
+    F, T = (F, T) if avc else (0.0, 0.0)
     M, K = model.M, model.K
     C = np.zeros((n, n)) if damping is None else damping.matrix(model)
     Kc, Cc = K.copy(), C.copy()
@@ -220,18 +238,20 @@ def newmark_stepping(modes, damping, scenario, sensor, actuator, F, T, avc=True,
     return _truncate(t, Y, V, U, model.beam.length_m, "newmark", avc, None)
 
 
-def simulate(modes, damping, scenario, sensor, actuator, F, T, avc=True, duration_s=1.0,
-             dt_s=1e-3, method="newmark", force_limit_n=None) -> SimulationResult:
+def simulate(modes, damping, scenario, *, sensor, actuator, F, T, avc=True,
+             duration_s=D.DURATION_S, dt_s=D.DT_S, method=D.DEFAULT_METHOD,
+             force_limit_n=None) -> SimulationResult:
     """Every coordinate's response on 0, dt, …, duration (closed form unless saturating)."""
-    if not isinstance(scenario, Scenario):
-        raise v.ParameterTypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    loop = dict(sensor=sensor, actuator=actuator, F=F, T=T, avc=v.flag("avc", avc))
+    v.instance("scenario", scenario, Scenario)
     method = v.choice("method", method, METHODS)
     if force_limit_n is not None:
         if method != "newmark":
             raise v.ParameterError("force_limit_n needs method = 'newmark': a saturating "
                                    "actuator makes the loop nonlinear, with no exact solution")
-        return newmark_stepping(modes, damping, scenario, sensor, actuator, F, T, avc,
-                                duration_s, dt_s, force_limit_n)
+        return newmark_stepping(modes, damping, scenario, **loop, duration_s=duration_s, dt_s=dt_s,
+                                force_limit_n=force_limit_n)
+    v.modal(modes)
     t = time_grid(duration_s, dt_s, modes.n)
-    resp = ClosedFormResponse(modes, damping, scenario, sensor, actuator, F, T, avc, method, dt_s)
+    resp = ClosedFormResponse(modes, damping, scenario, **loop, method=method, dt_s=dt_s)
     return resp.evaluate_grid(dt_s, t.size)

@@ -13,6 +13,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from . import _validate as v
+from .defaults import GAIN_LIMIT
 from .damping import Rayleigh, modal_decay
 from .modal import ModalResult
 
@@ -31,7 +32,15 @@ def open_loop_matrix(modes: ModalResult, damping: Rayleigh | None) -> np.ndarray
 
 def gains(F, T) -> tuple[float, float]:
     """Validated PD gains F [N/m], T [N s/m]."""
-    return v.real("F", F, low=-1e12, high=1e12), v.real("T", T, low=-1e12, high=1e12)
+    return v.real("F", F, low=-GAIN_LIMIT, high=GAIN_LIMIT), v.real("T", T, low=-GAIN_LIMIT, high=GAIN_LIMIT)
+
+
+def loop_inputs(modes, damping, sensor, actuator, F, T) -> tuple[int, int, float, float]:
+    """Every loop's arguments validated: (r, q, F, T) with modes a ModalResult, damping a
+    Rayleigh or None, r and q 0-based coordinates, F and T finite gains."""
+    n = v.modal(modes).n
+    v.rayleigh(damping)
+    return (v.index("sensor", sensor, n), v.index("actuator", actuator, n)) + gains(F, T)
 
 
 def feedback_vectors(modes: ModalResult, sensor: int, actuator: int, F: float, T: float):

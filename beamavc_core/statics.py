@@ -5,6 +5,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from . import _validate as v
+from .defaults import LOAD_N, MAX_FORCE_N
 from .model import LumpedModel
 
 
@@ -21,14 +22,14 @@ def self_weight_deflection(model: LumpedModel) -> np.ndarray:
 
 def point_force(model: LumpedModel, force_n: float, element: int | None = None) -> np.ndarray:
     """The force vector of a point force [N] at one coordinate (default: the free end)."""
-    force_n = v.real("force_n", force_n, low=-1e6, high=1e6)
+    force_n = v.real("force_n", force_n, low=-MAX_FORCE_N, high=MAX_FORCE_N)
     element = model.n - 1 if element is None else v.index("element", element, model.n)
     p = np.zeros(model.n)
     p[element] = force_n
     return p
 
 
-def tip_force_deflection(model: LumpedModel, force_n: float = 9.81,
+def tip_force_deflection(model: LumpedModel, force_n: float = LOAD_N,
                          element: int | None = None) -> np.ndarray:
     """Deflection under a point force at one coordinate, default the free end [m]."""
     return static_deflection(model, point_force(model, force_n, element))
@@ -36,7 +37,7 @@ def tip_force_deflection(model: LumpedModel, force_n: float = 9.81,
 
 def euler_bernoulli_tip_deflection_m(beam, force_n: float = 0.0, self_weight: bool = False) -> float:
     """Tip deflection of the continuous cantilever: P L³/3EI (+ down q L⁴/8EI for self-weight)."""
-    force_n = v.real("force_n", force_n, low=-1e6, high=1e6)
+    force_n = v.real("force_n", force_n, low=-MAX_FORCE_N, high=MAX_FORCE_N)
     ei, length = beam.bending_stiffness_n_m2, beam.length_m
     y = force_n * length ** 3 / (3.0 * ei)
     if self_weight:

@@ -69,7 +69,7 @@ def problem(n):
     """The model, modes, damping and PD design used everywhere (sensor tip, actuator 0)."""
     modes = modal_analysis(build_model(n=n))
     sensor = n - SENSOR_FROM_END
-    return modes, Rayleigh(), sensor, design_pd(modes, sensor, ACTUATOR, MODE, SIGMA)
+    return modes, Rayleigh(), sensor, design_pd(modes, sensor=sensor, actuator=ACTUATOR, mode=MODE, sigma_per_s=SIGMA)
 
 
 # ---------------------------------------------------------------- 1. design pipeline
@@ -79,15 +79,15 @@ def bench_design(n, repeat):
 
     def pipeline():
         md = modal_analysis(build_model(n=n))
-        dd = design_pd(md, r, ACTUATOR, MODE, SIGMA)
-        return closed_loop(md, damping, r, ACTUATOR, dd.F, dd.T)
+        dd = design_pd(md, sensor=r, actuator=ACTUATOR, mode=MODE, sigma_per_s=SIGMA)
+        return closed_loop(md, damping, sensor=r, actuator=ACTUATOR, F=dd.F, T=dd.T)
 
     parts = {
         "build_model": lambda: build_model(n=n),
         "modal_analysis": lambda: modal_analysis(model),
-        "design_pd": lambda: design_pd(modes, r, ACTUATOR, MODE, SIGMA),
+        "design_pd": lambda: design_pd(modes, sensor=r, actuator=ACTUATOR, mode=MODE, sigma_per_s=SIGMA),
         "closed_loop": lambda: (loop_eigensystem.cache_clear(),
-                                closed_loop(modes, damping, r, ACTUATOR, d.F, d.T))[1],
+                                closed_loop(modes, damping, sensor=r, actuator=ACTUATOR, F=d.F, T=d.T))[1],
     }
     row = {"n": n, **{k: 1e3 * timed(f, repeat, 2.0)[0] for k, f in parts.items()}}
     t, _, cl = timed(pipeline, repeat, 2.0)
@@ -102,8 +102,8 @@ def release_setup(n):
     sc = Scenario()
     y0, v0 = sc.initial_state(modes)
     t = DT_S * np.arange(int(round(DURATION_S / DT_S)) + 1)
-    avc = not simulate(modes, damping, sc, r, ACTUATOR, d.F, d.T, True, DURATION_S, DT_S,
-                       "exact").diverged
+    avc = not simulate(modes, damping, sc, sensor=r, actuator=ACTUATOR, F=d.F, T=d.T, avc=True,
+                       duration_s=DURATION_S, dt_s=DT_S, method="exact").diverged
     F, T = (d.F, d.T) if avc else (0.0, 0.0)
     return dict(modes=modes, damping=damping, sc=sc, r=r, F=F, T=T, avc=avc, t=t,
                 x0=np.concatenate([y0, v0]))
@@ -116,14 +116,15 @@ def method_runners(s):
 
     def ours(method):
         return lambda dur: (loop_eigensystem.cache_clear(),  # setup included: no cached eigensystem
-                            simulate(m, dmp, sc, r, ACTUATOR, F, T, True, dur, DT_S, method))[1].y_m
+                            simulate(m, dmp, sc, sensor=r, actuator=ACTUATOR, F=F, T=T,
+                                     duration_s=dur, dt_s=DT_S, method=method))[1].y_m
 
     def pyctrl(dur):
-        sys_ = closed_loop_ss(m, dmp, r, ACTUATOR, F, T)
+        sys_ = closed_loop_ss(m, dmp, sensor=r, actuator=ACTUATOR, F=F, T=T)
         return control.forced_response(sys_, grid(dur), 0.0, s["x0"]).outputs.T
 
     def lsim(dur):
-        g = closed_loop_ss(m, dmp, r, ACTUATOR, F, T)
+        g = closed_loop_ss(m, dmp, sensor=r, actuator=ACTUATOR, F=F, T=T)
         tt = grid(dur)
         lti = ss.StateSpace(g.A, g.B, g.C, g.D)
         return ss.lsim(lti, np.zeros(tt.size), tt, X0=s["x0"])[1]
@@ -131,8 +132,8 @@ def method_runners(s):
     return {
         "simulate exact": ours("exact"),
         "simulate newmark": ours("newmark"),
-        "newmark_stepping": lambda dur: newmark_stepping(m, dmp, sc, r, ACTUATOR, F, T, True,
-                                                         dur, DT_S).y_m,
+        "newmark_stepping": lambda dur: newmark_stepping(m, dmp, sc, sensor=r, actuator=ACTUATOR, F=F, T=T,
+                                                         duration_s=dur, dt_s=DT_S).y_m,
         "control.forced_response": pyctrl,
         "scipy.signal.lsim": lsim,
     }
@@ -155,7 +156,7 @@ def time_method(fn, repeat):
 
 def expm_check(s, ref, points=(0.0, 0.1234, 0.5, 1.0)):
     """max |y_exact(t) - [expm(A t) x0]_y| over a few grid times, A the physical matrix."""
-    A = closed_loop_ss(s["modes"], s["damping"], s["r"], ACTUATOR, s["F"], s["T"]).A
+    A = closed_loop_ss(s["modes"], s["damping"], sensor=s["r"], actuator=ACTUATOR, F=s["F"], T=s["T"]).A
     n = s["modes"].n
     errs = [np.max(np.abs((sla.expm(A * s["t"][k]) @ s["x0"])[:n] - ref[k]))
             for k in (int(round(p / DT_S)) for p in points)]

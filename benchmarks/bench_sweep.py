@@ -36,7 +36,7 @@ def main():
             times = []
             while len(times) < 3 and sum(times) < 20.0:
                 t0 = time.perf_counter()
-                pm = placement_map(modes, Rayleigh(), 0, 5.0, workers=workers)
+                pm = placement_map(modes, Rayleigh(), mode=0, sigma_per_s=5.0, workers=workers)
                 times.append(time.perf_counter() - t0)
             sec = statistics.median(times)
             row = dict(n=n, pairs=n * n, workers=workers, seconds=sec, runs=len(times),

@@ -75,7 +75,7 @@ def test_pole_table_matches_closed_loop(lab):
         assert float(cells[6].replace("−", "-")) == pytest.approx(bare[k], rel=1e-3, abs=1e-9)
     x, s_open, s_closed, s_bare = lab.panels.decay_plot.data
     np.testing.assert_allclose(s_closed, cl.sigma_closed)
-    np.testing.assert_allclose(s_bare, core.closed_loop(modes, None, 9, 0, design.F, design.T).sigma_closed)
+    np.testing.assert_allclose(s_bare, core.closed_loop(modes, None, sensor=9, actuator=0, F=design.F, T=design.T).sigma_closed)
     np.testing.assert_allclose(x, np.arange(1, 11))
 
 
@@ -92,7 +92,8 @@ def test_design_on_damped_model_places_the_pole_in_the_damped_loop(lab):
     lab.panels.design_damped.value = True
     settle(lab)
     modes = core.modal_analysis(core.build_model(core.Beam(), 5))
-    ref = core.design_pd(modes, 4, 0, 0, 5.0, damping=core.Rayleigh())
+    ref = core.design_pd(modes, core.Rayleigh(), sensor=4, actuator=0, mode=0, sigma_per_s=5.0,
+                         design_on="damped")
     assert lab.snapshot.design.F == pytest.approx(ref.F) and ref.F == pytest.approx(66.89, rel=1e-3)
     assert "F = 66.89" in lab.panels.design_md.content
     assert lab.snapshot.loop.damped.mode_poles[0] == pytest.approx(complex(-5.0, modes.omega_rad_s[0]), rel=1e-8)
@@ -105,7 +106,7 @@ def test_newmark_traces_are_newmark_steps(lab):
     lab.panels.duration.value = 0.2
     settle(lab)
     m, d = lab.snapshot.motion, lab.snapshot.design
-    ref = newmark_stepping(lab.snapshot.modes, core.Rayleigh(), core.Scenario(), 4, 0, d.F, d.T,
+    ref = newmark_stepping(lab.snapshot.modes, core.Rayleigh(), core.Scenario(), sensor=4, actuator=0, F=d.F, T=d.T,
                            duration_s=0.2, dt_s=1e-4)
     idx = np.rint(m.t_s / 1e-4).astype(int)
     np.testing.assert_allclose(m.t_s, idx * 1e-4, atol=1e-12)
@@ -157,7 +158,7 @@ def test_r_beyond_n_is_rejected_with_message(lab):
     lab.panels.sensor.value = 50  # bypassing the slider's max, as a hostile client could
     settle(lab)
     status = lab.panels.status.content
-    assert "Sensor r = 50" in status and "1…N = 10" in status
+    assert "Sensor r = 50" in status and "allowed: integers 1 to 10" in status
     assert lab.snapshot.params.sensor == 9  # last valid result still shown
 
 

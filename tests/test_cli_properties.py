@@ -22,6 +22,7 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from beamavc_core.cli import main
+from beamavc_core.defaults import BEAM_RANGES
 
 SETTINGS = settings(max_examples=int(os.environ.get("CLI_EXAMPLES", "1000")), deadline=None,
                     derandomize=not os.environ.get("CLI_RANDOM"),
@@ -65,7 +66,7 @@ def real(low: float, high: float, limits: tuple[float, float], *, low_ok: bool =
     limits, closed, or open at the low end if not low_ok); bad ones outside the limits."""
     lo, hi = limits
     good = st.floats(low, high, exclude_min=not low_ok and low == lo, allow_nan=False).map(lambda x: (_fmt(x), False))
-    outside = [x for x in (hi * 1.5 + 1, hi * 1e6, 1e300, lo - 1.0, -1e300) if not lo <= x <= hi]
+    outside = [x for x in (hi * 1.5 + 1, hi * 1e6, 1e300, lo - 1.0, -1e300, lo / 2, 1e-300) if not lo <= x <= hi]
     outside += [] if low_ok else [lo]
     bad = st.sampled_from([_fmt(x) for x in outside] + NOT_A_NUMBER + NON_FINITE).map(lambda s: (s, True))
     return Spec(good, bad)
@@ -79,9 +80,9 @@ def integer(low: int, high: int, *, good_high: int | None = None):
     return Spec(good, bad)
 
 
-GEOMETRY = {"--length": real(0.05, 2.0, (0.0, 100.0), low_ok=False), "--width": real(0.005, 0.2, (0.0, 10.0), low_ok=False),
-            "--height": real(0.001, 0.05, (0.0, 10.0), low_ok=False), "--E": real(1e9, 4e11, (0.0, 1e13), low_ok=False),
-            "--rho": real(500.0, 2e4, (0.0, 1e5), low_ok=False), "--alpha": real(0.0, 10.0, (0.0, 1e4)), "--beta": real(0.0, 1e-3, (0.0, 1.0))}
+GEOMETRY = {"--length": real(0.05, 2.0, BEAM_RANGES["length_m"]), "--width": real(0.005, 0.2, BEAM_RANGES["width_m"]),
+            "--height": real(0.001, 0.05, BEAM_RANGES["height_m"]), "--E": real(1e9, 4e11, BEAM_RANGES["youngs_modulus_pa"]),
+            "--rho": real(500.0, 2e4, BEAM_RANGES["density_kg_m3"]), "--alpha": real(0.0, 10.0, (0.0, 1e4)), "--beta": real(0.0, 1e-3, (0.0, 1.0))}
 RATE = real(0.1, 500.0, (1e-6, 1e7))
 
 
@@ -179,8 +180,8 @@ def cli_case(draw):
     for flag, text, _ in draw(st.permutations(args)):
         argv.append(f"{flag}={text}")  # "=" so that values such as "-1" or "--" are values
     argv.append("--json")
-    if ("--scenario", "harmonic", False) not in args:  # --frequency is ignored for the others
-        args = [(f, t, False if f == "--frequency" and _number(t) is not None else b) for f, t, b in args]
+    if ("--scenario", "harmonic", False) not in args:  # --frequency is refused for the others
+        args = [(f, t, True if f == "--frequency" else b) for f, t, b in args]
     missing = {"--frequency"} if ("--scenario", "harmonic", False) in args and "--frequency" not in flags else set()
     return argv, {flag for flag, _, bad in args if bad} | missing
 

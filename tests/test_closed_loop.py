@@ -8,7 +8,7 @@ from .conftest import loop_matrices, physical_state_matrix
 
 
 def test_zero_gain_loop_is_the_open_loop(paper5, damping):
-    cl = closed_loop(paper5, damping, 4, 0, 0.0, 0.0)
+    cl = closed_loop(paper5, damping, sensor=4, actuator=0, F=0.0, T=0.0)
     np.testing.assert_allclose(cl.damped.mode_poles, cl.open_loop_mode_poles, rtol=1e-12)
     np.testing.assert_allclose(cl.sigma_open, damping.sigma(paper5.omega_rad_s), rtol=1e-12)
     np.testing.assert_allclose(cl.undamped.mode_poles, 1j * paper5.omega_rad_s, rtol=1e-12)
@@ -18,7 +18,7 @@ def test_zero_gain_loop_is_the_open_loop(paper5, damping):
 @pytest.mark.parametrize("n,r,q,F,T", [(5, 4, 0, 66.8, 20.7), (10, 9, 9, 500.0, 3.0), (40, 5, 30, -20.0, 1.0)])
 def test_all_poles_equal_physical_eigenvalues(n, r, q, F, T, damping):
     md = modal_analysis(build_model(n=n))
-    cl = closed_loop(md, damping, r, q, F, T)
+    cl = closed_loop(md, damping, sensor=r, actuator=q, F=F, T=T)
     for damp, ours in ((damping, cl.poles), (None, cl.poles_undamped)):
         K, C = loop_matrices(md.model, damp, r, q, F, T)
         ref = np.linalg.eigvals(physical_state_matrix(md.model, K, C))
@@ -29,7 +29,7 @@ def test_all_poles_equal_physical_eigenvalues(n, r, q, F, T, damping):
 
 def test_paper_design_spillover(paper5, damping):
     """The paper's F = 66.8, T = 20.7: mode 2 grows even with Rayleigh damping; 2 and 4 without."""
-    cl = closed_loop(paper5, damping, 4, 0, 66.8, 20.7)
+    cl = closed_loop(paper5, damping, sensor=4, actuator=0, F=66.8, T=20.7)
     K, C = loop_matrices(paper5.model, damping, 4, 0, 66.8, 20.7)
     ref = np.linalg.eigvals(physical_state_matrix(paper5.model, K, C))
     assert not cl.stable and ref.real.max() > 0
@@ -43,8 +43,16 @@ def test_paper_design_spillover(paper5, damping):
 
 
 def test_collocated_tip_velocity_feedback_damps_every_mode(damping):
-    """Collocated D-feedback is passive: every mode's decay can only grow (no spillover)."""
+    """Collocated D-feedback is passive: every oscillating mode's decay can only grow (no
+    spillover). Modes 11-20 are overdamped by the Rayleigh β (σ > ω): more damping moves the
+    slower of their two real poles, −σ + √(σ² − ω²) ≈ −ω²/2σ, towards 0, and each mode is
+    shown by that slower (worst) pole."""
     md = modal_analysis(build_model(n=20))
-    cl = closed_loop(md, damping, 19, 19, 0.0, 5.0)
-    assert cl.stable and cl.worse_modes == () and cl.unstable_modes_undamped == ()
-    assert np.all(cl.sigma_closed >= cl.sigma_open - 1e-9)
+    cl = closed_loop(md, damping, sensor=19, actuator=19, F=0.0, T=5.0)
+    over = damping.sigma(md.omega_rad_s) > md.omega_rad_s
+    assert np.nonzero(over)[0].tolist() == list(range(10, 20))
+    assert cl.stable and cl.unstable_modes_undamped == () and cl.marginal_modes == ()
+    assert set(cl.worse_modes) <= set(np.nonzero(over)[0].tolist())
+    assert np.all(cl.sigma_closed[~over] >= cl.sigma_open[~over] - 1e-9)
+    assert np.all(cl.damped.mode_poles[over].imag == 0) and np.all(cl.damped.mode_partner_poles[over].imag == 0)
+    assert np.all(cl.damped.mode_poles[over].real >= cl.damped.mode_partner_poles[over].real)

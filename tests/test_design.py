@@ -24,8 +24,9 @@ def eq28_poles(md, damping, r, q, F, T):
 def test_placed_pole_lands_where_asked(n, r, q, d, sigma, omega, design_on, damping):
     md = modal_analysis(build_model(n=n))
     damp = damping if design_on == "damped" else None
-    des = design_pd(md, r, q, d, sigma, omega, damp)
-    cl = closed_loop(md, damp, r, q, des.F, des.T)
+    des = design_pd(md, damping, sensor=r, actuator=q, mode=d, sigma_per_s=sigma, omega_rad_s=omega,
+                    design_on=design_on)
+    cl = closed_loop(md, damp, sensor=r, actuator=q, F=des.F, T=des.T)
     mu = des.target
     assert mu == complex(-sigma, omega if omega else md.omega_rad_s[d])
     assert np.min(np.abs(cl.poles - mu)) <= 1e-8 * abs(mu)
@@ -37,10 +38,10 @@ def test_placed_pole_lands_where_asked(n, r, q, d, sigma, omega, design_on, damp
 
 def test_section5_reproduced(paper5, damping):
     """Paper: F = 66.8, T = 20.7 for N = 5, r = 5, q = 1, mode 1's σ raised ten-fold (σ = 5)."""
-    und = design_pd(paper5, 4, 0, 0, 5.0)
+    und = design_pd(paper5, damping, sensor=4, actuator=0, mode=0, sigma_per_s=5.0)
     assert und.T == pytest.approx(20.7, rel=0.002)
     assert und.F == pytest.approx(70.89, rel=0.001)  # F is sensitive to Ω: notes
-    dam = design_pd(paper5, 4, 0, 0, 5.0, damping=damping)
+    dam = design_pd(paper5, damping, sensor=4, actuator=0, mode=0, sigma_per_s=5.0, design_on="damped")
     assert dam.F == pytest.approx(66.8, rel=0.003)
     assert dam.T == pytest.approx(18.42, rel=0.001)
     assert und.single_mode_T == pytest.approx(2 * 5.0 / paper5.residue(4, 0)[0])
@@ -49,14 +50,14 @@ def test_section5_reproduced(paper5, damping):
 def test_paper_printed_sign_of_T_misses_the_target(paper5):
     """Eq. 25 as printed (T with the opposite sign) does not place μ: the correction matters."""
     mu = complex(-5.0, paper5.omega_rad_s[0])
-    F, T = solve_gains(receptance(paper5, 4, 0, mu), mu)
-    cl = closed_loop(paper5, None, 4, 0, F.real, -T.real)
+    F, T = solve_gains(receptance(paper5, None, sensor=4, actuator=0, s=mu), mu)
+    cl = closed_loop(paper5, None, sensor=4, actuator=0, F=F.real, T=-T.real)
     assert np.min(np.abs(cl.poles - mu)) > 1.0
 
 
 def test_single_mode_formula_is_exact_for_one_element():
     md = modal_analysis(build_model(n=1))
-    des = design_pd(md, 0, 0, 0, 7.0, 300.0)
+    des = design_pd(md, sensor=0, actuator=0, mode=0, sigma_per_s=7.0, omega_rad_s=300.0)
     assert des.F == pytest.approx(des.single_mode_F, rel=1e-12)
     assert des.T == pytest.approx(des.single_mode_T, rel=1e-12)
 
@@ -66,7 +67,7 @@ def test_actuator_at_a_node_is_refused_in_words():
     md = modal_analysis(build_model(n=68))
     assert abs(md.residue(33, 33)[2]) < 1e-8
     with pytest.raises(DesignError, match=r"mode 3 cannot be moved.*node of mode 3.*drag mode 2"):
-        design_pd(md, 33, 33, 2, 5.0)
+        design_pd(md, sensor=33, actuator=33, mode=2, sigma_per_s=5.0)
 
 
 @pytest.mark.parametrize("kwargs,match", [
@@ -83,6 +84,6 @@ def test_bad_design_inputs(paper5, kwargs, match):
 def test_design_on_other_beam_geometry():
     md = modal_analysis(build_model(Beam(length_m=1.2, height_m=0.01, youngs_modulus_pa=70e9,
                                          density_kg_m3=2700), 8))
-    des = design_pd(md, 7, 3, 0, 2.0)
-    cl = closed_loop(md, None, 7, 3, des.F, des.T)
+    des = design_pd(md, sensor=7, actuator=3, mode=0, sigma_per_s=2.0)
+    cl = closed_loop(md, None, sensor=7, actuator=3, F=des.F, T=des.T)
     assert np.min(np.abs(cl.poles - des.target)) <= 1e-8 * abs(des.target)

@@ -26,20 +26,20 @@ def test_placement_map_matches_the_core_and_one_by_one_designs(lab):
     click(lab.explore.map_button)
     drain(lab)
     m, snap = lab.explore.map, lab.snapshot
-    ref = placement_map(snap.modes, core.Rayleigh(), 0, 5.0, workers=1)
+    ref = placement_map(snap.modes, core.Rayleigh(), mode=0, sigma_per_s=5.0, workers=1)
     np.testing.assert_array_equal(m.feasible, ref.feasible)
     np.testing.assert_allclose(m.spectral_abscissa, ref.spectral_abscissa, rtol=1e-9, atol=1e-12)
     for r, q in [(9, 0), (9, 9), (4, 7), (0, 0)]:  # independent: design_pd and closed_loop one by one
-        d = core.design_pd(snap.modes, r, q, 0, 5.0)
-        cl = core.closed_loop(snap.modes, core.Rayleigh(), r, q, d.F, d.T)
+        d = core.design_pd(snap.modes, sensor=r, actuator=q, mode=0, sigma_per_s=5.0)
+        cl = core.closed_loop(snap.modes, core.Rayleigh(), sensor=r, actuator=q, F=d.F, T=d.T)
         assert m.feasible[r, q] and m.F[r, q] == pytest.approx(d.F, rel=1e-9)
         assert m.spectral_abscissa[r, q] == pytest.approx(cl.spectral_abscissa, rel=1e-7, abs=1e-9)
     img = lab.explore.map_image.image
     assert img.dtype == np.uint8 and img.shape[0] == img.shape[1] >= 300
     assert f"{int(ref.feasible.sum())} of 100 placements" in lab.explore.map_md.content
     # peak control force (tip release, 0.5 s) for N ≤ 30: the current cell against simulate()
-    d = core.design_pd(snap.modes, 9, 0, 0, 5.0)
-    sim = core.simulate(snap.modes, core.Rayleigh(), core.Scenario(), 9, 0, d.F, d.T, duration_s=0.5,
+    d = core.design_pd(snap.modes, sensor=9, actuator=0, mode=0, sigma_per_s=5.0)
+    sim = core.simulate(snap.modes, core.Rayleigh(), core.Scenario(), sensor=9, actuator=0, F=d.F, T=d.T, duration_s=0.5,
                         dt_s=1e-3, method="exact")
     assert m.peak_control_force_n[9, 0] == pytest.approx(np.abs(sim.control_force_n).max(), rel=1e-7)
     assert "peak force" in lab.explore.map_md.content
@@ -62,7 +62,7 @@ def test_stability_region_pick_and_simulate(lab):
     assert reg.F_values[0] < lab.snapshot.design.F < reg.F_values[-1]
     lab.explore.pick_F.value, lab.explore.pick_T.value = 0.1, 0.05
     F, T = lab.explore._pick()
-    cl = core.closed_loop(lab.snapshot.modes, core.Rayleigh(), 4, 0, F, T)
+    cl = core.closed_loop(lab.snapshot.modes, core.Rayleigh(), sensor=4, actuator=0, F=F, T=T)
     assert ("UNSTABLE" in lab.explore.pick_md.content) == (not cl.stable)
     click(lab.explore.use_pick)
     drain(lab)
@@ -115,7 +115,7 @@ def test_pole_map_marks_every_pole_in_its_place():
     from app.polemap import BOTTOM, H, LEFT, RIGHT, TOP, W, pole_map
 
     modes = core.modal_analysis(core.build_model(n=5))
-    cl = core.closed_loop(modes, core.Rayleigh(), 4, 0, 66.8, 20.7)
+    cl = core.closed_loop(modes, core.Rayleigh(), sensor=4, actuator=0, F=66.8, T=20.7)
     img = pole_map(cl.open_loop_mode_poles, cl.damped.mode_poles, cl.undamped.mode_poles, None)
     assert img.shape == (H, W, 3) and img.dtype == np.uint8
     unstable = cl.damped.mode_poles[1]
@@ -126,7 +126,7 @@ def test_pole_map_marks_every_pole_in_its_place():
     cols = np.nonzero(pink.any(axis=0))[0]
     x0 = cols.min()
     assert blue[TOP:H - BOTTOM, x0:W - RIGHT].sum() > 10
-    stable_cl = core.closed_loop(modes, core.Rayleigh(), 4, 4, 0.0, 5.0)
+    stable_cl = core.closed_loop(modes, core.Rayleigh(), sensor=4, actuator=4, F=0.0, T=5.0)
     img2 = pole_map(stable_cl.open_loop_mode_poles, stable_cl.damped.mode_poles, stable_cl.damped.mode_poles, None)
     blue2 = (img2[..., 2] > 150) & (img2[..., 0] < 80)
     pink2 = (img2[..., 0] > 240) & (img2[..., 1] > 215) & (img2[..., 1] < 240)

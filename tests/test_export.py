@@ -15,7 +15,7 @@ from beamavc_core.scenario import Scenario
 @pytest.fixture(scope="module")
 def state_text():
     md = modal_analysis(build_model(Beam(length_m=0.7), 6, "consistent"))
-    des = design_pd(md, 5, 1, 1, 8.0, None, Rayleigh())
+    des = design_pd(md, Rayleigh(), sensor=5, actuator=1, mode=1, sigma_per_s=8.0, design_on="damped")
     return md, des, design_to_json(md, Rayleigh(), des, Scenario("impulse", 2, 0.01))
 
 
@@ -31,16 +31,16 @@ def test_lab_state_round_trip(state_text):
     assert (got["sigma_per_s"], got["omega_rad_s"], got["F"], got["T"]) == (8.0, des.omega_rad_s, des.F, des.T)
     assert got["scenario"] == Scenario("impulse", 2, 0.01)
     poles = np.array(doc["closed_loop_poles"])
-    cl = closed_loop(md, Rayleigh(), 5, 1, des.F, des.T)
+    cl = closed_loop(md, Rayleigh(), sensor=5, actuator=1, F=des.F, T=des.T)
     np.testing.assert_array_equal(poles[:, 0] + 1j * poles[:, 1], cl.poles)
     again = modal_analysis(build_model(got["beam"], got["n"], got["stiffness"]))
-    redo = design_pd(again, got["sensor"], got["actuator"], got["mode"], got["sigma_per_s"],
-                     got["omega_rad_s"], got["damping"])
+    redo = design_pd(again, got["damping"], sensor=got["sensor"], actuator=got["actuator"], mode=got["mode"],
+                     sigma_per_s=got["sigma_per_s"], omega_rad_s=got["omega_rad_s"], design_on=got["design_on"])
     assert (redo.F, redo.T) == (des.F, des.T)
 
 
 def test_lab_state_without_damping_or_scenario(paper5):
-    des = design_pd(paper5, 4, 0, 0, 5.0)
+    des = design_pd(paper5, sensor=4, actuator=0, mode=0, sigma_per_s=5.0)
     got = load_lab_state(json.dumps(lab_state(paper5, None, des)))
     assert got["damping"] is None and got["scenario"] is None and got["F"] == des.F
 
@@ -103,7 +103,7 @@ def test_modal_csv_round_trip(paper5, beam):
 
 
 def test_simulation_csv_round_trip_and_cli_uses_it(paper5, damping, tmp_path, capsys):
-    res = simulate(paper5, damping, Scenario(), 4, 0, 66.8, 20.7, duration_s=0.05, dt_s=1e-3)
+    res = simulate(paper5, damping, Scenario(), sensor=4, actuator=0, F=66.8, T=20.7, duration_s=0.05, dt_s=1e-3)
     text = simulation_csv(res)
     rows = list(csv.reader(text.splitlines()))
     assert rows[0] == ["t_s", "y1_m", "y2_m", "y3_m", "y4_m", "y5_m", "control_force_newton"]
@@ -145,5 +145,5 @@ def test_cli_sweep_json_has_nulls_not_nan(capsys):
         assert all((cells[i][j] is None) == (not feas[i, j]) for i in range(10) for j in range(10))
     md = modal_analysis(build_model(n=10))
     i, j = map(int, np.argwhere(feas)[0])
-    des = design_pd(md, i, j, 1, 5.0, 600.0)
+    des = design_pd(md, sensor=i, actuator=j, mode=1, sigma_per_s=5.0, omega_rad_s=600.0)
     assert out["F"][i][j] == pytest.approx(des.F, rel=1e-9)

@@ -17,11 +17,12 @@ CASES = [(10, 0, 5.0, None), (10, 0, 500.0, None), (10, 1, 5.0, 1.7), (10, 2, 50
 def test_map_agrees_with_design_pd_pair_by_pair(n, d, sigma, om, design_on, damping):
     md = modal_analysis(build_model(n=n))
     omega = None if om is None else om * md.omega_rad_s[d]
-    pm = placement_map(md, damping, d, sigma, omega, design_on)
+    pm = placement_map(md, damping, mode=d, sigma_per_s=sigma, omega_rad_s=omega, design_on=design_on)
     for r in range(n):
         for q in range(n):
             try:
-                des = design_pd(md, r, q, d, sigma, omega, damping if design_on == "damped" else None)
+                des = design_pd(md, damping, sensor=r, actuator=q, mode=d, sigma_per_s=sigma,
+                                omega_rad_s=omega, design_on=design_on)
             except DesignError:
                 assert not pm.feasible[r, q] and pm.F[r, q] == 0 and pm.spectral_abscissa[r, q] == 0
                 continue
@@ -35,44 +36,44 @@ def test_map_agrees_with_design_pd_pair_by_pair(n, d, sigma, om, design_on, damp
 
 def test_map_has_infeasible_cells_in_the_cases():
     md = modal_analysis(build_model(n=10))
-    assert not placement_map(md, None, 1, 5.0, 1.7 * md.omega_rad_s[1]).feasible.all()
+    assert not placement_map(md, None, mode=1, sigma_per_s=5.0, omega_rad_s=1.7 * md.omega_rad_s[1]).feasible.all()
 
 
 def test_node_case_is_infeasible_as_design_pd():
     """N = 68, r = q = 33 (element 34) on a node of mode 3: design_pd raises, the map says no."""
     md = modal_analysis(build_model(n=68))
     with pytest.raises(DesignError):
-        design_pd(md, 33, 33, 2, 5.0)
-    pm = placement_map(md, Rayleigh(), 2, 5.0)
+        design_pd(md, sensor=33, actuator=33, mode=2, sigma_per_s=5.0)
+    pm = placement_map(md, Rayleigh(), mode=2, sigma_per_s=5.0)
     assert not pm.feasible[33, 33]
     for r, q in [(67, 0), (33, 67), (10, 50)]:
-        design_pd(md, r, q, 2, 5.0)
+        design_pd(md, sensor=r, actuator=q, mode=2, sigma_per_s=5.0)
         assert pm.feasible[r, q]
 
 
 @pytest.mark.parametrize("n", [5, 12])
 def test_spectral_abscissa_is_the_closed_loops(n, damping):
     md = modal_analysis(build_model(n=n))
-    pm = placement_map(md, damping, 0, 5.0)
+    pm = placement_map(md, damping, mode=0, sigma_per_s=5.0)
     for r, q in [(n - 1, 0), (0, n - 1), (2, 2), (n - 1, n - 1)]:
-        cl = closed_loop(md, damping, r, q, pm.F[r, q], pm.T[r, q])
+        cl = closed_loop(md, damping, sensor=r, actuator=q, F=pm.F[r, q], T=pm.T[r, q])
         assert pm.spectral_abscissa[r, q] == pytest.approx(cl.spectral_abscissa, rel=1e-8, abs=1e-8)
         assert pm.stable[r, q] == cl.stable
 
 
 def test_peak_control_force_matches_simulation(paper5, damping):
-    pm = placement_map(paper5, damping, 0, 5.0, scenario=Scenario(), duration_s=0.2, dt_s=1e-3)
+    pm = placement_map(paper5, damping, mode=0, sigma_per_s=5.0, scenario=Scenario(), duration_s=0.2, dt_s=1e-3)
     for r, q in [(4, 0), (0, 4), (3, 3)]:
-        res = simulate(paper5, damping, Scenario(), r, q, pm.F[r, q], pm.T[r, q], duration_s=0.2,
+        res = simulate(paper5, damping, Scenario(), sensor=r, actuator=q, F=pm.F[r, q], T=pm.T[r, q], duration_s=0.2,
                        dt_s=1e-3, method="exact")
         assert pm.peak_control_force_n[r, q] == pytest.approx(np.abs(res.control_force_n).max(), rel=1e-7)
-    assert placement_map(paper5, damping, 0, 5.0).peak_control_force_n is None
+    assert placement_map(paper5, damping, mode=0, sigma_per_s=5.0).peak_control_force_n is None
 
 
 def test_progress_and_workers(paper5):
     seen = []
-    a = placement_map(paper5, None, 0, 5.0, progress=seen.append, workers=1)
-    b = placement_map(paper5, None, 0, 5.0, workers=3)
+    a = placement_map(paper5, None, mode=0, sigma_per_s=5.0, progress=seen.append, workers=1)
+    b = placement_map(paper5, None, mode=0, sigma_per_s=5.0, workers=3)
     assert seen and seen[-1] == 1.0 and seen == sorted(seen)
     np.testing.assert_array_equal(a.spectral_abscissa, b.spectral_abscissa)
 

@@ -18,12 +18,12 @@ numbers = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(
 def test_design_and_loop_never_return_nan(n, r, q, d, sigma, omega):
     try:
         md = modal_analysis(build_model(n=n))
-        des = design_pd(md, r, q, d, sigma, omega)
+        des = design_pd(md, sensor=r, actuator=q, mode=d, sigma_per_s=sigma, omega_rad_s=omega)
     except BeamAVCError as exc:
         assert str(exc)
         return
     assert math.isfinite(des.F) and math.isfinite(des.T)
-    cl = closed_loop(md, Rayleigh(), r, q, des.F, des.T)
+    cl = closed_loop(md, Rayleigh(), sensor=r, actuator=q, F=des.F, T=des.T)
     assert np.all(np.isfinite(cl.poles)) and np.all(np.isfinite(cl.sigma_closed))
     assert np.min(np.abs(cl.poles_undamped - des.target)) <= 1e-6 * abs(des.target)
 
@@ -35,7 +35,8 @@ def test_design_and_loop_never_return_nan(n, r, q, d, sigma, omega):
 def test_simulation_finite_or_reported(F, T, alpha, beta, kind, freq, method):
     md = modal_analysis(build_model(n=4))
     try:
-        res = simulate(md, Rayleigh(alpha, beta), Scenario(kind, None, 1.0, freq), 3, 0, F, T,
+        scenario = Scenario(kind, None, 1.0, freq if kind == "harmonic" else None)
+        res = simulate(md, Rayleigh(alpha, beta), scenario, sensor=3, actuator=0, F=F, T=T,
                        duration_s=2.0, dt_s=2e-3, method=method)
     except BeamAVCError as exc:
         assert "frequency_hz" in str(exc)

@@ -41,7 +41,8 @@ def augmented_expm_reference(md, damping, scenario, r, q, F, T, avc, times):
 def test_exact_closed_form_equals_matrix_exponential(paper5, damping, scenario, avc):
     times = np.array([0.0, 0.0137, 0.21, 0.5])
     ref = augmented_expm_reference(paper5, damping, scenario, 4, 0, F5, T5, avc, times)
-    ours = closed_form_response(paper5, damping, scenario, 4, 0, F5, T5, avc, "exact").evaluate(times)
+    ours = closed_form_response(paper5, damping, scenario, sensor=4, actuator=0, F=F5, T=T5, avc=avc,
+                                method="exact").evaluate(times)
     np.testing.assert_allclose(ours.y_m, ref, atol=1e-9 * np.abs(ref).max() + 1e-15)
     if avc:  # u = −(F y_r + T ẏ_r)
         np.testing.assert_allclose(ours.control_force_n, -(F5 * ours.y_m[:, 4] + T5 * ours.v_m_s[:, 4]), atol=1e-12)
@@ -50,8 +51,8 @@ def test_exact_closed_form_equals_matrix_exponential(paper5, damping, scenario, 
 @pytest.mark.parametrize("scenario", [Scenario(), Scenario("step", 2, 1.0), Scenario("harmonic", 4, 1.0, 25.0)])
 def test_newmark_closed_form_equals_stepped_newmark(paper5, damping, scenario):
     kw = dict(avc=True, duration_s=0.2, dt_s=2e-4)
-    a = simulate(paper5, damping, scenario, 4, 0, F5, T5, method="newmark", **kw)
-    b = newmark_stepping(paper5, damping, scenario, 4, 0, F5, T5, **kw)
+    a = simulate(paper5, damping, scenario, sensor=4, actuator=0, F=F5, T=T5, method="newmark", **kw)
+    b = newmark_stepping(paper5, damping, scenario, sensor=4, actuator=0, F=F5, T=T5, **kw)
     scale = np.abs(b.y_m).max()
     np.testing.assert_allclose(a.y_m, b.y_m, atol=1e-9 * scale)
     np.testing.assert_allclose(a.control_force_n, b.control_force_n, atol=1e-9 * np.abs(b.control_force_n).max())
@@ -59,7 +60,7 @@ def test_newmark_closed_form_equals_stepped_newmark(paper5, damping, scenario):
 
 def test_newmark_without_damping_keeps_energy():
     md = modal_analysis(build_model(n=20))
-    res = newmark_stepping(md, None, Scenario(), 19, 0, 0.0, 0.0, avc=False, duration_s=0.5, dt_s=1e-4)
+    res = newmark_stepping(md, None, Scenario(), sensor=19, actuator=0, F=0.0, T=0.0, avc=False, duration_s=0.5, dt_s=1e-4)
     M, K = md.model.M, md.model.K
     energy = 0.5 * np.einsum("ti,ij,tj->t", res.v_m_s, M, res.v_m_s) + 0.5 * np.einsum("ti,ij,tj->t", res.y_m, K, res.y_m)
     assert np.ptp(energy) <= 1e-10 * energy[0]
@@ -67,10 +68,10 @@ def test_newmark_without_damping_keeps_energy():
 
 
 def test_newmark_converges_to_exact_at_second_order(paper5, damping):
-    ref = simulate(paper5, damping, Scenario(), 4, 0, F5, T5, duration_s=0.1, dt_s=1e-3, method="exact")
+    ref = simulate(paper5, damping, Scenario(), sensor=4, actuator=0, F=F5, T=T5, duration_s=0.1, dt_s=1e-3, method="exact")
     errors = []
     for dt in (1e-4, 5e-5, 2.5e-5):
-        res = simulate(paper5, damping, Scenario(), 4, 0, F5, T5, duration_s=0.1, dt_s=dt, method="newmark")
+        res = simulate(paper5, damping, Scenario(), sensor=4, actuator=0, F=F5, T=T5, duration_s=0.1, dt_s=dt, method="newmark")
         step = int(round(1e-3 / dt))
         errors.append(np.abs(res.y_m[::step] - ref.y_m).max())
     ratios = np.array(errors[:-1]) / np.array(errors[1:])
@@ -79,27 +80,27 @@ def test_newmark_converges_to_exact_at_second_order(paper5, damping):
 
 def test_diverging_loop_is_stopped_and_explained(paper5):
     """The paper's design without damping destabilises modes 2 and 4: growth is reported."""
-    res = simulate(paper5, None, Scenario(), 4, 0, F5, T5, duration_s=20.0, dt_s=1e-3, method="exact")
+    res = simulate(paper5, None, Scenario(), sensor=4, actuator=0, F=F5, T=T5, duration_s=20.0, dt_s=1e-3, method="exact")
     assert res.diverged and "grows without bound" in res.message
     assert res.t_s[-1] < 20.0 and np.all(np.isfinite(res.y_m)) and np.abs(res.y_m).max() <= 0.5
-    stepped = newmark_stepping(paper5, None, Scenario(), 4, 0, F5, T5, duration_s=20.0, dt_s=1e-3)
+    stepped = newmark_stepping(paper5, None, Scenario(), sensor=4, actuator=0, F=F5, T=T5, duration_s=20.0, dt_s=1e-3)
     assert stepped.diverged and np.all(np.isfinite(stepped.y_m))
 
 
 def test_saturation_limits_the_force_and_is_inactive_when_large(paper5, damping):
     kw = dict(duration_s=0.3, dt_s=1e-4, method="newmark")
-    lin = simulate(paper5, damping, Scenario(), 4, 0, F5, T5, **kw)
-    big = simulate(paper5, damping, Scenario(), 4, 0, F5, T5, force_limit_n=1e6, **kw)
+    lin = simulate(paper5, damping, Scenario(), sensor=4, actuator=0, F=F5, T=T5, **kw)
+    big = simulate(paper5, damping, Scenario(), sensor=4, actuator=0, F=F5, T=T5, force_limit_n=1e6, **kw)
     np.testing.assert_allclose(big.y_m, lin.y_m, atol=1e-12)
-    sat = simulate(paper5, damping, Scenario(), 4, 0, F5, T5, force_limit_n=2.0, **kw)
+    sat = simulate(paper5, damping, Scenario(), sensor=4, actuator=0, F=F5, T=T5, force_limit_n=2.0, **kw)
     assert np.abs(lin.control_force_n).max() > 5.0
     assert np.abs(sat.control_force_n).max() <= 2.0 + 1e-12
     with pytest.raises(ParameterError, match="force_limit_n needs method"):
-        simulate(paper5, damping, Scenario(), 4, 0, F5, T5, force_limit_n=2.0, duration_s=0.1, dt_s=1e-3, method="exact")
+        simulate(paper5, damping, Scenario(), sensor=4, actuator=0, F=F5, T=T5, force_limit_n=2.0, duration_s=0.1, dt_s=1e-3, method="exact")
 
 
 def test_avc_off_sends_no_force_and_decays_at_rayleigh_rate(paper5, damping):
-    res = simulate(paper5, damping, Scenario(), 4, 0, F5, T5, avc=False, duration_s=2.0, dt_s=1e-3, method="exact")
+    res = simulate(paper5, damping, Scenario(), sensor=4, actuator=0, F=F5, T=T5, avc=False, duration_s=2.0, dt_s=1e-3, method="exact")
     assert np.all(res.control_force_n == 0)
     env0 = np.abs(res.y_m[:200, -1]).max()
     env1 = np.abs(res.y_m[-200:, -1]).max()
@@ -109,17 +110,18 @@ def test_avc_off_sends_no_force_and_decays_at_rayleigh_rate(paper5, damping):
 
 @pytest.mark.parametrize("kwargs,match", [(dict(duration_s=0), "duration_s"), (dict(dt_s=-1), "dt_s"),
                                           (dict(dt_s=float("nan")), "dt_s"), (dict(method="euler"), "method"),
-                                          (dict(duration_s=1e4, dt_s=1e-5), "samples")])
+                                          (dict(duration_s=500.0, dt_s=1e-5), "samples")])
 def test_bad_simulation_inputs(paper5, damping, kwargs, match):
     args = dict(duration_s=0.1, dt_s=1e-3) | kwargs
     with pytest.raises(ParameterError, match=match):
-        simulate(paper5, damping, Scenario(), 4, 0, F5, T5, **args)
+        simulate(paper5, damping, Scenario(), sensor=4, actuator=0, F=F5, T=T5, **args)
 
 
 def test_harmonic_at_an_undamped_resonance_is_refused(paper5):
     f1 = paper5.f_hz[0]
     with pytest.raises(ParameterError, match="natural frequency"):
-        closed_form_response(paper5, None, Scenario("harmonic", None, 1.0, f1), 4, 0, 0, 0, avc=False)
+        closed_form_response(paper5, None, Scenario("harmonic", None, 1.0, f1), sensor=4, actuator=0, F=0, T=0,
+                             avc=False, method="exact")
 
 
 @pytest.mark.parametrize("bad", [dict(kind="kick"), dict(force_n=float("inf")), dict(kind="harmonic"),
