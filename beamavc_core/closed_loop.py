@@ -7,7 +7,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from . import stability
 from .damping import Rayleigh, modal_decay
@@ -74,6 +73,8 @@ def _pairings(items: list[int]):
 
 def _assign(weight: np.ndarray, units: list[tuple[int, int]]) -> tuple[float, np.ndarray, np.ndarray]:
     """(total weight, mode rows, unit columns) of the best one-to-one assignment."""
+    from scipy.optimize import linear_sum_assignment  # 0.2 s to import: not for `modes`
+
     w = np.stack([weight[:, a] + weight[:, b] for a, b in units], axis=1)
     rows, cols = linear_sum_assignment(-w)
     return float(w[rows, cols].sum()), rows, cols
@@ -104,6 +105,8 @@ def modal_poles(eig: Eigensystem) -> ModalPoles:
     else:  # many real pairs: the complex pairs first, then the real poles two per free mode
         rows_c, cols_c = _assign(weight, pairs)[1:] if pairs else (np.zeros(0, int), np.zeros(0, int))
         free = np.setdiff1d(np.arange(n), rows_c)
+        from scipy.optimize import linear_sum_assignment
+
         r2, c2 = linear_sum_assignment(-np.repeat(weight[free][:, real], 2, axis=0))
         owner = {real[c]: int(free[r // 2]) for r, c in zip(r2, c2)}
         split = [tuple(i for i in real if owner[i] == k) for k in free]

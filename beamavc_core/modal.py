@@ -6,7 +6,6 @@ from functools import cached_property
 
 import numpy as np
 import scipy.linalg as sla
-import scipy.optimize as so
 
 from . import _validate as v
 from .beam import Beam
@@ -66,11 +65,21 @@ def modal_analysis(model: LumpedModel) -> ModalResult:
 
 
 def cantilever_roots(count: int) -> np.ndarray:
-    """β_n L, the roots of cos x cosh x = −1 (Euler–Bernoulli clamped–free)."""
+    """β_n L, the roots of cos x cosh x = −1 (Euler–Bernoulli clamped–free).
+
+    Newton's method on f(x) = cos x + 1/cosh x (same roots, no overflow) from (n − ½)π,
+    all roots at once; each lies within 0.31 of its start, where f' = −sin x − tanh x/cosh x
+    keeps its sign, so the iteration converges to machine precision in a few steps.
+    """
     count = v.integer("count", count, 1, 10_000)
-    f = lambda x: np.cos(x) + 1.0 / np.cosh(x)  # same roots, no overflow
-    roots = [so.brentq(f, (k + 0.5) * np.pi - 1.0, (k + 0.5) * np.pi + 1.0) for k in range(count)]
-    return np.array(roots)
+    x = (np.arange(count) + 0.5) * np.pi
+    for _ in range(50):
+        sech = 2.0 * np.exp(-x) / (1.0 + np.exp(-2.0 * x))  # 1/cosh x without overflow
+        step = (np.cos(x) + sech) / (-np.sin(x) - np.tanh(x) * sech)
+        x = x - step
+        if np.all(np.abs(step) <= 4 * np.finfo(float).eps * x):
+            break
+    return x
 
 
 def euler_bernoulli_frequencies_hz(beam: Beam, count: int) -> np.ndarray:

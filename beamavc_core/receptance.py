@@ -9,7 +9,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize as so
 
 from . import _validate as v
 from .damping import Rayleigh, modal_decay
@@ -71,6 +70,8 @@ def loop_margins(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, a
     Without damping (every ξ_n below 1e-12) the loop has poles on the jω axis and the
     margins are undefined: NaN.
     """
+    import scipy.optimize as so  # 0.2 s to import: only where margins are asked for
+
     sensor, actuator, F, T = loop_inputs(modes, damping, sensor, actuator, F, T)
     if np.all(modal_decay(modes.omega_rad_s, damping) <= 1e-12 * modes.omega_rad_s):
         nan = float("nan")
