@@ -1,9 +1,25 @@
-import socket
+"""Shared fixtures. BLAS is pinned to one thread here, before numpy is first imported.
 
-import numpy as np
-import pytest
+Two test threads (or two laboratories' compute workers) each running a multithreaded OpenBLAS
+on this 2-core machine fight for the cores: `test_placement.py::test_node_case_is_infeasible_as_design_pd`
+took past 300 s that way and 26 s with one thread. Subprocesses started by tests inherit this.
+"""
+import os
+import sys
 
-from beamavc_core import Beam, Rayleigh, build_model, modal_analysis
+BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+if "numpy" in sys.modules and not any(v in os.environ for v in BLAS_THREAD_VARS):
+    raise RuntimeError("numpy was imported before tests/conftest.py could pin BLAS to one thread; "
+                       f"set {', '.join(BLAS_THREAD_VARS)} (e.g. to 1) in the environment")
+for _var in BLAS_THREAD_VARS:
+    os.environ.setdefault(_var, "1")
+
+import socket  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from beamavc_core import Beam, Rayleigh, build_model, modal_analysis  # noqa: E402
 
 
 @pytest.fixture(scope="session")
@@ -50,8 +66,10 @@ def server():
     import viser
 
     srv = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
-    yield srv
-    srv.stop()
+    try:
+        yield srv
+    finally:
+        srv.stop()
 
 
 @pytest.fixture
@@ -60,7 +78,9 @@ def lab(server):
     from app.server import Labs
 
     labs = Labs(server, shared=True)
-    lab = labs.by_client[0]
-    assert lab.wait_idle()
-    yield lab
-    labs.close()
+    try:
+        lab = labs.by_client[0]
+        assert lab.wait_idle(timeout_s=90), "the laboratory's first computation did not finish in 90 s"
+        yield lab
+    finally:
+        labs.close()

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -14,12 +13,34 @@ from app import plots
 from app.compute import compute
 from app.params import PRESETS, Params, element_index, remap_element
 
+from .polling import DEADLINE_S, poll_value, wait_until
+from .reference import (PAPER_SECTION5_F, PAPER_SECTION5_T, REGRESSION_SECTION5_UNDAMPED_F, SECTION5_F_ABS,
+                        SECTION5_T_ABS)
+
 FIG7 = "Paper Fig. 7 (N = 5, r = 5, q = 1)"
 
 
-def settle(lab, seconds: float = 0.0):
-    time.sleep(seconds)
-    assert lab.wait_idle()
+def settle(lab):
+    """Wait until every recomputation the last inputs asked for has been published."""
+    assert lab.wait_idle(timeout_s=DEADLINE_S)
+
+
+@pytest.fixture
+def frames(lab):
+    """frames(k): wait until the frame loop has ticked this laboratory k more times (it draws
+    what changed before the first of them returned)."""
+    ticks, tick = [0], lab.tick
+
+    def counting(now):
+        tick(now)
+        ticks[0] += 1
+
+    lab.tick = counting
+
+    def wait(k: int = 2) -> None:
+        target = ticks[0] + k
+        wait_until(lambda: ticks[0] >= target, what=f"{k} frames of the laboratory")
+    return wait
 
 
 def reference(n, r, q, d, sigma=5.0):
@@ -33,7 +54,9 @@ def number_after(text: str, key: str) -> float:
     return float(tail.split()[0].replace("−", "-"))
 
 
-def test_fig7_preset_gives_paper_gains(lab):
+def test_fig7_preset_shows_the_undamped_design(lab):
+    """The Fig. 7 preset designs on the undamped receptance, as the paper: T is the paper's 20.7;
+    F = 70.89 is a regression value (the paper's F = 66.8 is the damped design's, test below)."""
     lab.panels.presets[FIG7].value = True
     settle(lab)
     p = lab.panels
@@ -42,8 +65,8 @@ def test_fig7_preset_gives_paper_gains(lab):
     md = p.design_md.content
     assert number_after(md, "F =") == pytest.approx(design.F, rel=1e-3)
     assert number_after(md, "T =") == pytest.approx(design.T, rel=1e-3)
-    assert number_after(md, "F =") == pytest.approx(70.9, abs=0.05)
-    assert number_after(md, "T =") == pytest.approx(20.7, abs=0.05)
+    assert number_after(md, "T =") == pytest.approx(PAPER_SECTION5_T, abs=SECTION5_T_ABS)
+    assert number_after(md, "F =") == pytest.approx(REGRESSION_SECTION5_UNDAMPED_F, abs=0.005)  # regression, 4 digits
 
 
 def test_verdict_names_spillover_modes(lab):
@@ -92,9 +115,10 @@ def test_design_on_damped_model_places_the_pole_in_the_damped_loop(lab):
     lab.panels.design_damped.value = True
     settle(lab)
     modes = core.modal_analysis(core.build_model(core.Beam(), 5))
-    ref = core.design_pd(modes, 4, 0, 0, 5.0, damping=core.Rayleigh())
-    assert lab.snapshot.design.F == pytest.approx(ref.F) and ref.F == pytest.approx(66.89, rel=1e-3)
-    assert "F = 66.89" in lab.panels.design_md.content
+    ref = core.design_pd(modes, damping=core.Rayleigh(), sensor=4, actuator=0, mode=0, sigma_per_s=5.0)
+    assert lab.snapshot.design.F == pytest.approx(ref.F)
+    assert ref.F == pytest.approx(PAPER_SECTION5_F, abs=SECTION5_F_ABS)  # the paper's F
+    assert number_after(lab.panels.design_md.content, "F =") == pytest.approx(ref.F, abs=0.005)
     assert lab.snapshot.loop.damped.mode_poles[0] == pytest.approx(complex(-5.0, modes.omega_rad_s[0]), rel=1e-8)
 
 
@@ -188,14 +212,16 @@ def test_impossible_design_is_explained_and_beam_still_shown(lab):
     assert lab.snapshot.motion.end_s == pytest.approx(lab.snapshot.params.duration_s)
 
 
-def test_play_moves_the_beam_and_force_arrow(lab):
+def test_play_moves_the_beam_and_force_arrow(lab, frames):
     lab.panels.view.value = "Control"
-    settle(lab, 0.2)
-    before = np.array(lab.scene.on.mesh.batched_positions)
+    settle(lab)
+    frames()
+    positions = lambda: np.array(lab.scene.on.mesh.batched_positions)  # noqa: E731
+    before = positions()
     lab.panels.speed.value = -1.0
     lab.panels.play.value = True
-    time.sleep(0.6)
-    after = np.array(lab.scene.on.mesh.batched_positions)
+    after = poll_value(positions, lambda p: lab.t_s > 0 and not np.allclose(before, p),
+                       what="the beam to move while playing", describe=lambda _: f"t = {lab.t_s} s")
     assert lab.t_s > 0 and lab.playing
     assert np.all(np.isfinite(after)) and not np.allclose(before, after)
     tip_t, tip_on, tip_off = lab.panels.tip_plot.data
@@ -203,8 +229,9 @@ def test_play_moves_the_beam_and_force_arrow(lab):
     assert tip_on[-1] == pytest.approx(y_on[-1] * 1e3, rel=1e-6, abs=1e-9)
     assert tip_off[-1] == pytest.approx(y_off[-1] * 1e3, rel=1e-6, abs=1e-9)
     lab.panels.pause.value = True
+    frames(1)  # a frame that was already advancing the clock has finished
     t = lab.t_s
-    time.sleep(0.2)
+    frames(3)
     assert lab.t_s == t
     lab.panels.reset.value = True
     assert lab.t_s == 0.0
@@ -220,9 +247,7 @@ def test_diverging_simulation_stops_itself(lab):
     assert motion.end_s < 2.0 and "grows" in motion.message
     p.speed.value = 0.0
     p.play.value = True
-    deadline = time.monotonic() + 5
-    while lab.playing and time.monotonic() < deadline:
-        time.sleep(0.05)
+    wait_until(lambda: not lab.playing, what="the diverging simulation to stop playing")
     assert not lab.playing and lab.t_s == pytest.approx(motion.end_s)
     assert "stopped itself" in p.status.content
     assert all(np.all(np.isfinite(a)) for a in p.tip_plot.data)
@@ -231,19 +256,18 @@ def test_diverging_simulation_stops_itself(lab):
 def test_scene_is_one_batched_mesh_resized_with_n(lab):
     lab.panels.n.value = 37
     settle(lab)
-    deadline = time.monotonic() + 5
     mesh = lambda: lab.scene.ghost.mesh  # noqa: E731 (drawn by the frame loop)
-    while (mesh() is None or len(mesh().batched_positions) != 37) and time.monotonic() < deadline:
-        time.sleep(0.02)
+    wait_until(lambda: mesh() is not None and len(mesh().batched_positions) == 37, what="a 37-element ghost mesh")
     for drawing in (lab.scene.on, lab.scene.off, lab.scene.ghost):
         assert len(drawing.mesh.batched_positions) == 37
         assert np.all(np.isfinite(drawing.mesh.batched_wxyzs))
 
 
-def test_views_switch_orientation(lab):
+def test_views_switch_orientation(lab, frames):
     for view, vertical in (("Static", False), ("Mode", True), ("Control", True)):
         lab.panels.view.value = view
-        settle(lab, 0.2)
+        settle(lab)
+        frames()
         pos = np.array(lab.scene.on.mesh.batched_positions)
         spread = np.ptp(pos, axis=0)
         assert (spread[2] > spread[0]) == vertical, view
@@ -260,7 +284,7 @@ def test_newest_params_win_under_concurrent_callbacks(lab):
         t.start()
     for t in threads:
         t.join()
-    settle(lab, 0.1)
+    settle(lab)
     lab.request()
     settle(lab)
     assert lab.snapshot.params.n == lab.panels.n.value
@@ -270,7 +294,7 @@ def test_newest_params_win_under_concurrent_callbacks(lab):
 def test_no_non_finite_text_reaches_the_browser(lab):
     lab.panels.presets[FIG7].value = True
     lab.panels.alpha.value = float("inf")
-    settle(lab, 0.2)
+    settle(lab)
     for md in (lab.panels.status, lab.panels.design_md, lab.panels.pole_md, lab.panels.verdict_md):
         assert "nan" not in md.content.lower() or "= nan" in md.content
     assert "α = inf" in lab.panels.status.content
@@ -288,7 +312,7 @@ def test_pure_helpers():
     assert len(tip[0]) <= plots.MAX_TRACE_POINTS + 1 and tip[0][-1] <= snap.motion.end_s
 
 
-def test_drag_bends_the_beam_and_release_simulates_from_there(lab):
+def test_drag_bends_the_beam_and_release_simulates_from_there(lab, frames):
     """Drag element 7 sideways: the beam holds the static shape of a point load there; letting
     go releases it — the simulation starts from K⁻¹ p with p at element 7."""
     import asyncio
@@ -296,7 +320,8 @@ def test_drag_bends_the_beam_and_release_simulates_from_there(lab):
 
     from app.scene import control_layouts
 
-    settle(lab, 0.2)
+    settle(lab)
+    frames()  # the exaggeration factor of the current snapshot has been drawn
     snap = lab.snapshot
     lay = control_layouts(snap.modes.model.beam.length_m)[0]
     w_shown = 0.03  # metres on screen, i.e. 0.03 / exaggeration of real deflection
@@ -309,7 +334,7 @@ def test_drag_bends_the_beam_and_release_simulates_from_there(lab):
     np.testing.assert_allclose(lab._held, unit * (w_shown / factor) / unit[6], rtol=1e-9)
     assert not lab.playing
     drag("end")
-    settle(lab, 0.1)
+    settle(lab)
     p = lab.snapshot.params
     assert p.scenario == "release" and p.load_element == 6
     assert p.force_n == pytest.approx((w_shown / factor) / unit[6], rel=1e-5)

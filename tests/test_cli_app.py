@@ -6,7 +6,7 @@ import sys
 import pytest
 
 
-def run_app(*args, timeout=30):
+def run_app(*args, timeout=120):  # a deadline for a loaded machine; these exit at once
     return subprocess.run([sys.executable, "-m", "app", *args], capture_output=True, text=True, timeout=timeout)
 
 
