@@ -8,6 +8,8 @@ from beamavc_core.design import solve_gains
 from beamavc_core.receptance import receptance
 
 from .conftest import loop_matrices, physical_state_matrix
+from .reference import (PAPER_SECTION5_F, PAPER_SECTION5_SIGMA_PER_S, PAPER_SECTION5_T, REGRESSION_RTOL,
+                        REGRESSION_SECTION5_DAMPED_T, REGRESSION_SECTION5_UNDAMPED_F, SECTION5_F_ABS, SECTION5_T_ABS)
 
 CASES = [(5, 4, 0, 0, 5.0, None), (5, 4, 4, 1, 40.0, None), (10, 9, 0, 0, 3.0, 160.0),
          (10, 2, 7, 2, 20.0, None), (30, 29, 29, 0, 50.0, None), (50, 49, 10, 1, 10.0, None),
@@ -35,15 +37,24 @@ def test_placed_pole_lands_where_asked(n, r, q, d, sigma, omega, design_on, damp
         assert np.min(np.abs(eq28_poles(md, damp, r, q, des.F, des.T) - mu)) <= 1e-7 * abs(mu)
 
 
-def test_section5_reproduced(paper5, damping):
-    """Paper: F = 66.8, T = 20.7 for N = 5, r = 5, q = 1, mode 1's σ raised ten-fold (σ = 5)."""
-    und = design_pd(paper5, 4, 0, 0, 5.0)
-    assert und.T == pytest.approx(20.7, rel=0.002)
-    assert und.F == pytest.approx(70.89, rel=0.001)  # F is sensitive to Ω: notes
-    dam = design_pd(paper5, 4, 0, 0, 5.0, damping=damping)
-    assert dam.F == pytest.approx(66.8, rel=0.003)
-    assert dam.T == pytest.approx(18.42, rel=0.001)
-    assert und.single_mode_T == pytest.approx(2 * 5.0 / paper5.residue(4, 0)[0])
+SECTION5 = dict(sensor=4, actuator=0, mode=0, sigma_per_s=PAPER_SECTION5_SIGMA_PER_S)  # r = 5, q = 1, mode 1
+
+
+def test_section5_T_is_the_papers_with_the_undamped_design(paper5):
+    """The paper's T = 20.7 (N = 5, r = 5, q = 1, σ = 5) is the design against the undamped
+    receptance, as the paper says; that design's F is not the paper's (F is sensitive to Ω)."""
+    und = design_pd(paper5, **SECTION5)
+    assert und.T == pytest.approx(PAPER_SECTION5_T, abs=SECTION5_T_ABS)
+    assert und.F == pytest.approx(REGRESSION_SECTION5_UNDAMPED_F, rel=REGRESSION_RTOL)  # regression value
+    assert und.single_mode_T == pytest.approx(2 * PAPER_SECTION5_SIGMA_PER_S / paper5.residue(4, 0)[0])
+
+
+def test_section5_F_is_the_papers_with_the_damped_design(paper5, damping):
+    """The paper's F = 66.8 is matched by the design against the damped receptance (66.89);
+    that design's T is not the paper's."""
+    dam = design_pd(paper5, damping=damping, **SECTION5)
+    assert dam.F == pytest.approx(PAPER_SECTION5_F, abs=SECTION5_F_ABS)
+    assert dam.T == pytest.approx(REGRESSION_SECTION5_DAMPED_T, rel=REGRESSION_RTOL)  # regression value
 
 
 def test_paper_printed_sign_of_T_misses_the_target(paper5):

@@ -11,6 +11,8 @@ from beamavc_core import (Beam, ParameterError, Rayleigh, build_model, closed_lo
 from beamavc_core.cli import main
 from beamavc_core.scenario import Scenario
 
+from .reference import REGRESSION_RTOL, REGRESSION_SECTION5_UNDAMPED_F
+
 
 @pytest.fixture(scope="module")
 def state_text():
@@ -124,7 +126,7 @@ def test_cli_export_and_load(tmp_path, capsys):
     assert main(["load", str(out), "--json"]) == 0
     got = json.loads(capsys.readouterr().out)
     assert (got["sensor"], got["actuator"], got["mode"], got["n"]) == (5, 1, 1, 5)
-    assert got["F"] == pytest.approx(70.89, rel=1e-3)
+    assert got["F"] == pytest.approx(REGRESSION_SECTION5_UNDAMPED_F, rel=REGRESSION_RTOL)  # regression value
     modes = tmp_path / "m.csv"
     assert main(["export-modes", "--n", "4", "--out", str(modes)]) == 0
     assert len(modes.read_text().splitlines()) == 5

@@ -5,7 +5,7 @@ import pytest
 from beamavc_core import build_model, euler_bernoulli_frequencies_hz, modal_analysis
 from beamavc_core.modal import cantilever_roots
 
-PAPER_TAB1_HZ = [26.6, 167, 470, 922, 1522, 2256, 3093, 3965, 4755, 5309]
+from .reference import PAPER_TAB1_HZ, TAB1_RTOL_MODES_1_TO_6, TAB1_RTOL_MODES_7_TO_10
 
 
 @pytest.mark.parametrize("n", [1, 2, 10, 60, 200])
@@ -20,10 +20,11 @@ def test_mass_normalised_eigenvectors(n):
 
 
 def test_tab1_reproduced():
-    """Steel (the paper omits E, ρ): modes 1–6 within 1 %, 7–10 within 3.5 % (our notes)."""
+    """Steel (the paper omits E, ρ) against the paper's printed Tab. 1: modes 1–6 within 0.8 %,
+    7–10 within 3.22 % (the README's claims; measured 0.787 % and 3.213 %)."""
     f = modal_analysis(build_model(n=10)).f_hz
-    np.testing.assert_allclose(f[:6], PAPER_TAB1_HZ[:6], rtol=0.01)
-    np.testing.assert_allclose(f[6:], PAPER_TAB1_HZ[6:], rtol=0.035)
+    np.testing.assert_allclose(f[:6], PAPER_TAB1_HZ[:6], rtol=TAB1_RTOL_MODES_1_TO_6)
+    np.testing.assert_allclose(f[6:], PAPER_TAB1_HZ[6:], rtol=TAB1_RTOL_MODES_7_TO_10)
 
 
 def test_node_counts_are_mode_number_minus_one():
