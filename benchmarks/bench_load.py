@@ -228,8 +228,9 @@ async def churn(server: Server, cycles: int, parallel: int) -> dict:
     await asyncio.sleep(5.0)
     settled = server.status()
     answer = await still_answers(server)
-    return {"cycles": cycles, "cycles_done": done, "parallel": parallel, "seconds": round(elapsed, 1), "failures": failures,
-            "before": before, "right_after": right_after, "after_5s": settled, "samples": samples, **answer}
+    return {"cycles": cycles, "cycles_done": done, "parallel": parallel, "seconds": round(elapsed, 1),
+            "failures": failures, "before": before, "right_after": right_after, "after_5s": settled,
+            "samples": samples, **answer}
 
 
 async def soak(server: Server, seconds: float, n_clients: int, seed: int = 1) -> dict:

@@ -3,7 +3,8 @@
 Protocol, as implemented by the installed viser (infra/_infra.py):
   * connect to ws://host:port with subprotocol ``viser-v<viser.__version__>`` (anything else is closed 1002);
   * the client must then send one ``ViewerCameraMessage``: only on the first one does viser's
-    ``_viser.py`` register the client and run ``on_client_connect`` (so: build our Laboratory); then the server replays its persistent (broadcast) messages, then a
+    ``_viser.py`` register the client and run ``on_client_connect`` (so: build our Laboratory); then
+    the server replays its persistent (broadcast) messages, then a
     ``ReplayDoneMessage``; per-client messages (our laboratory's GUI and scene) arrive on the same socket;
   * server -> client frames are "hybrid": [u64 LE raw msgpack size][u64 LE zstd size][zstd(msgpack)]
     [8-byte aligned raw binary buffers]; the msgpack is ``{"messages": [...], "timestampSec": t,

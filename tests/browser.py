@@ -132,8 +132,11 @@ def chromium():
 
 
 def new_page(browser, **kwargs):
-    """A page with VIEWPORT (unless given) and a list collecting console errors and page errors."""
+    """A page with VIEWPORT (unless given), DEADLINE_S for every Playwright action and wait (its own
+    default, 30 s, is too short on a loaded machine), and a list collecting console and page errors."""
     page = browser.new_page(**({"viewport": VIEWPORT} | kwargs))
+    page.set_default_timeout(DEADLINE_S * 1000)
+    page.set_default_navigation_timeout(DEADLINE_S * 1000)
     errors: list[str] = []
     page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
     page.on("pageerror", lambda e: errors.append(str(e)))

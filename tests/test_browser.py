@@ -93,7 +93,8 @@ def test_simulate_moves_the_beam(browser, url, tmp_path):
         assert beam_view(after).std() > 5
         for close in page.locator(".mantine-Notification-closeButton").all():
             close.click()
-        shot = ROOT / "assets" / "screenshot.png" if os.environ.get("BEAMAVC_UPDATE_SCREENSHOT") else tmp_path / "shot.png"
+        update = os.environ.get("BEAMAVC_UPDATE_SCREENSHOT")
+        shot = ROOT / "assets" / "screenshot.png" if update else tmp_path / "shot.png"
         page.screenshot(path=str(shot), animations="disabled")
         assert errors == []
 

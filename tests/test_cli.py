@@ -78,7 +78,8 @@ def test_simulate_csv(tmp_path, capsys):
     assert rows[0] == ["t_s", "y1_m", "y2_m", "y3_m", "y4_m", "y5_m", "control_force_newton"]
     assert len(rows) == 102 and out["samples"] == 101
     assert float(rows[1][5]) == pytest.approx(out["peak_tip_displacement_m"])  # released from the peak
-    assert float(rows[1][5]) == pytest.approx(9.81 * 0.5 ** 3 / (3 * 210e9 * 0.04 * 0.005 ** 3 / 12) / 3 * 1.2 * 1.1, rel=1e-9)
+    tip_ref_m = 9.81 * 0.5 ** 3 / (3 * 210e9 * 0.04 * 0.005 ** 3 / 12) / 3 * 1.2 * 1.1
+    assert float(rows[1][5]) == pytest.approx(tip_ref_m, rel=1e-9)
 
 
 def report_rows(text: str, header: str, width: int) -> list[list[float]]:

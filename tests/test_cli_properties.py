@@ -79,9 +79,11 @@ def integer(low: int, high: int, *, good_high: int | None = None):
     return Spec(good, bad)
 
 
-GEOMETRY = {"--length": real(0.05, 2.0, (0.0, 100.0), low_ok=False), "--width": real(0.005, 0.2, (0.0, 10.0), low_ok=False),
+GEOMETRY = {"--length": real(0.05, 2.0, (0.0, 100.0), low_ok=False),
+            "--width": real(0.005, 0.2, (0.0, 10.0), low_ok=False),
             "--height": real(0.001, 0.05, (0.0, 10.0), low_ok=False), "--E": real(1e9, 4e11, (0.0, 1e13), low_ok=False),
-            "--rho": real(500.0, 2e4, (0.0, 1e5), low_ok=False), "--alpha": real(0.0, 10.0, (0.0, 1e4)), "--beta": real(0.0, 1e-3, (0.0, 1.0))}
+            "--rho": real(500.0, 2e4, (0.0, 1e5), low_ok=False), "--alpha": real(0.0, 10.0, (0.0, 1e4)),
+            "--beta": real(0.0, 1e-3, (0.0, 1.0))}
 RATE = real(0.1, 500.0, (1e-6, 1e7))
 
 
@@ -151,7 +153,8 @@ def cli_case(draw):
         placement = draw(placement_args(n))
         if draw(st.booleans()):  # give the gains instead of σ
             placement = [a for a in placement if a[0] not in ("--sigma", "--omega", "--design-on", "--mode")]
-            placement += [("--F", *real(-1e3, 1e4, (-1e12, 1e12))(draw)), ("--T", *real(-10.0, 100.0, (-1e12, 1e12))(draw))]
+            placement += [("--F", *real(-1e3, 1e4, (-1e12, 1e12))(draw)),
+                          ("--T", *real(-10.0, 100.0, (-1e12, 1e12))(draw))]
         args += placement
         # cheap when valid: at most ~500 steps; bad values include 0, negatives, NaN, inf, huge
         duration = Spec(st.floats(0.001, 0.05).map(lambda x: (_fmt(x), False)),

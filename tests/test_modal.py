@@ -33,7 +33,8 @@ def test_node_counts_are_mode_number_minus_one():
 
 
 def test_cantilever_roots_match_the_literature():
-    np.testing.assert_allclose(cantilever_roots(4), [1.8751040687, 4.6940911330, 7.8547574382, 10.9955407349], rtol=1e-9)
+    np.testing.assert_allclose(cantilever_roots(4), [1.8751040687, 4.6940911330, 7.8547574382, 10.9955407349],
+                               rtol=1e-9)
     assert cantilever_roots(12)[-1] == pytest.approx(11.5 * np.pi, rel=1e-9)
 
 

@@ -46,7 +46,7 @@ def download_each(page) -> list[str]:
         n_links = links.count()
         button.first.click()  # viser shows the file as a link in a notification
         wait_until(lambda links=links, n=n_links: links.count() > n, what=f"a download link after '{name}'", page=page)
-        with page.expect_download(timeout=90_000) as info:
+        with page.expect_download() as info:
             links.last.click()
         names.append(info.value.suggested_filename)
         info.value.delete()

@@ -61,7 +61,8 @@ def test_newmark_without_damping_keeps_energy():
     md = modal_analysis(build_model(n=20))
     res = newmark_stepping(md, None, Scenario(), 19, 0, 0.0, 0.0, avc=False, duration_s=0.5, dt_s=1e-4)
     M, K = md.model.M, md.model.K
-    energy = 0.5 * np.einsum("ti,ij,tj->t", res.v_m_s, M, res.v_m_s) + 0.5 * np.einsum("ti,ij,tj->t", res.y_m, K, res.y_m)
+    energy = (0.5 * np.einsum("ti,ij,tj->t", res.v_m_s, M, res.v_m_s)
+              + 0.5 * np.einsum("ti,ij,tj->t", res.y_m, K, res.y_m))
     assert np.ptp(energy) <= 1e-10 * energy[0]
     assert energy[0] == pytest.approx(0.5 * 9.81 * res.y_m[0, -1], rel=1e-12)  # ½ p·y0
 
@@ -95,7 +96,8 @@ def test_saturation_limits_the_force_and_is_inactive_when_large(paper5, damping)
     assert np.abs(lin.control_force_n).max() > 5.0
     assert np.abs(sat.control_force_n).max() <= 2.0 + 1e-12
     with pytest.raises(ParameterError, match="force_limit_n needs method"):
-        simulate(paper5, damping, Scenario(), 4, 0, F5, T5, force_limit_n=2.0, duration_s=0.1, dt_s=1e-3, method="exact")
+        simulate(paper5, damping, Scenario(), 4, 0, F5, T5, force_limit_n=2.0, duration_s=0.1, dt_s=1e-3,
+                 method="exact")
 
 
 def test_avc_off_sends_no_force_and_decays_at_rayleigh_rate(paper5, damping):
