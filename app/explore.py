@@ -133,7 +133,8 @@ class Explore:
                                  "damped" if p.design_on_damped else "undamped", scenario=scenario,
                                  duration_s=0.5, dt_s=1e-3, progress=progress, workers=2)
         order = np.argsort(np.where(self.map.feasible, self.map.spectral_abscissa, np.inf), axis=None)[:BEST]
-        options = tuple(f"r = {gui_number(r)}, q = {gui_number(q)}: worst decay {plots.fmt(-self.map.spectral_abscissa[r, q])} 1/s"
+        options = tuple(f"r = {gui_number(r)}, q = {gui_number(q)}: "
+                        f"worst decay {plots.fmt(-self.map.spectral_abscissa[r, q])} 1/s"
                         for r, q in zip(*np.unravel_index(order, self.map.feasible.shape)) if self.map.feasible[r, q])
         self.best.options = options or ("no feasible placement",)
         self.best.visible = self.use_best.visible = bool(options)

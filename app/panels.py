@@ -119,7 +119,8 @@ class Panels:
             self.gravity = gui.add_number("Gravity g (m/s²)", 9.81, min=0.0, step=0.01)
         self.params_inputs = (self.n, self.stiffness, self.damping, self.alpha, self.beta, self.xi1,
                               self.xi2, self.sensor, self.actuator, self.mode, self.sigma, self.omega_auto,
-                              self.omega, self.design_damped, self.manual, self.manual_F, self.manual_T, self.scenario, self.load_element, self.force, self.frequency,
+                              self.omega, self.design_damped, self.manual, self.manual_F, self.manual_T,
+                              self.scenario, self.load_element, self.force, self.frequency,
                               self.method, self.newmark_dt,
                               self.duration, self.length, self.width, self.height, self.youngs,
                               self.density, self.gravity)

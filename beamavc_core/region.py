@@ -104,7 +104,7 @@ def stability_region(modes: ModalResult, damping: Rayleigh | None, sensor: int, 
         else:  # the labels of closed_loop.modal_poles, point by point
             lam, X = np.linalg.eig(A)
             abscissa[sl] = lam.real.max(axis=1)
-            decay[sl] = [modal_poles(Eigensystem(l, x)).sigma[d] for l, x in zip(lam, X)]
+            decay[sl] = [modal_poles(Eigensystem(l, x)).sigma[d] for l, x in zip(lam, X)]  # noqa: E741
         if progress is not None:
             progress(min(1.0, (start + batch) / FF.size))
     shape = (nf, nt)
