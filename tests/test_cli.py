@@ -11,6 +11,7 @@ from beamavc_core import Beam, Rayleigh, build_model, modal_analysis
 from beamavc_core.cli import main
 
 from .conftest import loop_matrices, physical_state_matrix
+from .polling import DEADLINE_S
 from .reference import (PAPER_SECTION5_F, PAPER_SECTION5_T, PAPER_TAB1_HZ, REGRESSION_RTOL,
                         REGRESSION_SECTION5_UNDAMPED_F, SECTION5_F_ABS, SECTION5_T_ABS, TAB1_RTOL_MODES_1_TO_6,
                         TAB1_RTOL_MODES_7_TO_10)
@@ -131,7 +132,8 @@ def test_report_shows_tab1_and_section5(capsys):
     (["simulate", "--n", "5", "--sensor", "5", "--actuator", "1", "--F", "1", "--T", "1", "--dt", "0"], "dt_s"),
     (["modes", "--E", "-3"], "youngs_modulus_pa")])
 def test_bad_arguments_one_line_no_traceback(argv, needle):
-    proc = subprocess.run([sys.executable, "-m", "beamavc_core", *argv], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-m", "beamavc_core", *argv], capture_output=True, text=True,
+                          timeout=DEADLINE_S)
     assert proc.returncode != 0
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0] and "Traceback" not in proc.stderr
