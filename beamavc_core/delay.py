@@ -1,0 +1,335 @@
+"""A loop delay τ: u(t) = −(F y_r(t − τ) + T ẏ_r(t − τ)) (sensor, DSP and actuator latency).
+
+The characteristic equation is exact in receptance form (Ram, Singh & Mottershead, 2009):
+
+    χ(s) = 1 + (F + T s) e^{−sτ} H_rq(s) = 0,
+
+with H_rq the modal sum (the Rayleigh damping included or not). Design: χ(μ) = χ(μ̄) = 0
+for μ = −σ + jΩ means F + T μ = g(μ) := −e^{μτ} / H_rq(μ) and its conjugate, so
+T = Im g / Ω and F = Re g + σ T (τ = 0 gives the paper's Cramer solution). Poles: Newton
+on χ from the eigenvalues of the loop with a Padé (k, k) delay, repeated at order k + 4 as
+a convergence check. Critical delay: a root crosses the jω axis where |L₀(jω)| = 1,
+L₀ = (F + T s) H_rq, at τ = arg(−L₀(jω)) / ω (mod 2π/ω).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from math import factorial
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.optimize as so
+
+from . import _validate as v
+from .closed_loop import closed_loop
+from .damping import Rayleigh, modal_decay
+from .judge import DESIGN_ON
+from .modal import ModalResult
+from .receptance import frequency_grid
+from .scenario import Scenario
+from .simulate import SimulationResult, _truncate, simulate, time_grid
+from .state import feedback_vectors, gains, open_loop_matrix
+
+MAX_DELAY_S = 1.0
+PADE_ORDER = 6
+MAX_PADE_ORDER = 18
+RIGHTMOST_COUNT = 6
+ROOT_RTOL = 1e-8  # the characteristic equation's relative residual a pole must reach
+
+
+def delay(value) -> float:
+    """A loop delay τ in [0, MAX_DELAY_S] [s]."""
+    return v.real("delay_s", value, low=0.0, high=MAX_DELAY_S)
+
+
+def _modal_terms(modes, damping, sensor, actuator):
+    res = modes.residue(sensor, actuator)
+    return res, 2.0 * modal_decay(modes.omega_rad_s, damping), modes.omega_rad_s ** 2
+
+
+def characteristic(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, actuator: int,
+                   F: float, T: float, delay_s: float, s):
+    """(χ(s), χ'(s), |L(s)|) of the delayed PD loop at complex s (arrays)."""
+    res, c, w2 = _modal_terms(modes, damping, sensor, actuator)
+    s = np.asarray(s, dtype=complex)
+    den = s[..., None] ** 2 + c * s[..., None] + w2
+    H = np.sum(res / den, axis=-1)
+    dH = -np.sum(res * (2.0 * s[..., None] + c) / den ** 2, axis=-1)
+    R, e = F + T * s, np.exp(-s * delay_s)
+    L = R * e * H
+    return 1.0 + L, e * ((T - delay_s * R) * H + R * dH), np.abs(L)
+
+
+def relative_residual(modes, damping, *, sensor, actuator, F, T, delay_s, s) -> np.ndarray:
+    """|χ(s)| / (1 + |L(s)|): 0 at an exact pole, scale-free."""
+    chi, _, mag = characteristic(modes, damping, sensor=sensor, actuator=actuator, F=F, T=T,
+                                 delay_s=delay_s, s=s)
+    return np.abs(chi) / (1.0 + mag)
+
+
+@dataclass(frozen=True)
+class DelayedPDDesign:
+    """PD gains F [N/m], T [N s/m] that place μ = −σ + jΩ [1/s] in the loop with delay τ [s].
+
+    residual: χ(μ)'s relative residual (the design's proof); designed_on: which receptance.
+    """
+
+    sensor: int
+    actuator: int
+    mode: int
+    sigma_per_s: float
+    omega_rad_s: float
+    delay_s: float
+    F: float
+    T: float
+    residual: float
+    designed_on: str
+
+    @property
+    def target(self) -> complex:
+        return complex(-self.sigma_per_s, self.omega_rad_s)
+
+
+def delayed_gains(h_mu: complex, mu: complex, delay_s: float) -> tuple[float, float]:
+    """Real (F, T) with 1 + (F + T μ) e^{−μτ} h_mu = 0 (and so at μ̄ too)."""
+    g = -np.exp(mu * delay_s) / h_mu
+    T = g.imag / mu.imag
+    return float(g.real - mu.real * T), float(T)
+
+
+def design_pd_delayed(modes: ModalResult, damping: Rayleigh | None = None, *, sensor: int,
+                      actuator: int, mode: int, sigma_per_s: float, delay_s: float,
+                      omega_rad_s: float | None = None, design_on: str = "undamped") -> DelayedPDDesign:
+    """Place mode `mode`'s pole pair at −σ ± jΩ (Ω default ω_d) with the delay compensated."""
+    if not isinstance(modes, ModalResult):
+        raise v.ParameterTypeError(f"modes must be a ModalResult, got {type(modes).__name__}")
+    design_on = v.choice("design_on", design_on, DESIGN_ON)
+    r = v.index("sensor", sensor, modes.n)
+    q = v.index("actuator", actuator, modes.n)
+    d = v.index("mode", mode, modes.n, what="mode")
+    tau = delay(delay_s)
+    sigma = v.real("sigma_per_s", sigma_per_s, low=1e-6, high=1e7)
+    omega = float(modes.omega_rad_s[d]) if omega_rad_s is None else v.real(
+        "omega_rad_s", omega_rad_s, low=1e-6, high=1e7)
+    mu = complex(-sigma, omega)
+    damp = damping if design_on == "damped" else None
+    res, c, w2 = _modal_terms(modes, damp, r, q)
+    h = complex(np.sum(res / (mu * mu + c * mu + w2)))
+    if not np.isfinite(h) or abs(h) < 1e-14 * np.max(np.abs(res)) / (abs(mu) ** 2 + w2[d]):
+        raise v.DesignError(f"the target μ = {mu:.4g} is a zero of H_rq: no finite PD gains place it")
+    F, T = delayed_gains(h, mu, tau)
+    if not (np.isfinite(F) and np.isfinite(T)):
+        raise v.DesignError(f"the delayed design for μ = {mu:.4g} has no finite gains")
+    resid = float(relative_residual(modes, damp, sensor=r, actuator=q, F=F, T=T, delay_s=tau, s=mu))
+    return DelayedPDDesign(sensor=r, actuator=q, mode=d, sigma_per_s=sigma, omega_rad_s=omega,
+                           delay_s=tau, F=F, T=T, residual=resid, designed_on=design_on)
+
+
+def pade_coefficients(order: int) -> np.ndarray:
+    """c_j of Q(x) = Σ c_j x^j (ascending), e^{−x} ≈ Q(−x) / Q(x)."""
+    k = v.integer("pade_order", order, 1, 20)
+    return np.array([factorial(2 * k - j) * factorial(k) / (factorial(2 * k) * factorial(j) * factorial(k - j))
+                     for j in range(k + 1)])
+
+
+def pade_loop_matrix(modes, damping, *, sensor, actuator, F, T, delay_s, order) -> np.ndarray:
+    """The scaled-modal loop with the delay replaced by its Padé (k, k) realisation."""
+    from scipy.signal import tf2ss
+    b, k = feedback_vectors(modes, sensor, actuator, F, T)
+    A0 = open_loop_matrix(modes, damping)
+    if delay_s == 0.0:  # no delay: every order is exact
+        return A0 + np.outer(b, k)
+    q = pade_coefficients(order)
+    num = (q * (-1.0) ** np.arange(q.size))[::-1]  # Q(−p), descending powers of p = sτ
+    Ap, Bp, Cp, Dp = tf2ss(num, q[::-1])
+    Ap, Bp = Ap / delay_s, Bp / delay_s
+    top = np.hstack([A0 + Dp[0, 0] * np.outer(b, k), np.outer(b, Cp[0])])
+    return np.vstack([top, np.hstack([np.outer(Bp[:, 0], k), Ap])])
+
+
+def newton_roots(modes, damping, *, sensor, actuator, F, T, delay_s, seeds, steps=60):
+    """Newton on χ from many seeds at once; (roots, converged mask)."""
+    s = np.array(seeds, dtype=complex)
+    kw = {"sensor": sensor, "actuator": actuator, "F": F, "T": T, "delay_s": delay_s}
+    with np.errstate(all="ignore"):
+        for _ in range(steps):
+            chi, dchi, _ = characteristic(modes, damping, s=s, **kw)
+            step = chi / dchi
+            limit = 0.5 * np.abs(s) + 1.0  # no jumps across the plane
+            step = np.where(np.abs(step) > limit, step / np.abs(step) * limit, step)
+            s = s - np.where(np.isfinite(step), step, 0.0)
+            if np.all(np.abs(step[np.isfinite(step)]) <= 1e-14 * np.abs(s[np.isfinite(step)]) + 1e-300):
+                break
+        ok = np.isfinite(s) & (relative_residual(modes, damping, s=s, **kw) <= ROOT_RTOL)
+    return s, ok
+
+
+def _unique(roots: np.ndarray) -> np.ndarray:
+    roots = roots[np.argsort(-roots.real, kind="stable")]
+    out: list[complex] = []
+    for z in roots:
+        if all(abs(z - w) > 1e-7 * max(abs(z), 1.0) for w in out):
+            out.append(complex(z))
+    return np.array(out, dtype=complex)
+
+
+@dataclass(frozen=True, eq=False)
+class DelayedPoles:
+    """Poles (Im ≥ 0) of the delayed loop found on the exact χ, rightmost first [1/s].
+
+    residual: each one's relative residual of χ (≤ ROOT_RTOL); pade_order: the last Padé
+    order k used; converged: the `count` rightmost from orders k − 4 and k agree (1e-8
+    relative). Orders rise from PADE_ORDER by 4 until they agree (at most MAX_PADE_ORDER).
+    """
+
+    poles: np.ndarray
+    residual: np.ndarray
+    delay_s: float
+    pade_order: int
+    converged: bool
+
+    @property
+    def spectral_abscissa(self) -> float:
+        return float(self.poles.real.max())
+
+    @property
+    def stable(self) -> bool:
+        return bool(self.spectral_abscissa < 0.0)
+
+
+def delayed_poles(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, actuator: int,
+                  F: float, T: float, delay_s: float, pade_order: int = PADE_ORDER,
+                  count: int | None = None) -> DelayedPoles:
+    """The `count` rightmost poles (Im ≥ 0) of the delayed PD loop (default RIGHTMOST_COUNT).
+
+    A delay adds infinitely many roots, 2π/τ apart along chains that bend left; Padé order k
+    resolves those with |s|τ ≲ k, so `converged` is False when τ is long enough for the
+    rightmost `count` to lie beyond order MAX_PADE_ORDER (here from τ ≈ 10 ms).
+    """
+    r = v.index("sensor", sensor, modes.n)
+    q = v.index("actuator", actuator, modes.n)
+    F, T = gains(F, T)
+    tau = delay(delay_s)
+    count = min(RIGHTMOST_COUNT, modes.n) if count is None else v.integer("count", count, 1, 4 * modes.n)
+    kw = {"sensor": r, "actuator": q, "F": F, "T": T, "delay_s": tau}
+    found, converged, order = [], False, pade_order
+    while not converged and order <= MAX_PADE_ORDER:
+        lam = sla.eigvals(pade_loop_matrix(modes, damping, order=order, **kw), check_finite=False)
+        seeds = np.concatenate([lam[lam.imag >= 0], modes.omega_rad_s * 1j])
+        roots, ok = newton_roots(modes, damping, seeds=seeds, **kw)
+        found.append(_unique(np.where(roots[ok].imag < 0, np.conj(roots[ok]), roots[ok])))
+        if len(found) >= 2:
+            a, b = found[-2][:count], found[-1][:count]
+            converged = a.size == b.size and all(np.min(np.abs(b - z)) <= ROOT_RTOL * abs(z) for z in a)
+        order += 4
+    poles = _unique(np.concatenate(found))[:count]
+    resid = relative_residual(modes, damping, s=poles, **kw)
+    return DelayedPoles(poles=poles, residual=resid, delay_s=tau, pade_order=order - 4,
+                        converged=bool(converged))
+
+
+@dataclass(frozen=True)
+class DelayMargin:
+    """Where the PD loop with a growing delay loses stability.
+
+    stable_without_delay: the τ = 0 loop is stable (else critical_delay_s = 0);
+    critical_delay_s: the smallest τ ≥ 0 at which a pole reaches the jω axis [s] (inf: never);
+    crossing_rad_s: that pole's frequency [rad/s] (nan if none).
+    """
+
+    stable_without_delay: bool
+    critical_delay_s: float
+    crossing_rad_s: float
+
+
+def gain_crossings(modes, damping, *, sensor, actuator, F, T) -> np.ndarray:
+    """Every ω > 0 [rad/s] with |L₀(jω)| = 1, L₀ = (F + T s) H_rq."""
+    res, c, w2 = _modal_terms(modes, damping, sensor, actuator)
+    sig = c / 2.0
+    band = (modes.omega_rad_s[:, None] + sig[:, None] * np.linspace(-20.0, 20.0, 81)[None, :]).ravel()
+    grid = np.unique(np.concatenate([frequency_grid(modes), band[band > 0]]))
+
+    def log_mag(w):
+        s = 1j * np.asarray(w, dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.log(np.abs((F + T * s) * np.sum(res / (s[..., None] ** 2 + c * s[..., None] + w2), axis=-1)))
+    vals = log_mag(grid)
+    idx = np.nonzero(np.isfinite(vals[:-1]) & np.isfinite(vals[1:]) & (np.sign(vals[:-1]) * np.sign(vals[1:]) < 0))[0]
+    return np.array([so.brentq(log_mag, grid[i], grid[i + 1], xtol=1e-14 * grid[i]) for i in idx])
+
+
+def delay_margin(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, actuator: int,
+                 F: float, T: float) -> DelayMargin:
+    """The critical delay of the PD loop (τ = 0 stability from its eigenvalues)."""
+    F, T = gains(F, T)
+    stable = closed_loop(modes, damping, sensor=sensor, actuator=actuator, F=F, T=T).stable
+    if not stable:
+        return DelayMargin(False, 0.0, float("nan"))
+    wc = gain_crossings(modes, damping, sensor=sensor, actuator=actuator, F=F, T=T)
+    if not wc.size:
+        return DelayMargin(True, float("inf"), float("nan"))
+    res, c, w2 = _modal_terms(modes, damping, sensor, actuator)
+    s = 1j * wc
+    L0 = (F + T * s) * np.sum(res / (s[:, None] ** 2 + c * s[:, None] + w2), axis=1)
+    tau = np.remainder(np.angle(-L0), 2.0 * np.pi) / wc
+    i = int(np.argmin(tau))
+    return DelayMargin(True, float(tau[i]), float(wc[i]))
+
+
+def simulate_delayed(modes: ModalResult, damping: Rayleigh | None, scenario: Scenario, *,
+                     sensor: int, actuator: int, F: float, T: float, delay_s: float,
+                     avc: bool = True, duration_s: float = 1.0, dt_s: float = 1e-4) -> SimulationResult:
+    """Newmark (β = 1/4, γ = 1/2) stepped with the delayed force from a history buffer.
+
+    The force at step i is −(F y_r + T ẏ_r) at t_i − τ: exact (no interpolation) when τ is a
+    whole number of steps, linearly interpolated otherwise; before t = 0 the history is the
+    initial state (the controller saw the held beam). τ = 0 is the undelayed loop (`simulate`).
+    """
+    if not isinstance(scenario, Scenario):
+        raise v.ParameterTypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    tau = delay(delay_s)
+    if tau == 0.0 or not avc:
+        return simulate(modes, damping, scenario, sensor=sensor, actuator=actuator, F=F, T=T,
+                        avc=avc, duration_s=duration_s, dt_s=dt_s, method="newmark")
+    t = time_grid(duration_s, dt_s, modes.n)
+    r = v.index("sensor", sensor, modes.n)
+    q = v.index("actuator", actuator, modes.n)
+    F, T = gains(F, T)
+    h, n, model = float(t[1] - t[0]), modes.n, modes.model
+    lag = tau / h
+    whole = abs(lag - round(lag)) <= 1e-9 * max(lag, 1.0)
+    m, frac = (round(lag), 0.0) if whole else (int(np.floor(lag)), lag - np.floor(lag))
+    if m == 0:
+        raise v.ParameterError(f"delay_s = {tau:g} is shorter than dt_s = {h:g}; use dt_s <= delay_s")
+    M, K = model.M, model.K
+    C = np.zeros((n, n)) if damping is None else damping.matrix(model)
+    c0, c1 = 4.0 / h ** 2, 2.0 / h
+    lu = sla.lu_factor(K + c1 * C + c0 * M)
+    p_shape, p_time = scenario.force_vector(modes), scenario.force_at(t)
+    y, vel = scenario.initial_state(modes)
+    yr, vr = np.empty(t.size), np.empty(t.size)  # the sensor's history
+    yr[0], vr[0] = y[r], vel[r]
+
+    def force(i):  # u at step i from the history at t_i − τ
+        def at(j):
+            return (yr[0], vr[0]) if j <= 0 else (yr[j], vr[j])
+        (y1, v1), (y0, v0) = at(i - m), at(i - m - 1)
+        ys, vs = (1.0 - frac) * y1 + frac * y0, (1.0 - frac) * v1 + frac * v0
+        return -(F * ys + T * vs)
+    Y, V, U = np.full((t.size, n), np.nan), np.full((t.size, n), np.nan), np.full(t.size, np.nan)
+    u = force(0)
+    acc = np.linalg.solve(M, p_time[0] * p_shape - C @ vel - K @ y + u * np.eye(n)[q])
+    Y[0], V[0], U[0] = y, vel, u
+    for i in range(1, t.size):
+        u = force(i)
+        rhs = p_time[i] * p_shape + M @ (c0 * y + 2.0 * c1 * vel + acc) + C @ (c1 * y + vel)
+        rhs[q] += u
+        y_new = sla.lu_solve(lu, rhs, check_finite=False)
+        v_new = c1 * (y_new - y) - vel
+        acc = c0 * (y_new - y) - 2.0 * c1 * vel - acc
+        y, vel = y_new, v_new
+        Y[i], V[i], U[i] = y, vel, u
+        yr[i], vr[i] = y[r], vel[r]
+        if not np.abs(y).max() <= model.beam.length_m:
+            break
+    return _truncate(t, Y, V, U, model.beam.length_m, "newmark", True, None)
