@@ -1,0 +1,76 @@
+"""PD placement, velocity feedback and PPF side by side, designed on the model, judged on both plants."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _validate as v
+from .controllers import (
+    PPF_DAMPING,
+    Controller,
+    controller_loop,
+    controller_response,
+    pd,
+    tuned,
+)
+from .damping import Rayleigh
+from .judge import SHOWN_MODES, design_on_model
+from .modal import ModalResult
+from .plant import PLANTS, plant_for
+from .scenario import Scenario
+
+COMPARE_DURATION_S, COMPARE_DT_S = 0.5, 1e-4
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerReadout:
+    """One controller on one plant. sigma: decay per mode (first `count`) [1/s];
+    target_sigma [1/s]: the target mode's (PPF: min with its filter's); peak_force_n [N]:
+    the largest |u| in the load case (until it diverged, if it did); the verdict."""
+
+    controller: Controller
+    plant: str
+    sigma: np.ndarray
+    target_sigma: float
+    peak_force_n: float
+    stable: bool
+    unstable_modes: tuple[int, ...]
+    spectral_abscissa: float
+    diverged: bool
+
+
+def default_controllers(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, actuator: int,
+                        mode: int, sigma_per_s: float, design_on: str = "undamped",
+                        ppf_damping: float = PPF_DAMPING) -> tuple[Controller, ...]:
+    """PD placed at σ (the paper's rule), DVF and PPF by their gain rule, all on the model."""
+    d = design_on_model(modes, damping, design_on, sensor=sensor, actuator=actuator, mode=mode,
+                        sigma_per_s=sigma_per_s)
+    kw = {"sensor": sensor, "actuator": actuator, "mode": mode}
+    return (pd(d.F, d.T), tuned(modes, damping, "dvf", **kw),
+            tuned(modes, damping, "ppf", filter_damping=ppf_damping, **kw))
+
+
+def compare_controllers(modes: ModalResult, damping: Rayleigh | None, controllers, *, sensor: int,
+                        actuator: int, mode: int = 0, plants=PLANTS, scenario: Scenario | None = None,
+                        duration_s: float = COMPARE_DURATION_S, dt_s: float = COMPARE_DT_S,
+                        count: int = SHOWN_MODES) -> tuple[ControllerReadout, ...]:
+    """Every controller on every plant (sensor, actuator: the design model's coordinates)."""
+    scenario = Scenario("release") if scenario is None else scenario
+    d = v.index("mode", mode, modes.n, what="mode")
+    rows = []
+    for kind in plants:
+        plant = plant_for(kind, modes)
+        r, q = plant.coordinate(sensor, "sensor"), plant.coordinate(actuator, "actuator")
+        sc = plant.scenario(scenario)
+        for c in controllers:
+            loop = controller_loop(plant.modes, damping, c, sensor=r, actuator=q)
+            sim = controller_response(plant.modes, damping, c, sc, sensor=r, actuator=q,
+                                      duration_s=duration_s, dt_s=dt_s)
+            u = sim.control_force_n
+            rows.append(ControllerReadout(
+                controller=c, plant=kind, sigma=loop.sigma[:count], target_sigma=loop.target_sigma(d),
+                peak_force_n=float(np.max(np.abs(u))) if u.size else 0.0, stable=loop.stable,
+                unstable_modes=loop.unstable_modes, spectral_abscissa=loop.spectral_abscissa,
+                diverged=sim.diverged))
+    return tuple(rows)
