@@ -1,0 +1,74 @@
+"""Robustness at a glance: gain and phase margins, the delay margin, and where the placed pole
+goes when Young's modulus or the density is off by a few per cent."""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from . import _validate as v
+from .closed_loop import closed_loop
+from .damping import Rayleigh
+from .delay import DelayMargin, delay_margin
+from .modal import ModalResult, modal_analysis
+from .model import build_model
+from .plant import PLANTS, plant_for
+from .receptance import Margins, loop_margins
+
+SPREAD = 0.05  # ±5 %
+VARIED = ("youngs_modulus_pa", "density_kg_m3")
+
+
+@dataclass(frozen=True)
+class PoleShift:
+    """The placed mode's pole when one material value is scaled by `factor`.
+
+    pole [1/s]; shift_per_s: |pole − nominal| [1/s]; stable: the whole loop's verdict."""
+
+    parameter: str
+    factor: float
+    pole: complex
+    shift_per_s: float
+    stable: bool
+
+
+@dataclass(frozen=True, eq=False)
+class Robustness:
+    """margins: gain/phase/stability margins; delay: the critical delay; nominal_pole:
+    mode `mode`'s pole [1/s]; shifts: E and ρ at 1 − spread and 1 + spread."""
+
+    plant: str
+    mode: int
+    margins: Margins
+    delay: DelayMargin
+    nominal_pole: complex
+    shifts: tuple[PoleShift, ...]
+
+
+def _plant_modes(modes: ModalResult, kind: str, beam):
+    if kind == "model":
+        return modal_analysis(build_model(beam, modes.n, modes.model.stiffness))
+    return plant_for("beam", modal_analysis(build_model(beam, modes.n, modes.model.stiffness))).modes
+
+
+def robustness(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, actuator: int,
+               F: float, T: float, mode: int = 0, plant: str = "model",
+               spread: float = SPREAD) -> Robustness:
+    """All of it for the PD loop on one plant (sensor, actuator in the model's coordinates)."""
+    kind = v.choice("plant", plant, PLANTS)
+    d = v.index("mode", mode, modes.n, what="mode")
+    spread = v.real("spread", spread, low=0.0, high=0.5, low_open=True)
+    p = plant_for(kind, modes)
+    r, q = p.coordinate(sensor, "sensor"), p.coordinate(actuator, "actuator")
+    kw = {"sensor": r, "actuator": q, "F": F, "T": T}
+    nominal = complex(closed_loop(p.modes, damping, **kw).damped.mode_poles[d])
+    shifts = []
+    beam = modes.model.beam
+    for name in VARIED:
+        for factor in (1.0 - spread, 1.0 + spread):
+            varied = _plant_modes(modes, kind, replace(beam, **{name: getattr(beam, name) * factor}))
+            cl = closed_loop(varied, damping, **kw)
+            pole = complex(cl.damped.mode_poles[d])
+            shifts.append(PoleShift(name, factor, pole, abs(pole - nominal), cl.stable))
+    return Robustness(plant=kind, mode=d, margins=loop_margins(p.modes, damping, **kw),
+                      delay=delay_margin(p.modes, damping, **kw), nominal_pole=nominal,
+                      shifts=tuple(shifts))
+
