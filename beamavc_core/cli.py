@@ -9,6 +9,14 @@ import numpy as np
 
 from ._validate import BeamAVCError
 from .beam import STIFFNESS_CHOICES, Beam
+from .cli_realbeam import (
+    add_loop_options,
+    format_report,
+    loop_design,
+    loop_simulate,
+    realbeam_report,
+    uses_loop_options,
+)
 from .closed_loop import closed_loop
 from .damping import Rayleigh
 from .design import design_pd
@@ -83,6 +91,10 @@ def _loop_summary(modes, damping, r, q, F, T) -> dict:
 
 
 def cmd_design(args) -> dict:
+    if uses_loop_options(args):
+        return loop_design(args, _modes, _damping)
+    if args.sigma is None:
+        raise BeamAVCError("--sigma is required: the target decay rate of the PD design [1/s]")
     modes = _modes(args)
     d = _design(args, modes)
     out = {"n": modes.n, "sensor": args.sensor, "actuator": args.actuator, "mode": args.mode,
@@ -94,6 +106,11 @@ def cmd_design(args) -> dict:
 
 
 def cmd_simulate(args) -> dict:
+    if uses_loop_options(args):
+        res, out = loop_simulate(args, _modes, _damping)
+        if args.csv:
+            _write(args.csv, simulation_csv(res))
+        return {**out, "method": res.method, "csv": args.csv}
     modes = _modes(args)
     r, q = from_paper(args.sensor), from_paper(args.actuator)
     if args.F is not None or args.T is not None:
@@ -164,6 +181,11 @@ def cmd_report(args) -> str:
     return paper_report(_beam(args), _damping(args))
 
 
+def cmd_realbeam(args):
+    rep = realbeam_report(_beam(args), _damping(args))
+    return rep if args.json else format_report(rep)
+
+
 def _beam_and_damping(p):
     p.add_argument("--length", type=float, default=0.5, help="beam length L [m]")
     p.add_argument("--width", type=float, default=0.04, help="width b [m]")
@@ -196,9 +218,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", type=float, default=9.81, help="tip force for the static deflection [N]")
     p = sub.add_parser("design", help="PD design by partial pole placement")
     _common(p)
-    p.add_argument("--sigma", type=float, required=True, help="target decay rate [1/s]")
+    p.add_argument("--sigma", type=float, default=None, help="target decay rate [1/s] (PD)")
+    add_loop_options(p)
     p = sub.add_parser("simulate", help="time response, CSV")
     _common(p)
+    add_loop_options(p)
     p.add_argument("--sigma", type=float, default=None)
     p.add_argument("--F", type=float, default=None, help="proportional gain [N/m]")
     p.add_argument("--T", type=float, default=None, help="derivative gain [N s/m]")
@@ -213,6 +237,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force-limit", type=float, default=None, help="actuator saturation [N]")
     p.add_argument("--csv", default=None, help="write the time histories here")
     p = sub.add_parser("report", help="the paper's tables beside ours (N = 10 and N = 5, as the paper)")
+    _beam_and_damping(p)
+    p = sub.add_parser("realbeam", help="the real (FE) beam: the paper's design judged on it, delays, controllers")
     _beam_and_damping(p)
     p = sub.add_parser("sweep", help="placement map: the design at every (sensor, actuator) pair")
     _common(p, model_only=True)
@@ -234,7 +260,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 COMMANDS = {"modes": cmd_modes, "design": cmd_design, "simulate": cmd_simulate, "report": cmd_report,
-            "sweep": cmd_sweep, "export-modes": cmd_export_modes, "export-design": cmd_export_design,
+            "realbeam": cmd_realbeam, "sweep": cmd_sweep, "export-modes": cmd_export_modes, "export-design": cmd_export_design,
             "load": cmd_load}
 
 
