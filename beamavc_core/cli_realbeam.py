@@ -130,13 +130,13 @@ def loop_design(args, modes_fn, damping_fn) -> dict:
             out["filter_pole"] = [loop.filter_pole.real, loop.filter_pole.imag]
     if c.kind != "ppf":
         F, T = c.pd_gains
-        dm = delay_margin(plant.modes, damping, sensor=pr, actuator=pq, F=F, T=T)
-        out["critical_delay_s"] = dm.critical_delay_s if np.isfinite(dm.critical_delay_s) else None
-        rob = robustness(modes, damping, sensor=r, actuator=q, F=F, T=T, mode=d, plant=plant.kind)
+        rob = robustness(modes, damping, sensor=r, actuator=q, F=F, T=T, mode=d, plant=plant.kind,
+                         delay_s=args.delay)
+        finite = lambda x: float(x) if np.isfinite(x) else None
+        out.update(critical_delay_s=finite(rob.delay.critical_delay_s), lower_delay_s=rob.delay.lower_delay_s,
+                   gain_margin=finite(rob.margins.gain_margin), phase_margin_deg=finite(rob.margins.phase_margin_deg))
         out["pole_shifts"] = [{"parameter": s.parameter, "factor": s.factor, "pole": [s.pole.real, s.pole.imag],
                                "shift_per_s": s.shift_per_s, "stable": s.stable} for s in rob.shifts]
-        finite = lambda x: float(x) if np.isfinite(x) else None
-        out.update(gain_margin=finite(rob.margins.gain_margin), phase_margin_deg=finite(rob.margins.phase_margin_deg))
     if plant.kind == "beam":
         out.update(model_f1_hz=float(modes.f_hz[0]), beam_f1_hz=float(plant.modes.f_hz[0]),
                    f1_ratio=float(modes.f_hz[0] / plant.modes.f_hz[0]))

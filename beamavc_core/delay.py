@@ -230,15 +230,19 @@ def delayed_poles(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, 
 
 @dataclass(frozen=True)
 class DelayMargin:
-    """Where the PD loop with a growing delay loses stability.
+    """The delays between which the PD loop is stable, around the delay it runs with.
 
-    stable_without_delay: the τ = 0 loop is stable (else critical_delay_s = 0);
-    critical_delay_s: the smallest τ ≥ 0 at which a pole reaches the jω axis [s] (inf: never);
-    crossing_rad_s: that pole's frequency [rad/s] (nan if none).
+    delay_s: the loop's own delay τ [s]; stable_at_delay: its verdict there;
+    critical_delay_s: the smallest τ' ≥ τ at which a pole reaches the jω axis [s] (τ itself
+    if the loop is unstable at τ; inf if no pole ever crosses); lower_delay_s: the largest
+    crossing delay below τ (0 if none: stable down to no delay); crossing_rad_s: the
+    frequency of the pole that crosses at critical_delay_s [rad/s] (nan if none).
     """
 
-    stable_without_delay: bool
+    delay_s: float
+    stable_at_delay: bool
     critical_delay_s: float
+    lower_delay_s: float
     crossing_rad_s: float
 
 
@@ -259,21 +263,30 @@ def gain_crossings(modes, damping, *, sensor, actuator, F, T) -> np.ndarray:
 
 
 def delay_margin(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, actuator: int,
-                 F: float, T: float) -> DelayMargin:
-    """The critical delay of the PD loop (τ = 0 stability from its eigenvalues)."""
+                 F: float, T: float, delay_s: float = 0.0) -> DelayMargin:
+    """The critical delay of the PD loop running with delay τ (its stability at τ from the
+    loop's eigenvalues at τ = 0, else from `delayed_poles`)."""
     F, T = gains(F, T)
-    stable = closed_loop(modes, damping, sensor=sensor, actuator=actuator, F=F, T=T).stable
+    tau = delay(delay_s)
+    kw = {"sensor": sensor, "actuator": actuator, "F": F, "T": T}
+    if tau == 0.0:
+        stable = closed_loop(modes, damping, **kw).stable
+    else:
+        stable = delayed_poles(modes, damping, delay_s=tau, **kw).stable
     if not stable:
-        return DelayMargin(False, 0.0, float("nan"))
-    wc = gain_crossings(modes, damping, sensor=sensor, actuator=actuator, F=F, T=T)
+        return DelayMargin(tau, False, tau, tau, float("nan"))
+    wc = gain_crossings(modes, damping, **kw)
     if not wc.size:
-        return DelayMargin(True, float("inf"), float("nan"))
+        return DelayMargin(tau, True, float("inf"), 0.0, float("nan"))
     res, c, w2 = _modal_terms(modes, damping, sensor, actuator)
     s = 1j * wc
     L0 = (F + T * s) * np.sum(res / (s[:, None] ** 2 + c * s[:, None] + w2), axis=1)
-    tau = np.remainder(np.angle(-L0), 2.0 * np.pi) / wc
-    i = int(np.argmin(tau))
-    return DelayMargin(True, float(tau[i]), float(wc[i]))
+    first, period = np.remainder(np.angle(-L0), 2.0 * np.pi) / wc, 2.0 * np.pi / wc
+    passed = np.floor((tau - first) / period)  # crossings at or below τ: passed + 1 of them
+    upper = first + np.maximum(passed + 1, 0) * period
+    lower = np.where(passed >= 0, first + passed * period, 0.0)
+    i = int(np.argmin(upper))
+    return DelayMargin(tau, True, float(upper[i]), float(np.max(lower)), float(wc[i]))
 
 
 def simulate_delayed(modes: ModalResult, damping: Rayleigh | None, scenario: Scenario, *,

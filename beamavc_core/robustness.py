@@ -4,10 +4,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+import numpy as np
+
 from . import _validate as v
 from .closed_loop import closed_loop
 from .damping import Rayleigh
-from .delay import DelayMargin, delay_margin
+from .delay import DelayMargin, delay, delay_margin, delayed_poles
 from .modal import ModalResult, modal_analysis
 from .model import build_model
 from .plant import PLANTS, plant_for
@@ -49,26 +51,39 @@ def _plant_modes(modes: ModalResult, kind: str, beam):
     return plant_for("beam", modal_analysis(build_model(beam, modes.n, modes.model.stiffness))).modes
 
 
+def _placed(modes, damping, kw, d, tau, near):
+    """(mode d's pole, stable): the eigenvalue without delay; with one, the delayed loop's
+    pole nearest `near` (default: the undelayed pole)."""
+    cl = closed_loop(modes, damping, **kw)
+    pole = complex(cl.damped.mode_poles[d])
+    if tau == 0.0:
+        return pole, cl.stable
+    dp = delayed_poles(modes, damping, delay_s=tau, count=2 * modes.n, **kw)
+    ref = pole if near is None else near
+    return complex(dp.poles[np.argmin(np.abs(dp.poles - ref))]), dp.stable
+
+
 def robustness(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, actuator: int,
                F: float, T: float, mode: int = 0, plant: str = "model",
-               spread: float = SPREAD) -> Robustness:
-    """All of it for the PD loop on one plant (sensor, actuator in the model's coordinates)."""
+               spread: float = SPREAD, delay_s: float = 0.0) -> Robustness:
+    """All of it for the PD loop on one plant (sensor, actuator in the model's coordinates),
+    running with loop delay τ = delay_s. The gain and phase margins are those of the loop
+    without the delay (the delay's own margin is `delay`)."""
     kind = v.choice("plant", plant, PLANTS)
     d = v.index("mode", mode, modes.n, what="mode")
     spread = v.real("spread", spread, low=0.0, high=0.5, low_open=True)
+    tau = delay(delay_s)
     p = plant_for(kind, modes)
     r, q = p.coordinate(sensor, "sensor"), p.coordinate(actuator, "actuator")
     kw = {"sensor": r, "actuator": q, "F": F, "T": T}
-    nominal = complex(closed_loop(p.modes, damping, **kw).damped.mode_poles[d])
+    nominal, _ = _placed(p.modes, damping, kw, d, tau, None)
     shifts = []
     beam = modes.model.beam
     for name in VARIED:
         for factor in (1.0 - spread, 1.0 + spread):
             varied = _plant_modes(modes, kind, replace(beam, **{name: getattr(beam, name) * factor}))
-            cl = closed_loop(varied, damping, **kw)
-            pole = complex(cl.damped.mode_poles[d])
-            shifts.append(PoleShift(name, factor, pole, abs(pole - nominal), cl.stable))
+            pole, stable = _placed(varied, damping, kw, d, tau, nominal)
+            shifts.append(PoleShift(name, factor, pole, abs(pole - nominal), stable))
     return Robustness(plant=kind, mode=d, margins=loop_margins(p.modes, damping, **kw),
-                      delay=delay_margin(p.modes, damping, **kw), nominal_pole=nominal,
+                      delay=delay_margin(p.modes, damping, delay_s=tau, **kw), nominal_pole=nominal,
                       shifts=tuple(shifts))
-

@@ -72,7 +72,7 @@ def test_critical_delay_matches_a_direct_scan(plant_kind):
     modes, r = (MODES5, 4) if plant_kind == "model" else (beam_plant(Beam(), 5).modes, 19)
     F, T = 0.0, 5.0
     dm = delay_margin(modes, Rayleigh(), sensor=r, actuator=r, F=F, T=T)
-    assert dm.stable_without_delay and np.isfinite(dm.critical_delay_s)
+    assert dm.stable_at_delay and np.isfinite(dm.critical_delay_s) and dm.lower_delay_s == 0.0
     taus = np.linspace(0.0, 1.5 * dm.critical_delay_s, 31)
     ab = np.array([_abscissa(modes, r, r, F, T, t) for t in taus])
     first = int(np.argmax(ab > 0))
@@ -83,7 +83,7 @@ def test_critical_delay_matches_a_direct_scan(plant_kind):
 
 def test_unstable_design_has_zero_critical_delay():
     dm = delay_margin(MODES5, Rayleigh(), sensor=4, actuator=0, F=66.8, T=20.7)
-    assert not dm.stable_without_delay and dm.critical_delay_s == 0.0
+    assert not dm.stable_at_delay and dm.critical_delay_s == 0.0
 
 
 def _trapezoid_reference(modes, damping, scenario, r, q, F, T, lag, steps, h):
@@ -128,3 +128,15 @@ def test_fractional_delay_is_between_its_neighbours_and_bad_input_is_named():
         simulate_delayed(MODES5, Rayleigh(), Scenario("release"), delay_s=5e-5, **kw)
     with pytest.raises(ParameterError, match="delay_s"):
         design_pd_delayed(MODES5, sensor=4, actuator=0, mode=0, sigma_per_s=5.0, delay_s=-1e-3)
+
+
+def test_delayed_design_is_stable_between_its_crossings():
+    """Section 5's pair designed for τ = 1 ms: unstable without the delay, stable at it; the
+    stable interval's ends from the crossing formula match a scan of the rightmost pole."""
+    d = design_pd_delayed(MODES5, sensor=4, actuator=0, mode=0, sigma_per_s=5.0, delay_s=1e-3)
+    dm = delay_margin(MODES5, Rayleigh(), sensor=4, actuator=0, F=d.F, T=d.T, delay_s=1e-3)
+    assert dm.stable_at_delay and 0.0 < dm.lower_delay_s < 1e-3 < dm.critical_delay_s
+    for edge in (dm.lower_delay_s, dm.critical_delay_s):
+        inside = _abscissa(MODES5, 4, 0, d.F, d.T, edge + (1e-3 - edge) * 1e-3)
+        outside = _abscissa(MODES5, 4, 0, d.F, d.T, edge - (1e-3 - edge) * 1e-3)
+        assert inside < 0 < outside

@@ -4,7 +4,7 @@ import pytest
 
 from beamavc_core import Beam, Rayleigh
 from beamavc_core.closed_loop import closed_loop
-from beamavc_core.delay import delay_margin
+from beamavc_core.delay import delay_margin, relative_residual
 from beamavc_core.modal import modal_analysis
 from beamavc_core.model import build_model
 from beamavc_core.plant import plant_for
@@ -40,4 +40,12 @@ def test_robustness_on_both_plants(plant):
     ref = delay_margin(plant_for(plant, MODES5).modes, Rayleigh(), sensor=r, actuator=r, F=0.0, T=5.0)
     assert rob.delay.critical_delay_s == pytest.approx(ref.critical_delay_s, rel=1e-12)
     assert np.isfinite(rob.margins.stability_margin) and all(s.stable for s in rob.shifts)
+    assert all(0 < s.shift_per_s < 0.2 * abs(rob.nominal_pole) for s in rob.shifts)
+
+
+def test_delayed_pole_shifts_are_roots_of_the_delayed_loop():
+    rob = robustness(MODES5, Rayleigh(), sensor=4, actuator=4, F=0.0, T=5.0, delay_s=2e-3)
+    assert rob.delay.delay_s == 2e-3 and rob.delay.stable_at_delay
+    assert relative_residual(MODES5, Rayleigh(), sensor=4, actuator=4, F=0.0, T=5.0, delay_s=2e-3,
+                             s=rob.nominal_pole) < 1e-8
     assert all(0 < s.shift_per_s < 0.2 * abs(rob.nominal_pole) for s in rob.shifts)
