@@ -9,34 +9,24 @@ from __future__ import annotations
 import numpy as np
 
 from ._validate import BeamAVCError
-from .compare import compare_controllers, default_controllers
-from .controllers import (
+from .defaults import (
+    BEAM_MIN_ELEMENTS,
     CONTROLLERS,
+    PAPER_ACTUATOR,
+    PAPER_F_N_M,
+    PAPER_MODE,
+    PAPER_N,
+    PAPER_SENSOR,
+    PAPER_SIGMA_PER_S,
+    PAPER_T_N_S_M,
+    PLANTS,
     PPF_DAMPING,
-    controller_loop,
-    controller_response,
-    dvf,
-    pd,
-    ppf,
-    tuned,
 )
-from .damping import Rayleigh
-from .delay import (
-    delay,
-    delay_margin,
-    delayed_poles,
-    design_pd_delayed,
-    simulate_delayed,
-)
-from .export import complex_pairs
-from .fe_beam import fe_convergence
-from .judge import beam_stability_map, compare_plants, design_on_model
-from .modal import modal_analysis
-from .model import build_model
 from .numbering import from_paper, mode_list, to_paper
-from .plant import BEAM_MIN_ELEMENTS, PLANTS, plant_for
-from .robustness import robustness
-from .scenario import Scenario
+
+# The numerics (scipy.optimize, scipy.linalg) are imported where used: `import beamavc_core.cli`
+# stays light (tests/test_imports.py).
+
 
 CONVERGENCE_ELEMENTS = (10, 20, 40, 80, BEAM_MIN_ELEMENTS, 200)
 MAP_N = tuple(range(1, 41))
@@ -62,6 +52,9 @@ def uses_loop_options(args) -> bool:
 
 def _controller(args, modes, damping, r, q, d, design_on):
     """(Controller, design dict) from the arguments: PD placed with the delay compensated."""
+    from .controllers import dvf, pd, ppf, tuned
+    from .delay import design_pd_delayed
+    from .design import design_pd
     if args.controller == "pd":
         if getattr(args, "F", None) is not None or getattr(args, "T", None) is not None:
             if args.F is None or args.T is None:
@@ -74,9 +67,9 @@ def _controller(args, modes, damping, r, q, d, design_on):
             if args.delay > 0:
                 des = design_pd_delayed(modes, damping, delay_s=args.delay, design_on=design_on, **kw)
             else:
-                des = design_on_model(modes, damping, design_on, **kw)
+                des = design_pd(modes, damping, design_on=design_on, **kw)
             c = pd(des.F, des.T)
-            info = {"sigma": des.sigma_per_s, "omega": des.omega_rad_s, "designed_on": des.designed_on,
+            info = {"sigma": des.sigma_per_s, "omega": des.omega_rad_s, "design_on": des.design_on,
                     "target": [des.target.real, des.target.imag]}
         return c, info
     if args.controller == "ppf" and args.delay > 0:
@@ -94,6 +87,8 @@ def _controller(args, modes, damping, r, q, d, design_on):
 
 
 def _setup(args, modes_fn, damping_fn):
+    from .delay import delay
+    from .plant import plant_for
     args.delay = delay(args.delay)
     modes = modes_fn(args)
     damping = damping_fn(args)
@@ -105,6 +100,10 @@ def _setup(args, modes_fn, damping_fn):
 
 def loop_design(args, modes_fn, damping_fn) -> dict:
     """`design` with --plant/--controller/--delay: the controller judged on the plant."""
+    from .controllers import controller_loop
+    from .delay import delayed_poles
+    from .export import complex_pairs
+    from .robustness import robustness
     modes, damping, plant, r, q, d, c, info = _setup(args, modes_fn, damping_fn)
     pr, pq = plant.coordinate(r, "sensor"), plant.coordinate(q, "actuator")
     out = {"n": modes.n, "plant": plant.kind, "plant_points": plant.modes.n, "controller": c.kind,
@@ -148,6 +147,9 @@ def loop_design(args, modes_fn, damping_fn) -> dict:
 def loop_simulate(args, modes_fn, damping_fn):
     """`simulate` with --plant/--controller/--delay: (SimulationResult, summary dict); the
     tip is the plant's last point, y columns are the plant's points (the beam: x_j = j L/M)."""
+    from .controllers import controller_response, dvf
+    from .delay import simulate_delayed
+    from .scenario import Scenario
     modes, damping, plant, r, q, _d, c, _ = _setup(args, modes_fn, damping_fn)
     pr, pq = plant.coordinate(r, "sensor"), plant.coordinate(q, "actuator")
     element = None if args.element is None else from_paper(args.element)
@@ -172,20 +174,35 @@ def loop_simulate(args, modes_fn, damping_fn):
                  "peak_control_force_n": peak(res.control_force_n)}
 
 
-def realbeam_report(beam, damping: Rayleigh) -> dict:
+def realbeam_report(beam, damping) -> dict:
     """The README's "The real beam" numbers, computed."""
+    from .compare import compare_controllers, default_controllers
+    from .delay import delay_margin
+    from .design import design_pd
+    from .fe_beam import fe_convergence
+    from .judge import beam_stability_map, compare_plants
+    from .modal import modal_analysis
+    from .model import build_model
+    from .plant import plant_for
     out = {}
     err = fe_convergence(beam, CONVERGENCE_ELEMENTS, 10)
     out["fe_convergence"] = {"elements": list(CONVERGENCE_ELEMENTS),
                              "relative_error_modes_1_to_10": err.tolist()}
-    m5 = modal_analysis(build_model(beam, 5))
+    m5 = modal_analysis(build_model(beam, PAPER_N))
+    beam_plant5 = plant_for("beam", m5)
+    r, q, tip, d = PAPER_SENSOR, PAPER_ACTUATOR, PAPER_N - 1, PAPER_MODE
+    target = {"mode": d, "sigma_per_s": PAPER_SIGMA_PER_S}
+
+    def critical(modes, sensor, actuator, F, T):
+        return delay_margin(modes, damping, sensor=sensor, actuator=actuator, F=F, T=T).critical_delay_s
     cases = {}
     for label, design_on in (("section5_undamped_design", "undamped"), ("section5_damped_design", "damped")):
-        des = design_on_model(m5, damping, design_on, sensor=4, actuator=0, mode=0, sigma_per_s=5.0)
+        des = design_pd(m5, damping, sensor=r, actuator=q, design_on=design_on, **target)
         cases[label] = (des.F, des.T)
-    cases["section5_printed_gains"] = (66.8, 20.7)
+    cases["section5_printed_gains"] = (PAPER_F_N_M, PAPER_T_N_S_M)
+    br, bq = beam_plant5.coordinate(r), beam_plant5.coordinate(q)
     for label, (F, T) in cases.items():
-        cmp = compare_plants(m5, damping, sensor=4, actuator=0, F=F, T=T)
+        cmp = compare_plants(m5, damping, sensor=r, actuator=q, F=F, T=T, mode=d, beam=beam_plant5)
         out[label] = {
             "F": F, "T": T, "model_stable": cmp.model_loop.stable, "beam_stable": cmp.beam_loop.stable,
             "model_unstable": mode_list(cmp.model_loop.unstable_modes),
@@ -193,19 +210,15 @@ def realbeam_report(beam, damping: Rayleigh) -> dict:
             "placed_pole_model": [cmp.placed_pole_model.real, cmp.placed_pole_model.imag],
             "placed_pole_beam": [cmp.placed_pole_beam.real, cmp.placed_pole_beam.imag],
             "model_f1_hz": float(cmp.model_f_hz[0]), "beam_f1_hz": float(cmp.beam_f_hz[0]),
-            "f1_ratio": cmp.f1_ratio,
-            "critical_delay_model_s": delay_margin(m5, damping, sensor=4, actuator=0, F=F, T=T).critical_delay_s,
-            "critical_delay_beam_s": delay_margin(plant_for("beam", m5).modes, damping, sensor=19,
-                                                  actuator=3, F=F, T=T).critical_delay_s}
-    col = design_on_model(m5, damping, "undamped", sensor=4, actuator=4, mode=0, sigma_per_s=5.0)
-    beam_modes = plant_for("beam", m5).modes
+            "f1_ratio": cmp.f1_ratio, "critical_delay_model_s": critical(m5, r, q, F, T),
+            "critical_delay_beam_s": critical(beam_plant5.modes, br, bq, F, T)}
+    col = design_pd(m5, sensor=tip, actuator=tip, **target)
+    bt = beam_plant5.coordinate(tip)
     out["collocated_tip_design"] = {
-        "F": col.F, "T": col.T,
-        "critical_delay_model_s": delay_margin(m5, damping, sensor=4, actuator=4, F=col.F, T=col.T).critical_delay_s,
-        "critical_delay_beam_s": delay_margin(beam_modes, damping, sensor=19, actuator=19, F=col.F,
-                                              T=col.T).critical_delay_s}
-    cs = default_controllers(m5, damping, sensor=4, actuator=4, mode=0, sigma_per_s=5.0)
-    rows = compare_controllers(m5, damping, cs, sensor=4, actuator=4)
+        "F": col.F, "T": col.T, "critical_delay_model_s": critical(m5, tip, tip, col.F, col.T),
+        "critical_delay_beam_s": critical(beam_plant5.modes, bt, bt, col.F, col.T)}
+    cs = default_controllers(m5, damping, sensor=tip, actuator=tip, **target)
+    rows = compare_controllers(m5, damping, cs, sensor=tip, actuator=tip, mode=d)
     out["controllers_collocated_tip"] = [
         {"plant": r.plant, "controller": r.controller.kind, "F": r.controller.F, "T": r.controller.T,
          "gain": r.controller.gain, "mode1_sigma": float(r.sigma[0]), "target_sigma": r.target_sigma,

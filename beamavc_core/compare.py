@@ -15,12 +15,14 @@ from .controllers import (
     tuned,
 )
 from .damping import Rayleigh
-from .judge import SHOWN_MODES, design_on_model
+from .defaults import DEFAULT_DESIGN_ON, DT_S, PLANTS
+from .design import design_pd
+from .judge import SHOWN_MODES
 from .modal import ModalResult
-from .plant import PLANTS, plant_for
+from .plant import plant_for
 from .scenario import Scenario
 
-COMPARE_DURATION_S, COMPARE_DT_S = 0.5, 1e-4
+COMPARE_DURATION_S = 0.5  # the load case's length for the peak force [s]
 
 
 @dataclass(frozen=True, eq=False)
@@ -41,11 +43,11 @@ class ControllerReadout:
 
 
 def default_controllers(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, actuator: int,
-                        mode: int, sigma_per_s: float, design_on: str = "undamped",
+                        mode: int, sigma_per_s: float, design_on: str = DEFAULT_DESIGN_ON,
                         ppf_damping: float = PPF_DAMPING) -> tuple[Controller, ...]:
     """PD placed at σ (the paper's rule), DVF and PPF by their gain rule, all on the model."""
-    d = design_on_model(modes, damping, design_on, sensor=sensor, actuator=actuator, mode=mode,
-                        sigma_per_s=sigma_per_s)
+    d = design_pd(modes, damping, sensor=sensor, actuator=actuator, mode=mode, sigma_per_s=sigma_per_s,
+                  design_on=design_on)
     kw = {"sensor": sensor, "actuator": actuator, "mode": mode}
     return (pd(d.F, d.T), tuned(modes, damping, "dvf", **kw),
             tuned(modes, damping, "ppf", filter_damping=ppf_damping, **kw))
@@ -53,7 +55,7 @@ def default_controllers(modes: ModalResult, damping: Rayleigh | None, *, sensor:
 
 def compare_controllers(modes: ModalResult, damping: Rayleigh | None, controllers, *, sensor: int,
                         actuator: int, mode: int = 0, plants=PLANTS, scenario: Scenario | None = None,
-                        duration_s: float = COMPARE_DURATION_S, dt_s: float = COMPARE_DT_S,
+                        duration_s: float = COMPARE_DURATION_S, dt_s: float = DT_S,
                         count: int = SHOWN_MODES) -> tuple[ControllerReadout, ...]:
     """Every controller on every plant (sensor, actuator: the design model's coordinates)."""
     scenario = Scenario("release") if scenario is None else scenario

@@ -24,17 +24,16 @@ import scipy.optimize as so
 from scipy.optimize import linear_sum_assignment
 
 from . import _validate as v
+from . import stability
 from .closed_loop import closed_loop
 from .damping import Rayleigh
+from .defaults import CONTROLLERS, GAIN_LIMIT, PPF_DAMPING, PPF_STATIC_SHARE
 from .modal import ModalResult
 from .scenario import Scenario
 from .simulate import SimulationResult, _truncate, simulate, time_grid
 from .state import feedback_vectors, open_loop_matrix, output_maps, state_from_physical
 
-CONTROLLERS = ("pd", "dvf", "ppf")
-PPF_DAMPING = 0.3  # default filter damping ratio ζ_f
 GRID_POINTS = 41  # the gain rule's coarse log grid
-PPF_STATIC_SHARE = 0.5  # PPF's gain at most this share of 1/|H_rq(0)|
 
 
 @dataclass(frozen=True)
@@ -52,7 +51,7 @@ class Controller:
     def __post_init__(self):
         v.choice("controller", self.kind, CONTROLLERS)
         for name in ("F", "T", "gain"):
-            object.__setattr__(self, name, v.real(name, getattr(self, name), low=-1e12, high=1e12))
+            object.__setattr__(self, name, v.real(name, getattr(self, name), low=-GAIN_LIMIT, high=GAIN_LIMIT))
         object.__setattr__(self, "filter_omega_rad_s",
                            v.positive("filter_omega_rad_s", self.filter_omega_rad_s, high=1e8))
         object.__setattr__(self, "filter_damping",
@@ -114,12 +113,12 @@ class ControllerLoop:
 
     @property
     def stable(self) -> bool:
-        return bool(np.all(self.poles.real < 0))
+        """No pole grows (beamavc_core.stability's rule)."""
+        return bool(stability.stable(self.poles))
 
     @property
     def unstable_modes(self) -> tuple[int, ...]:
-        tol = 1e-9 * np.abs(self.mode_poles)
-        return tuple(int(i) for i in np.nonzero(self.mode_poles.real > tol)[0])
+        return tuple(int(i) for i in np.nonzero(stability.growing(self.mode_poles))[0])
 
     def target_sigma(self, mode: int) -> float:
         """The decay the gain rule maximises: mode's, or min with the PPF filter's."""

@@ -58,3 +58,14 @@ STEPPING_BUDGET_S = 10.0  # a saturated (stepped) run estimated to take longer i
 # -- the dashboard's sliders (a subset of the core's ranges)
 DASHBOARD_DURATION_RANGE_S = (0.2, 5.0)
 DASHBOARD_DT_RANGE_S = (1e-6, 1e-3)
+
+# -- the real beam, other controllers, the loop delay (issue 10)
+BEAM_MIN_MODES = 20  # modes kept of the FE beam: decay of modes 1–10 converged to < 1e-5 1/s
+BEAM_MIN_ELEMENTS = 120  # FE elements: modes 1–5 within 2e-7, 1–10 within 3e-6 of Euler–Bernoulli
+MAX_FE_ELEMENTS = 400
+PLANTS = ("model", "beam")
+CONTROLLERS = ("pd", "dvf", "ppf")
+PPF_DAMPING = 0.3  # PPF filter damping ratio ζ_f by default
+PPF_STATIC_SHARE = 0.5  # PPF's gain rule stays below this share of 1/|H_rq(0)|
+DELAY_RANGE_S = (0.0, 1.0)  # loop delay τ
+MATERIAL_SPREAD = 0.05  # ±5 % in E and ρ for the robustness readout

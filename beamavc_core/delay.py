@@ -21,16 +21,16 @@ import scipy.linalg as sla
 import scipy.optimize as so
 
 from . import _validate as v
+from . import stability
 from .closed_loop import closed_loop
 from .damping import Rayleigh, modal_decay
-from .judge import DESIGN_ON
+from .defaults import DEFAULT_DESIGN_ON, DELAY_RANGE_S, DESIGN_ON, RATE_RANGE_PER_S
 from .modal import ModalResult
 from .receptance import frequency_grid
 from .scenario import Scenario
 from .simulate import SimulationResult, _truncate, simulate, time_grid
 from .state import feedback_vectors, gains, open_loop_matrix
 
-MAX_DELAY_S = 1.0
 PADE_ORDER = 6
 MAX_PADE_ORDER = 18
 RIGHTMOST_COUNT = 6
@@ -38,8 +38,8 @@ ROOT_RTOL = 1e-8  # the characteristic equation's relative residual a pole must 
 
 
 def delay(value) -> float:
-    """A loop delay τ in [0, MAX_DELAY_S] [s]."""
-    return v.real("delay_s", value, low=0.0, high=MAX_DELAY_S)
+    """A loop delay τ in DELAY_RANGE_S [s]."""
+    return v.real("delay_s", value, low=DELAY_RANGE_S[0], high=DELAY_RANGE_S[1])
 
 
 def _modal_terms(modes, damping, sensor, actuator):
@@ -71,7 +71,7 @@ def relative_residual(modes, damping, *, sensor, actuator, F, T, delay_s, s) -> 
 class DelayedPDDesign:
     """PD gains F [N/m], T [N s/m] that place μ = −σ + jΩ [1/s] in the loop with delay τ [s].
 
-    residual: χ(μ)'s relative residual (the design's proof); designed_on: which receptance.
+    residual: χ(μ)'s relative residual (the design's proof); design_on: which receptance.
     """
 
     sensor: int
@@ -83,7 +83,7 @@ class DelayedPDDesign:
     F: float
     T: float
     residual: float
-    designed_on: str
+    design_on: str
 
     @property
     def target(self) -> complex:
@@ -99,7 +99,7 @@ def delayed_gains(h_mu: complex, mu: complex, delay_s: float) -> tuple[float, fl
 
 def design_pd_delayed(modes: ModalResult, damping: Rayleigh | None = None, *, sensor: int,
                       actuator: int, mode: int, sigma_per_s: float, delay_s: float,
-                      omega_rad_s: float | None = None, design_on: str = "undamped") -> DelayedPDDesign:
+                      omega_rad_s: float | None = None, design_on: str = DEFAULT_DESIGN_ON) -> DelayedPDDesign:
     """Place mode `mode`'s pole pair at −σ ± jΩ (Ω default ω_d) with the delay compensated."""
     if not isinstance(modes, ModalResult):
         raise v.ParameterTypeError(f"modes must be a ModalResult, got {type(modes).__name__}")
@@ -108,9 +108,9 @@ def design_pd_delayed(modes: ModalResult, damping: Rayleigh | None = None, *, se
     q = v.index("actuator", actuator, modes.n)
     d = v.index("mode", mode, modes.n, what="mode")
     tau = delay(delay_s)
-    sigma = v.real("sigma_per_s", sigma_per_s, low=1e-6, high=1e7)
+    sigma = v.real("sigma_per_s", sigma_per_s, low=RATE_RANGE_PER_S[0], high=RATE_RANGE_PER_S[1])
     omega = float(modes.omega_rad_s[d]) if omega_rad_s is None else v.real(
-        "omega_rad_s", omega_rad_s, low=1e-6, high=1e7)
+        "omega_rad_s", omega_rad_s, low=RATE_RANGE_PER_S[0], high=RATE_RANGE_PER_S[1])
     mu = complex(-sigma, omega)
     damp = damping if design_on == "damped" else None
     res, c, w2 = _modal_terms(modes, damp, r, q)
@@ -122,7 +122,7 @@ def design_pd_delayed(modes: ModalResult, damping: Rayleigh | None = None, *, se
         raise v.DesignError(f"the delayed design for μ = {mu:.4g} has no finite gains")
     resid = float(relative_residual(modes, damp, sensor=r, actuator=q, F=F, T=T, delay_s=tau, s=mu))
     return DelayedPDDesign(sensor=r, actuator=q, mode=d, sigma_per_s=sigma, omega_rad_s=omega,
-                           delay_s=tau, F=F, T=T, residual=resid, designed_on=design_on)
+                           delay_s=tau, F=F, T=T, residual=resid, design_on=design_on)
 
 
 def pade_coefficients(order: int) -> np.ndarray:
@@ -194,7 +194,8 @@ class DelayedPoles:
 
     @property
     def stable(self) -> bool:
-        return bool(self.spectral_abscissa < 0.0)
+        """No pole grows (beamavc_core.stability's rule)."""
+        return bool(stability.stable(self.poles))
 
 
 def delayed_poles(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, actuator: int,

@@ -14,9 +14,8 @@ import scipy.linalg as sla
 
 from . import _validate as v
 from .beam import Beam
+from .defaults import BEAM_MIN_ELEMENTS, MAX_FE_ELEMENTS
 from .modal import euler_bernoulli_frequencies_hz
-
-MAX_FE_ELEMENTS = 400  # past ≈ 200 rounding (cond K ∝ E⁴) costs more than the mesh gains
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,7 +50,7 @@ def element_matrices(beam: Beam, length_m: float) -> tuple[np.ndarray, np.ndarra
     return Ke, Me
 
 
-def fe_beam(beam: Beam | None = None, elements: int = 120) -> FEBeam:
+def fe_beam(beam: Beam | None = None, elements: int = BEAM_MIN_ELEMENTS) -> FEBeam:
     """Assemble the clamped FE beam of `elements` equal elements."""
     beam = Beam() if beam is None else beam
     if not isinstance(beam, Beam):

@@ -1,7 +1,6 @@
 """Design on the model, judge on the beam: per-mode comparison and the N × stiffness map."""
 from __future__ import annotations
 
-import inspect
 from dataclasses import dataclass
 
 import numpy as np
@@ -10,24 +9,13 @@ from . import _validate as v
 from .beam import STIFFNESS_CHOICES, Beam
 from .closed_loop import ClosedLoop, closed_loop
 from .damping import Rayleigh
+from .defaults import DEFAULT_DESIGN_ON, MAX_ELEMENTS, PAPER_SIGMA_PER_S
 from .design import design_pd
 from .modal import ModalResult, modal_analysis
-from .model import MAX_ELEMENTS, build_model
+from .model import build_model
 from .plant import Plant, beam_plant
 
-DESIGN_ON = ("undamped", "damped")
 SHOWN_MODES = 10
-
-
-def design_on_model(modes: ModalResult, damping: Rayleigh | None, design_on: str = "undamped", **target):
-    """design_pd against the undamped or the damped receptance (keywords: sensor, actuator,
-    mode, sigma_per_s, omega_rad_s). Works with both design_pd signatures in the tree."""
-    design_on = v.choice("design_on", design_on, DESIGN_ON)
-    if design_on == "undamped":
-        return design_pd(modes, **target)
-    if "design_on" in inspect.signature(design_pd).parameters:
-        return design_pd(modes, damping, design_on="damped", **target)
-    return design_pd(modes, damping=damping, **target)
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,7 +106,8 @@ class BeamStabilityMap:
 def beam_stability_map(beam: Beam | None = None, damping: Rayleigh | None = None, *,
                        n_values=range(1, 41), stiffness=STIFFNESS_CHOICES,
                        sensor_fraction: float = 1.0, actuator_fraction: float = 0.2,
-                       mode: int = 0, sigma_per_s: float = 5.0, design_on: str = "undamped"
+                       mode: int = 0, sigma_per_s: float = PAPER_SIGMA_PER_S,
+                       design_on: str = DEFAULT_DESIGN_ON
                        ) -> BeamStabilityMap:
     """Design on the model of every N (sensor and actuator nearest the given fractions of L,
     as the paper's r = N, q = 1 at N = 5), judge on the beam (with `damping`)."""
@@ -140,8 +129,8 @@ def beam_stability_map(beam: Beam | None = None, damping: Rayleigh | None = None
         for i, s in enumerate(stiffs):
             modes = modal_analysis(build_model(beam, n, s))
             try:
-                d = design_on_model(modes, damping, design_on, sensor=r, actuator=q, mode=mode,
-                                    sigma_per_s=sigma_per_s)
+                d = design_pd(modes, damping, sensor=r, actuator=q, mode=mode, sigma_per_s=sigma_per_s,
+                              design_on=design_on)
             except v.DesignError as exc:
                 msgs[i][j] = str(exc)
                 continue

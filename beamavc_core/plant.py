@@ -22,14 +22,18 @@ import numpy as np
 
 from . import _validate as v
 from .beam import Beam
+from .defaults import (
+    BEAM_MIN_ELEMENTS,
+    BEAM_MIN_MODES,
+    MAX_ELEMENTS,
+    MAX_FE_ELEMENTS,
+    PLANTS,
+)
 from .fe_beam import fe_beam, fe_modes
 from .modal import ModalResult
-from .model import MAX_ELEMENTS, LumpedModel
+from .model import LumpedModel
 from .scenario import Scenario
 
-PLANTS = ("model", "beam")
-BEAM_MIN_MODES = 20  # modes kept: decay of modes 1–10 converged to < 1e-5 s⁻¹ (test_plant)
-BEAM_MIN_ELEMENTS = 120  # FE elements: modes 1–5 within 2e-7, 1–10 within 3e-6 of Euler–Bernoulli
 BEAM_STIFFNESS = "euler-bernoulli"
 
 
@@ -95,7 +99,7 @@ def beam_plant(beam: Beam | None = None, n: int = 10, *, min_modes: int = BEAM_M
         raise v.ParameterTypeError(f"beam must be a Beam, got {type(beam).__name__}")
     n = v.integer("n", n, 1, MAX_ELEMENTS)
     min_modes = v.integer("min_modes", min_modes, 1, MAX_ELEMENTS)
-    min_elements = v.integer("min_elements", min_elements, 1, 400)
+    min_elements = v.integer("min_elements", min_elements, 1, MAX_FE_ELEMENTS)
     return _beam_plant(beam, n, min_modes, min_elements)
 
 

@@ -9,13 +9,13 @@ import numpy as np
 from . import _validate as v
 from .closed_loop import closed_loop
 from .damping import Rayleigh
+from .defaults import MATERIAL_SPREAD, PLANTS
 from .delay import DelayMargin, delay, delay_margin, delayed_poles
 from .modal import ModalResult, modal_analysis
 from .model import build_model
-from .plant import PLANTS, plant_for
+from .plant import plant_for
 from .receptance import Margins, loop_margins
 
-SPREAD = 0.05  # ±5 %
 VARIED = ("youngs_modulus_pa", "density_kg_m3")
 
 
@@ -65,7 +65,7 @@ def _placed(modes, damping, kw, d, tau, near):
 
 def robustness(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, actuator: int,
                F: float, T: float, mode: int = 0, plant: str = "model",
-               spread: float = SPREAD, delay_s: float = 0.0) -> Robustness:
+               spread: float = MATERIAL_SPREAD, delay_s: float = 0.0) -> Robustness:
     """All of it for the PD loop on one plant (sensor, actuator in the model's coordinates),
     running with loop delay τ = delay_s. The gain and phase margins are those of the loop
     without the delay (the delay's own margin is `delay`)."""

@@ -21,14 +21,32 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from beamavc_core import Beam, Rayleigh, Scenario, build_model, closed_loop, modal_analysis  # noqa: E402
-from beamavc_core.controllers import controller_loop, controller_response, dvf, ppf, tuned  # noqa: E402
-from beamavc_core.delay import delay_margin, delayed_poles, design_pd_delayed, simulate_delayed  # noqa: E402
-from beamavc_core.judge import design_on_model  # noqa: E402
-from beamavc_core.plant import _beam_plant, beam_plant, model_plant  # noqa: E402
-from beamavc_core.simulate import closed_form_response  # noqa: E402
+from beamavc_core import (
+    Beam,
+    Rayleigh,
+    Scenario,
+    build_model,
+    closed_loop,
+    modal_analysis,
+)
+from beamavc_core.controllers import (
+    controller_loop,
+    controller_response,
+    dvf,
+    ppf,
+    tuned,
+)
+from beamavc_core.delay import (
+    delay_margin,
+    delayed_poles,
+    design_pd_delayed,
+    simulate_delayed,
+)
+from beamavc_core.design import design_pd
+from beamavc_core.plant import _beam_plant, beam_plant, model_plant
+from beamavc_core.simulate import closed_form_response
 
 DURATION_S, SAMPLES, DELAY_S, DT_STEPPED_S = 1.0, 1001, 1e-3, 1e-4
 
@@ -67,7 +85,7 @@ def main(argv=None):
     damping, n, rep = Rayleigh(), args.n, args.repeat
     modes = modal_analysis(build_model(Beam(), n))
     r = n - 1
-    d = design_on_model(modes, None, sensor=r, actuator=r, mode=0, sigma_per_s=5.0)
+    d = design_pd(modes, sensor=r, actuator=r, mode=0, sigma_per_s=5.0)
     model = model_plant(modes)
 
     def cold_beam():

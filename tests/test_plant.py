@@ -12,8 +12,9 @@ from beamavc_core import (
     closed_loop,
     modal_analysis,
 )
+from beamavc_core.design import design_pd
 from beamavc_core.fe_beam import fe_beam, fe_convergence, fe_modes
-from beamavc_core.judge import beam_stability_map, compare_plants, design_on_model
+from beamavc_core.judge import beam_stability_map, compare_plants
 from beamavc_core.modal import euler_bernoulli_frequencies_hz
 from beamavc_core.plant import BEAM_MIN_ELEMENTS, beam_plant, model_plant, plant_for
 from beamavc_core.receptance import receptance
@@ -107,7 +108,7 @@ def test_retained_modes_converged():
 def test_paper_design_on_the_beam():
     """Section 5's design: mode 1 placed at σ = 5 on the model; on the beam mode 2 grows."""
     modes = modal_analysis(build_model(Beam(), 5))
-    d = design_on_model(modes, None, sensor=4, actuator=0, mode=0, sigma_per_s=5.0)
+    d = design_pd(modes, sensor=4, actuator=0, mode=0, sigma_per_s=5.0)
     cmp = compare_plants(modes, Rayleigh(), sensor=4, actuator=0, F=d.F, T=d.T)
     # independent reference for the frequency gap: Euler–Bernoulli's f₁
     eb1 = euler_bernoulli_frequencies_hz(Beam(), 1)[0]
