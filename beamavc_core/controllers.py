@@ -94,7 +94,7 @@ def ppf_matrix(modes: ModalResult, damping: Rayleigh | None, c: Controller, sens
 
 
 @dataclass(frozen=True, eq=False)
-class ControllerLoop:
+class ControllerLoop(stability.Verdict):
     """One controller on one plant: mode_poles (Im ≥ 0, one per mode) [1/s], filter_pole
     (PPF's, else None), poles (all), sigma per mode [1/s], the verdict."""
 
@@ -106,15 +106,6 @@ class ControllerLoop:
     @property
     def sigma(self) -> np.ndarray:
         return -self.mode_poles.real
-
-    @property
-    def spectral_abscissa(self) -> float:
-        return float(self.poles.real.max())
-
-    @property
-    def stable(self) -> bool:
-        """No pole grows (beamavc_core.stability's rule)."""
-        return bool(stability.stable(self.poles))
 
     @property
     def unstable_modes(self) -> tuple[int, ...]:

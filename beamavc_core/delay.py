@@ -174,7 +174,7 @@ def _unique(roots: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
-class DelayedPoles:
+class DelayedPoles(stability.Verdict):
     """Poles (Im ≥ 0) of the delayed loop found on the exact χ, rightmost first [1/s].
 
     residual: each one's relative residual of χ (≤ ROOT_RTOL); pade_order: the last Padé
@@ -187,15 +187,6 @@ class DelayedPoles:
     delay_s: float
     pade_order: int
     converged: bool
-
-    @property
-    def spectral_abscissa(self) -> float:
-        return float(self.poles.real.max())
-
-    @property
-    def stable(self) -> bool:
-        """No pole grows (beamavc_core.stability's rule)."""
-        return bool(stability.stable(self.poles))
 
 
 def delayed_poles(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, actuator: int,

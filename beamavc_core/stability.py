@@ -27,3 +27,18 @@ def marginal(poles) -> np.ndarray:
 def stable(poles, axis=-1) -> np.ndarray:
     """No pole grows (along `axis`: one verdict per loop of a stack)."""
     return ~np.any(growing(poles), axis=axis)
+
+
+class Verdict:
+    """Mixin for a result with a `poles` array [1/s]: its rightmost Re s and the verdict."""
+
+    poles: np.ndarray
+
+    @property
+    def spectral_abscissa(self) -> float:
+        return float(self.poles.real.max())
+
+    @property
+    def stable(self) -> bool:
+        """No pole grows."""
+        return bool(stable(self.poles))
