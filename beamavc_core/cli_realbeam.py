@@ -121,6 +121,11 @@ def loop_design(args, modes_fn, damping_fn) -> dict:
         out.update(stable=dp.stable, spectral_abscissa=dp.spectral_abscissa,
                    rightmost_poles=complex_pairs(dp.poles), poles_converged=dp.converged,
                    pade_order=dp.pade_order, max_relative_residual=float(np.max(dp.residual)))
+        shown = min(10, plant.modes.n)  # each mode: the delayed root nearest its undelayed pole
+        every = delayed_poles(plant.modes, damping, sensor=pr, actuator=pq, F=F, T=T, delay_s=args.delay,
+                              count=2 * plant.modes.n).poles
+        for row, p0 in zip(out["modes"], loop.mode_poles[:shown]):
+            row["sigma_closed"] = float(-every[np.argmin(np.abs(every - p0))].real)
     else:
         out.update(stable=loop.stable, spectral_abscissa=loop.spectral_abscissa,
                    unstable_modes=[to_paper(i) for i in loop.unstable_modes],

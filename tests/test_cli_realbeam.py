@@ -36,6 +36,7 @@ def test_delayed_design_places_its_pole(capsys):
     undamped = run_json(capsys, "design", *PAPER, "--sigma", "5", "--delay", "0.001", "--alpha", "0", "--beta", "0")
     poles = np.array([complex(*p) for p in undamped["rightmost_poles"]])
     assert np.min(np.abs(poles - target)) < 1e-8 * abs(target)
+    assert undamped["modes"][0]["sigma_closed"] == pytest.approx(5.0, rel=1e-8)
 
 
 @pytest.mark.parametrize("controller", ["dvf", "ppf"])

@@ -141,3 +141,12 @@ def test_stability_map_shape_and_paper_cell():
     assert m.stable_beam[0, 0] and not m.stable_beam[0, 1]
     assert m.f1_ratio[0, 1] == pytest.approx(
         modal_analysis(build_model(Beam(), 5)).f_hz[0] / euler_bernoulli_frequencies_hz(Beam(), 1)[0], rel=1e-6)
+
+
+def test_paper_stiffness_gap_at_n200():
+    """The paper's chain at N = 200 against the beam (whose f₁ is Euler–Bernoulli's)."""
+    modes = modal_analysis(build_model(Beam(), 200))
+    plant = beam_plant(Beam(), 200)
+    eb1 = euler_bernoulli_frequencies_hz(Beam(), 1)[0]
+    assert plant.modes.f_hz[0] == pytest.approx(eb1, rel=1e-7)
+    assert modes.f_hz[0] / plant.modes.f_hz[0] == pytest.approx(1.7234, abs=5e-5)  # regression value (issue 10)
