@@ -25,15 +25,21 @@ from scipy.optimize import linear_sum_assignment
 
 from . import _validate as v
 from . import stability
-from .closed_loop import closed_loop
+from .closed_loop import modal_poles
 from .damping import Rayleigh
 from .defaults import CONTROLLERS, GAIN_LIMIT, PPF_DAMPING, PPF_STATIC_SHARE
 from .modal import ModalResult
 from .scenario import Scenario
 from .simulate import SimulationResult, _truncate, simulate, time_grid
-from .state import feedback_vectors, open_loop_matrix, output_maps, state_from_physical
+from .state import (
+    feedback_vectors,
+    loop_eigensystem,
+    open_loop_matrix,
+    output_maps,
+    state_from_physical,
+)
 
-GRID_POINTS = 41  # the gain rule's coarse log grid
+GRID_POINTS = 25  # the gain rule's coarse log grid (4 per decade over six)
 
 
 @dataclass(frozen=True)
@@ -139,10 +145,10 @@ def controller_loop(modes: ModalResult, damping: Rayleigh | None, controller: Co
         raise v.ParameterTypeError(f"controller must be a Controller, got {type(controller).__name__}")
     r = v.index("sensor", sensor, modes.n)
     q = v.index("actuator", actuator, modes.n)
-    if controller.kind != "ppf":
+    if controller.kind != "ppf":  # the damped loop of closed_loop, without its undamped twin
         F, T = controller.pd_gains
-        cl = closed_loop(modes, damping, sensor=r, actuator=q, F=F, T=T)
-        return ControllerLoop(controller, cl.damped.mode_poles, None, cl.damped.poles)
+        poles = modal_poles(loop_eigensystem(modes, damping, r, q, F, T))
+        return ControllerLoop(controller, poles.mode_poles, None, poles.poles)
     mp, fp, lam = _ppf_poles(modes, ppf_matrix(modes, damping, controller, r, q), r)
     return ControllerLoop(controller, mp, fp, lam[np.lexsort((lam.imag, np.abs(lam)))])
 
@@ -169,7 +175,7 @@ def best_gain(modes: ModalResult, damping: Rayleigh | None, template: Controller
     i = int(np.argmax(vals))
     a, b = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
     opt = so.minimize_scalar(lambda x: -score(x), bounds=(a, b), method="bounded",
-                             options={"xatol": 1e-6})
+                             options={"xatol": 1e-4})  # log10 g: 0.02 %
     x = opt.x if np.isfinite(opt.fun) and -opt.fun >= vals[i] else grid[i]
     return float(np.clip(10.0 ** x, low, high))
 

@@ -6,6 +6,7 @@ from scipy.integrate import solve_ivp
 from beamavc_core import Beam, ParameterError, Rayleigh, Scenario
 from beamavc_core.compare import compare_controllers, default_controllers
 from beamavc_core.controllers import (
+    best_gain,
     controller_loop,
     controller_response,
     dvf,
@@ -128,3 +129,14 @@ def test_controller_input_is_checked():
     with pytest.raises(ParameterError, match="harmonic"):
         controller_response(MODES5, Rayleigh(), ppf(1.0, 100.0), Scenario("harmonic", frequency_hz=10.0),
                             sensor=4, actuator=4, duration_s=0.01, dt_s=1e-4)
+
+
+def test_gain_rule_bad_input_is_named():
+    with pytest.raises(ParameterError, match="gain"):
+        dvf(float("nan"))
+    with pytest.raises(ParameterError, match="low"):
+        best_gain(MODES5, Rayleigh(), dvf(1.0), sensor=4, actuator=4, mode=0, low=10.0, high=1.0)
+    with pytest.raises(ParameterError, match="mode"):
+        tuned(MODES5, Rayleigh(), "dvf", sensor=4, actuator=4, mode=5)
+    with pytest.raises(ParameterError, match="controller"):
+        tuned(MODES5, Rayleigh(), "pd", sensor=4, actuator=4, mode=0)

@@ -140,3 +140,12 @@ def test_delayed_design_is_stable_between_its_crossings():
         inside = _abscissa(MODES5, 4, 0, d.F, d.T, edge + (1e-3 - edge) * 1e-3)
         outside = _abscissa(MODES5, 4, 0, d.F, d.T, edge - (1e-3 - edge) * 1e-3)
         assert inside < 0 < outside
+
+
+def test_delay_bad_input_is_named():
+    with pytest.raises(ParameterError, match="delay_s"):
+        delayed_poles(MODES5, Rayleigh(), sensor=4, actuator=0, F=1.0, T=1.0, delay_s=float("nan"))
+    with pytest.raises(ParameterError, match="pade_order"):
+        delayed_poles(MODES5, Rayleigh(), sensor=4, actuator=0, F=1.0, T=1.0, delay_s=1e-3, pade_order=0)
+    with pytest.raises(ParameterError, match="sensor"):
+        delay_margin(MODES5, Rayleigh(), sensor=5, actuator=0, F=1.0, T=1.0)

@@ -6,6 +6,7 @@ import scipy.linalg as sla
 from beamavc_core import (
     Beam,
     ParameterError,
+    ParameterTypeError,
     Rayleigh,
     Scenario,
     build_model,
@@ -150,3 +151,18 @@ def test_paper_stiffness_gap_at_n200():
     eb1 = euler_bernoulli_frequencies_hz(Beam(), 1)[0]
     assert plant.modes.f_hz[0] == pytest.approx(eb1, rel=1e-7)
     assert modes.f_hz[0] / plant.modes.f_hz[0] == pytest.approx(1.7234, abs=5e-5)  # regression value (issue 10)
+
+
+def test_bad_input_is_named():
+    with pytest.raises(ParameterError, match="n = 0"):
+        beam_plant(Beam(), 0)
+    with pytest.raises(ParameterTypeError, match="beam"):
+        beam_plant("steel", 5)
+    with pytest.raises(ParameterTypeError, match="modes"):
+        compare_plants("modes", Rayleigh(), sensor=0, actuator=0, F=1.0, T=1.0)
+    with pytest.raises(ParameterError, match="actuator_fraction"):
+        beam_stability_map(Beam(), Rayleigh(), n_values=[5], actuator_fraction=0.0)
+    with pytest.raises(ParameterError, match="elements"):
+        fe_beam(Beam(), 401)
+    with pytest.raises(ParameterError, match="joint stiffness"):
+        _ = beam_plant(Beam(), 5).modes.model.joint_stiffness_n_m_per_rad
