@@ -75,7 +75,7 @@ def _controller(args, modes, damping, r, q, d, design_on):
     if args.controller == "ppf" and args.delay > 0:
         raise BeamAVCError("--delay with --controller ppf is not modelled; use pd or dvf")
     if args.gain is None:
-        c = tuned(modes, damping, args.controller, sensor=r, actuator=q, mode=d,
+        c = tuned(modes, damping, kind=args.controller, sensor=r, actuator=q, mode=d,
                   filter_damping=args.filter_damping)
         if args.controller == "ppf" and args.filter_omega is not None:
             c = ppf(c.gain, args.filter_omega, args.filter_damping)
@@ -94,7 +94,7 @@ def _setup(args, modes_fn, damping_fn):
     damping = damping_fn(args)
     r, q, d = from_paper(args.sensor), from_paper(args.actuator), from_paper(args.mode)
     c, info = _controller(args, modes, damping, r, q, d, args.design_on)
-    plant = plant_for(args.plant, modes)
+    plant = plant_for(modes, plant=args.plant)
     return modes, damping, plant, r, q, d, c, info
 
 
@@ -112,7 +112,7 @@ def loop_design(args, modes_fn, damping_fn) -> dict:
     if c.kind == "ppf":
         out.update(filter_omega=c.filter_omega_rad_s, filter_damping=c.filter_damping)
     out.update(info)
-    loop = controller_loop(plant.modes, damping, c, sensor=pr, actuator=pq)
+    loop = controller_loop(plant.modes, damping, controller=c, sensor=pr, actuator=pq)
     out["modes"] = [{"mode": to_paper(i), "f_hz": float(plant.modes.f_hz[i]), "sigma_closed": float(s)}
                     for i, s in enumerate(loop.sigma[:10])]
     if c.kind != "ppf" and args.delay > 0:
@@ -162,7 +162,7 @@ def loop_simulate(args, modes_fn, damping_fn):
     if c.kind == "ppf" or args.delay == 0:
         if args.avc == "off":
             c = dvf(0.0)
-        res = controller_response(plant.modes, damping, c, sc, sensor=pr, actuator=pq,
+        res = controller_response(plant.modes, damping, sc, controller=c, sensor=pr, actuator=pq,
                                   duration_s=args.duration, dt_s=args.dt)
     else:
         F, T = c.pd_gains
@@ -194,7 +194,7 @@ def realbeam_report(beam, damping) -> dict:
     out["fe_convergence"] = {"elements": list(CONVERGENCE_ELEMENTS),
                              "relative_error_modes_1_to_10": err.tolist()}
     m5 = modal_analysis(build_model(beam, PAPER_N))
-    beam_plant5 = plant_for("beam", m5)
+    beam_plant5 = plant_for(m5, plant="beam")
     r, q, tip, d = PAPER_SENSOR, PAPER_ACTUATOR, PAPER_N - 1, PAPER_MODE
     target = {"mode": d, "sigma_per_s": PAPER_SIGMA_PER_S}
 
@@ -223,7 +223,7 @@ def realbeam_report(beam, damping) -> dict:
         "F": col.F, "T": col.T, "critical_delay_model_s": critical(m5, tip, tip, col.F, col.T),
         "critical_delay_beam_s": critical(beam_plant5.modes, bt, bt, col.F, col.T)}
     cs = default_controllers(m5, damping, sensor=tip, actuator=tip, **target)
-    rows = compare_controllers(m5, damping, cs, sensor=tip, actuator=tip, mode=d)
+    rows = compare_controllers(m5, damping, controllers=cs, sensor=tip, actuator=tip, mode=d)
     out["controllers_collocated_tip"] = [
         {"plant": r.plant, "controller": r.controller.kind, "F": r.controller.F, "T": r.controller.T,
          "gain": r.controller.gain, "mode1_sigma": float(r.sigma[0]), "target_sigma": r.target_sigma,

@@ -46,28 +46,30 @@ def default_controllers(modes: ModalResult, damping: Rayleigh | None, *, sensor:
                         mode: int, sigma_per_s: float, design_on: str = DEFAULT_DESIGN_ON,
                         ppf_damping: float = PPF_DAMPING) -> tuple[Controller, ...]:
     """PD placed at σ (the paper's rule), DVF and PPF by their gain rule, all on the model."""
+    modes, damping = v.modal(modes), v.rayleigh(damping)
     d = design_pd(modes, damping, sensor=sensor, actuator=actuator, mode=mode, sigma_per_s=sigma_per_s,
                   design_on=design_on)
     kw = {"sensor": sensor, "actuator": actuator, "mode": mode}
-    return (pd(d.F, d.T), tuned(modes, damping, "dvf", **kw),
-            tuned(modes, damping, "ppf", filter_damping=ppf_damping, **kw))
+    return (pd(d.F, d.T), tuned(modes, damping, kind="dvf", **kw),
+            tuned(modes, damping, kind="ppf", filter_damping=ppf_damping, **kw))
 
 
-def compare_controllers(modes: ModalResult, damping: Rayleigh | None, controllers, *, sensor: int,
+def compare_controllers(modes: ModalResult, damping: Rayleigh | None, *, controllers, sensor: int,
                         actuator: int, mode: int = 0, plants=PLANTS, scenario: Scenario | None = None,
                         duration_s: float = COMPARE_DURATION_S, dt_s: float = DT_S,
                         count: int = SHOWN_MODES) -> tuple[ControllerReadout, ...]:
     """Every controller on every plant (sensor, actuator: the design model's coordinates)."""
-    scenario = Scenario("release") if scenario is None else scenario
+    modes, damping = v.modal(modes), v.rayleigh(damping)
+    scenario = Scenario("release") if scenario is None else v.instance("scenario", scenario, Scenario)
     d = v.index("mode", mode, modes.n, what="mode")
     rows = []
     for kind in plants:
-        plant = plant_for(kind, modes)
+        plant = plant_for(modes, plant=kind)
         r, q = plant.coordinate(sensor, "sensor"), plant.coordinate(actuator, "actuator")
         sc = plant.scenario(scenario)
         for c in controllers:
-            loop = controller_loop(plant.modes, damping, c, sensor=r, actuator=q)
-            sim = controller_response(plant.modes, damping, c, sc, sensor=r, actuator=q,
+            loop = controller_loop(plant.modes, damping, controller=c, sensor=r, actuator=q)
+            sim = controller_response(plant.modes, damping, sc, controller=c, sensor=r, actuator=q,
                                       duration_s=duration_s, dt_s=dt_s)
             u = sim.control_force_n
             rows.append(ControllerReadout(

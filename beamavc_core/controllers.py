@@ -83,12 +83,13 @@ def ppf(gain: float, omega_rad_s: float, damping: float = PPF_DAMPING) -> Contro
     return Controller("ppf", gain=gain, filter_omega_rad_s=omega_rad_s, filter_damping=damping)
 
 
-def ppf_matrix(modes: ModalResult, damping: Rayleigh | None, c: Controller, sensor: int, actuator: int):
+def ppf_matrix(modes: ModalResult, damping: Rayleigh | None, *, controller: Controller, sensor: int,
+               actuator: int):
     """The PPF loop's state matrix on [z, η, η̇] (z: the plant's scaled modal state)."""
     b, _ = feedback_vectors(modes, sensor, actuator, 0.0, 0.0)
     Y, _W = output_maps(modes)
     m2 = b.size
-    wf, zf, g = c.filter_omega_rad_s, c.filter_damping, c.gain
+    wf, zf, g = controller.filter_omega_rad_s, controller.filter_damping, controller.gain
     A = np.zeros((m2 + 2, m2 + 2))
     A[:m2, :m2] = open_loop_matrix(modes, damping)
     A[:m2, m2] = g * b  # u = g η at q
@@ -138,18 +139,18 @@ def _ppf_poles(modes, A, sensor):
     return assigned[:n], complex(assigned[n]), lam
 
 
-def controller_loop(modes: ModalResult, damping: Rayleigh | None, controller: Controller, *,
+def controller_loop(modes: ModalResult, damping: Rayleigh | None, *, controller: Controller,
                     sensor: int, actuator: int) -> ControllerLoop:
     """All poles of the loop with this controller, one per mode, and the verdict."""
-    if not isinstance(controller, Controller):
-        raise v.ParameterTypeError(f"controller must be a Controller, got {type(controller).__name__}")
+    modes, damping = v.modal(modes), v.rayleigh(damping)
+    controller = v.instance("controller", controller, Controller)
     r = v.index("sensor", sensor, modes.n)
     q = v.index("actuator", actuator, modes.n)
     if controller.kind != "ppf":  # the damped loop of closed_loop, without its undamped twin
         F, T = controller.pd_gains
         poles = modal_poles(loop_eigensystem(modes, damping, r, q, F, T))
         return ControllerLoop(controller, poles.mode_poles, None, poles.poles)
-    mp, fp, lam = _ppf_poles(modes, ppf_matrix(modes, damping, controller, r, q), r)
+    mp, fp, lam = _ppf_poles(modes, ppf_matrix(modes, damping, controller=controller, sensor=r, actuator=q), r)
     return ControllerLoop(controller, mp, fp, lam[np.lexsort((lam.imag, np.abs(lam)))])
 
 
@@ -157,16 +158,19 @@ def _with_gain(c: Controller, g: float) -> Controller:
     return Controller(c.kind, gain=g, filter_omega_rad_s=c.filter_omega_rad_s, filter_damping=c.filter_damping)
 
 
-def best_gain(modes: ModalResult, damping: Rayleigh | None, template: Controller, *, sensor: int,
+def best_gain(modes: ModalResult, damping: Rayleigh | None, *, template: Controller, sensor: int,
               actuator: int, mode: int, low: float, high: float) -> float:
     """The gain in [low, high] maximising the target mode's decay with the loop stable."""
+    modes, damping = v.modal(modes), v.rayleigh(damping)
+    template = v.instance("template", template, Controller)
     d = v.index("mode", mode, modes.n, what="mode")
     lo, hi = np.log10(v.positive("low", low)), np.log10(v.positive("high", high))
     if not lo < hi:
         raise v.ParameterError(f"low = {low:g} must be below high = {high:g}")
 
     def score(log_g):
-        loop = controller_loop(modes, damping, _with_gain(template, 10.0 ** log_g), sensor=sensor, actuator=actuator)
+        loop = controller_loop(modes, damping, controller=_with_gain(template, 10.0 ** log_g), sensor=sensor,
+                               actuator=actuator)
         return loop.target_sigma(d) if loop.stable else -np.inf
     grid = np.linspace(lo, hi, GRID_POINTS)
     vals = np.array([score(x) for x in grid])
@@ -180,7 +184,7 @@ def best_gain(modes: ModalResult, damping: Rayleigh | None, template: Controller
     return float(np.clip(10.0 ** x, low, high))
 
 
-def gain_bounds(modes: ModalResult, kind: str, *, sensor: int, actuator: int, mode: int) -> tuple[float, float]:
+def gain_bounds(modes: ModalResult, *, kind: str, sensor: int, actuator: int, mode: int) -> tuple[float, float]:
     """The search range of the gain rule: DVF around 2ω_d/|K_d| (single-mode critical damping)
     over six decades; PPF from 1e-4 to PPF_STATIC_SHARE = 0.5 of 1/|H_rq(0)| (at 1 the
     collocated loop loses its static stiffness: the rule would ride that edge, where a
@@ -195,19 +199,20 @@ def gain_bounds(modes: ModalResult, kind: str, *, sensor: int, actuator: int, mo
     return 1e-4 / h0, PPF_STATIC_SHARE / h0
 
 
-def tuned(modes: ModalResult, damping: Rayleigh | None, kind: str, *, sensor: int, actuator: int,
+def tuned(modes: ModalResult, damping: Rayleigh | None, *, kind: str, sensor: int, actuator: int,
           mode: int, filter_damping: float = PPF_DAMPING) -> Controller:
     """DVF or PPF (filter at ω_mode) with the gain by the rule."""
+    modes, damping = v.modal(modes), v.rayleigh(damping)
     kind = v.choice("controller", kind, ("dvf", "ppf"))
     d = v.index("mode", mode, modes.n, what="mode")
     template = dvf(1.0) if kind == "dvf" else ppf(1.0, float(modes.omega_rad_s[d]), filter_damping)
-    low, high = gain_bounds(modes, kind, sensor=sensor, actuator=actuator, mode=d)
-    g = best_gain(modes, damping, template, sensor=sensor, actuator=actuator, mode=d, low=low, high=high)
+    low, high = gain_bounds(modes, kind=kind, sensor=sensor, actuator=actuator, mode=d)
+    g = best_gain(modes, damping, template=template, sensor=sensor, actuator=actuator, mode=d, low=low, high=high)
     return _with_gain(template, g)
 
 
-def controller_response(modes: ModalResult, damping: Rayleigh | None, controller: Controller,
-                        scenario: Scenario, *, sensor: int, actuator: int, duration_s: float,
+def controller_response(modes: ModalResult, damping: Rayleigh | None, scenario: Scenario, *,
+                        controller: Controller, sensor: int, actuator: int, duration_s: float,
                         dt_s: float) -> SimulationResult:
     """The exact time response of the loop (a SimulationResult, stopped if it diverges).
 
@@ -215,6 +220,9 @@ def controller_response(modes: ModalResult, damping: Rayleigh | None, controller
     [z, η, η̇], free vibration only (release, impulse); the filter starts settled on the
     held y_r (η = y_r, η̇ = 0), as the PD loop sees the held beam.
     """
+    modes, damping = v.modal(modes), v.rayleigh(damping)
+    controller = v.instance("controller", controller, Controller)
+    scenario = v.instance("scenario", scenario, Scenario)
     r = v.index("sensor", sensor, modes.n)
     q = v.index("actuator", actuator, modes.n)
     if controller.kind != "ppf":
@@ -225,7 +233,7 @@ def controller_response(modes: ModalResult, damping: Rayleigh | None, controller
         raise v.ParameterError(f"scenario kind = {scenario.kind!r} with PPF: only release and impulse "
                                "(free vibration) are simulated")
     t = time_grid(duration_s, dt_s, modes.n)
-    A = ppf_matrix(modes, damping, controller, r, q)
+    A = ppf_matrix(modes, damping, controller=controller, sensor=r, actuator=q)
     phi = sla.expm(A * (t[1] - t[0]))
     y0, v0 = scenario.initial_state(modes)
     z = np.concatenate([state_from_physical(modes, y0, v0), [y0[r], 0.0]])

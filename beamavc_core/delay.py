@@ -50,6 +50,7 @@ def _modal_terms(modes, damping, sensor, actuator):
 def characteristic(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, actuator: int,
                    F: float, T: float, delay_s: float, s):
     """(χ(s), χ'(s), |L(s)|) of the delayed PD loop at complex s (arrays)."""
+    modes, damping = v.modal(modes), v.rayleigh(damping)
     res, c, w2 = _modal_terms(modes, damping, sensor, actuator)
     s = np.asarray(s, dtype=complex)
     den = s[..., None] ** 2 + c * s[..., None] + w2
@@ -101,8 +102,7 @@ def design_pd_delayed(modes: ModalResult, damping: Rayleigh | None = None, *, se
                       actuator: int, mode: int, sigma_per_s: float, delay_s: float,
                       omega_rad_s: float | None = None, design_on: str = DEFAULT_DESIGN_ON) -> DelayedPDDesign:
     """Place mode `mode`'s pole pair at −σ ± jΩ (Ω default ω_d) with the delay compensated."""
-    if not isinstance(modes, ModalResult):
-        raise v.ParameterTypeError(f"modes must be a ModalResult, got {type(modes).__name__}")
+    modes, damping = v.modal(modes), v.rayleigh(damping)
     design_on = v.choice("design_on", design_on, DESIGN_ON)
     r = v.index("sensor", sensor, modes.n)
     q = v.index("actuator", actuator, modes.n)
@@ -198,6 +198,7 @@ def delayed_poles(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, 
     resolves those with |s|τ ≲ k, so `converged` is False when τ is long enough for the
     rightmost `count` to lie beyond order MAX_PADE_ORDER (here from τ ≈ 10 ms).
     """
+    modes, damping = v.modal(modes), v.rayleigh(damping)
     r = v.index("sensor", sensor, modes.n)
     q = v.index("actuator", actuator, modes.n)
     F, T = gains(F, T)
@@ -258,6 +259,7 @@ def delay_margin(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, a
                  F: float, T: float, delay_s: float = 0.0) -> DelayMargin:
     """The critical delay of the PD loop running with delay τ (its stability at τ from the
     loop's eigenvalues at τ = 0, else from `delayed_poles`)."""
+    modes, damping = v.modal(modes), v.rayleigh(damping)
     F, T = gains(F, T)
     tau = delay(delay_s)
     kw = {"sensor": sensor, "actuator": actuator, "F": F, "T": T}
@@ -290,8 +292,8 @@ def simulate_delayed(modes: ModalResult, damping: Rayleigh | None, scenario: Sce
     whole number of steps, linearly interpolated otherwise; before t = 0 the history is the
     initial state (the controller saw the held beam). τ = 0 is the undelayed loop (`simulate`).
     """
-    if not isinstance(scenario, Scenario):
-        raise v.ParameterTypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    modes, damping = v.modal(modes), v.rayleigh(damping)
+    scenario = v.instance("scenario", scenario, Scenario)
     tau = delay(delay_s)
     if tau == 0.0 or not avc:
         return simulate(modes, damping, scenario, sensor=sensor, actuator=actuator, F=F, T=T,

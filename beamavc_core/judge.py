@@ -61,8 +61,7 @@ def compare_plants(modes: ModalResult, damping: Rayleigh | None, *, sensor: int,
                    F: float, T: float, mode: int = 0, count: int = SHOWN_MODES,
                    beam: Plant | None = None) -> PlantComparison:
     """The PD loop on the design model beside the same loop on the real beam."""
-    if not isinstance(modes, ModalResult):
-        raise v.ParameterTypeError(f"modes must be a ModalResult, got {type(modes).__name__}")
+    modes, damping = v.modal(modes), v.rayleigh(damping)
     beam = beam_plant(modes.model.beam, modes.n) if beam is None else beam
     mode = v.index("mode", mode, modes.n, what="mode")
     count = v.integer("count", count, 1, MAX_ELEMENTS)
@@ -111,7 +110,8 @@ def beam_stability_map(beam: Beam | None = None, damping: Rayleigh | None = None
                        ) -> BeamStabilityMap:
     """Design on the model of every N (sensor and actuator nearest the given fractions of L,
     as the paper's r = N, q = 1 at N = 5), judge on the beam (with `damping`)."""
-    beam = Beam() if beam is None else beam
+    beam = Beam() if beam is None else v.instance("beam", beam, Beam)
+    damping = v.rayleigh(damping)
     ns = [v.integer("n_values", n, 1, MAX_ELEMENTS) for n in np.atleast_1d(np.asarray(n_values, dtype=object))]
     stiffs = tuple(v.choice("stiffness", s, STIFFNESS_CHOICES) for s in stiffness)
     mode = v.integer("mode", mode, 0, MAX_ELEMENTS - 1)

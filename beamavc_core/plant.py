@@ -73,8 +73,7 @@ class Plant:
 
     def scenario(self, scenario: Scenario) -> Scenario:
         """The same load case with its element mapped to this plant's coordinates."""
-        if not isinstance(scenario, Scenario):
-            raise v.ParameterTypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+        scenario = v.instance("scenario", scenario, Scenario)
         if scenario.element is None:
             return scenario
         return replace(scenario, element=self.coordinate(scenario.element, "element"))
@@ -86,17 +85,14 @@ class Plant:
 
 def model_plant(modes: ModalResult) -> Plant:
     """The design model as its own plant."""
-    if not isinstance(modes, ModalResult):
-        raise v.ParameterTypeError(f"modes must be a ModalResult, got {type(modes).__name__}")
+    modes = v.modal(modes)
     return Plant(kind="model", modes=modes, design_n=modes.n, stride=1)
 
 
 def beam_plant(beam: Beam | None = None, n: int = 10, *, min_modes: int = BEAM_MIN_MODES,
                min_elements: int = BEAM_MIN_ELEMENTS) -> Plant:
     """The real beam seen through a design model of n elements (cached)."""
-    beam = Beam() if beam is None else beam
-    if not isinstance(beam, Beam):
-        raise v.ParameterTypeError(f"beam must be a Beam, got {type(beam).__name__}")
+    beam = Beam() if beam is None else v.instance("beam", beam, Beam)
     n = v.integer("n", n, 1, MAX_ELEMENTS)
     min_modes = v.integer("min_modes", min_modes, 1, MAX_ELEMENTS)
     min_elements = v.integer("min_elements", min_elements, 1, MAX_FE_ELEMENTS)
@@ -130,9 +126,10 @@ def _beam_plant(beam: Beam, n: int, min_modes: int, min_elements: int) -> Plant:
                  design_n=n, stride=stride)
 
 
-def plant_for(kind: str, modes: ModalResult, **options) -> Plant:
-    """The plant of that kind for this design model ("model" or "beam")."""
-    kind = v.choice("plant", kind, PLANTS)
+def plant_for(modes: ModalResult, *, plant: str, **options) -> Plant:
+    """The plant ("model" or "beam") for this design model; options go to `beam_plant`."""
+    kind = v.choice("plant", plant, PLANTS)
+    modes = v.modal(modes)
     if kind == "model":
         return model_plant(modes)
     return beam_plant(modes.model.beam, modes.n, **options)

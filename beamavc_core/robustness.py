@@ -48,7 +48,7 @@ class Robustness:
 def _plant_modes(modes: ModalResult, kind: str, beam):
     if kind == "model":
         return modal_analysis(build_model(beam, modes.n, modes.model.stiffness))
-    return plant_for("beam", modal_analysis(build_model(beam, modes.n, modes.model.stiffness))).modes
+    return plant_for(modal_analysis(build_model(beam, modes.n, modes.model.stiffness)), plant="beam").modes
 
 
 def _placed(modes, damping, kw, d, tau, near):
@@ -69,11 +69,12 @@ def robustness(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, act
     """All of it for the PD loop on one plant (sensor, actuator in the model's coordinates),
     running with loop delay τ = delay_s. The gain and phase margins are those of the loop
     without the delay (the delay's own margin is `delay`)."""
+    modes, damping = v.modal(modes), v.rayleigh(damping)
     kind = v.choice("plant", plant, PLANTS)
     d = v.index("mode", mode, modes.n, what="mode")
     spread = v.real("spread", spread, low=0.0, high=0.5, low_open=True)
     tau = delay(delay_s)
-    p = plant_for(kind, modes)
+    p = plant_for(modes, plant=kind)
     r, q = p.coordinate(sensor, "sensor"), p.coordinate(actuator, "actuator")
     kw = {"sensor": r, "actuator": q, "F": F, "T": T}
     nominal, _ = _placed(p.modes, damping, kw, d, tau, None)

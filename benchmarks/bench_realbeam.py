@@ -71,8 +71,8 @@ def pd_refresh(plant, damping, F, T, r):
 
 def other_refresh(plant, damping, c, r):
     p = plant.coordinate(r)
-    controller_loop(plant.modes, damping, c, sensor=p, actuator=p)
-    controller_response(plant.modes, damping, c, plant.scenario(Scenario("release")), sensor=p, actuator=p,
+    controller_loop(plant.modes, damping, controller=c, sensor=p, actuator=p)
+    controller_response(plant.modes, damping, plant.scenario(Scenario("release")), controller=c, sensor=p, actuator=p,
                         duration_s=DURATION_S, dt_s=DURATION_S / (SAMPLES - 1))
 
 
@@ -92,8 +92,8 @@ def main(argv=None):
         _beam_plant.cache_clear()
         pd_refresh(beam_plant(Beam(), n), damping, d.F, d.T, r)
     beam = beam_plant(Beam(), n)
-    g_dvf = tuned(modes, damping, "dvf", sensor=r, actuator=r, mode=0).gain
-    g_ppf = tuned(modes, damping, "ppf", sensor=r, actuator=r, mode=0).gain
+    g_dvf = tuned(modes, damping, kind="dvf", sensor=r, actuator=r, mode=0).gain
+    g_ppf = tuned(modes, damping, kind="ppf", sensor=r, actuator=r, mode=0).gain
     w1 = float(modes.omega_rad_s[0])
 
     def delayed():
@@ -107,9 +107,9 @@ def main(argv=None):
         ("PD on the beam, plant cached", lambda: pd_refresh(beam, damping, d.F, d.T, r)),
         ("PD on the beam, plant built (FE + reduction)", cold_beam),
         ("DVF on the beam, gain given", lambda: other_refresh(beam, damping, dvf(g_dvf), r)),
-        ("DVF gain by the rule (on the model)", lambda: tuned(modes, damping, "dvf", sensor=r, actuator=r, mode=0)),
+        ("DVF gain by the rule (on the model)", lambda: tuned(modes, damping, kind="dvf", sensor=r, actuator=r, mode=0)),
         ("PPF on the beam, gain given", lambda: other_refresh(beam, damping, ppf(g_ppf, w1), r)),
-        ("PPF gain by the rule (on the model)", lambda: tuned(modes, damping, "ppf", sensor=r, actuator=r, mode=0)),
+        ("PPF gain by the rule (on the model)", lambda: tuned(modes, damping, kind="ppf", sensor=r, actuator=r, mode=0)),
         (f"PD with {DELAY_S * 1e3:g} ms delay: design, poles, margin, 1 s stepped", delayed),
     ]
     results = []

@@ -26,7 +26,7 @@ def test_collocated_dvf_never_destabilises_the_undamped_beam(point):
     """Energy only leaves through u = −g ẏ_r at r = q: no mode's decay below 0, any g > 0."""
     plant = beam_plant(Beam(), 5)
     for g in np.geomspace(1e-3, 1e5, 17):
-        loop = controller_loop(plant.modes, None, dvf(g), sensor=point, actuator=point)
+        loop = controller_loop(plant.modes, None, controller=dvf(g), sensor=point, actuator=point)
         assert np.all(loop.sigma >= -1e-9 * np.abs(loop.mode_poles))
         assert np.all(loop.poles.real <= 1e-9 * np.abs(loop.poles))
 
@@ -43,7 +43,7 @@ def _ppf_characteristic(modes, damping, c, r, q, s):
 @pytest.mark.parametrize("r, q", [(4, 4), (4, 0), (2, 3)])
 def test_ppf_poles_solve_the_loop_equation(r, q):
     c = ppf(800.0, float(MODES5.omega_rad_s[0]), 0.2)
-    loop = controller_loop(MODES5, Rayleigh(), c, sensor=r, actuator=q)
+    loop = controller_loop(MODES5, Rayleigh(), controller=c, sensor=r, actuator=q)
     s = loop.poles
     chi, _ = _ppf_characteristic(MODES5, Rayleigh(), c, r, q, s)
     h = 1e-6 * np.abs(s)
@@ -56,15 +56,15 @@ def test_ppf_poles_solve_the_loop_equation(r, q):
 def test_ppf_filter_pole_pair_where_asked():
     for zf in (0.05, 0.3, 0.9):
         c = ppf(0.0, 400.0, zf)
-        loop = controller_loop(MODES5, Rayleigh(), c, sensor=4, actuator=4)
+        loop = controller_loop(MODES5, Rayleigh(), controller=c, sensor=4, actuator=4)
         assert loop.filter_pole == pytest.approx(complex(-zf * 400.0, 400.0 * np.sqrt(1 - zf ** 2)), rel=1e-12)
 
 
 def test_ppf_static_limit_is_one_over_static_receptance():
     """Collocated PPF: u = g y_r at DC; stable below g = 1/H_rr(0), a real pole past 0 above."""
     h0 = float(np.sum(MODES5.residue(4, 4) / MODES5.omega_rad_s ** 2))
-    below = controller_loop(MODES5, Rayleigh(), ppf(0.99 / h0, 300.0, 0.3), sensor=4, actuator=4)
-    above = controller_loop(MODES5, Rayleigh(), ppf(1.01 / h0, 300.0, 0.3), sensor=4, actuator=4)
+    below = controller_loop(MODES5, Rayleigh(), controller=ppf(0.99 / h0, 300.0, 0.3), sensor=4, actuator=4)
+    above = controller_loop(MODES5, Rayleigh(), controller=ppf(1.01 / h0, 300.0, 0.3), sensor=4, actuator=4)
     assert below.stable and not above.stable
     grow = above.poles[above.poles.real > 0]
     assert grow.size == 1 and grow[0].imag == 0.0
@@ -74,7 +74,7 @@ def test_ppf_response_against_an_ode_solver():
     """e^{A dt} on [z, η, η̇] against RK45 on the physical equations M ÿ + C ẏ + K y = e_q g η."""
     modes = modal_analysis(build_model(Beam(), 3))
     c, r, q = ppf(500.0, float(modes.omega_rad_s[0]), 0.25), 2, 1
-    res = controller_response(modes, Rayleigh(), c, Scenario("release"), sensor=r, actuator=q,
+    res = controller_response(modes, Rayleigh(), Scenario("release"), controller=c, sensor=r, actuator=q,
                               duration_s=0.05, dt_s=1e-4)
     M, K = modes.model.M, modes.model.K
     C = Rayleigh().matrix(modes.model)
@@ -95,22 +95,22 @@ def test_ppf_response_against_an_ode_solver():
 
 @pytest.mark.parametrize("kind", ["dvf", "ppf"])
 def test_gain_rule_is_a_stable_local_maximum(kind):
-    c = tuned(MODES5, Rayleigh(), kind, sensor=4, actuator=4, mode=0)
-    lo, hi = gain_bounds(MODES5, kind, sensor=4, actuator=4, mode=0)
+    c = tuned(MODES5, Rayleigh(), kind=kind, sensor=4, actuator=4, mode=0)
+    lo, hi = gain_bounds(MODES5, kind=kind, sensor=4, actuator=4, mode=0)
     assert lo <= c.gain <= hi
-    at = controller_loop(MODES5, Rayleigh(), c, sensor=4, actuator=4)
+    at = controller_loop(MODES5, Rayleigh(), controller=c, sensor=4, actuator=4)
     assert at.stable
     for f in (0.97, 1.03):
         other = type(c)(c.kind, gain=min(max(c.gain * f, lo), hi), filter_omega_rad_s=c.filter_omega_rad_s,
                         filter_damping=c.filter_damping)
-        near = controller_loop(MODES5, Rayleigh(), other, sensor=4, actuator=4)
+        near = controller_loop(MODES5, Rayleigh(), controller=other, sensor=4, actuator=4)
         assert near.target_sigma(0) <= at.target_sigma(0) * (1 + 1e-6) or not near.stable
 
 
 def test_comparison_table_on_both_plants():
     cs = default_controllers(MODES5, Rayleigh(), sensor=4, actuator=4, mode=0, sigma_per_s=5.0,
                              design_on="damped")
-    rows = compare_controllers(MODES5, Rayleigh(), cs, sensor=4, actuator=4, duration_s=0.2)
+    rows = compare_controllers(MODES5, Rayleigh(), controllers=cs, sensor=4, actuator=4, duration_s=0.2)
     assert [(r.plant, r.controller.kind) for r in rows] == [
         (p, k) for p in ("model", "beam") for k in ("pd", "dvf", "ppf")]
     pd_model = rows[0]
@@ -127,7 +127,7 @@ def test_controller_input_is_checked():
     with pytest.raises(ParameterError, match="filter_damping"):
         ppf(1.0, 100.0, -0.1)
     with pytest.raises(ParameterError, match="harmonic"):
-        controller_response(MODES5, Rayleigh(), ppf(1.0, 100.0), Scenario("harmonic", frequency_hz=10.0),
+        controller_response(MODES5, Rayleigh(), Scenario("harmonic", frequency_hz=10.0), controller=ppf(1.0, 100.0),
                             sensor=4, actuator=4, duration_s=0.01, dt_s=1e-4)
 
 
@@ -135,8 +135,8 @@ def test_gain_rule_bad_input_is_named():
     with pytest.raises(ParameterError, match="gain"):
         dvf(float("nan"))
     with pytest.raises(ParameterError, match="low"):
-        best_gain(MODES5, Rayleigh(), dvf(1.0), sensor=4, actuator=4, mode=0, low=10.0, high=1.0)
+        best_gain(MODES5, Rayleigh(), template=dvf(1.0), sensor=4, actuator=4, mode=0, low=10.0, high=1.0)
     with pytest.raises(ParameterError, match="mode"):
-        tuned(MODES5, Rayleigh(), "dvf", sensor=4, actuator=4, mode=5)
+        tuned(MODES5, Rayleigh(), kind="dvf", sensor=4, actuator=4, mode=5)
     with pytest.raises(ParameterError, match="controller"):
-        tuned(MODES5, Rayleigh(), "pd", sensor=4, actuator=4, mode=0)
+        tuned(MODES5, Rayleigh(), kind="pd", sensor=4, actuator=4, mode=0)

@@ -62,7 +62,7 @@ def test_plant_points_are_the_models_coordinates():
     V = plant.modes.shapes
     assert np.allclose(V.T @ plant.modes.model.M @ V, np.eye(plant.modes.n), atol=1e-10)
     assert model_plant(modes).coordinate(3) == 3
-    assert plant_for("beam", modes).modes is plant.modes
+    assert plant_for(modes, plant="beam").modes is plant.modes
     with pytest.raises(ParameterError, match="sensor"):
         plant.coordinate(7)
 

@@ -37,7 +37,7 @@ def test_pole_shifts_follow_the_scaling_laws():
 def test_robustness_on_both_plants(plant):
     rob = robustness(MODES5, Rayleigh(), sensor=4, actuator=4, F=0.0, T=5.0, plant=plant)
     r = 4 if plant == "model" else 19
-    ref = delay_margin(plant_for(plant, MODES5).modes, Rayleigh(), sensor=r, actuator=r, F=0.0, T=5.0)
+    ref = delay_margin(plant_for(MODES5, plant=plant).modes, Rayleigh(), sensor=r, actuator=r, F=0.0, T=5.0)
     assert rob.delay.critical_delay_s == pytest.approx(ref.critical_delay_s, rel=1e-12)
     assert np.isfinite(rob.margins.stability_margin) and all(s.stable for s in rob.shifts)
     assert all(0 < s.shift_per_s < 0.2 * abs(rob.nominal_pole) for s in rob.shifts)
