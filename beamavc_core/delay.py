@@ -195,8 +195,9 @@ def delayed_poles(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, 
     """The `count` rightmost poles (Im ≥ 0) of the delayed PD loop (default RIGHTMOST_COUNT).
 
     A delay adds infinitely many roots, 2π/τ apart along chains that bend left; Padé order k
-    resolves those with |s|τ ≲ k, so `converged` is False when τ is long enough for the
-    rightmost `count` to lie beyond order MAX_PADE_ORDER (here from τ ≈ 10 ms).
+    resolves those with |s|τ ≲ k, so Newton is also started at the gain crossovers (where
+    roots cross the jω axis) and ±1, 2 delay periods from them. `converged` is False when
+    the rightmost `count` still change with the Padé order at MAX_PADE_ORDER.
     """
     modes, damping = v.modal(modes), v.rayleigh(damping)
     r = v.index("sensor", sensor, modes.n)
@@ -206,9 +207,14 @@ def delayed_poles(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, 
     count = min(RIGHTMOST_COUNT, modes.n) if count is None else v.integer("count", count, 1, 4 * modes.n)
     kw = {"sensor": r, "actuator": q, "F": F, "T": T, "delay_s": tau}
     found, converged, order = [], False, pade_order
+    # roots crossing the jω axis do so at the gain crossovers: seed there, and one and two
+    # delay periods (2π/τ) on either side, so that long delays (beyond Padé's reach) are seen
+    wc = gain_crossings(modes, damping, sensor=r, actuator=q, F=F, T=T) if tau > 0 else np.zeros(0)
+    chain = (wc[:, None] + 2.0 * np.pi / tau * np.arange(-2, 3)[None, :]).ravel() if tau > 0 else wc
+    extra = np.concatenate([modes.omega_rad_s, chain[chain > 0]]) * 1j
     while not converged and order <= MAX_PADE_ORDER:
         lam = sla.eigvals(pade_loop_matrix(modes, damping, order=order, **kw), check_finite=False)
-        seeds = np.concatenate([lam[lam.imag >= 0], modes.omega_rad_s * 1j])
+        seeds = np.concatenate([lam[lam.imag >= 0], extra])
         roots, ok = newton_roots(modes, damping, seeds=seeds, **kw)
         found.append(_unique(np.where(roots[ok].imag < 0, np.conj(roots[ok]), roots[ok])))
         if len(found) >= 2:

@@ -44,7 +44,7 @@ def test_delayed_design_places_the_pole(tau, design_on, damping):
     assert np.min(np.abs(poles.poles - d.target)) < 1e-8 * abs(d.target)
 
 
-@pytest.mark.parametrize("tau", [0.0, 2e-4, 2e-3, 8e-3])
+@pytest.mark.parametrize("tau", [0.0, 2e-4, 2e-3, 8e-3, 2e-2, 5e-2])
 def test_delayed_poles_satisfy_the_exact_equation(tau):
     plant = beam_plant(Beam(), 5)
     kw = {"sensor": plant.coordinate(4), "actuator": plant.coordinate(4), "F": 30.0, "T": 4.0, "delay_s": tau}
