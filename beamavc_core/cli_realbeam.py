@@ -152,23 +152,29 @@ def loop_design(args, modes_fn, damping_fn) -> dict:
 def loop_simulate(args, modes_fn, damping_fn):
     """`simulate` with --plant/--controller/--delay: (SimulationResult, summary dict); the
     tip is the plant's last point, y columns are the plant's points (the beam: x_j = j L/M)."""
-    from .controllers import controller_response, dvf
+    from .controllers import controller_response
     from .delay import simulate_delayed
     from .scenario import Scenario
+    from .simulate import simulate
     modes, damping, plant, r, q, _d, c, _ = _setup(args, modes_fn, damping_fn)
     pr, pq = plant.coordinate(r, "sensor"), plant.coordinate(q, "actuator")
     element = None if args.element is None else from_paper(args.element)
     sc = plant.scenario(Scenario(args.scenario, element, args.force, args.frequency))
-    if c.kind == "ppf" or args.delay == 0:
-        if args.avc == "off":
-            c = dvf(0.0)
+    avc = args.avc == "on"
+    if args.force_limit is not None and (c.kind == "ppf" or args.delay > 0):
+        raise BeamAVCError("--force-limit works with pd and dvf without --delay only")
+    if c.kind == "ppf" and avc:  # free vibration, exact
         res = controller_response(plant.modes, damping, sc, controller=c, sensor=pr, actuator=pq,
                                   duration_s=args.duration, dt_s=args.dt)
-    else:
+    elif args.delay > 0 and avc:  # Newmark with the delayed force
         F, T = c.pd_gains
         res = simulate_delayed(plant.modes, damping, sc, sensor=pr, actuator=pq, F=F, T=T,
-                               delay_s=args.delay, avc=args.avc == "on", duration_s=args.duration,
-                               dt_s=args.dt)
+                               delay_s=args.delay, duration_s=args.duration, dt_s=args.dt)
+    else:  # PD or DVF without delay, or AVC off: the lumped core's simulate, on this plant
+        F, T = c.pd_gains if c.kind != "ppf" else (0.0, 0.0)
+        res = simulate(plant.modes, damping, sc, sensor=pr, actuator=pq, F=F, T=T, avc=avc,
+                       duration_s=args.duration, dt_s=args.dt, method=args.method,
+                       force_limit_n=args.force_limit)
     tip = res.y_m[:, -1]
     peak = lambda x: float(np.max(np.abs(x))) if x.size else 0.0
     return res, {"n": modes.n, "plant": plant.kind, "plant_points": plant.modes.n, "controller": c.kind,

@@ -77,3 +77,14 @@ def test_realbeam_report_json(capsys):
     assert out["section5_undamped_design"]["beam_stable"] is False
     rows = out["controllers_collocated_tip"]
     assert {(r["plant"], r["controller"]) for r in rows} == {(p, c) for p in ("model", "beam") for c in ("pd", "dvf", "ppf")}
+
+
+def test_simulate_on_the_beam_honours_method_and_avc_off(capsys):
+    base = ["simulate", "--n", "5", "--sensor", "5", "--actuator", "5", "--sigma", "5", "--duration", "0.05",
+            "--dt", "1e-4", "--plant", "beam"]
+    exact = run_json(capsys, *base, "--method", "exact")
+    newmark = run_json(capsys, *base)
+    assert exact["method"] == "exact" and newmark["method"] == "newmark"
+    assert exact["final_tip_displacement_m"] != newmark["final_tip_displacement_m"]
+    off = run_json(capsys, *base, "--avc", "off", "--controller", "ppf")
+    assert off["controller"] == "ppf" and off["peak_control_force_n"] == 0.0
