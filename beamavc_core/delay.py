@@ -217,7 +217,9 @@ def delayed_poles(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, 
         seeds = np.concatenate([lam[lam.imag >= 0], extra])
         roots, ok = newton_roots(modes, damping, seeds=seeds, **kw)
         found.append(_unique(np.where(roots[ok].imag < 0, np.conj(roots[ok]), roots[ok])))
-        if len(found) >= 2:
+        if tau == 0.0:  # no delay: the loop's eigenvalues, exact at any order
+            converged = True
+        elif len(found) >= 2:
             a, b = found[-2][:count], found[-1][:count]
             converged = a.size == b.size and all(np.min(np.abs(b - z)) <= ROOT_RTOL * abs(z) for z in a)
         order += 4
