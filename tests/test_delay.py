@@ -149,3 +149,20 @@ def test_delay_bad_input_is_named():
         delayed_poles(MODES5, Rayleigh(), sensor=4, actuator=0, F=1.0, T=1.0, delay_s=1e-3, pade_order=0)
     with pytest.raises(ParameterError, match="sensor"):
         delay_margin(MODES5, Rayleigh(), sensor=5, actuator=0, F=1.0, T=1.0)
+
+
+@pytest.mark.parametrize("share", [0.8, 1.2])
+def test_delayed_simulation_grows_at_the_rightmost_poles_rate(share):
+    """Below the critical delay the response decays, above it grows, at Re of the rightmost
+    root of χ (the envelope's slope over the second second; Newmark at dt = 1e-4 s)."""
+    kw = {"sensor": 4, "actuator": 4, "F": 0.0, "T": 5.0}
+    h = 1e-4
+    tau = round(share * delay_margin(MODES5, Rayleigh(), **kw).critical_delay_s / h) * h
+    lead = delayed_poles(MODES5, Rayleigh(), delay_s=tau, **kw).poles[0]
+    res = simulate_delayed(MODES5, Rayleigh(), Scenario("release"), delay_s=tau, duration_s=2.0, dt_s=h, **kw)
+    y, t = res.y_m[:, 4], res.t_s
+    w = int(2 * np.pi / lead.imag / h)
+    starts = range(y.size // 2, y.size - w, w)
+    slope = np.polyfit([t[i] for i in starts], np.log([np.abs(y[i:i + w]).max() for i in starts]), 1)[0]
+    assert np.sign(slope) == np.sign(lead.real)
+    assert slope == pytest.approx(lead.real, rel=0.05)
