@@ -291,6 +291,15 @@ def delay_margin(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, a
     return DelayMargin(tau, True, float(upper[i]), float(np.max(lower)), float(wc[i]))
 
 
+def newmark_map(M, C, K, h, actuator, p_shape):
+    """(A_y, g_u, g_p): Newmark's average-acceleration step with known end forces solved once,
+    y' = A_y [y, ẏ, ÿ] + g_u u' + g_p p(t') (u at coordinate `actuator`); then
+    ẏ' = (2/h)(y' − y) − ẏ and ÿ' = (4/h²)(y' − y) − (4/h) ẏ − ÿ."""
+    c0, c1 = 4.0 / h ** 2, 2.0 / h
+    Sinv = np.linalg.inv(K + c1 * C + c0 * M)
+    return Sinv @ np.hstack([c0 * M + c1 * C, 2.0 * c1 * M + C, M]), Sinv[:, actuator], Sinv @ p_shape
+
+
 def simulate_delayed(modes: ModalResult, damping: Rayleigh | None, scenario: Scenario, *,
                      sensor: int, actuator: int, F: float, T: float, delay_s: float,
                      avc: bool = True, duration_s: float = 1.0, dt_s: float = 1e-4) -> SimulationResult:
@@ -318,9 +327,8 @@ def simulate_delayed(modes: ModalResult, damping: Rayleigh | None, scenario: Sce
         raise v.ParameterError(f"delay_s = {tau:g} is shorter than dt_s = {h:g}; use dt_s <= delay_s")
     M, K = model.M, model.K
     C = np.zeros((n, n)) if damping is None else damping.matrix(model)
-    c0, c1 = 4.0 / h ** 2, 2.0 / h
-    lu = sla.lu_factor(K + c1 * C + c0 * M)
-    p_shape, p_time = scenario.force_vector(modes), scenario.force_at(t)
+    step, gain_u, gain_p = newmark_map(M, C, K, h, q, scenario.force_vector(modes))
+    p_time = scenario.force_at(t)
     y, vel = scenario.initial_state(modes)
     yr, vr = np.empty(t.size), np.empty(t.size)  # the sensor's history
     yr[0], vr[0] = y[r], vel[r]
@@ -331,20 +339,22 @@ def simulate_delayed(modes: ModalResult, damping: Rayleigh | None, scenario: Sce
         (y1, v1), (y0, v0) = at(i - m), at(i - m - 1)
         ys, vs = (1.0 - frac) * y1 + frac * y0, (1.0 - frac) * v1 + frac * v0
         return -(F * ys + T * vs)
-    Y, V, U = np.full((t.size, n), np.nan), np.full((t.size, n), np.nan), np.full(t.size, np.nan)
+    X, U = np.full((t.size, 3 * n), np.nan), np.full(t.size, np.nan)
     u = force(0)
-    acc = np.linalg.solve(M, p_time[0] * p_shape - C @ vel - K @ y + u * np.eye(n)[q])
-    Y[0], V[0], U[0] = y, vel, u
+    acc = np.linalg.solve(M, p_time[0] * scenario.force_vector(modes) - C @ vel - K @ y + u * np.eye(n)[q])
+    X[0], U[0] = np.concatenate([y, vel, acc]), u
+    limit = model.beam.length_m
+    c0, c1 = 4.0 / h ** 2, 2.0 / h
     for i in range(1, t.size):
         u = force(i)
-        rhs = p_time[i] * p_shape + M @ (c0 * y + 2.0 * c1 * vel + acc) + C @ (c1 * y + vel)
-        rhs[q] += u
-        y_new = sla.lu_solve(lu, rhs, check_finite=False)
-        v_new = c1 * (y_new - y) - vel
-        acc = c0 * (y_new - y) - 2.0 * c1 * vel - acc
-        y, vel = y_new, v_new
-        Y[i], V[i], U[i] = y, vel, u
-        yr[i], vr[i] = y[r], vel[r]
-        if not np.abs(y).max() <= model.beam.length_m:
+        x = X[i - 1]
+        dy = step @ x + gain_u * u + gain_p * p_time[i] - x[:n]
+        X[i, :n] = x[:n] + dy
+        X[i, n:2 * n] = c1 * dy - x[n:2 * n]
+        X[i, 2 * n:] = c0 * dy - 2.0 * c1 * x[n:2 * n] - x[2 * n:]
+        U[i] = u
+        yr[i], vr[i] = X[i, r], X[i, n + r]
+        if not np.abs(X[i, :n]).max() <= limit:
             break
+    Y, V = X[:, :n], X[:, n:2 * n]
     return _truncate(t, Y, V, U, model.beam.length_m, "newmark", True, None)
