@@ -166,3 +166,15 @@ def test_bad_input_is_named():
         fe_beam(Beam(), 401)
     with pytest.raises(ParameterError, match="joint stiffness"):
         _ = beam_plant(Beam(), 5).modes.model.joint_stiffness_n_m_per_rad
+
+
+def test_mesh_converged_for_the_closed_loop():
+    """Doubling the FE elements (120 → 240) moves the closed-loop decay of modes 1–10 by less
+    than 1e-5 of itself (modes 1–2: 1e-5 1/s) and their frequencies by less than 1e-5."""
+    coarse, fine = beam_plant(Beam(), 5), beam_plant(Beam(), 5, min_elements=240)
+    assert fine.modes.model.fe_elements == 240
+    kw = {"sensor": coarse.coordinate(4), "actuator": coarse.coordinate(0), "F": 66.8, "T": 20.7}
+    a = closed_loop(coarse.modes, Rayleigh(), **kw)
+    b = closed_loop(fine.modes, Rayleigh(), **kw)
+    assert np.all(np.abs(a.sigma_closed[:10] - b.sigma_closed[:10]) < 1e-5 * (np.abs(b.sigma_closed[:10]) + 1))
+    assert np.max(np.abs(a.omega_closed_rad_s[:10] / b.omega_closed_rad_s[:10] - 1)) < 1e-5
