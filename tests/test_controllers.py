@@ -140,3 +140,15 @@ def test_gain_rule_bad_input_is_named():
         tuned(MODES5, Rayleigh(), kind="dvf", sensor=4, actuator=4, mode=5)
     with pytest.raises(ParameterError, match="controller"):
         tuned(MODES5, Rayleigh(), kind="pd", sensor=4, actuator=4, mode=0)
+
+
+def test_ppf_tuned_on_the_paper_model_is_statically_unstable_on_the_beam():
+    """The rule's gain is half the model's tip stiffness 1/H(0); the beam is softer than that
+    (Euler–Bernoulli: H(0) = L³/3EI), so g H_beam(0) > 1 and a real pole crosses s = 0."""
+    c = tuned(MODES5, Rayleigh(), kind="ppf", sensor=4, actuator=4, mode=0)
+    h_beam = Beam().length_m ** 3 / (3 * Beam().bending_stiffness_n_m2)
+    assert c.gain * h_beam > 1.0
+    plant = beam_plant(Beam(), 5)
+    loop = controller_loop(plant.modes, Rayleigh(), controller=c, sensor=19, actuator=19)
+    grow = loop.poles[loop.poles.real > 0]
+    assert grow.size == 1 and grow[0].imag == 0.0
