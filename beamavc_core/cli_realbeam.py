@@ -204,8 +204,9 @@ def realbeam_report(beam, damping) -> dict:
     r, q, tip, d = PAPER_SENSOR, PAPER_ACTUATOR, PAPER_N - 1, PAPER_MODE
     target = {"mode": d, "sigma_per_s": PAPER_SIGMA_PER_S}
 
-    def critical(modes, sensor, actuator, F, T):
-        return delay_margin(modes, damping, sensor=sensor, actuator=actuator, F=F, T=T).critical_delay_s
+    def critical(modes, sensor, actuator, F, T):  # [s]; None: no delay destabilises it
+        tau = delay_margin(modes, damping, sensor=sensor, actuator=actuator, F=F, T=T).critical_delay_s
+        return float(tau) if np.isfinite(tau) else None
     cases = {}
     for label, design_on in (("section5_undamped_design", "undamped"), ("section5_damped_design", "damped")):
         des = design_pd(m5, damping, sensor=r, actuator=q, design_on=design_on, **target)
@@ -245,6 +246,10 @@ def realbeam_report(beam, damping) -> dict:
     return out
 
 
+def _ms(tau_s) -> str:
+    return "none" if tau_s is None else f"{tau_s * 1e3:.4g} ms"
+
+
 def format_report(rep: dict) -> str:
     """The report as plain text."""
     lines = ["FE beam against Euler-Bernoulli, relative frequency error (modes 1-10)"]
@@ -258,11 +263,11 @@ def format_report(rep: dict) -> str:
         lines.append(f"  model: {'stable' if c['model_stable'] else 'UNSTABLE (' + c['model_unstable'] + ')'}; "
                      f"beam: {'stable' if c['beam_stable'] else 'UNSTABLE (' + c['beam_unstable'] + ')'}; "
                      f"mode 1 pole: model {complex(*c['placed_pole_model']):.4g}, beam {complex(*c['placed_pole_beam']):.4g}")
-        lines.append(f"  critical delay: model {c['critical_delay_model_s'] * 1e3:.4g} ms, "
-                     f"beam {c['critical_delay_beam_s'] * 1e3:.4g} ms")
+        lines.append(f"  critical delay: model {_ms(c['critical_delay_model_s'])}, "
+                     f"beam {_ms(c['critical_delay_beam_s'])}")
     c = rep["collocated_tip_design"]
     lines.append(f"collocated tip (r = q = 5) PD design F = {c['F']:.3f}, T = {c['T']:.3f}: critical delay "
-                 f"model {c['critical_delay_model_s'] * 1e3:.4g} ms, beam {c['critical_delay_beam_s'] * 1e3:.4g} ms")
+                 f"model {_ms(c['critical_delay_model_s'])}, beam {_ms(c['critical_delay_beam_s'])}")
     lines.append("controllers on the collocated tip pair (N = 5, tuned on the model; release 9.81 N, 0.5 s):")
     lines.append(f"  {'plant':<6}{'ctrl':<5}{'F':>9}{'T':>9}{'g':>10}{'sigma1':>9}{'target':>9}{'peak N':>9}  verdict")
     for r in rep["controllers_collocated_tip"]:
