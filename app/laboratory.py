@@ -185,7 +185,7 @@ class Laboratory:
             beam=tuple(getattr(beam, name) for name in BEAM_FIELDS),
             sensor=state["sensor"], actuator=state["actuator"], mode=state["mode"],
             sigma_per_s=state["sigma_per_s"], omega_rad_s=state["omega_rad_s"],
-            design_on_damped=state["design_on"] == "damped", gains=None,
+            design_on=state["design_on"], gains=None,
             load_element=min(self.params.load_element, state["n"] - 1))
         if sc is not None:
             p = dataclasses.replace(p, scenario=sc.kind, force_n=sc.force_n,

@@ -14,15 +14,15 @@ from typing import Callable
 import numpy as np
 
 import beamavc_core as core
+from beamavc_core import defaults as D
 from beamavc_core.placement import placement_map
-from beamavc_core.report import PAPER_SECTION5, PAPER_TAB1_HZ
 
 from .params import Params, gui_number
 from .plots import fmt
 
-PAPER = Params(n=PAPER_SECTION5["n"], sensor=PAPER_SECTION5["sensor"], actuator=PAPER_SECTION5["actuator"],
-               mode=PAPER_SECTION5["mode"], sigma_per_s=5.0, load_element=PAPER_SECTION5["n"] - 1)
-PAPER_GAINS = (PAPER_SECTION5["F"], PAPER_SECTION5["T"])
+PAPER = Params(n=D.PAPER_N, sensor=D.PAPER_SENSOR, actuator=D.PAPER_ACTUATOR, mode=D.PAPER_MODE,
+               sigma_per_s=D.PAPER_SIGMA_PER_S, load_element=D.PAPER_N - 1)
+PAPER_GAINS = (D.PAPER_F_N_M, D.PAPER_T_N_S_M)  # as printed
 COLLOCATED = Params(n=10, sensor=9, actuator=9, load_element=9)
 LIMIT_N = 0.5  # the actuator force limit of step 7 [N]
 
@@ -64,11 +64,11 @@ def _modes_lines() -> list[str]:
     eb = core.euler_bernoulli_frequencies_hz(core.Beam(), n)
     consistent = _modes(COLLOCATED, "consistent").f_hz
     rows = ["| mode | paper Tab. 1 (Hz) | ours (Hz) | Euler–Bernoulli (Hz) |", "|---:|---:|---:|---:|"]
-    rows += [f"| {k + 1} | {fmt(PAPER_TAB1_HZ[k])} | {fmt(ours[k])} | {fmt(eb[k])} |" for k in range(4)]
+    rows += [f"| {k + 1} | {fmt(D.PAPER_TAB1_HZ[k])} | {fmt(ours[k])} | {fmt(eb[k])} |" for k in range(4)]
     return [f"Our N = {n} chain beside the paper's printed Tab. 1 (modes 1–4; all {n} under *All frequencies*):",
             "\n".join(rows),
             f"Mode 1 is {fmt(ours[0] / eb[0], 3)}× beam theory here (the paper's printed value "
-            f"{fmt(PAPER_TAB1_HZ[0] / eb[0], 3)}×): the paper's joint stiffness "
+            f"{fmt(D.PAPER_TAB1_HZ[0] / eb[0], 3)}×): the paper's joint stiffness "
             f"K_δ = 3EI/ΔL is 3× too stiff, so its frequencies tend to √3 = {fmt(math.sqrt(3), 4)}× "
             f"Euler–Bernoulli. With K_δ = EI/ΔL (*consistent*, Beam tab) mode 1 is {fmt(consistent[0], 4)} Hz.",
             "Move *Show mode*: mode n has n − 1 nodes; Explore › Model fidelity shows both kinds converging."]
@@ -78,7 +78,7 @@ def _designs():
     modes = _modes(PAPER)
     kw = dict(sensor=PAPER.sensor, actuator=PAPER.actuator, mode=PAPER.mode, sigma_per_s=PAPER.sigma_per_s)
     return (modes, core.design_pd(modes, **kw),
-            core.design_pd(modes, damping=core.Rayleigh(), **kw))
+            core.design_pd(modes, core.Rayleigh(), design_on="damped", **kw))
 
 
 def _paper_design() -> list[str]:
@@ -135,7 +135,7 @@ def _collocated() -> list[str]:
 
 def _placement() -> list[str]:
     p = COLLOCATED
-    m = placement_map(_modes(p), core.Rayleigh(), p.mode, p.sigma_per_s, workers=1)
+    m = placement_map(_modes(p), core.Rayleigh(), mode=p.mode, sigma_per_s=p.sigma_per_s, workers=1)
     stable = m.feasible & m.stable
     return [f"Where should sensor and actuator go? Press *Compute placement map*: the same target (mode 1, "
             f"σ = {fmt(p.sigma_per_s)} 1/s) designed for every (r, q) of N = {p.n}.",

@@ -12,6 +12,8 @@ import math
 import numpy as np
 from viser import uplot
 
+from beamavc_core import defaults as D
+
 from . import plots
 from .compute import Snapshot
 from .params import LABELS, METHODS, PRESETS, SCENARIOS, TABS, Params, ViewParams
@@ -54,7 +56,7 @@ class Panels:
         self.lesson_nav = gui.add_button_group("Lesson", ("◀ Back", "Next ▶", "Close"), visible=False)
         self.tabs: dict[str, object] = {}
         with self._tab("Beam"):
-            self.n = gui.add_slider(L["n"], 1, 200, 1, 10,
+            self.n = gui.add_slider(L["n"], D.MIN_ELEMENTS, D.MAX_ELEMENTS, 1, D.DEFAULT_ELEMENTS,
                                     hint="How many rigid elements the beam is cut into (1…200). Element 1 "
                                          "is at the clamp, element N at the free end.")
             self.stiffness = gui.add_dropdown(
@@ -64,9 +66,9 @@ class Panels:
             self.damping = gui.add_dropdown(
                 "Damping", _DAMPING, hint="Rayleigh damping C = αM + βK, given directly (the paper's α, β) "
                                           "or fitted to damping ratios ξ₁, ξ₂ of modes 1 and 2.")
-            self.alpha = gui.add_number(L["alpha_per_s"], 0.159, min=0.0, step=0.001,
+            self.alpha = gui.add_number(L["alpha_per_s"], D.ALPHA_PER_S, min=0.0, step=0.001,
                                         hint="Mass-proportional damping α (1/s); the paper's 0.159.")
-            self.beta = gui.add_number(L["beta_s"], 4.11e-5, min=0.0, step=1e-6,
+            self.beta = gui.add_number(L["beta_s"], D.BETA_S, min=0.0, step=1e-6,
                                        hint="Stiffness-proportional damping β (s); the paper's 4.11e-5.")
             self.xi1 = gui.add_number(L["xi1"], 0.01, min=0.0, step=0.001, visible=False,
                                       hint="Damping ratio of mode 1 (0.01 = 1 % of critical).")
@@ -104,9 +106,9 @@ class Panels:
             self.manual = gui.add_checkbox("Gains by hand", False,
                                            hint="Use F and T below instead of the pole-placement design "
                                                 "(they start from the current design).")
-            self.manual_F = gui.add_number(L["F"], 70.89, step=0.01, visible=False,
+            self.manual_F = gui.add_number(L["F"], D.PAPER_F_N_M, step=0.01, visible=False,
                                            hint="Proportional gain F: force per metre of sensor displacement.")
-            self.manual_T = gui.add_number(L["T"], 20.71, step=0.01, visible=False,
+            self.manual_T = gui.add_number(L["T"], D.PAPER_T_N_S_M, step=0.01, visible=False,
                                            hint="Derivative gain T: force per m/s of sensor velocity.")
             self.design_md = gui.add_markdown("")
             self.verdict_md = gui.add_markdown("")
@@ -136,9 +138,10 @@ class Panels:
             self.method = gui.add_dropdown(L["method"], tuple(METHODS),
                                            hint="Newmark's average acceleration (as the paper) or the exact "
                                                 "solution of the linear equations.")
-            self.newmark_dt = gui.add_number(L["newmark_dt_s"], 1e-4, min=1e-6, max=1e-3, step=1e-5,
+            self.newmark_dt = gui.add_number(L["newmark_dt_s"], D.DT_S, min=D.DASHBOARD_DT_RANGE_S[0],
+                                             max=D.DASHBOARD_DT_RANGE_S[1], step=1e-5,
                                              hint="Newmark time step (1e-6…1e-3 s); the paper's 1e-4 s.")
-            self.duration = gui.add_slider(L["duration_s"], 0.2, 5.0, 0.1, 1.0,
+            self.duration = gui.add_slider(L["duration_s"], *D.DASHBOARD_DURATION_RANGE_S, 0.1, D.DURATION_S,
                                            hint="Simulated time. 3 s shows the paper's design's spillover.")
             self.force_limit = gui.add_number(
                 L["force_limit_n"], 0.0, min=0.0, step=0.5,
@@ -234,7 +237,7 @@ class Panels:
             scenario=SCENARIOS.get(self.scenario.value, str(self.scenario.value)), force_n=v(self.force),
             load_element=element_index(self.load_element.value), frequency_hz=v(self.frequency),
             method=METHODS.get(self.method.value, str(self.method.value)), newmark_dt_s=v(self.newmark_dt),
-            design_on_damped=bool(self.design_damped.value), duration_s=v(self.duration),
+            design_on="damped" if self.design_damped.value else "undamped", duration_s=v(self.duration),
             force_limit_n=None if limit == 0 else limit)
 
     def read_view(self, current: ViewParams) -> ViewParams:
@@ -275,7 +278,7 @@ class Panels:
         self.omega_auto.value = p.omega_rad_s is None
         if p.omega_rad_s is not None:
             self.omega.value = p.omega_rad_s
-        self.design_damped.value = p.design_on_damped
+        self.design_damped.value = p.design_on == "damped"
         self.manual.value = p.gains is not None
         if p.gains is not None:
             self.manual_F.value, self.manual_T.value = p.gains

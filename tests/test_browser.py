@@ -1,90 +1,24 @@
-"""Browser tests: the real app in a subprocess, driven by headless Chromium via Playwright."""
+"""Browser tests: the real app in a subprocess, driven by headless Chromium via Playwright.
+
+Every wait polls a condition with a deadline (tests/browser.py); nothing sleeps a fixed time.
+"""
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-import time
 from io import BytesIO
 from pathlib import Path
 
 import numpy as np
 import pytest
+from playwright.sync_api import expect
 
-from .conftest import free_port
+from .browser import (PANEL_LEFT_PX, blue_beam_mask, chromium, lab_page, poll_value, running_app,
+                      screenshot_rgb, set_number, wait_for_blue_beam, wait_text)
 
-CHROMIUM = "/usr/bin/chromium"
-ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-        "--disable-background-networking", "--disable-component-update", "--disable-sync"]
-ROOT = Path(__file__).resolve().parents[1]
-VIEWPORT = {"width": 1500, "height": 950}
-PANEL_LEFT_PX = 1090  # the GUI panel's left edge in VIEWPORT
-BEAM_REGION = (150, 150, PANEL_LEFT_PX, 700)  # left, top, right, bottom: the 3D view beside the panel
-
-pytestmark = pytest.mark.skipif(not os.path.exists(CHROMIUM), reason=f"{CHROMIUM} is not installed")
-
-
-@pytest.fixture(scope="module")
-def url():
-    port = free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "app", "--port", str(port)], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    deadline = time.monotonic() + 60
-    for line in proc.stdout:
-        if "open http" in line or time.monotonic() > deadline:
-            break
-    assert proc.poll() is None, "the app exited"
-    yield f"http://127.0.0.1:{port}"
-    proc.terminate()
-    proc.wait(timeout=10)
-    proc.stdout.close()
-
-
-@pytest.fixture(scope="module")
-def browser():
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        yield b
-        b.close()
-
-
-def open_lab(browser, url):
-    page = browser.new_page(viewport=VIEWPORT)
-    errors = []
-    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-    page.on("pageerror", lambda e: errors.append(str(e)))
-    page.goto(url)
-    page.get_by_text("N elements").first.wait_for(timeout=90000)  # a loaded machine: generous deadlines
-    page.get_by_text("Lesson 1 of").first.wait_for(timeout=90000)
-    return page, errors
-
-
-def show_tab(page, tab: str):
-    """Click a tab of the tab bar and wait for its intro line (a DOM click: toasts may cover the bar)."""
-    page.get_by_role("button", name=tab, exact=True).first.dispatch_event("click")
-    page.get_by_text(f"{tab} —").first.wait_for(timeout=15000)
-
-
-def set_number(page, label: str, value: str):
-    """Type into the number box that viser shows beside a slider or number input."""
-    target = page.locator("label", has_text=label).first.get_attribute("for")
-    box = page.locator(f"[id='{target}']")
-    if box.evaluate("e => e.tagName") != "INPUT":
-        box = box.locator("xpath=..").locator("input:not([type=hidden])").first
-    box.fill(value)
-    box.press("Enter")
-
-
-def beam_pixels(page) -> np.ndarray:
-    from PIL import Image
-
-    png = page.screenshot(animations="disabled")
-    return np.asarray(Image.open(BytesIO(png)).convert("RGB").crop(BEAM_REGION), dtype=float)
-
-
+BEAM_REGION = (slice(150, 700), slice(150, PANEL_LEFT_PX))  # rows, columns: the 3D view beside the panel
+# viser 1.1.1's own drag handler logs this Chromium notice on pointer drags; nothing else may
+PASSIVE_NOTICE = "preventDefault inside passive event listener"
+FIRST_SCREEN = "Lesson 1 of"  # the lesson box of the first screen (the Beam tab)
 TAB_INPUTS = {  # labels that belong to one tab only
     "Beam": ("N elements", "Joint stiffness", "Damping"),
     "Modes": ("Show mode",),
@@ -94,25 +28,22 @@ TAB_INPUTS = {  # labels that belong to one tab only
 }
 
 
-def test_tabs_switch_and_show_only_their_inputs(browser, url):
-    from playwright.sync_api import expect
+@pytest.fixture(scope="module")
+def url():
+    with running_app() as app:
+        yield app.url
 
-    page, errors = open_lab(browser, url)
-    for tab in ("Modes", "Control", "Simulate", "Explore", "Lesson", "Beam"):
-        show_tab(page, tab)
-        for other, labels in TAB_INPUTS.items():
-            for label in labels:
-                expect(page.locator("label", has_text=label)).to_have_count(1 if other == tab else 0)
-    show_tab(page, "Simulate")
-    for button in ("▶ Play", "❚❚ Pause", "↺ Reset"):
-        assert page.get_by_role("button", name=button).count() == 1
-    assert page.locator("h3", has_text="Closed loop").count() == 0  # the verdict lives in the Control tab
-    show_tab(page, "Modes")
-    assert page.locator("h3", has_text="Closed loop").count() == 0
-    show_tab(page, "Control")
-    expect(page.locator("h3", has_text="Closed loop STABLE")).to_have_count(1)
-    assert errors == []
-    page.close()
+
+@pytest.fixture(scope="module")
+def browser():
+    with chromium() as b:
+        yield b
+
+
+def show_tab(page, tab: str) -> None:
+    """Click a tab of the tab bar (a DOM click: notifications can cover the bar) and wait for it."""
+    page.get_by_role("button", name=tab, exact=True).first.dispatch_event("click")
+    wait_text(page, f"{tab} —")
 
 
 def number_box(page, label: str):
@@ -123,128 +54,137 @@ def number_box(page, label: str):
     return box
 
 
-def test_lesson_steps_set_the_inputs_and_the_tab(browser, url):
-    from playwright.sync_api import expect
+def beam_view(img: np.ndarray) -> np.ndarray:
+    return img[BEAM_REGION].astype(float)
 
-    page, errors = open_lab(browser, url)
-    show_tab(page, "Lesson")
-    page.get_by_role("button", name="3 · The paper's design").click()
-    page.get_by_text("Lesson 3 of 7").first.wait_for(timeout=15000)
-    page.get_by_text("Control —").first.wait_for(timeout=15000)
-    expect(number_box(page, "Sensor r")).to_have_value("5")
-    expect(number_box(page, "Actuator q")).to_have_value("1")
-    page.get_by_text("F = 70.89 N/m, T = 20.71 N s/m").first.wait_for(timeout=15000)
-    page.get_by_role("button", name="Next ▶").click()
-    page.get_by_text("Lesson 4 of 7").first.wait_for(timeout=15000)
-    page.get_by_text("Simulate —").first.wait_for(timeout=15000)
-    expect(number_box(page, "Duration (s)")).to_have_value("3")
-    page.get_by_text("(playing)").first.wait_for(timeout=30000)  # the step plays the spillover
-    page.get_by_role("button", name="◀ Back").click()
-    page.get_by_text("Lesson 3 of 7").first.wait_for(timeout=15000)
-    page.get_by_text("Control —").first.wait_for(timeout=15000)
-    assert errors == []
-    page.close()
+
+def changed_fraction(a: np.ndarray, b: np.ndarray) -> float:
+    """Fraction of the 3D view's pixels that differ by more than 30 in some channel."""
+    return float((np.abs(beam_view(a) - beam_view(b)).max(axis=2) > 30).mean())
+
+
+def test_tabs_switch_and_show_only_their_inputs(browser, url):
+    with lab_page(browser, url, FIRST_SCREEN) as (page, errors):
+        for tab in ("Modes", "Control", "Simulate", "Explore", "Lesson", "Beam"):
+            show_tab(page, tab)
+            for other, labels in TAB_INPUTS.items():
+                for label in labels:
+                    expect(page.locator("label", has_text=label)).to_have_count(1 if other == tab else 0)
+        show_tab(page, "Simulate")
+        for button in ("▶ Play", "❚❚ Pause", "↺ Reset"):
+            assert page.get_by_role("button", name=button).count() == 1
+        wait_for_blue_beam(page)  # the scene is drawn too: the page has done all its first work
+        assert page.locator("h3", has_text="Closed loop").count() == 0  # the verdict is the Control tab's
+        show_tab(page, "Modes")
+        assert page.locator("h3", has_text="Closed loop").count() == 0
+        show_tab(page, "Control")
+        expect(page.locator("h3", has_text="Closed loop STABLE")).to_have_count(1)
+        assert errors == []
+
+
+def test_lesson_steps_set_the_inputs_and_the_tab(browser, url):
+    with lab_page(browser, url, FIRST_SCREEN) as (page, errors):
+        show_tab(page, "Lesson")
+        page.get_by_role("button", name="3 · The paper's design").dispatch_event("click")
+        wait_text(page, "Lesson 3 of 7")
+        wait_text(page, "Control —")
+        expect(number_box(page, "Sensor r")).to_have_value("5")
+        expect(number_box(page, "Actuator q")).to_have_value("1")
+        wait_text(page, "F = 70.89 N/m, T = 20.71 N s/m")
+        page.get_by_role("button", name="Next ▶").dispatch_event("click")
+        wait_text(page, "Lesson 4 of 7")
+        wait_text(page, "Simulate —")
+        expect(number_box(page, "Duration (s)")).to_have_value("3")
+        wait_text(page, "(playing)")  # the step plays the spillover
+        page.get_by_role("button", name="◀ Back").dispatch_event("click")
+        wait_text(page, "Lesson 3 of 7")
+        wait_text(page, "Control —")
+        assert errors == []
 
 
 def test_png_and_gif_downloads(browser, url):
     from PIL import Image
 
-    page, errors = open_lab(browser, url)
-    show_tab(page, "Simulate")
-    with page.expect_download(timeout=60000) as png:
-        page.get_by_role("button", name="3D view (PNG)").click()
-    data = Path(png.value.path()).read_bytes()
-    assert data[:8] == b"\x89PNG\r\n\x1a\n" and png.value.suggested_filename.endswith(".png")
-    img = Image.open(BytesIO(data))
-    assert img.size[0] > 300 and np.asarray(img.convert("RGB")).std() > 5  # not blank
-    with page.expect_download(timeout=180000) as gif:
-        page.get_by_role("button", name="Animation (GIF)").click()
-    anim = Image.open(BytesIO(Path(gif.value.path()).read_bytes()))
-    assert anim.format == "GIF" and anim.n_frames >= 10 and anim.size[0] <= 640
-    frames = []
-    for k in (0, anim.n_frames // 3):
-        anim.seek(k)
-        frames.append(np.asarray(anim.convert("RGB"), dtype=float))
-    assert np.abs(frames[0] - frames[1]).max() > 30  # the beams moved between frames
-    assert errors == []
-    page.close()
+    with lab_page(browser, url, FIRST_SCREEN) as (page, errors):
+        show_tab(page, "Simulate")
+        wait_for_blue_beam(page)
+        with page.expect_download() as png:
+            page.get_by_role("button", name="3D view (PNG)").dispatch_event("click")
+        data = Path(png.value.path()).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and png.value.suggested_filename.endswith(".png")
+        with Image.open(BytesIO(data)) as img:
+            assert img.size[0] > 300 and np.asarray(img.convert("RGB")).std() > 5  # not blank
+        with page.expect_download() as gif:
+            page.get_by_role("button", name="Animation (GIF)").dispatch_event("click")
+        with Image.open(BytesIO(Path(gif.value.path()).read_bytes())) as anim:
+            assert anim.format == "GIF" and anim.n_frames >= 10 and anim.size[0] <= 640
+            frames = []
+            for k in (0, anim.n_frames // 3):
+                anim.seek(k)
+                frames.append(np.asarray(anim.convert("RGB"), dtype=float))
+        assert np.abs(frames[0] - frames[1]).max() > 30  # the beams moved between frames
+        assert errors == []
 
 
 def test_moving_n_and_r_changes_readouts(browser, url):
-    page, errors = open_lab(browser, url)
-    assert page.get_by_text("N = 10, joint stiffness").count() == 1
-    set_number(page, "N elements", "5")
-    page.get_by_text("N = 5, joint stiffness").wait_for(timeout=10000)
-    show_tab(page, "Control")
-    page.get_by_text("r = 5, q = 5, d = 1").wait_for(timeout=10000)
-    set_number(page, "Sensor r", "2")
-    page.get_by_text("r = 2, q = 5, d = 1").wait_for(timeout=10000)
-    assert errors == []
-    page.close()
+    with lab_page(browser, url, FIRST_SCREEN) as (page, errors):
+        wait_text(page, "N = 10, joint stiffness")
+        set_number(page, "N elements", "5")
+        wait_text(page, "N = 5, joint stiffness")
+        show_tab(page, "Control")  # r and q stayed at the tip (the first screen is collocated)
+        wait_text(page, "r = 5, q = 5, d = 1")
+        set_number(page, "Sensor r", "2")
+        wait_text(page, "r = 2, q = 5, d = 1")
+        assert errors == []
 
 
 def test_each_browser_has_its_own_laboratory(browser, url):
-    first, _ = open_lab(browser, url)
-    second, _ = open_lab(browser, url)
-    set_number(first, "N elements", "4")
-    first.get_by_text("N = 4, joint stiffness").wait_for(timeout=10000)
-    second.wait_for_timeout(500)
-    assert second.get_by_text("N = 10, joint stiffness").count() == 1
-    first.close()
-    second.close()
+    with lab_page(browser, url, FIRST_SCREEN) as (first, _), lab_page(browser, url, FIRST_SCREEN) as (second, _):
+        set_number(first, "N elements", "4")
+        wait_text(first, "N = 4, joint stiffness")
+        # the second browser then makes its own change; once it shows that, a shared laboratory
+        # would have shown the first one's change there and this one's in the first browser
+        set_number(second, "N elements", "6")
+        wait_text(second, "N = 6, joint stiffness")
+        assert second.get_by_text("N = 4, joint stiffness").count() == 0
+        assert first.get_by_text("N = 4, joint stiffness").count() == 1
+        assert first.get_by_text("N = 6, joint stiffness").count() == 0
 
 
 def test_simulate_moves_the_beam(browser, url, tmp_path):
-    """Play the Fig. 7 preset: the beams move. BEAMAVC_UPDATE_SCREENSHOT=1 also refreshes
-    the README's assets/screenshot.png from this page."""
-    page, errors = open_lab(browser, url)
-    show_tab(page, "Simulate")
-    page.get_by_text("F = 4.481 N/m").first.wait_for(timeout=10000)
-    page.wait_for_timeout(800)
-    before = beam_pixels(page)
-    assert before.std() > 5, "the 3D view is blank"
-    set_number(page, "Playback speed (log₁₀)", "-1.5")
-    page.get_by_role("button", name="▶ Play").click()
-    page.wait_for_timeout(1500)
-    page.get_by_role("button", name="❚❚ Pause").click()
-    page.wait_for_timeout(500)
-    after = beam_pixels(page)
-    changed = np.abs(after - before).max(axis=2) > 30
-    assert changed.mean() > 0.001, "the beam did not move"
-    assert after.std() > 5
-    for close in page.locator(".mantine-Notification-closeButton").all():
-        close.click()
-    shot = ROOT / "assets" / "screenshot.png" if os.environ.get("BEAMAVC_UPDATE_SCREENSHOT") else tmp_path / "shot.png"
-    page.screenshot(path=str(shot), animations="disabled")
-    assert errors == []
-    page.close()
+    """Play the first screen's design in the Simulate tab: the beams move. (assets/ are refreshed by
+    benchmarks/bench_browser.py --screenshots.)"""
+    with lab_page(browser, url, FIRST_SCREEN) as (page, errors):
+        show_tab(page, "Simulate")
+        wait_text(page, "F = 4.481 N/m")
+        before = wait_for_blue_beam(page)
+        assert beam_view(before).std() > 5, "the 3D view is blank"
+        set_number(page, "Playback speed (log₁₀)", "-1.5")
+        page.get_by_role("button", name="▶ Play").click()
+        after = poll_value(lambda: screenshot_rgb(page), lambda img: changed_fraction(img, before) > 0.001,
+                           what="the beam to move (> 0.1 % of the 3D view's pixels changed)", page=page,
+                           interval_s=0.25, describe=lambda img: f"{changed_fraction(img, before):.5f} changed")
+        page.get_by_role("button", name="❚❚ Pause").click()
+        wait_text(page, "(paused)")
+        assert beam_view(after).std() > 5
+        page.screenshot(path=str(tmp_path / "shot.png"), animations="disabled")
+        assert errors == []
 
 
 def test_dragging_the_beam_bends_it_and_letting_go_plays(browser, url):
     """A real pointer drag on the blue (AVC on) beam: it bends while held, then rings."""
-    from PIL import Image
-
-    page, errors = open_lab(browser, url)
-    show_tab(page, "Simulate")
-    time.sleep(1.0)
-    img = np.asarray(Image.open(BytesIO(page.screenshot())).convert("RGB")).astype(int)
-    blue = (np.abs(img[..., 0] - 50) < 40) & (np.abs(img[..., 1] - 125) < 40) & (img[..., 2] > 160)
-    blue[:, PANEL_LEFT_PX:] = False  # not the GUI panel
-    ys, xs = np.nonzero(blue)
-    assert ys.size > 100, "the blue beam is not on screen"
-    upper = ys < ys.min() + 0.35 * (ys.max() - ys.min())
-    x0, y0 = int(np.median(xs[upper])), int(np.median(ys[upper]))
-    before = beam_pixels(page)
-    page.mouse.move(x0, y0)
-    page.mouse.down()
-    for k in range(1, 11):
-        page.mouse.move(x0 + 8 * k, y0)
-        time.sleep(0.05)
-    time.sleep(0.5)
-    held = beam_pixels(page)
-    assert np.abs(held - before).mean() > 0.5, "the beam did not bend while dragged"
-    page.mouse.up()
-    page.get_by_text("(playing)").first.wait_for(timeout=15000)
-    # viser 1.1.1's own drag handler logs this Chromium notice on pointer drags; nothing else may
-    assert not [e for e in errors if "preventDefault inside passive event listener" not in e], errors
-    page.close()
+    with lab_page(browser, url, FIRST_SCREEN) as (page, errors):
+        show_tab(page, "Simulate")
+        before = wait_for_blue_beam(page)
+        ys, xs = np.nonzero(blue_beam_mask(before))
+        upper = ys < ys.min() + 0.35 * (ys.max() - ys.min())
+        x0, y0 = int(np.median(xs[upper])), int(np.median(ys[upper]))
+        page.mouse.move(x0, y0)
+        page.mouse.down()
+        page.mouse.move(x0 + 80, y0, steps=10)
+        poll_value(lambda: screenshot_rgb(page), lambda img: np.abs(beam_view(img) - beam_view(before)).mean() > 0.5,
+                   what="the beam to bend while dragged", page=page, interval_s=0.25,
+                   describe=lambda img: f"mean change {np.abs(beam_view(img) - beam_view(before)).mean():.3f}")
+        page.mouse.up()
+        wait_text(page, "(playing)")
+        assert not [e for e in errors if PASSIVE_NOTICE not in e], errors
