@@ -14,7 +14,7 @@ from .browser import chromium, new_page, open_lab, reveal, running_app, wait_tex
 
 LOCAL_HOSTS = {"127.0.0.1", "localhost", "::1", "[::1]"}
 DOWNLOADS = ("Download design (JSON)", "Download modes (CSV)", "Download simulation (CSV)")
-DOWNLOADS_FOLDERS = ("Explore", "Export and load")  # the tab and the folder that hold them
+DOWNLOADS_FOLDERS = ("Export and load",)  # the folder in the Explore tab that holds them
 FIRST_SCREEN = "Lesson 1 of"  # the lesson box of the first screen
 
 
@@ -47,6 +47,7 @@ def show_tab(page, tab: str) -> None:
 def download_each(page) -> list[str]:
     """Click every export button; each must stream its file to the browser. Returns the file names."""
     names = []
+    show_tab(page, "Explore")
     for name in DOWNLOADS:
         button = reveal(page, page.get_by_role("button", name=name), *DOWNLOADS_FOLDERS)
         links = page.locator("a[download]")
