@@ -15,6 +15,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # the browser-test helpers in tests/browser.py
+from tests.browser import number_box  # noqa: E402
 CHROMIUM = "/usr/bin/chromium"
 TABS = ("Beam", "Modes", "Control", "Simulate", "Explore", "Lesson")
 SIZES = ((1600, 1000), (1280, 720))
@@ -42,14 +44,6 @@ def show_tab(page, tab: str) -> None:
     page.get_by_role("button", name=tab, exact=True).first.dispatch_event("click")
     page.get_by_text(f"{tab} —").first.wait_for(timeout=15000)
     page.wait_for_timeout(300)  # the plots lay out after their container appears
-
-
-def number_box(page, label: str):
-    target = page.locator("label", has_text=label).first.get_attribute("for")
-    box = page.locator(f"[id='{target}']")
-    if box.evaluate("e => e.tagName") != "INPUT":
-        box = box.locator("xpath=..").locator("input:not([type=hidden])").first
-    return box
 
 
 def change_ms(page, label: str, value: str, expect: str) -> float:

@@ -190,12 +190,18 @@ def reveal(page, target, *headers: str, timeout_s: float = DEADLINE_S):
     return target
 
 
-def set_number(page, label: str, value: str) -> None:
-    """Type into the number box that viser shows beside a slider or number input, then Enter."""
+def number_box(page, label: str):
+    """The number box that viser shows beside a slider or number input labelled `label`."""
     target = page.locator("label", has_text=label).first.get_attribute("for")
     box = page.locator(f"[id='{target}']")
     if box.evaluate("e => e.tagName") != "INPUT":
         box = box.locator("xpath=..").locator("input:not([type=hidden])").first
+    return box
+
+
+def set_number(page, label: str, value: str) -> None:
+    """Type into the number box beside a slider or number input, then Enter."""
+    box = number_box(page, label)
     box.fill(value)
     box.press("Enter")
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from playwright.sync_api import expect
 
-from .browser import (PANEL_LEFT_PX, blue_beam_mask, chromium, lab_page, poll_value, running_app,
+from .browser import (PANEL_LEFT_PX, blue_beam_mask, chromium, lab_page, number_box, poll_value, running_app,
                       screenshot_rgb, set_number, wait_for_blue_beam, wait_text)
 
 BEAM_REGION = (slice(150, 700), slice(150, PANEL_LEFT_PX))  # rows, columns: the 3D view beside the panel
@@ -44,14 +44,6 @@ def show_tab(page, tab: str) -> None:
     """Click a tab of the tab bar (a DOM click: notifications can cover the bar) and wait for it."""
     page.get_by_role("button", name=tab, exact=True).first.dispatch_event("click")
     wait_text(page, f"{tab} —")
-
-
-def number_box(page, label: str):
-    target = page.locator("label", has_text=label).first.get_attribute("for")
-    box = page.locator(f"[id='{target}']")
-    if box.evaluate("e => e.tagName") != "INPUT":
-        box = box.locator("xpath=..").locator("input:not([type=hidden])").first
-    return box
 
 
 def beam_view(img: np.ndarray) -> np.ndarray:
