@@ -6,6 +6,7 @@ update, so eigen-decompositions stay accurate up to N = 200.
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
@@ -13,6 +14,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from . import _validate as v
+from . import secular
 from .damping import Rayleigh, modal_decay
 from .modal import ModalResult
 
@@ -109,11 +111,28 @@ def _open_loop_eigensystem(modes: ModalResult, damping: Rayleigh | None) -> Eige
     return Eigensystem(lam, X)
 
 
+DENSE = os.environ.get("BEAMAVC_DENSE_EIG", "") == "1"  # LAPACK only (benchmarks compare both)
+
+
+def structured_eigensystem(modes: ModalResult, damping: Rayleigh | None, sensor: int,
+                           actuator: int, F: float, T: float) -> Eigensystem:
+    """A0 + b kᵀ by the checked O(N²) solver (`secular`), LAPACK where a check fails or DENSE."""
+    r, q = v.index("sensor", sensor, modes.n), v.index("actuator", actuator, modes.n)
+    F, T = gains(F, T)
+    if not DENSE:
+        w, V = modes.omega_rad_s, modes.shapes
+        lam, X, _ = secular.loop_spectrum(w, modal_decay(w, damping), V[r], V[q], F, T)
+        if lam is not None:
+            return Eigensystem(lam, X)
+        secular.count_fallback()
+    return Eigensystem(*sla.eig(closed_loop_matrix(modes, damping, sensor, actuator, F, T),
+                                check_finite=False))
+
+
 @lru_cache(maxsize=8)
 def loop_eigensystem(modes: ModalResult, damping: Rayleigh | None, sensor: int, actuator: int,
                      F: float, T: float) -> Eigensystem:
     """Eigen-decomposition of A0 + b kᵀ (cached: the dashboard asks for poles and responses)."""
     if F == 0.0 and T == 0.0:
         return _open_loop_eigensystem(modes, damping)
-    return Eigensystem(*sla.eig(closed_loop_matrix(modes, damping, sensor, actuator, F, T),
-                                check_finite=False))
+    return structured_eigensystem(modes, damping, sensor, actuator, F, T)

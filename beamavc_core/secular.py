@@ -1,0 +1,222 @@
+"""The closed-loop spectrum of the rank-one PD loop in O(N²) per loop, every result checked.
+
+In scaled modal coordinates A_cl = A0 + b kᵀ (`state.feedback_vectors`): A0 is block-diagonal,
+mode n's block [[0, ω_n], [−ω_n, −2σ_n]] with characteristic polynomial P_n(s) = (s − a_n)(s − b_n),
+b = [0; V[q]] and k = −[F V[r]/ω; T V[r]]. The determinant lemma gives
+
+    det(sI − A_cl) = Π_n P_n(s) · (1 + (F + T s) Σ_n K_n / P_n(s)),   K_n = v_rn v_qn,
+
+a monic polynomial of degree 2N. Its roots are found by Aberth–Ehrlich iteration started at the
+open-loop roots; each iterate evaluates the factor of its home mode h (the largest 1/|P_m|)
+g_h = P_h + R (K_h + P_h S_h), R = F + T s, S_h = Σ_{m≠h} K_m / P_m, which has no cancellation as
+s → a_h (a mode with K_h = 0 keeps its open-loop root exactly). Iterates whose step is far below
+the distance to their neighbours are frozen (deflated). Right eigenvectors are (λI − A0)⁻¹ b up
+to scale, in two scalings (one valid when v_qh = 0, one when v_rh = 0); the one with the smaller
+residual is kept.
+
+Checks on every result: relative residual of g_h at each root, ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖)
+evaluated in O(N), distinct roots, conjugate pairs, and the traces Σλ = tr A_cl and Σ 1/λ =
+tr A_cl⁻¹. A failure means the caller uses LAPACK; `FALLBACKS` counts those.
+"""
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+MAX_SWEEPS = 40
+FREEZE = 1e-6          # freeze after a step below FREEZE × the distance to the nearest other root
+STEP_TOL = 2e-16       # … or below STEP_TOL × |s|
+RESIDUAL_TOL = 1e-12   # |g_h| relative to its terms' size and to |s g_h'|
+VECTOR_TOL = 1e-11     # ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖)
+DISTINCT_TOL = 1e-11   # two roots closer than this (relative) count as one root found twice
+TRACE_TOL = 1e-10      # Σλ and Σ1/λ against the traces, relative to Σ|λ| and Σ1/|λ|
+REAL_TOL = 1e-13       # |Im λ| / |λ| below which a root is real
+
+FALLBACKS = 0          # dense LAPACK solves after a failed check (the benchmarks read it)
+_lock = threading.Lock()
+
+
+def count_fallback() -> None:
+    """One more dense solve (thread-safe)."""
+    global FALLBACKS
+    with _lock:
+        FALLBACKS += 1
+
+
+def open_loop_roots(omega: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(a, b): the roots −σ ± √(σ² − ω²) of each P_n (a: Im ≥ 0, or the slower real root)."""
+    root = np.sqrt((sigma ** 2 - omega ** 2).astype(complex))
+    return -sigma + root, -sigma - root
+
+
+def _factor(z, res, F, T, a, b):
+    """At iterates z (M,) with residue rows res (M, N) and gains F, T (M,) or scalars:
+    (home, g_h, g_h', Σ_{m≠h} P_m'/P_m, P_h, S_h, 1/P with the home column 0, size of g_h's terms)."""
+    rows = np.arange(z.size)
+    zz = z[:, None]
+    P = (zz - a) * (zz - b)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / P
+    mag = inv.real ** 2 + inv.imag ** 2
+    mag[np.isnan(mag)] = np.inf
+    home = np.argmax(mag, axis=1)
+    Ph = P[rows, home]
+    dPh = 2.0 * z - (a[home] + b[home])
+    inv[rows, home] = 0.0
+    apb = a + b
+    q = res * inv
+    qi = q * inv
+    S = q.sum(axis=1)
+    dS = -(2.0 * z * qi.sum(axis=1) - qi @ apb)
+    L = 2.0 * z * inv.sum(axis=1) - inv @ apb
+    R = F + T * z
+    kh = res[rows, home]
+    base = kh + Ph * S
+    g = Ph + R * base
+    dg = dPh + T * base + R * (dPh * S + Ph * dS)
+    # the terms' sizes, and the change of g over a rounding-sized move of s
+    size = (np.abs(Ph) + np.abs(R) * (np.abs(kh) + np.abs(Ph) * np.abs(q).sum(axis=1))
+            + np.abs(z) * np.abs(dg))
+    return home, g, dg, L, Ph, S, inv, size
+
+
+def aberth(a, b, res, F, T, max_sweeps: int = MAX_SWEEPS):
+    """Roots of many loops on one A0: res (C, N), F, T (C,) → (C, 2N) roots; a row is NaN where
+    the iteration did not converge within max_sweeps."""
+    c, n = res.shape
+    start = np.concatenate([a, b])
+    near = np.abs(start[:, None] - start[None, :])
+    near[np.arange(2 * n), np.arange(2 * n)] = np.inf
+    # a tiny asymmetric shift lets a conjugate pair split into two real roots
+    shift = 1e-7 * np.minimum(near.min(axis=1), np.abs(start)) * np.exp(1j * np.linspace(0.3, 2.8, 2 * n))
+    z = np.repeat(start[None, :], c, axis=0)
+    z = np.where(np.concatenate([res, res], axis=1) != 0.0, z + shift, z)
+    cell, idx = (x.ravel() for x in np.meshgrid(np.arange(c), np.arange(2 * n), indexing="ij"))
+    F, T = np.asarray(F, dtype=float), np.asarray(T, dtype=float)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        for _ in range(max_sweeps):
+            zi = z[cell, idx]
+            _, g, dg, L, *_ = _factor(zi, res[cell], F[cell], T[cell], a, b)
+            newton = g / (dg + L * g)
+            diff = zi[:, None] - z[cell]
+            diff[np.arange(zi.size), idx] = np.inf
+            w = newton / (1.0 - newton * (1.0 / diff).sum(axis=1))
+            w = np.where(np.isfinite(w), w, newton)
+            bad = ~np.isfinite(w)
+            w[bad] = 0.0
+            z[cell, idx] = zi - w
+            dmin = np.sqrt((diff.real ** 2 + diff.imag ** 2).min(axis=1))
+            keep = (np.abs(w) > FREEZE * dmin) & (np.abs(w) > STEP_TOL * np.abs(zi)) | bad
+            if bad.any():
+                z[cell[bad]] = np.nan
+                keep &= ~np.isnan(z[cell, idx])
+            cell, idx = cell[keep], idx[keep]
+            if not cell.size:
+                return z
+    z[np.unique(cell)] = np.nan
+    return z
+
+
+def pair_conjugates(z: np.ndarray):
+    """(upper, real) roots of a real polynomial from all 2N roots z, or None if they do not
+    come in conjugate pairs; upper: Im > 0, the mean of each root and its partner's conjugate."""
+    tol = REAL_TOL * np.abs(z)
+    up, lo, re = z[z.imag > tol], z[z.imag < -tol], z[np.abs(z.imag) <= tol].real
+    if up.size != lo.size:
+        return None
+    if up.size:
+        cost = np.abs(up[:, None] - np.conj(lo)[None, :])
+        i, j = linear_sum_assignment(cost)
+        if np.any(cost[i, j] > 1e-8 * np.abs(up[i])):
+            return None
+        up = 0.5 * (up[i] + np.conj(lo[j]))
+    return up, re
+
+
+def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b):
+    """Unit right eigenvectors (2N, M) of A_cl for roots lam (M,), their relative residuals
+    ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖), and the relative residuals of g_h at lam."""
+    res = v_r * v_q
+    m = lam.size
+    rows = np.arange(m)
+    home, g, _, _, Ph, S, inv, size = _factor(lam, np.broadcast_to(res, (m, res.size)), F, T, a, b)
+    R = F + T * lam
+    coef_a = v_q * Ph[:, None] * inv
+    coef_a[rows, home] = v_q[home]
+    coef_b = -(R * v_r[home])[:, None] * v_q * inv
+    coef_b[rows, home] = 1.0 + R * S
+    norm_a = np.sqrt(2.0 * omega ** 2 + 4.0 * sigma ** 2).max()
+    norm_a += np.linalg.norm(v_q) * np.hypot(np.linalg.norm(F * v_r / omega), np.linalg.norm(T * v_r))
+    best, best_err = None, None
+    for coef in (coef_a, coef_b):
+        top, bot = coef * omega, coef * lam[:, None]
+        scale = np.sqrt((np.abs(top) ** 2).sum(axis=1) + (np.abs(bot) ** 2).sum(axis=1))
+        scale = np.where(scale > 0, scale, 1.0)
+        top, bot = top / scale[:, None], bot / scale[:, None]
+        kx = -(top @ (F * v_r / omega) + bot @ (T * v_r))
+        r_top = omega * bot - lam[:, None] * top
+        r_bot = -omega * top - 2.0 * sigma * bot + v_q * kx[:, None] - lam[:, None] * bot
+        err = np.sqrt((np.abs(r_top) ** 2).sum(axis=1) + (np.abs(r_bot) ** 2).sum(axis=1)) / norm_a
+        err = np.where(np.isfinite(err), err, np.inf)
+        X = np.concatenate([top, bot], axis=1).T
+        if best is None:
+            best, best_err = X, err
+        else:
+            pick = err < best_err
+            best[:, pick], best_err = X[:, pick], np.where(pick, err, best_err)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        secular = np.abs(g) / size
+    return best, best_err, np.where(np.isfinite(secular), secular, np.inf)
+
+
+def _traces_agree(lam, omega, sigma, res, F, T) -> bool:
+    """Σλ = tr A_cl = −Σ2σ − T ΣK, and Σ1/λ = tr A_cl⁻¹ = −p'(0)/p(0)."""
+    trace = -2.0 * sigma.sum() - T * res.sum()
+    if abs(lam.sum() - trace) > TRACE_TOL * np.abs(lam).sum():
+        return False
+    w2 = omega ** 2
+    H0, dH0 = np.sum(res / w2), -np.sum(res * 2.0 * sigma / w2 ** 2)
+    f0 = 1.0 + F * H0
+    if f0 == 0.0:
+        return True  # a root at s = 0: Σ1/λ undefined; the other checks stand
+    inv_trace = -(np.sum(2.0 * sigma / w2) + (T * H0 + F * dH0) / f0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        recip = 1.0 / lam
+    return bool(abs(recip.sum() - inv_trace) <= TRACE_TOL * np.abs(recip).sum())
+
+
+def loop_spectrum(omega, sigma, v_r, v_q, F: float, T: float):
+    """(λ (2N,), X (2N, 2N), None) of A0 + b kᵀ with exact conjugate pairs, or (None, None, the
+    check that failed)."""
+    a, b = open_loop_roots(omega, sigma)
+    res = v_r * v_q
+    z = aberth(a, b, res[None, :], np.array([F]), np.array([T]))[0]
+    if np.any(np.isnan(z)):
+        return None, None, "no convergence"
+    pairs = pair_conjugates(z)
+    if pairs is None:
+        return None, None, "conjugate pairs"
+    up, re = pairs
+    lam = np.concatenate([up, re.astype(complex)])
+    X, vec_err, sec_err = eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b)
+    if np.any(sec_err > RESIDUAL_TOL):
+        return None, None, f"secular residual {sec_err.max():.2e}"
+    if np.any(vec_err > VECTOR_TOL):
+        return None, None, f"eigenvector residual {vec_err.max():.2e}"
+    X[:, up.size:] = X[:, up.size:].real
+    lam = np.concatenate([lam, np.conj(up)])
+    X = np.concatenate([X, np.conj(X[:, :up.size])], axis=1)
+    if not _distinct(lam):
+        return None, None, "a root found twice"
+    if not _traces_agree(lam, omega, sigma, res, F, T):
+        return None, None, "traces"
+    return lam, X, None
+
+
+def _distinct(lam) -> bool:
+    """No two roots closer than DISTINCT_TOL relative (one root found twice)."""
+    d = np.abs(lam[:, None] - lam[None, :])
+    d[np.arange(lam.size), np.arange(lam.size)] = np.inf
+    return bool(np.all(d.min(axis=1) > DISTINCT_TOL * np.abs(lam)))
