@@ -153,13 +153,14 @@ def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b):
     for coef in (coef_a, coef_b):
         top, bot = coef * omega, coef * lam[:, None]
         scale = np.sqrt((np.abs(top) ** 2).sum(axis=1) + (np.abs(bot) ** 2).sum(axis=1))
-        scale = np.where(scale > 0, scale, 1.0)
+        zero = ~(scale > 0)  # a zero vector is no eigenvector
+        scale = np.where(zero, 1.0, scale)
         top, bot = top / scale[:, None], bot / scale[:, None]
         kx = -(top @ (F * v_r / omega) + bot @ (T * v_r))
         r_top = omega * bot - lam[:, None] * top
         r_bot = -omega * top - 2.0 * sigma * bot + v_q * kx[:, None] - lam[:, None] * bot
         err = np.sqrt((np.abs(r_top) ** 2).sum(axis=1) + (np.abs(r_bot) ** 2).sum(axis=1)) / norm_a
-        err = np.where(np.isfinite(err), err, np.inf)
+        err = np.where(np.isfinite(err) & ~zero, err, np.inf)
         X = np.concatenate([top, bot], axis=1).T
         if best is None:
             best, best_err = X, err

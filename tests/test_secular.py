@@ -1,0 +1,186 @@
+"""The structured closed-loop eigensolver against LAPACK on the dense matrix, and its fallback.
+
+References: scipy.linalg.eig of A0 + b kᵀ written out here from the definitions (block
+[[0, ω], [−ω, −2σ]] per mode, b = [0; v_q], k = −[F v_r/ω; T v_r]), and for the N = 200 design a
+Newton refinement of the secular equation in extended precision (np.clongdouble).
+"""
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from scipy.optimize import linear_sum_assignment
+
+from beamavc_core import (
+    Rayleigh,
+    build_model,
+    closed_loop,
+    design_pd,
+    modal_analysis,
+    secular,
+    state,
+)
+from beamavc_core.damping import modal_decay
+
+POLE_RTOL = 1e-10
+
+
+def dense(omega, sigma, v_r, v_q, F, T):
+    n = omega.size
+    A = np.zeros((2 * n, 2 * n))
+    i = np.arange(n)
+    A[i, n + i], A[n + i, i], A[n + i, n + i] = omega, -omega, -2.0 * sigma
+    b = np.concatenate([np.zeros(n), v_q])
+    k = -np.concatenate([F * v_r / omega, T * v_r])
+    return A + np.outer(b, k)
+
+
+def matched(lam, ref):
+    """lam reordered to match ref one-to-one (least total |Δ|)."""
+    cost = np.abs(lam[:, None] - ref[None, :])
+    i, j = linear_sum_assignment(cost)
+    out = np.empty_like(ref)
+    out[j] = lam[i]
+    return out
+
+
+def check_against_lapack(omega, sigma, v_r, v_q, F, T):
+    """The structured result (must not fall back) agrees with LAPACK; returns λ."""
+    lam, X, why = secular.loop_spectrum(omega, sigma, v_r, v_q, F, T)
+    assert why is None, why
+    A = dense(omega, sigma, v_r, v_q, F, T)
+    ref = sla.eigvals(A)
+    got = matched(lam, ref)
+    # LAPACK's own error is about eps ‖A‖ per pole; that floor only matters for the smallest
+    # poles of large, stiff models
+    floor = 64 * np.finfo(float).eps * np.linalg.norm(A, 2)
+    assert np.all(np.abs(got - ref) <= POLE_RTOL * np.abs(ref) + floor), np.max(np.abs(got - ref) / np.abs(ref))
+    resid = np.linalg.norm(A @ X - X * lam, axis=0) / (np.linalg.norm(A, 2) * np.linalg.norm(X, axis=0))
+    assert resid.max() < 1e-11
+    np.testing.assert_allclose(np.linalg.norm(X, axis=0), 1.0, rtol=1e-12)
+    upper = lam.imag > 0
+    assert np.sum(upper) == np.sum(lam.imag < 0)  # exact conjugate pairs
+    np.testing.assert_array_equal(np.sort_complex(lam[upper].conj()), np.sort_complex(lam[lam.imag < 0]))
+    return lam
+
+
+def beam(n, damped):
+    md = modal_analysis(build_model(n=n))
+    return md, md.omega_rad_s, modal_decay(md.omega_rad_s, Rayleigh() if damped else None)
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 10, 30, 60, 120, 200])
+@pytest.mark.parametrize("damped", [False, True])
+def test_random_loops_match_lapack(n, damped):
+    md, w, sigma = beam(n, damped)
+    rng = np.random.default_rng(n + 1000 * damped)
+    cases = 6 if n <= 60 else 2
+    for k in range(cases):
+        r = int(rng.integers(n))
+        q = r if k % 2 == 0 else int(rng.integers(n))  # collocated and non-collocated
+        F = float(rng.choice([-1, 1]) * 10 ** rng.uniform(-1, 4))
+        T = float(rng.choice([-1, 1]) * 10 ** rng.uniform(-2, 2))
+        *_, why = secular.loop_spectrum(w, sigma, md.shapes[r], md.shapes[q], F, T)
+        if why is not None and damped and n >= 120:
+            # the overdamped modes' slow roots crowd at s ≈ −1/β (spacing ~1e-8 relative): the
+            # iteration may stop; LAPACK takes over (test_fallback_is_counted_and_exact)
+            continue
+        check_against_lapack(w, sigma, md.shapes[r], md.shapes[q], F, T)
+
+
+@pytest.mark.parametrize("n", [5, 30, 200])
+def test_design_pole_is_more_accurate_than_lapack(n):
+    """The designed pole against an extended-precision Newton refinement of 1 + (F+Ts)H(s) = 0."""
+    md, w, sigma = beam(n, False)
+    des = design_pd(md, n - 1, 0, 0, 5.0)
+    res = md.shapes[n - 1] * md.shapes[0]
+    lam = check_against_lapack(w, sigma, md.shapes[n - 1], md.shapes[0], des.F, des.T)
+    target = complex(-5.0, w[0])
+    got = lam[np.argmin(np.abs(lam - target))]
+    ld = np.clongdouble
+    s = ld(got)
+    for _ in range(4):
+        P = s * s + (w.astype(ld)) ** 2
+        f = 1 + (ld(des.F) + ld(des.T) * s) * np.sum(res.astype(ld) / P)
+        df = ld(des.T) * np.sum(res.astype(ld) / P) - (ld(des.F) + ld(des.T) * s) * np.sum(res.astype(ld) * 2 * s / P ** 2)
+        s = s - f / df
+    assert abs(got - complex(s)) <= 1e-14 * abs(s)
+    assert abs(got - target) <= 1e-9 * abs(target)  # the design put it there
+
+
+def test_zero_gain_gives_the_open_loop_roots():
+    md, w, sigma = beam(10, True)
+    lam, _, why = secular.loop_spectrum(w, sigma, md.shapes[9], md.shapes[0], 0.0, 0.0)
+    assert why is None
+    a, b = secular.open_loop_roots(w, sigma)
+    np.testing.assert_allclose(np.sort_complex(lam), np.sort_complex(np.concatenate([a, b])), rtol=1e-15)
+
+
+def test_zero_residues_keep_their_open_loop_poles():
+    """v_r2 = 0 (sensor at a node of mode 2) and v_q4 = 0 (actuator at a node of mode 4)."""
+    md, w, sigma = beam(8, True)
+    v_r, v_q = md.shapes[7].copy(), md.shapes[3].copy()
+    v_r[2], v_q[4] = 0.0, 0.0
+    lam = check_against_lapack(w, sigma, v_r, v_q, 3e3, 5.0)
+    a, _ = secular.open_loop_roots(w, sigma)
+    for mode in (2, 4):
+        assert np.min(np.abs(lam - a[mode])) <= 1e-14 * abs(a[mode])
+
+
+@pytest.mark.parametrize("n,T", [(1, 50.0), (2, 80.0), (5, 400.0)])
+def test_gains_that_make_poles_real(n, T):
+    """A large collocated velocity gain overdamps the first mode: two real poles from a pair."""
+    md, w, sigma = beam(n, False)
+    lam = check_against_lapack(w, sigma, md.shapes[n - 1], md.shapes[n - 1], 0.0, T)
+    real = lam[lam.imag == 0]
+    assert real.size >= 2 and np.all(real < 0)
+
+
+@pytest.mark.parametrize("gap", [1e-4, 1e-7, 1e-10])
+def test_near_repeated_poles(gap):
+    """Modes 1 and 2 (and 4, 5) `gap` apart in relative frequency."""
+    md, w, _ = beam(6, True)
+    close = w.copy()
+    close[1], close[4] = close[0] * (1 + gap), close[3] * (1 - gap)
+    sigma = modal_decay(close, Rayleigh())
+    for r, q in [(5, 0), (5, 5), (2, 4)]:
+        check_against_lapack(close, sigma, md.shapes[r], md.shapes[q], 20.0, 0.5)
+
+
+@pytest.mark.parametrize("F,T", [(1e5, 1e3), (-1e5, -30.0), (5e6, -2e3)])
+def test_large_non_collocated_gains(F, T):
+    md, w, sigma = beam(20, True)
+    *_, why = secular.loop_spectrum(w, sigma, md.shapes[19], md.shapes[2], F, T)
+    if why is None:
+        check_against_lapack(w, sigma, md.shapes[19], md.shapes[2], F, T)
+    else:  # then the fallback must still give LAPACK's answer
+        eig = state.structured_eigensystem(md, Rayleigh(), 19, 2, F, T)
+        np.testing.assert_allclose(np.sort_complex(eig.lam),
+                                   np.sort_complex(sla.eigvals(dense(w, sigma, md.shapes[19], md.shapes[2], F, T))))
+
+
+def test_fallback_is_counted_and_exact(monkeypatch, damping):
+    md = modal_analysis(build_model(n=12))
+    before = secular.FALLBACKS
+    monkeypatch.setattr(secular, "VECTOR_TOL", 0.0)  # every eigenvector check fails
+    eig = state.structured_eigensystem(md, damping, 11, 0, 66.8, 20.7)
+    assert secular.FALLBACKS == before + 1
+    ref = sla.eig(state.closed_loop_matrix(md, damping, 11, 0, 66.8, 20.7))
+    np.testing.assert_array_equal(eig.lam, ref[0])
+    monkeypatch.setattr(state, "DENSE", True)  # forced dense: no structured attempt, no count
+    monkeypatch.setattr(secular, "VECTOR_TOL", 1.0)
+    state.structured_eigensystem(md, damping, 11, 0, 66.8, 20.7)
+    assert secular.FALLBACKS == before + 1
+
+
+def test_closed_loop_on_the_structured_solver_agrees_with_dense(monkeypatch, damping):
+    """Everything downstream (mode labels, decay rates) is unchanged by the solver."""
+    md = modal_analysis(build_model(n=30))
+    des = design_pd(md, 29, 0, 0, 5.0)
+    state.loop_eigensystem.cache_clear()
+    fast = closed_loop(md, damping, 29, 0, des.F, des.T)
+    state.loop_eigensystem.cache_clear()
+    monkeypatch.setattr(state, "DENSE", True)
+    slow = closed_loop(md, damping, 29, 0, des.F, des.T)
+    state.loop_eigensystem.cache_clear()
+    np.testing.assert_allclose(fast.damped.mode_poles, slow.damped.mode_poles, rtol=1e-10)
+    np.testing.assert_allclose(fast.undamped.mode_poles, slow.undamped.mode_poles, rtol=1e-10)
+    assert fast.worse_modes == slow.worse_modes and fast.stable == slow.stable
