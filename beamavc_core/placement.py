@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _validate as v
+from . import secular, state
 from .damping import Rayleigh, modal_decay
 from .design import MAX_RATE, MIN_RATE, is_zero_of_h, lands_at, solve_gains
 from .modal import ModalResult
@@ -88,7 +89,10 @@ def placement_map(modes: ModalResult, damping: Rayleigh | None, mode: int, sigma
 
     With a free-vibration `scenario` (release or impulse) also the peak control force on
     0, dt, …, duration (exact closed form, AVC on). `progress(fraction)` after each batch,
-    in the calling thread; `workers` threads share the batches.
+    in the calling thread; `workers` threads share the batches. An exception raised by
+    `progress` cancels the batches not yet started and propagates once the running ones end
+    (no worker thread outlives the call). Without a scenario the spectral abscissa comes from
+    `secular.AbscissaPlan` (LAPACK for the loops whose local roots do not settle).
     """
     if not isinstance(modes, ModalResult):
         raise v.ParameterTypeError(f"modes must be a ModalResult, got {type(modes).__name__}")
@@ -122,9 +126,14 @@ def placement_map(modes: ModalResult, damping: Rayleigh | None, mode: int, sigma
     candidate = (~is_zero_of_h(H[r, q], maxres, mu, w[d])
                  & np.isfinite(F_all[r, q]) & np.isfinite(T_all[r, q]))
 
-    chunk = BATCH_ENTRIES // (4 * n * n)
-    if scenario is not None:
-        chunk = min(chunk, _CHUNK_SAMPLES // (4 * n * t.size))
+    structured = scenario is None and not state.DENSE
+    if structured:
+        plan = secular.AbscissaPlan(w, modal_decay(w, damping))
+        chunk = plan.batch
+    elif scenario is None:
+        chunk = BATCH_ENTRIES // (4 * n * n)
+    else:
+        chunk = min(BATCH_ENTRIES // (4 * n * n), _CHUNK_SAMPLES // (4 * n * t.size))
     chunk = max(1, chunk)
 
     def batch(start):
@@ -135,9 +144,16 @@ def placement_map(modes: ModalResult, damping: Rayleigh | None, mode: int, sigma
         end = track_poles(V[rc] * V[qc], c, w ** 2, Fc, Tc, d)
         ok = lands_at(end, mu)
         rc, qc, Fc, Tc = rc[ok], qc[ok], Fc[ok], Tc[ok]
-        if scenario is None:
+        if scenario is None and not structured:
             kk = feedback_rows(V, w, rc, Fc, Tc)
             return rc, qc, np.linalg.eigvals(loop_stack(A0, V, qc, kk)).real.max(axis=1), None
+        if scenario is None:
+            sa, ok = plan.abscissa(V[rc] * V[qc], Fc, Tc)
+            if not ok.all():  # the local roots did not settle: LAPACK for those loops
+                secular.count_fallback(int(np.count_nonzero(~ok)))
+                kk = feedback_rows(V, w, rc[~ok], Fc[~ok], Tc[~ok])
+                sa[~ok] = np.linalg.eigvals(loop_stack(A0, V, qc[~ok], kk)).real.max(axis=1)
+            return rc, qc, sa, None
         # u = kᵀ z is not symmetric in (r, q): both orders
         r2, q2, F2, T2 = (np.concatenate([x, y]) for x, y in ((rc, qc), (qc, rc), (Fc, Fc), (Tc, Tc)))
         kk = feedback_rows(V, w, r2, F2, T2)
@@ -148,14 +164,17 @@ def placement_map(modes: ModalResult, damping: Rayleigh | None, mode: int, sigma
     abscissa = np.zeros((n, n))
     peak = None if scenario is None else np.zeros((n, n))
     starts = range(0, r.size, chunk)
-    with ThreadPoolExecutor(workers) as pool:  # LAPACK releases the GIL
+    pool = ThreadPoolExecutor(workers)  # BLAS and LAPACK release the GIL
+    try:
         for i, (rc, qc, sa, pk) in enumerate(pool.map(batch, starts)):
             feasible[rc, qc] = feasible[qc, rc] = True
             abscissa[rc, qc] = abscissa[qc, rc] = sa
             if pk is not None:
                 peak[np.concatenate([rc, qc]), np.concatenate([qc, rc])] = pk
             if progress is not None:
-                progress((i + 1) / len(starts))
+                progress((i + 1) / len(starts))  # may raise to cancel: the queue is dropped
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
     F_map, T_map = np.zeros((n, n)), np.zeros((n, n))
     for full, tri in ((F_map, F_all[r, q]), (T_map, T_all[r, q])):  # exactly symmetric
         full[r, q] = full[q, r] = np.where(feasible[r, q], tri, 0.0)

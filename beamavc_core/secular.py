@@ -38,11 +38,11 @@ FALLBACKS = 0          # dense LAPACK solves after a failed check (the benchmark
 _lock = threading.Lock()
 
 
-def count_fallback() -> None:
-    """One more dense solve (thread-safe)."""
+def count_fallback(loops: int = 1) -> None:
+    """`loops` more dense solves (thread-safe)."""
     global FALLBACKS
     with _lock:
-        FALLBACKS += 1
+        FALLBACKS += loops
 
 
 def open_loop_roots(omega: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -221,3 +221,137 @@ def _distinct(lam) -> bool:
     d = np.abs(lam[:, None] - lam[None, :])
     d[np.arange(lam.size), np.arange(lam.size)] = np.inf
     return bool(np.all(d.min(axis=1) > DISTINCT_TOL * np.abs(lam)))
+
+
+# ---------------------------------------------------------------- many loops: spectral abscissa
+SERIES_TERMS = 8       # Taylor terms of S_n(p + δ) around each open-loop root
+SERIES_DISC = 0.02     # the series is used for |δ| ≤ SERIES_DISC × its radius of convergence
+DISC = 0.45            # a root counts for its slot within DISC × the distance to the nearest other root
+ROUCHE_POINTS = 128    # samples of the circle around the crowded slow roots
+ROUCHE_MAX = 0.5       # |R H| on that circle below this: it holds as many roots as open-loop ones
+BATCH_VALUES = 4_000_000  # bounds the memory of one abscissa call (loops × slots × terms)
+
+
+class AbscissaPlan:
+    """What every loop on one A0 shares: the open-loop roots (slots), the Taylor coefficients of
+    1/P_m around each slot, and a circle around the crowded slow roots of overdamped modes."""
+
+    def __init__(self, omega: np.ndarray, sigma: np.ndarray):
+        a, b = open_loop_roots(omega, sigma)
+        n = omega.size
+        over = np.abs(a - b) > 0  # overdamped modes contribute both real roots as slots
+        under = np.abs(a.imag) > 0
+        self.valid = bool(np.all(np.abs(a - b) > 1e-8 * np.abs(a)))  # no critically damped mode
+        self.mode = np.concatenate([np.arange(n), np.nonzero(over & ~under)[0]])
+        self.p = np.concatenate([a, b[over & ~under]])
+        self.other = np.concatenate([b, a[over & ~under]])
+        roots = np.concatenate([a, b])
+        dist = np.abs(self.p[:, None] - roots[None, :])
+        dist[dist == 0] = np.inf
+        self.d = dist.min(axis=1)  # discs of radius < d/2 around the slots are disjoint
+        dist[np.arange(self.p.size), self.mode] = np.inf
+        dist[np.arange(self.p.size), n + self.mode] = np.inf
+        self.d_series = dist.min(axis=1)  # radius of convergence of the series of S_n
+        self.a, self.b = a, b
+        # 1/P_m(p + δ) = Σ c_k δ^k: P0 c_k + P1 c_{k-1} + c_{k-2} = 0
+        P0 = (self.p[:, None] - a) * (self.p[:, None] - b)
+        P1 = 2.0 * self.p[:, None] - a - b
+        P0[np.arange(self.p.size), self.mode] = 1.0
+        c = [1.0 / P0, -P1 / P0 ** 2]
+        for _ in range(SERIES_TERMS - 2):
+            c.append(-(P1 * c[-1] + c[-2]) / P0)
+        for ck in c:
+            ck[np.arange(self.p.size), self.mode] = 0.0
+        J = self.p.size
+        stack = np.concatenate([np.concatenate([ck.real, ck.imag], axis=0) for ck in c], axis=0)
+        self.coef = np.ascontiguousarray(stack.T)  # (N, 2 J K)
+        self.J = J
+        self.batch = max(1, BATCH_VALUES // (4 * J * SERIES_TERMS))  # loops per call of abscissa
+        crowded = (self.p.imag == 0) & (self.d < 1e-3 * np.abs(self.p))
+        self.circle = None
+        if crowded.any():
+            lo, hi = self.p[crowded].real.min(), self.p[crowded].real.max()
+            centre, radius = 0.5 * (lo + hi), 0.6 * (hi - lo) + 1e-3 * abs(0.5 * (lo + hi))
+            gap = np.abs(self.p - centre)
+            self.inside = gap < radius
+            # the discs of the other slots must stay outside the circle
+            if not np.any(~self.inside & (gap <= 1.05 * radius + DISC * self.d)):
+                s = centre + radius * np.exp(2j * np.pi * np.arange(ROUCHE_POINTS) / ROUCHE_POINTS)
+                self.circle = (centre, radius, s, 1.0 / ((s[:, None] - a) * (s[:, None] - b)))
+        if self.circle is None:
+            self.inside = np.zeros(J, dtype=bool)
+
+    def abscissa(self, res: np.ndarray, F: np.ndarray, T: np.ndarray):
+        """(max Re of all poles (C,), ok (C,)) of the loops res (C, N), F, T (C,); ok False: the
+        local roots did not settle in their discs — compute those loops another way."""
+        C, J, K = res.shape[0], self.J, SERIES_TERMS
+        ok = np.full(C, self.valid)
+        if not self.valid or C == 0:
+            return np.zeros(C), ok & False
+        st = res @ self.coef  # (C, 2 J K)
+        st = st.reshape(C, K, 2, J)
+        S = st[:, :, 0, :] + 1j * st[:, :, 1, :]  # (C, K, J): S_k per slot
+        S = S.transpose(0, 2, 1).reshape(C * J, K)  # row c J + j: slot j of loop c
+        cc, jj = np.divmod(np.arange(C * J), J)
+        p, e, kh = self.p[jj], (self.p - self.other)[jj], res[cc, self.mode[jj]]
+        Fc, Tc = F[cc], T[cc]
+        delta = np.zeros(C * J, dtype=complex)
+        done = np.zeros(C * J, dtype=bool)
+        live = np.arange(C * J)
+        with np.errstate(all="ignore"):
+            for _ in range(12):
+                first = live.size == C * J
+                d, Sl = (delta, S) if first else (delta[live], S[live])
+                Sv, dS = Sl[:, K - 1], np.zeros(live.size, dtype=complex)
+                for k in range(K - 2, -1, -1):
+                    dS = dS * d + Sv
+                    Sv = Sv * d + Sl[:, k]
+                Pn, dPn = d * (d + e[live]), 2.0 * d + e[live]
+                R = Fc[live] + Tc[live] * (p[live] + d)
+                base = kh[live] + Pn * Sv
+                g = Pn + R * base
+                step = g / (dPn + Tc[live] * base + R * (dPn * Sv + Pn * dS))
+                delta[live] = d - step
+                conv = np.abs(step) <= 4e-16 * np.abs(p[live]) + 1e-15 * np.abs(d)
+                done[live[conv]] = True
+                far = np.abs(d) > SERIES_DISC * self.d_series[jj[live]]
+                live = live[~conv & ~far & np.isfinite(step)]
+                if not live.size:
+                    break
+        delta, done = delta.reshape(C, J), done.reshape(C, J)
+        settled = done & (np.abs(delta) <= SERIES_DISC * self.d_series) & np.isfinite(delta)
+        redo = ~settled & ~self.inside
+        if redo.any():  # the exact factor (all N terms) where the series is not accurate enough
+            c_idx, j_idx = np.nonzero(redo)
+            z, fine = self._exact(self.p[j_idx] + np.where(np.isfinite(delta[redo]), delta[redo], 0.0),
+                                  res[c_idx], F[c_idx], T[c_idx])
+            delta[c_idx, j_idx] = z - self.p[j_idx]
+            settled[c_idx, j_idx] = fine & (np.abs(z - self.p[j_idx]) <= DISC * self.d[j_idx])
+        local = np.where(self.inside, -np.inf, (self.p + delta).real)
+        out = local.max(axis=1)
+        need = ~self.inside
+        ok &= np.all(settled | ~need, axis=1)
+        if self.circle is not None:
+            centre, radius, s, invP = self.circle
+            H = res @ invP.T  # (C, points)
+            RH = np.abs((F[:, None] + T[:, None] * s) * H)
+            ok &= (RH.max(axis=1) <= ROUCHE_MAX) & (centre + radius < out)
+        return out, ok
+
+    def _exact(self, z, res, F, T, sweeps: int = 30):
+        """Newton on the exact home factor g_h from z (M,) for loops res (M, N), F, T (M,):
+        (roots, converged with a small residual)."""
+        fine = np.zeros(z.size, dtype=bool)
+        live = np.arange(z.size)
+        with np.errstate(all="ignore"):
+            for _ in range(sweeps):
+                _, g, dg, _, _, _, _, _ = _factor(z[live], res[live], F[live], T[live], self.a, self.b)
+                step = g / dg
+                z[live] -= step
+                conv = np.abs(step) <= 4e-16 * np.abs(z[live])
+                fine[live[conv]] = True
+                live = live[~conv & np.isfinite(step)]
+                if not live.size:
+                    break
+            _, g, _, _, _, _, _, size = _factor(z, res, F, T, self.a, self.b)
+        return z, fine & (np.abs(g) <= RESIDUAL_TOL * size) & np.isfinite(z)
