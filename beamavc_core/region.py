@@ -7,8 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _validate as v
+from . import secular, state
 from .closed_loop import modal_poles
-from .damping import Rayleigh
+from .damping import Rayleigh, modal_decay
 from .design import MAX_RATE, MIN_RATE, PDDesign
 from .modal import ModalResult
 from .placement import BATCH_ENTRIES, feedback_rows, loop_stack
@@ -67,9 +68,12 @@ def stability_region(modes: ModalResult, damping: Rayleigh | None, sensor: int, 
                      F_range, T_range, points=(81, 81), mode: int | None = None,
                      sigma_per_s: float | None = None,
                      progress: Callable[[float], None] | None = None) -> StabilityRegion:
-    """Spectral abscissa on an nF × nT grid (batched eigenvalues); with mode and σ, the target too.
+    """Spectral abscissa on an nF × nT grid; with mode and σ, the target too.
 
-    The target needs each pole's mode label, so then eigenvectors are computed too.
+    The abscissa comes from `secular.AbscissaPlan` (LAPACK where its roots do not settle); the
+    target needs each pole's mode label, so then every point gets all eigenvectors
+    (`state.structured_eigensystem`). `progress(fraction)` after each batch; it may raise to
+    cancel (the loop runs in the calling thread and stops there). state.DENSE: LAPACK only.
     """
     if not isinstance(modes, ModalResult):
         raise v.ParameterTypeError(f"modes must be a ModalResult, got {type(modes).__name__}")
@@ -92,21 +96,37 @@ def stability_region(modes: ModalResult, damping: Rayleigh | None, sensor: int, 
         sigma = v.real("sigma_per_s", sigma_per_s, low=MIN_RATE, high=MAX_RATE)
         decay = np.empty(FF.size)
     A0 = open_loop_matrix(modes, damping)
+    V, w = modes.shapes, modes.omega_rad_s
     abscissa = np.empty(FF.size)
-    batch = max(1, BATCH_ENTRIES // (4 * n * n))
+    plan = None if state.DENSE else secular.AbscissaPlan(w, modal_decay(w, damping))
+    batch = max(1, BATCH_ENTRIES // (4 * n * n)) if plan is None or decay is not None else plan.batch
     for start in range(0, FF.size, batch):
         sl = slice(start, start + batch)
         m = FF[sl].size
-        kk = feedback_rows(modes.shapes, modes.omega_rad_s, np.full(m, r), FF[sl], TT[sl])
-        A = loop_stack(A0, modes.shapes, np.full(m, q), kk)
-        if decay is None:
-            abscissa[sl] = np.linalg.eigvals(A).real.max(axis=1)
-        else:  # the labels of closed_loop.modal_poles, point by point
-            lam, X = np.linalg.eig(A)
-            abscissa[sl] = lam.real.max(axis=1)
-            decay[sl] = [modal_poles(Eigensystem(l, x)).sigma[d] for l, x in zip(lam, X)]
+        if decay is not None and plan is not None:  # the labels of closed_loop.modal_poles
+            for i in range(start, start + m):
+                eig = state.structured_eigensystem(modes, damping, r, q, FF[i], TT[i])
+                abscissa[i] = eig.lam.real.max()
+                decay[i] = modal_poles(eig).sigma[d]
+        elif plan is not None:
+            sa, ok = plan.abscissa(np.broadcast_to(V[r] * V[q], (m, n)), FF[sl], TT[sl])
+            if not ok.all():
+                secular.count_fallback(int(np.count_nonzero(~ok)))
+                idx = np.nonzero(~ok)[0]
+                kk = feedback_rows(V, w, np.full(idx.size, r), FF[sl][idx], TT[sl][idx])
+                sa[idx] = np.linalg.eigvals(loop_stack(A0, V, np.full(idx.size, q), kk)).real.max(axis=1)
+            abscissa[sl] = sa
+        else:
+            kk = feedback_rows(V, w, np.full(m, r), FF[sl], TT[sl])
+            A = loop_stack(A0, V, np.full(m, q), kk)
+            if decay is None:
+                abscissa[sl] = np.linalg.eigvals(A).real.max(axis=1)
+            else:
+                lam, X = np.linalg.eig(A)
+                abscissa[sl] = lam.real.max(axis=1)
+                decay[sl] = [modal_poles(Eigensystem(l, x)).sigma[d] for l, x in zip(lam, X)]
         if progress is not None:
-            progress(min(1.0, (start + batch) / FF.size))
+            progress(min(1.0, (start + batch) / FF.size))  # may raise to cancel
     shape = (nf, nt)
     abscissa = abscissa.reshape(shape)
     return StabilityRegion(

@@ -288,7 +288,10 @@ class AbscissaPlan:
         ok = np.full(C, self.valid)
         if not self.valid or C == 0:
             return np.zeros(C), ok & False
-        st = res @ self.coef  # (C, 2 J K)
+        if C > 1 and res.strides[0] == 0:  # one residue row broadcast (a stability region)
+            st = np.broadcast_to(res[:1] @ self.coef, (C, self.coef.shape[1]))
+        else:
+            st = res @ self.coef  # (C, 2 J K)
         st = st.reshape(C, K, 2, J)
         S = st[:, :, 0, :] + 1j * st[:, :, 1, :]  # (C, K, J): S_k per slot
         S = S.transpose(0, 2, 1).reshape(C * J, K)  # row c J + j: slot j of loop c

@@ -1,9 +1,11 @@
 """Placement map: every pair's design equals design_pd's, feasibility included; poles and peaks."""
+import threading
+
 import numpy as np
 import pytest
 
 from beamavc_core import (DesignError, ParameterError, Rayleigh, build_model, closed_loop, design_pd,
-                          modal_analysis, placement_map)
+                          modal_analysis, placement_map, state)
 from beamavc_core.scenario import Scenario
 from beamavc_core.simulate import simulate
 
@@ -85,3 +87,41 @@ def test_bad_map_inputs(paper5, kwargs, match):
     args = dict(mode=0, sigma_per_s=5.0) | kwargs
     with pytest.raises((ParameterError, TypeError), match=match):
         placement_map(paper5, None, **args)
+
+
+@pytest.mark.parametrize("n", [8, 30])
+def test_structured_map_equals_one_by_one_designs(n, damping):
+    """Every pair's map abscissa against design_pd + closed_loop made one pair at a time (N = 8
+    and 30), and against LAPACK on the dense matrix (the map's solver is not LAPACK's)."""
+    md = modal_analysis(build_model(n=n))
+    pm = placement_map(md, damping, 0, 5.0)
+    rng = np.random.default_rng(n)
+    pairs = [(r, q) for r in range(n) for q in range(n)] if n <= 8 else list(zip(rng.integers(0, n, 60), rng.integers(0, n, 60)))
+    for r, q in pairs:
+        des = design_pd(md, int(r), int(q), 0, 5.0)
+        assert pm.feasible[r, q]
+        cl = closed_loop(md, damping, int(r), int(q), des.F, des.T)
+        assert pm.spectral_abscissa[r, q] == pytest.approx(cl.spectral_abscissa, rel=1e-9, abs=1e-9)
+        lam = np.linalg.eigvals(state.closed_loop_matrix(md, damping, int(r), int(q), des.F, des.T))
+        scale = np.finfo(float).eps * np.abs(lam).max()
+        assert abs(pm.spectral_abscissa[r, q] - lam.real.max()) <= 1e-9 * abs(lam.real.max()) + 1e3 * scale
+
+
+def test_progress_may_cancel_a_map_promptly():
+    """An exception from progress stops the map: queued batches are dropped, no worker lives on."""
+    md = modal_analysis(build_model(n=40))
+    calls = []
+
+    class Cancelled(Exception):
+        pass
+
+    def progress(fraction):
+        calls.append(fraction)
+        raise Cancelled("cancelled")
+
+    before = {t.ident for t in threading.enumerate()}
+    with pytest.raises(Cancelled, match="cancelled"):
+        placement_map(md, Rayleigh(), 0, 5.0, progress=progress, workers=2)
+    assert len(calls) == 1
+    left = [t for t in threading.enumerate() if t.ident not in before and t.is_alive()]
+    assert not left, left

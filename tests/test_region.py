@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from beamavc_core import (ParameterError, build_model, closed_loop, default_ranges, design_pd,
-                          modal_analysis, stability_region)
+                          modal_analysis, stability_region, state)
 from beamavc_core.region import TARGET_RTOL
 
 
@@ -49,3 +49,29 @@ def test_bad_region_inputs(paper5, kwargs, match):
     args = dict(sensor=4, actuator=0, F_range=(-1.0, 1.0), T_range=(-1.0, 1.0), points=(3, 3)) | kwargs
     with pytest.raises((ParameterError, TypeError), match=match):
         stability_region(paper5, None, **args)
+
+
+@pytest.mark.parametrize("n,r,q", [(30, 29, 0), (30, 12, 12), (60, 59, 3)])
+def test_region_abscissa_equals_dense_eigenvalues(n, r, q, damping):
+    """The structured abscissa at sampled grid points against LAPACK on the dense loop matrix."""
+    md = modal_analysis(build_model(n=n))
+    des = design_pd(md, r, q, 0, 5.0)
+    F_range, T_range = default_ranges(des)
+    reg = stability_region(md, damping, r, q, F_range, T_range, (15, 13))
+    rng = np.random.default_rng(n + r)
+    for i, j in zip(rng.integers(0, 15, 25), rng.integers(0, 13, 25)):
+        lam = np.linalg.eigvals(state.closed_loop_matrix(md, damping, r, q, reg.F_values[i], reg.T_values[j]))
+        floor = 1e3 * np.finfo(float).eps * np.abs(lam).max()  # LAPACK's own accuracy
+        assert abs(reg.spectral_abscissa[i, j] - lam.real.max()) <= 1e-9 * abs(lam.real.max()) + floor
+        assert reg.stable[i, j] == (lam.real.max() < 0)
+
+
+def test_region_progress_may_cancel(paper5):
+    class Cancelled(Exception):
+        pass
+
+    def stop(fraction):
+        raise Cancelled
+
+    with pytest.raises(Cancelled):
+        stability_region(paper5, None, 4, 0, (-1.0, 1.0), (-1.0, 1.0), (5, 5), progress=stop)
