@@ -33,22 +33,36 @@ VECTOR_TOL = 1e-11     # ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖)
 DISTINCT_TOL = 1e-11   # two roots closer than this (relative) count as one root found twice
 TRACE_TOL = 1e-10      # Σλ and Σ1/λ against the traces, relative to Σ|λ| and Σ1/|λ|
 REAL_TOL = 1e-13       # |Im λ| / |λ| below which a root is real
+CROWD_RTOL = 1e-3      # open-loop roots this close (relative) make the iteration crawl: LAPACK
 
 FALLBACKS = 0          # dense LAPACK solves after a failed check (the benchmarks read it)
+CROWDED = 0            # dense solves because the open-loop roots crowd (no iteration tried)
 _lock = threading.Lock()
 
 
-def count_fallback(loops: int = 1) -> None:
-    """`loops` more dense solves (thread-safe)."""
-    global FALLBACKS
+def count_fallback(loops: int = 1, crowded: bool = False) -> None:
+    """`loops` more dense solves (thread-safe); crowded: sent there before any iteration."""
+    global FALLBACKS, CROWDED
     with _lock:
-        FALLBACKS += loops
+        if crowded:
+            CROWDED += loops
+        else:
+            FALLBACKS += loops
 
 
 def open_loop_roots(omega: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(a, b): the roots −σ ± √(σ² − ω²) of each P_n (a: Im ≥ 0, or the slower real root)."""
     root = np.sqrt((sigma ** 2 - omega ** 2).astype(complex))
     return -sigma + root, -sigma - root
+
+
+def crowded_roots(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Real open-loop roots closer to another root than CROWD_RTOL × their size: the slow roots
+    of overdamped modes, which with Rayleigh damping accumulate at s = −α... −1/β."""
+    roots = np.concatenate([a, b])
+    gap = np.abs(roots[:, None] - roots[None, :])
+    gap[np.arange(roots.size), np.arange(roots.size)] = np.inf
+    return (roots.imag == 0) & (gap.min(axis=1) < CROWD_RTOL * np.abs(roots))
 
 
 def _factor(z, res, F, T, a, b):
@@ -192,6 +206,9 @@ def loop_spectrum(omega, sigma, v_r, v_q, F: float, T: float):
     """(λ (2N,), X (2N, 2N), None) of A0 + b kᵀ with exact conjugate pairs, or (None, None, the
     check that failed)."""
     a, b = open_loop_roots(omega, sigma)
+    if crowded_roots(a, b).any():
+        # Aberth converges only linearly in such a crowd (about 90 sweeps at N = 200): LAPACK
+        return None, None, "crowded open-loop roots"
     res = v_r * v_q
     z = aberth(a, b, res[None, :], np.array([F]), np.array([T]))[0]
     if np.any(np.isnan(z)):
@@ -267,7 +284,7 @@ class AbscissaPlan:
         self.coef = np.ascontiguousarray(stack.T)  # (N, 2 J K)
         self.J = J
         self.batch = max(1, BATCH_VALUES // (4 * J * SERIES_TERMS))  # loops per call of abscissa
-        crowded = (self.p.imag == 0) & (self.d < 1e-3 * np.abs(self.p))
+        crowded = (self.p.imag == 0) & (self.d < CROWD_RTOL * np.abs(self.p))
         self.circle = None
         if crowded.any():
             lo, hi = self.p[crowded].real.min(), self.p[crowded].real.max()

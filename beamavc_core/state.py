@@ -121,10 +121,10 @@ def structured_eigensystem(modes: ModalResult, damping: Rayleigh | None, sensor:
     F, T = gains(F, T)
     if not DENSE:
         w, V = modes.omega_rad_s, modes.shapes
-        lam, X, _ = secular.loop_spectrum(w, modal_decay(w, damping), V[r], V[q], F, T)
+        lam, X, why = secular.loop_spectrum(w, modal_decay(w, damping), V[r], V[q], F, T)
         if lam is not None:
             return Eigensystem(lam, X)
-        secular.count_fallback()
+        secular.count_fallback(crowded=why.startswith("crowded"))
     return Eigensystem(*sla.eig(closed_loop_matrix(modes, damping, sensor, actuator, F, T),
                                 check_finite=False))
 

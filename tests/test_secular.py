@@ -79,9 +79,10 @@ def test_random_loops_match_lapack(n, damped):
         F = float(rng.choice([-1, 1]) * 10 ** rng.uniform(-1, 4))
         T = float(rng.choice([-1, 1]) * 10 ** rng.uniform(-2, 2))
         *_, why = secular.loop_spectrum(w, sigma, md.shapes[r], md.shapes[q], F, T)
-        if why is not None and damped and n >= 120:
-            # the overdamped modes' slow roots crowd at s ≈ −1/β (spacing ~1e-8 relative): the
-            # iteration may stop; LAPACK takes over (test_fallback_is_counted_and_exact)
+        if why is not None and damped and n >= 25:
+            # the overdamped modes' slow roots crowd towards s ≈ −1/β (relative gaps < 1e-3):
+            # Aberth would crawl, so LAPACK is used at once (test_crowded_roots_go_to_lapack)
+            assert why == "crowded open-loop roots"
             continue
         check_against_lapack(w, sigma, md.shapes[r], md.shapes[q], F, T)
 
@@ -184,3 +185,16 @@ def test_closed_loop_on_the_structured_solver_agrees_with_dense(monkeypatch, dam
     np.testing.assert_allclose(fast.damped.mode_poles, slow.damped.mode_poles, rtol=1e-10)
     np.testing.assert_allclose(fast.undamped.mode_poles, slow.undamped.mode_poles, rtol=1e-10)
     assert fast.worse_modes == slow.worse_modes and fast.stable == slow.stable
+
+
+def test_crowded_roots_go_to_lapack(damping):
+    """Rayleigh damping at N = 60: 36 slow roots within 1e-3 of a neighbour; counted apart."""
+    md = modal_analysis(build_model(n=60))
+    w = md.omega_rad_s
+    a, b = secular.open_loop_roots(w, modal_decay(w, damping))
+    assert secular.crowded_roots(a, b).sum() > 10
+    before, crowded = secular.FALLBACKS, secular.CROWDED
+    eig = state.structured_eigensystem(md, damping, 59, 0, 66.8, 20.7)
+    assert (secular.FALLBACKS, secular.CROWDED) == (before, crowded + 1)
+    np.testing.assert_array_equal(eig.lam, sla.eig(state.closed_loop_matrix(md, damping, 59, 0, 66.8, 20.7))[0])
+    assert not secular.crowded_roots(*secular.open_loop_roots(w, 0 * w)).any()  # undamped: none
