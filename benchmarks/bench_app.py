@@ -1,6 +1,9 @@
 """Server-side cost of a slider change (design, poles, 1 s AVC on/off traces, redraw) and of a frame.
 
-    python benchmarks/bench_app.py [--json PATH]
+    python benchmarks/bench_app.py [--json PATH] [--dense-too]
+
+--dense-too: also every slider change with LAPACK only (beamavc_core.state.DENSE, the switch the
+environment variable BEAMAVC_DENSE_EIG=1 sets), in the same run: old beside new.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import time
 import viser
 
 from app.server import Labs
+from beamavc_core import state
 
 SIZES = (10, 50, 200)
 REPEATS = 5
@@ -54,14 +58,21 @@ def frame_ms(lab, n: int, frames: int = 300) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--json", help="also write the results to this file")
+    parser.add_argument("--dense-too", action="store_true", help="also measure the LAPACK-only path")
     args = parser.parse_args()
+    paths = ((False, ""), (True, "_dense")) if args.dense_too else ((state.DENSE, ""),)
     server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     labs = Labs(server, shared=True)
     lab = labs.by_client[0]
     lab.wait_idle(120)
     results = {}
     try:
-        results = {f"slider_change_ms_N{n}": round(slider_change_ms(lab, n), 2) for n in SIZES}
+        for n in SIZES:
+            for dense, suffix in paths:
+                state.DENSE = dense
+                state.loop_eigensystem.cache_clear()
+                results[f"slider_change_ms_N{n}{suffix}"] = round(slider_change_ms(lab, n), 2)
+        state.DENSE = paths[0][0]
         results["frame_ms_N50"] = round(frame_ms(lab, 50), 3)
     finally:
         labs.close()

@@ -1,0 +1,226 @@
+"""The structured closed-loop eigensolver (`beamavc_core.secular`) beside LAPACK, in one run.
+
+    python benchmarks/bench_eigen.py [--quick] [--designs 1000] [--map-sizes 50 100] [--json PATH]
+
+1. All 2N poles and eigenvectors of the mode-1 design (tip sensor, root actuator, σ = 5/s) at
+   N = 10, 50, 200, undamped and with Rayleigh damping: scipy.linalg.eig on the dense matrix vs
+   state.structured_eigensystem (which routes crowded damped spectra to LAPACK itself).
+2. Accuracy over random designs (design_pd at random r, q, mode, σ, Ω — some Ω next to another
+   mode's frequency — and non-collocated loops with large random gains): the worst relative pole
+   difference to LAPACK, matched one-to-one, and of both against a Newton refinement of the
+   secular equation in extended precision (np.clongdouble); fallbacks and crowded routings.
+3. Placement map (mode 1, σ = 5/s, Rayleigh, 2 workers): structured vs dense.
+
+Times are wall-clock medians; the machine may be shared — compare within one run.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+import numpy as np  # noqa: E402
+import scipy.linalg as sla  # noqa: E402
+from scipy.optimize import linear_sum_assignment  # noqa: E402
+
+from beamavc_core import (DesignError, Rayleigh, build_model, design_pd, modal_analysis,  # noqa: E402
+                          placement_map, secular, state)
+from beamavc_core.damping import modal_decay  # noqa: E402
+
+AIM_MS_N200 = 5.0
+AIM_RTOL = 1e-10
+AIM_MAP_S = {50: 0.2, 100: 3.0, 200: 30.0}
+
+
+def timed(fn, repeat, budget_s=5.0):
+    times = []
+    while len(times) < repeat and sum(times) < budget_s:
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def refine(z, omega, sigma, res, F, T, steps=3):
+    """Newton on g_h in extended precision from roots z (the independent arbiter)."""
+    L = np.clongdouble
+    a, b = secular.open_loop_roots(omega, sigma)
+    a, b, res, F, T, z = a.astype(L), b.astype(L), res.astype(L), L(F), L(T), z.astype(L)
+    rows = np.arange(z.size)
+    for _ in range(steps):
+        P = (z[:, None] - a) * (z[:, None] - b)
+        inv = 1 / P
+        h = np.argmax(np.abs(inv), axis=1)
+        Ph, dPh = P[rows, h], 2 * z - (a[h] + b[h])
+        inv[rows, h] = 0
+        q = res * inv
+        S, dS = q.sum(1), -(q * (2 * z[:, None] - (a + b)) * inv).sum(1)
+        R = F + T * z
+        base = res[h] + Ph * S
+        g = Ph + R * base
+        dg = dPh + T * base + R * (dPh * S + Ph * dS)
+        z = z - np.where(dg != 0, g / dg, 0)
+    return z.astype(complex)
+
+
+def matched_rel(lam, ref):
+    cost = np.abs(lam[:, None] - ref[None, :])
+    i, j = linear_sum_assignment(cost)
+    return cost[i, j] / np.abs(ref[j]), lam[i], ref[j]
+
+
+# ---------------------------------------------------------------- 1. one loop, all poles + vectors
+def bench_single(sizes, repeat):
+    rows = []
+    for n in sizes:
+        md = modal_analysis(build_model(n=n))
+        des = design_pd(md, n - 1, 0, 0, 5.0)
+        for damping in (None, Rayleigh()):
+            A = state.closed_loop_matrix(md, damping, n - 1, 0, des.F, des.T)
+            dense = timed(lambda A=A: sla.eig(A, check_finite=False), repeat)
+            w = md.omega_rad_s
+            *_, why = secular.loop_spectrum(w, modal_decay(w, damping), md.shapes[n - 1], md.shapes[0], des.F, des.T)
+            new = timed(lambda md=md, dmp=damping, n=n, d=des: state.structured_eigensystem(md, dmp, n - 1, 0, d.F, d.T),
+                        repeat)
+            rows.append(dict(n=n, damped=damping is not None, dense_ms=1e3 * dense, structured_ms=1e3 * new,
+                             route="structured" if why is None else f"LAPACK ({why})"))
+    return rows
+
+
+# ---------------------------------------------------------------- 2. accuracy over random designs
+def random_loop(rng, md):
+    """(r, q, F, T, kind): a random design, or a random large non-collocated loop."""
+    n, w = md.n, md.omega_rad_s
+    r, q = int(rng.integers(n)), int(rng.integers(n))
+    if rng.random() < 0.6:
+        d = int(rng.integers(min(3, n)))
+        sigma = float(10 ** rng.uniform(0, 2.7))
+        omega = None
+        if rng.random() < 0.4 and n > 1:  # next to another mode's frequency
+            other = d + 1 if d + 1 < n else d - 1
+            omega = float(w[other] * (1 + rng.choice([-1, 1]) * 10 ** rng.uniform(-4, -2)))
+        try:
+            des = design_pd(md, r, q, d, sigma, omega)
+            return r, q, des.F, des.T, "design"
+        except DesignError:
+            pass
+    q = (r + 1 + int(rng.integers(n - 1))) % n if n > 1 else r
+    F = float(rng.choice([-1, 1]) * 10 ** rng.uniform(2, 6))
+    T = float(rng.choice([-1, 1]) * 10 ** rng.uniform(0, 3))
+    return r, q, F, T, "large non-collocated"
+
+
+def bench_accuracy(count, seed=1):
+    rng = np.random.default_rng(seed)
+    sizes, weights = [5, 10, 20, 30, 50, 100, 200], [0.2, 0.2, 0.2, 0.15, 0.13, 0.1, 0.02]
+    cache = {}
+    f0, c0 = secular.FALLBACKS, secular.CROWDED
+    worst = dict(vs_lapack=0.0, structured_vs_ref=0.0, lapack_vs_ref=0.0)
+    where = {}
+    structured = routed = failed = 0
+    for _ in range(count):
+        n = int(rng.choice(sizes, p=weights))
+        md = cache.setdefault(n, modal_analysis(build_model(n=n)))
+        damping = Rayleigh() if rng.random() < 0.5 else None
+        r, q, F, T, kind = random_loop(rng, md)
+        w = md.omega_rad_s
+        sigma = modal_decay(w, damping)
+        lam, _, why = secular.loop_spectrum(w, sigma, md.shapes[r], md.shapes[q], F, T)
+        if lam is None:
+            state.structured_eigensystem(md, damping, r, q, F, T)  # counts the fallback
+            routed += why.startswith("crowded")
+            failed += not why.startswith("crowded")
+            continue
+        structured += 1
+        ref = sla.eigvals(state.closed_loop_matrix(md, damping, r, q, F, T))
+        rel, got, lap = matched_rel(lam, ref)
+        best = refine(got, w, sigma, md.shapes[r] * md.shapes[q], F, T)
+        for key, val in (("vs_lapack", rel.max()),
+                         ("structured_vs_ref", np.max(np.abs(got - best) / np.abs(best))),
+                         ("lapack_vs_ref", np.max(np.abs(lap - best) / np.abs(best)))):
+            if val > worst[key]:
+                worst[key] = float(val)
+                where[key] = dict(n=n, damped=damping is not None, r=r, q=q, F=F, T=T, kind=kind)
+    return dict(designs=count, structured=structured, crowded_to_lapack=routed, failed_checks=failed,
+                fallbacks_counted=secular.FALLBACKS - f0, crowded_counted=secular.CROWDED - c0,
+                worst=worst, worst_case=where)
+
+
+# ---------------------------------------------------------------- 3. placement map
+def bench_map(sizes, dense_up_to):
+    rows = []
+    for n in sizes:
+        md = modal_analysis(build_model(n=n))
+        row = dict(n=n)
+        for label, dense in (("structured", False), ("dense", True)):
+            if dense and n > dense_up_to:
+                continue
+            state.DENSE = dense
+            f0 = secular.FALLBACKS
+            t0 = time.perf_counter()
+            pm = placement_map(md, Rayleigh(), 0, 5.0, workers=2)
+            row[f"{label}_s"] = time.perf_counter() - t0
+            row[f"{label}_abscissa"] = pm.spectral_abscissa
+            if not dense:
+                row["dense_loops"] = secular.FALLBACKS - f0
+        state.DENSE = False
+        if "dense_abscissa" in row:
+            row["max_abscissa_diff"] = float(np.max(np.abs(row["dense_abscissa"] - row["structured_abscissa"])))
+        row.pop("dense_abscissa", None)
+        row.pop("structured_abscissa")
+        rows.append(row)
+    return rows
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="fewer designs and repeats")
+    p.add_argument("--designs", type=int, default=1000)
+    p.add_argument("--map-sizes", type=int, nargs="*", default=[50, 100])
+    p.add_argument("--map-dense-up-to", type=int, default=50, help="largest N for the dense map")
+    p.add_argument("--json", metavar="PATH")
+    args = p.parse_args()
+    designs = 100 if args.quick else args.designs
+    load = os.getloadavg()
+    print(f"bench_eigen — load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}, {os.cpu_count()} CPUs, "
+          f"BLAS threads {os.environ['OPENBLAS_NUM_THREADS']}")
+    single = bench_single([10, 50, 200], 3 if args.quick else 11)
+    print("\n1. All 2N poles and eigenvectors, mode-1 design (tip sensor, root actuator, σ = 5/s) [ms, median]")
+    print(f"{'N':>4} {'damping':>8} {'LAPACK eig':>11} {'structured':>11} {'ratio':>6}  route")
+    for r in single:
+        print(f"{r['n']:>4} {'Rayleigh' if r['damped'] else 'none':>8} {r['dense_ms']:11.2f} {r['structured_ms']:11.2f} "
+              f"{r['dense_ms'] / r['structured_ms']:6.2f}  {r['route']}")
+    acc = bench_accuracy(designs)
+    print(f"\n2. {acc['designs']} random loops: {acc['structured']} structured, {acc['crowded_to_lapack']} "
+          f"crowded (Rayleigh, N ≥ 25) sent to LAPACK, {acc['failed_checks']} failed a check → LAPACK")
+    print(f"   counters: secular.FALLBACKS +{acc['fallbacks_counted']}, secular.CROWDED +{acc['crowded_counted']}")
+    for key, label in (("vs_lapack", "structured vs LAPACK"), ("structured_vs_ref", "structured vs extended precision"),
+                       ("lapack_vs_ref", "LAPACK vs extended precision")):
+        print(f"   worst relative pole difference, {label:<34} {acc['worst'][key]:.2e}   {acc['worst_case'].get(key, '')}")
+    print(f"   aim: structured within {AIM_RTOL:g} of LAPACK: "
+          f"{'PASS' if acc['worst']['vs_lapack'] <= AIM_RTOL else 'FAIL (see LAPACK vs extended precision)'}")
+    maps = bench_map(args.map_sizes, args.map_dense_up_to) if args.map_sizes else []
+    if maps:
+        print("\n3. Placement map, mode 1, σ = 5/s, Rayleigh, 2 workers [s]")
+        print(f"{'N':>4} {'structured':>11} {'dense':>9} {'LAPACK loops':>13} {'max |Δ abscissa|':>17}  aim")
+        for r in maps:
+            dense = f"{r['dense_s']:9.3f}" if "dense_s" in r else f"{'—':>9}"
+            diff = f"{r['max_abscissa_diff']:17.2e}" if "max_abscissa_diff" in r else f"{'—':>17}"
+            aim = AIM_MAP_S.get(r["n"])
+            verdict = "" if aim is None else f"≤ {aim:g} s: {'PASS' if r['structured_s'] <= aim else 'FAIL'}"
+            print(f"{r['n']:>4} {r['structured_s']:11.3f} {dense} {r['dense_loops']:13d} {diff}  {verdict}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(dict(load_average=load, single=single, accuracy=acc, maps=maps), f, indent=2)
+        print(f"\nwrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()
