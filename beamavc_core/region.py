@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _validate as v
-from . import secular, state
+from . import secular, stability, state
 from .closed_loop import modal_poles
 from .damping import Rayleigh, modal_decay
 from .design import MAX_RATE, MIN_RATE, PDDesign
@@ -23,7 +23,7 @@ TARGET_RTOL = 1e-9  # a design placed exactly at σ meets it despite rounding
 class StabilityRegion:
     """The loop (sensor, actuator) on the grid F_values × T_values; arrays are (nF, nT).
 
-    spectral_abscissa: max Re of all closed-loop poles [1/s]; stable: all strictly < 0.
+    spectral_abscissa: max Re of all closed-loop poles [1/s]; stable: no pole grows (`stability`).
     mode_decay_per_s / meets_target (None without a target): −Re of the pole labelled mode
     `mode` by eigenvector participation (closed_loop.modal_poles), and whether it is ≥ σ
     (to TARGET_RTOL).
@@ -64,7 +64,7 @@ def default_ranges(design: PDDesign, factor: float = 3.0) -> tuple[tuple[float, 
     return (-f_span, f_span), (-t_span, t_span)
 
 
-def stability_region(modes: ModalResult, damping: Rayleigh | None, sensor: int, actuator: int,
+def stability_region(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, actuator: int,
                      F_range, T_range, points=(81, 81), mode: int | None = None,
                      sigma_per_s: float | None = None,
                      progress: Callable[[float], None] | None = None) -> StabilityRegion:
@@ -75,9 +75,8 @@ def stability_region(modes: ModalResult, damping: Rayleigh | None, sensor: int, 
     (`state.structured_eigensystem`). `progress(fraction)` after each batch; it may raise to
     cancel (the loop runs in the calling thread and stops there). state.DENSE: LAPACK only.
     """
-    if not isinstance(modes, ModalResult):
-        raise v.ParameterTypeError(f"modes must be a ModalResult, got {type(modes).__name__}")
-    n = modes.n
+    n = v.modal(modes).n
+    v.rayleigh(damping)
     r = v.index("sensor", sensor, n)
     q = v.index("actuator", actuator, n)
     (f_lo, f_hi), (t_lo, t_hi) = _range("F_range", F_range), _range("T_range", T_range)
@@ -98,6 +97,7 @@ def stability_region(modes: ModalResult, damping: Rayleigh | None, sensor: int, 
     A0 = open_loop_matrix(modes, damping)
     V, w = modes.shapes, modes.omega_rad_s
     abscissa = np.empty(FF.size)
+    stable = np.empty(FF.size, dtype=bool)
     plan = None if state.DENSE else secular.AbscissaPlan(w, modal_decay(w, damping))
     batch = max(1, BATCH_ENTRIES // (4 * n * n)) if plan is None or decay is not None else plan.batch
     for start in range(0, FF.size, batch):
@@ -106,32 +106,33 @@ def stability_region(modes: ModalResult, damping: Rayleigh | None, sensor: int, 
         if decay is not None and plan is not None:  # the labels of closed_loop.modal_poles
             for i in range(start, start + m):
                 eig = state.structured_eigensystem(modes, damping, r, q, FF[i], TT[i])
-                abscissa[i] = eig.lam.real.max()
+                abscissa[i], stable[i] = eig.lam.real.max(), stability.stable(eig.lam)
                 decay[i] = modal_poles(eig).sigma[d]
         elif plan is not None:
-            sa, ok = plan.abscissa(np.broadcast_to(V[r] * V[q], (m, n)), FF[sl], TT[sl])
+            sa, st, ok = plan.abscissa(np.broadcast_to(V[r] * V[q], (m, n)), FF[sl], TT[sl])
             if not ok.all():
                 secular.count_fallback(int(np.count_nonzero(~ok)))
                 idx = np.nonzero(~ok)[0]
                 kk = feedback_rows(V, w, np.full(idx.size, r), FF[sl][idx], TT[sl][idx])
-                sa[idx] = np.linalg.eigvals(loop_stack(A0, V, np.full(idx.size, q), kk)).real.max(axis=1)
-            abscissa[sl] = sa
+                lam = np.linalg.eigvals(loop_stack(A0, V, np.full(idx.size, q), kk))
+                sa[idx], st[idx] = lam.real.max(axis=1), stability.stable(lam)
+            abscissa[sl], stable[sl] = sa, st
         else:
             kk = feedback_rows(V, w, np.full(m, r), FF[sl], TT[sl])
             A = loop_stack(A0, V, np.full(m, q), kk)
             if decay is None:
-                abscissa[sl] = np.linalg.eigvals(A).real.max(axis=1)
-            else:
+                lam = np.linalg.eigvals(A)
+            else:  # the labels of closed_loop.modal_poles, point by point
                 lam, X = np.linalg.eig(A)
-                abscissa[sl] = lam.real.max(axis=1)
-                decay[sl] = [modal_poles(Eigensystem(l, x)).sigma[d] for l, x in zip(lam, X)]
+                decay[sl] = [modal_poles(Eigensystem(lm, x)).sigma[d] for lm, x in zip(lam, X)]
+            abscissa[sl], stable[sl] = lam.real.max(axis=1), stability.stable(lam)
         if progress is not None:
             progress(min(1.0, (start + batch) / FF.size))  # may raise to cancel
     shape = (nf, nt)
     abscissa = abscissa.reshape(shape)
     return StabilityRegion(
         sensor=r, actuator=q, F_values=F_values, T_values=T_values, spectral_abscissa=abscissa,
-        stable=abscissa < 0, mode=None if decay is None else d,
+        stable=stable.reshape(shape), mode=None if decay is None else d,
         sigma_per_s=None if decay is None else sigma,
         mode_decay_per_s=None if decay is None else decay.reshape(shape),
         meets_target=None if decay is None else decay.reshape(shape) >= sigma * (1.0 - TARGET_RTOL))

@@ -23,7 +23,8 @@ from __future__ import annotations
 import threading
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
+
+from . import stability
 
 MAX_SWEEPS = 40
 FREEZE = 1e-6          # freeze after a step below FREEZE × the distance to the nearest other root
@@ -67,15 +68,16 @@ def crowded_roots(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _factor(z, res, F, T, a, b):
     """At iterates z (M,) with residue rows res (M, N) and gains F, T (M,) or scalars:
-    (home, g_h, g_h', Σ_{m≠h} P_m'/P_m, P_h, S_h, 1/P with the home column 0, size of g_h's terms)."""
+    (home, g_h, g_h', Σ_{m≠h} P_m'/P_m, P_h, S_h, 1/P with the home column 0, size of g_h's terms);
+    home: the mode with the smallest |P_m(z)|."""
     rows = np.arange(z.size)
     zz = z[:, None]
     P = (zz - a) * (zz - b)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(all="ignore"):
         inv = 1.0 / P
-    mag = inv.real ** 2 + inv.imag ** 2
+        mag = P.real ** 2 + P.imag ** 2
     mag[np.isnan(mag)] = np.inf
-    home = np.argmax(mag, axis=1)
+    home = np.argmin(mag, axis=1)
     Ph = P[rows, home]
     dPh = 2.0 * z - (a[home] + b[home])
     inv[rows, home] = 0.0
@@ -141,6 +143,7 @@ def pair_conjugates(z: np.ndarray):
     if up.size != lo.size:
         return None
     if up.size:
+        from scipy.optimize import linear_sum_assignment  # not at import: startup stays light
         cost = np.abs(up[:, None] - np.conj(lo)[None, :])
         i, j = linear_sum_assignment(cost)
         if np.any(cost[i, j] > 1e-8 * np.abs(up[i])):
@@ -218,7 +221,8 @@ def loop_spectrum(omega, sigma, v_r, v_q, F: float, T: float):
         return None, None, "conjugate pairs"
     up, re = pairs
     lam = np.concatenate([up, re.astype(complex)])
-    X, vec_err, sec_err = eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b)
+    with np.errstate(all="ignore"):  # non-finite values fail the checks below
+        X, vec_err, sec_err = eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b)
     if np.any(sec_err > RESIDUAL_TOL):
         return None, None, f"secular residual {sec_err.max():.2e}"
     if np.any(vec_err > VECTOR_TOL):
@@ -299,12 +303,13 @@ class AbscissaPlan:
             self.inside = np.zeros(J, dtype=bool)
 
     def abscissa(self, res: np.ndarray, F: np.ndarray, T: np.ndarray):
-        """(max Re of all poles (C,), ok (C,)) of the loops res (C, N), F, T (C,); ok False: the
-        local roots did not settle in their discs — compute those loops another way."""
+        """(max Re of all poles (C,), stable (C,): no pole grows (`stability.stable`), ok (C,))
+        of the loops res (C, N), F, T (C,); ok False: the local roots did not settle in their
+        discs — compute those loops another way."""
         C, J, K = res.shape[0], self.J, SERIES_TERMS
         ok = np.full(C, self.valid)
         if not self.valid or C == 0:
-            return np.zeros(C), ok & False
+            return np.zeros(C), np.zeros(C, dtype=bool), ok & False
         if C > 1 and res.strides[0] == 0:  # one residue row broadcast (a stability region)
             st = np.broadcast_to(res[:1] @ self.coef, (C, self.coef.shape[1]))
         else:
@@ -347,16 +352,19 @@ class AbscissaPlan:
                                   res[c_idx], F[c_idx], T[c_idx])
             delta[c_idx, j_idx] = z - self.p[j_idx]
             settled[c_idx, j_idx] = fine & (np.abs(z - self.p[j_idx]) <= DISC * self.d[j_idx])
-        local = np.where(self.inside, -np.inf, (self.p + delta).real)
+        roots = self.p + delta
+        local = np.where(self.inside, -np.inf, roots.real)
         out = local.max(axis=1)
+        # the roots inside the circle have Re ≤ centre + radius < 0: they never grow
+        stable = ~np.any(stability.growing(roots) & ~self.inside, axis=1)
         need = ~self.inside
         ok &= np.all(settled | ~need, axis=1)
         if self.circle is not None:
             centre, radius, s, invP = self.circle
             H = res @ invP.T  # (C, points)
             RH = np.abs((F[:, None] + T[:, None] * s) * H)
-            ok &= (RH.max(axis=1) <= ROUCHE_MAX) & (centre + radius < out)
-        return out, ok
+            ok &= (RH.max(axis=1) <= ROUCHE_MAX) & (centre + radius < np.minimum(out, 0.0))
+        return out, stable, ok
 
     def _exact(self, z, res, F, T, sweeps: int = 30):
         """Newton on the exact home factor g_h from z (M,) for loops res (M, N), F, T (M,):

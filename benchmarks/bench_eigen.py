@@ -81,7 +81,7 @@ def bench_single(sizes, repeat):
     rows = []
     for n in sizes:
         md = modal_analysis(build_model(n=n))
-        des = design_pd(md, n - 1, 0, 0, 5.0)
+        des = design_pd(md, sensor=n - 1, actuator=0, mode=0, sigma_per_s=5.0)
         for damping in (None, Rayleigh()):
             A = state.closed_loop_matrix(md, damping, n - 1, 0, des.F, des.T)
             dense = timed(lambda A=A: sla.eig(A, check_finite=False), repeat)
@@ -107,7 +107,7 @@ def random_loop(rng, md):
             other = d + 1 if d + 1 < n else d - 1
             omega = float(w[other] * (1 + rng.choice([-1, 1]) * 10 ** rng.uniform(-4, -2)))
         try:
-            des = design_pd(md, r, q, d, sigma, omega)
+            des = design_pd(md, sensor=r, actuator=q, mode=d, sigma_per_s=sigma, omega_rad_s=omega)
             return r, q, des.F, des.T, "design"
         except DesignError:
             pass
@@ -165,7 +165,7 @@ def bench_map(sizes, dense_up_to):
             state.DENSE = dense
             f0 = secular.FALLBACKS
             t0 = time.perf_counter()
-            pm = placement_map(md, Rayleigh(), 0, 5.0, workers=2)
+            pm = placement_map(md, Rayleigh(), mode=0, sigma_per_s=5.0, workers=2)
             row[f"{label}_s"] = time.perf_counter() - t0
             row[f"{label}_abscissa"] = pm.spectral_abscissa
             if not dense:

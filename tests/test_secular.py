@@ -91,7 +91,7 @@ def test_random_loops_match_lapack(n, damped):
 def test_design_pole_is_more_accurate_than_lapack(n):
     """The designed pole against an extended-precision Newton refinement of 1 + (F+Ts)H(s) = 0."""
     md, w, sigma = beam(n, False)
-    des = design_pd(md, n - 1, 0, 0, 5.0)
+    des = design_pd(md, sensor=n - 1, actuator=0, mode=0, sigma_per_s=5.0)
     res = md.shapes[n - 1] * md.shapes[0]
     lam = check_against_lapack(w, sigma, md.shapes[n - 1], md.shapes[0], des.F, des.T)
     target = complex(-5.0, w[0])
@@ -175,12 +175,12 @@ def test_fallback_is_counted_and_exact(monkeypatch, damping):
 def test_closed_loop_on_the_structured_solver_agrees_with_dense(monkeypatch, damping):
     """Everything downstream (mode labels, decay rates) is unchanged by the solver."""
     md = modal_analysis(build_model(n=30))
-    des = design_pd(md, 29, 0, 0, 5.0)
+    des = design_pd(md, sensor=29, actuator=0, mode=0, sigma_per_s=5.0)
     state.loop_eigensystem.cache_clear()
-    fast = closed_loop(md, damping, 29, 0, des.F, des.T)
+    fast = closed_loop(md, damping, sensor=29, actuator=0, F=des.F, T=des.T)
     state.loop_eigensystem.cache_clear()
     monkeypatch.setattr(state, "DENSE", True)
-    slow = closed_loop(md, damping, 29, 0, des.F, des.T)
+    slow = closed_loop(md, damping, sensor=29, actuator=0, F=des.F, T=des.T)
     state.loop_eigensystem.cache_clear()
     np.testing.assert_allclose(fast.damped.mode_poles, slow.damped.mode_poles, rtol=1e-10)
     np.testing.assert_allclose(fast.undamped.mode_poles, slow.undamped.mode_poles, rtol=1e-10)
