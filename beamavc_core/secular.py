@@ -152,41 +152,46 @@ def pair_conjugates(z: np.ndarray):
     return up, re
 
 
+def _unit_vectors(coef, lam, omega, sigma, v_r, v_q, F, T, norm_a):
+    """x = coef·[ω; λ] per mode, normalised, and ‖A_cl x − λx‖ / ‖A_cl‖ (inf for x = 0)."""
+    top, bot = coef * omega, coef * lam[:, None]
+    scale = np.sqrt((np.abs(top) ** 2).sum(axis=1) + (np.abs(bot) ** 2).sum(axis=1))
+    zero = ~(scale > 0)  # a zero vector is no eigenvector
+    scale = np.where(zero, 1.0, scale)
+    top, bot = top / scale[:, None], bot / scale[:, None]
+    kx = -(top @ (F * v_r / omega) + bot @ (T * v_r))
+    r_top = omega * bot - lam[:, None] * top
+    r_bot = -omega * top - 2.0 * sigma * bot + v_q * kx[:, None] - lam[:, None] * bot
+    err = np.sqrt((np.abs(r_top) ** 2).sum(axis=1) + (np.abs(r_bot) ** 2).sum(axis=1)) / norm_a
+    return np.concatenate([top, bot], axis=1).T, np.where(np.isfinite(err) & ~zero, err, np.inf)
+
+
 def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b):
     """Unit right eigenvectors (2N, M) of A_cl for roots lam (M,), their relative residuals
-    ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖), and the relative residuals of g_h at lam."""
+    ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖), and the relative residuals of g_h at lam.
+
+    Scaling B (home component 1 + R S_h, the others −R v_rh v_qm / P_m) is tried first; where
+    its residual is above VECTOR_TOL (v_rh ≈ 0), scaling A (v_qh, and v_qm P_h / P_m)."""
     res = v_r * v_q
     m = lam.size
     rows = np.arange(m)
     home, g, _, _, Ph, S, inv, size = _factor(lam, np.broadcast_to(res, (m, res.size)), F, T, a, b)
     R = F + T * lam
-    coef_a = v_q * Ph[:, None] * inv
-    coef_a[rows, home] = v_q[home]
-    coef_b = -(R * v_r[home])[:, None] * v_q * inv
-    coef_b[rows, home] = 1.0 + R * S
     norm_a = np.sqrt(2.0 * omega ** 2 + 4.0 * sigma ** 2).max()
     norm_a += np.linalg.norm(v_q) * np.hypot(np.linalg.norm(F * v_r / omega), np.linalg.norm(T * v_r))
-    best, best_err = None, None
-    for coef in (coef_a, coef_b):
-        top, bot = coef * omega, coef * lam[:, None]
-        scale = np.sqrt((np.abs(top) ** 2).sum(axis=1) + (np.abs(bot) ** 2).sum(axis=1))
-        zero = ~(scale > 0)  # a zero vector is no eigenvector
-        scale = np.where(zero, 1.0, scale)
-        top, bot = top / scale[:, None], bot / scale[:, None]
-        kx = -(top @ (F * v_r / omega) + bot @ (T * v_r))
-        r_top = omega * bot - lam[:, None] * top
-        r_bot = -omega * top - 2.0 * sigma * bot + v_q * kx[:, None] - lam[:, None] * bot
-        err = np.sqrt((np.abs(r_top) ** 2).sum(axis=1) + (np.abs(r_bot) ** 2).sum(axis=1)) / norm_a
-        err = np.where(np.isfinite(err) & ~zero, err, np.inf)
-        X = np.concatenate([top, bot], axis=1).T
-        if best is None:
-            best, best_err = X, err
-        else:
-            pick = err < best_err
-            best[:, pick], best_err = X[:, pick], np.where(pick, err, best_err)
+    coef = -(R * v_r[home])[:, None] * v_q * inv
+    coef[rows, home] = 1.0 + R * S
+    X, err = _unit_vectors(coef, lam, omega, sigma, v_r, v_q, F, T, norm_a)
+    redo = np.nonzero(err > VECTOR_TOL)[0]
+    if redo.size:
+        coef = v_q * Ph[redo, None] * inv[redo]
+        coef[np.arange(redo.size), home[redo]] = v_q[home[redo]]
+        Xa, err_a = _unit_vectors(coef, lam[redo], omega, sigma, v_r, v_q, F, T, norm_a)
+        pick = err_a < err[redo]
+        X[:, redo[pick]], err[redo[pick]] = Xa[:, pick], err_a[pick]
     with np.errstate(invalid="ignore", divide="ignore"):
         secular = np.abs(g) / size
-    return best, best_err, np.where(np.isfinite(secular), secular, np.inf)
+    return X, err, np.where(np.isfinite(secular), secular, np.inf)
 
 
 def _traces_agree(lam, omega, sigma, res, F, T) -> bool:

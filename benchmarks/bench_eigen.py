@@ -187,7 +187,7 @@ def main():
     p.add_argument("--map-dense-up-to", type=int, default=50, help="largest N for the dense map")
     p.add_argument("--json", metavar="PATH")
     args = p.parse_args()
-    designs = 100 if args.quick else args.designs
+    designs = min(args.designs, 100) if args.quick else args.designs
     load = os.getloadavg()
     print(f"bench_eigen — load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}, {os.cpu_count()} CPUs, "
           f"BLAS threads {os.environ['OPENBLAS_NUM_THREADS']}")
