@@ -16,7 +16,12 @@ residual is kept.
 
 Checks on every result: relative residual of g_h at each root, ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖)
 evaluated in O(N), distinct roots, conjugate pairs, and the traces Σλ = tr A_cl and Σ 1/λ =
-tr A_cl⁻¹. A failure means the caller uses LAPACK; `FALLBACKS` counts those.
+tr A_cl⁻¹. A failure means the caller uses LAPACK; `FALLBACKS` counts those. With Rayleigh
+damping and N ≳ 25 the slow roots of the overdamped modes crowd towards −1/β and the iteration
+would only crawl: such loops go to LAPACK before any iteration (`CROWDED`).
+
+`AbscissaPlan` serves the many loops of a placement map or a stability region on one A0: the
+rightmost pole and the stability verdict from one local root per open-loop root.
 """
 from __future__ import annotations
 
