@@ -264,8 +264,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 COMMANDS = {"modes": cmd_modes, "design": cmd_design, "simulate": cmd_simulate, "report": cmd_report,
-            "realbeam": cmd_realbeam, "sweep": cmd_sweep, "export-modes": cmd_export_modes, "export-design": cmd_export_design,
-            "load": cmd_load}
+            "realbeam": cmd_realbeam, "sweep": cmd_sweep, "export-modes": cmd_export_modes,
+            "export-design": cmd_export_design, "load": cmd_load}
 
 
 def main(argv=None) -> int:

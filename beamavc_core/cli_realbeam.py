@@ -262,7 +262,8 @@ def format_report(rep: dict) -> str:
                      f"beam {c['beam_f1_hz']:.2f} Hz (ratio {c['f1_ratio']:.4f})")
         lines.append(f"  model: {'stable' if c['model_stable'] else 'UNSTABLE (' + c['model_unstable'] + ')'}; "
                      f"beam: {'stable' if c['beam_stable'] else 'UNSTABLE (' + c['beam_unstable'] + ')'}; "
-                     f"mode 1 pole: model {complex(*c['placed_pole_model']):.4g}, beam {complex(*c['placed_pole_beam']):.4g}")
+                     f"mode 1 pole: model {complex(*c['placed_pole_model']):.4g}, "
+                     f"beam {complex(*c['placed_pole_beam']):.4g}")
         lines.append(f"  critical delay: model {_ms(c['critical_delay_model_s'])}, "
                      f"beam {_ms(c['critical_delay_beam_s'])}")
     c = rep["collocated_tip_design"]

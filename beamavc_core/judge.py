@@ -121,7 +121,8 @@ def beam_stability_map(beam: Beam | None = None, damping: Rayleigh | None = None
     msgs = [["" for _ in ns] for _ in stiffs]
     for j, n in enumerate(ns):
         plant = beam_plant(beam, n)
-        r, q = position_index("sensor_fraction", sensor_fraction, n), position_index("actuator_fraction", actuator_fraction, n)
+        r, q = (position_index("sensor_fraction", sensor_fraction, n),
+                position_index("actuator_fraction", actuator_fraction, n))
         if mode >= n:
             for i in range(len(stiffs)):
                 msgs[i][j] = f"N = {n} has no mode {mode + 1}"

@@ -107,9 +107,11 @@ def main(argv=None):
         ("PD on the beam, plant cached", lambda: pd_refresh(beam, damping, d.F, d.T, r)),
         ("PD on the beam, plant built (FE + reduction)", cold_beam),
         ("DVF on the beam, gain given", lambda: other_refresh(beam, damping, dvf(g_dvf), r)),
-        ("DVF gain by the rule (on the model)", lambda: tuned(modes, damping, kind="dvf", sensor=r, actuator=r, mode=0)),
+        ("DVF gain by the rule (on the model)",
+         lambda: tuned(modes, damping, kind="dvf", sensor=r, actuator=r, mode=0)),
         ("PPF on the beam, gain given", lambda: other_refresh(beam, damping, ppf(g_ppf, w1), r)),
-        ("PPF gain by the rule (on the model)", lambda: tuned(modes, damping, kind="ppf", sensor=r, actuator=r, mode=0)),
+        ("PPF gain by the rule (on the model)",
+         lambda: tuned(modes, damping, kind="ppf", sensor=r, actuator=r, mode=0)),
         (f"PD with {DELAY_S * 1e3:g} ms delay: design, poles, margin, 1 s stepped", delayed),
     ]
     results = []

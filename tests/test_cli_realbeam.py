@@ -76,7 +76,8 @@ def test_realbeam_report_json(capsys):
     assert np.max(np.abs(err[out["fe_convergence"]["elements"].index(120), :5])) < 1e-6
     assert out["section5_undamped_design"]["beam_stable"] is False
     rows = out["controllers_collocated_tip"]
-    assert {(r["plant"], r["controller"]) for r in rows} == {(p, c) for p in ("model", "beam") for c in ("pd", "dvf", "ppf")}
+    expected = {(p, c) for p in ("model", "beam") for c in ("pd", "dvf", "ppf")}
+    assert {(r["plant"], r["controller"]) for r in rows} == expected
 
 
 def test_simulate_on_the_beam_honours_method_and_avc_off(capsys):

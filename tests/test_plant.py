@@ -101,7 +101,8 @@ def test_closed_loop_poles_match_dense_fe_solve(F, T):
 def test_retained_modes_converged():
     """Doubling the retained modes moves no closed-loop decay of modes 1–10 by 1e-5 1/s."""
     coarse, fine = beam_plant(Beam(), 5), beam_plant(Beam(), 5, min_modes=40)
-    a = closed_loop(coarse.modes, Rayleigh(), sensor=coarse.coordinate(4), actuator=coarse.coordinate(0), F=66.8, T=20.7)
+    a = closed_loop(coarse.modes, Rayleigh(), sensor=coarse.coordinate(4), actuator=coarse.coordinate(0),
+                    F=66.8, T=20.7)
     b = closed_loop(fine.modes, Rayleigh(), sensor=fine.coordinate(4), actuator=fine.coordinate(0), F=66.8, T=20.7)
     assert np.max(np.abs(a.sigma_closed[:10] - b.sigma_closed[:10])) < 1e-5
 
