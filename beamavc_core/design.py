@@ -7,13 +7,15 @@ import numpy as np
 
 from . import _validate as v
 from .damping import Rayleigh
-from .defaults import DEFAULT_DESIGN_ON, DESIGN_ON, RATE_RANGE_PER_S
+from .damping import modal_decay
+from .defaults import DEFAULT_DESIGN_ON, DESIGN_ON, GAIN_LIMIT, RATE_RANGE_PER_S
 from .modal import ModalResult
 from .numbering import element_label, mode_label
 from .receptance import receptance
-from .tracking import track_pole
+from .tracking import STRICT_MAX_STEP, landing, lands_at, track_poles
 
 MIN_RATE, MAX_RATE = RATE_RANGE_PER_S  # [1/s]: σ and Ω outside are not physical for any beam here
+NODE_SHARE = 0.05  # a residue below this share of the largest: r or q is near a node of mode d
 
 
 @dataclass(frozen=True)
@@ -57,18 +59,21 @@ def is_zero_of_h(h_mu, max_residue, mu: complex, omega_d: float):
     return np.abs(h_mu) < 1e-14 * max_residue / (abs(mu) ** 2 + omega_d ** 2)
 
 
-def lands_at(pole, mu: complex):
-    """The followed pole ends at μ (to 1e-6 relative): the design moved the mode it meant to."""
-    return np.abs(pole - mu) <= 1e-6 * abs(mu)
+def gains_allowed(F, T):
+    """Finite gains within ±GAIN_LIMIT (what closed_loop and simulate accept)."""
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(F) & np.isfinite(T) & (np.abs(F) <= GAIN_LIMIT) & (np.abs(T) <= GAIN_LIMIT)
 
 
 def _dragged(modes, damping, r, q, F, T, d, mu, tries=6) -> str:
-    """Which mode's pole the gains actually bring to μ (nearest candidates first)."""
-    order = [m for m in np.argsort(np.abs(modes.omega_rad_s - mu.imag)) if m != d][:tries]
-    for m in order:
-        if lands_at(track_pole(modes, damping, r, q, F, T, int(m)), mu):
-            return mode_label(int(m))
-    return "another mode"
+    """Which mode's pole the gains actually bring to μ (nearest candidates first, in lockstep)."""
+    order = np.array([m for m in np.argsort(np.abs(modes.omega_rad_s - mu.imag)) if m != d][:tries], dtype=int)
+    w = modes.omega_rad_s
+    res = np.repeat(modes.residue(r, q)[None, :], order.size, axis=0)
+    ends = track_poles(res, 2.0 * modal_decay(w, damping), w ** 2, np.full(order.size, F),
+                       np.full(order.size, T), order)
+    hit = np.nonzero(lands_at(ends, mu))[0]
+    return mode_label(int(order[hit[0]])) if hit.size else "another mode"
 
 
 def design_target(modes, damping, mode, sigma_per_s, omega_rad_s, design_on):
@@ -111,17 +116,35 @@ def design_pd(modes: ModalResult, damping: Rayleigh | None = None, *, sensor: in
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         F, T = solve_gains(h_mu, mu)
     F, T = float(F.real), float(T.real)
-    if not (np.isfinite(F) and np.isfinite(T)):
-        raise v.DesignError(f"the design for {mode_label(d)} ({where}) has no finite gains")
-    end = track_pole(modes, damping, r, q, F, T, d)
-    if not lands_at(end, mu):
-        share = abs(kd) / np.max(np.abs(res))
+    if not gains_allowed(F, T):
         raise v.DesignError(
-            f"{mode_label(d)} cannot be moved to μ = {mu:.4g} with the {where}: its residue "
-            f"v_r·v_q = {kd:.3g} is {share:.2g} of the largest (r or q is near a node of "
-            f"{mode_label(d)}); the formula's gains F = {F:.4g}, T = {T:.4g} would drag "
-            f"{_dragged(modes, damping, r, q, F, T, d, mu)} onto μ while {mode_label(d)}'s "
-            f"pole ends at {end:.4g}")
+            f"the design for {mode_label(d)} ({where}) has no finite gains within ±{GAIN_LIMIT:g} "
+            f"(F = {F:.4g} N/m, T = {T:.4g} N s/m): lower σ or bring Ω nearer ω_d = {wd:.4g} rad/s")
+    w = modes.omega_rad_s
+    c = 2.0 * modal_decay(w, damping)
+    got = landing(res[None, :], c, w ** 2, np.array([F]), np.array([T]), d, mu, w)
+    end = complex(got.end[0])
+    refused = f"{mode_label(d)} cannot be moved to μ = {mu:.4g} with the {where}"
+    gains = f"the formula's gains F = {F:.4g}, T = {T:.4g}"
+    if got.ambiguous[0]:
+        raise v.DesignError(
+            f"{refused} unambiguously: with {gains} the poles of both {mode_label(d)} and "
+            f"{mode_label(int(got.rival[0]))} seem to end at μ even in steps of {STRICT_MAX_STEP:g} "
+            "of the gain; change σ or Ω slightly")
+    if not np.isfinite(end):
+        raise v.DesignError(f"{refused}: following its pole as the gains grow from 0 to {gains} "
+                            "failed (the pole runs off to infinity or its path is singular)")
+    if not got.lands[0]:
+        other = (mode_label(int(got.rival[0])) if got.rival[0] >= 0
+                 else _dragged(modes, damping, r, q, F, T, d, mu))
+        share = abs(kd) / np.max(np.abs(res))
+        why = (f"its residue v_r·v_q = {kd:.3g} is only {100 * share:.3g} % of the largest: r or "
+               f"q is near a node of {mode_label(d)}" if share < NODE_SHARE else
+               f"μ lies on {other}'s path, not on {mode_label(d)}'s (its residue v_r·v_q = "
+               f"{kd:.3g} is {100 * share:.3g} % of the largest, so no node is to blame): bring Ω "
+               f"nearer ω_d = {wd:.4g} rad/s or lower σ")
+        raise v.DesignError(f"{refused}: {why}; {gains} would drag {other} onto μ while "
+                            f"{mode_label(d)}'s pole ends at {end:.4g}")
     single_T = 2.0 * sigma / kd if kd != 0 else float("inf")
     single_F = (omega ** 2 + sigma ** 2 - wd ** 2) / kd if kd != 0 else float("inf")
     return PDDesign(sensor=r, actuator=q, mode=d, sigma_per_s=sigma, omega_rad_s=omega, F=F, T=T,

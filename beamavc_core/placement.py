@@ -2,8 +2,9 @@
 
 H_rq(μ) for all pairs is V diag(g) Vᵀ; F, T follow from `design.solve_gains`. H_rq = H_qr,
 so (r, q) and (q, r) share F, T and poles and only r ≤ q is computed. Feasibility is
-design_pd's own criterion (finite gains, μ not a zero of H_rq, and the pole continued from
-mode d's open-loop pole ends at μ), with the continuation run for all pairs in lockstep.
+design_pd's own criterion (gains within the limit, μ not a zero of H_rq, and the pole
+continued from mode d's open-loop pole, alone of its rivals, ends at μ: `tracking.landing`),
+with the continuation run for all pairs in lockstep.
 """
 from __future__ import annotations
 
@@ -17,12 +18,12 @@ from . import _validate as v
 from . import stability
 from .damping import Rayleigh, modal_decay
 from .defaults import DEFAULT_DESIGN_ON
-from .design import design_target, is_zero_of_h, lands_at, solve_gains
+from .design import design_target, gains_allowed, is_zero_of_h, solve_gains
 from .modal import ModalResult
 from .scenario import Scenario
 from .simulate import time_grid
 from .state import open_loop_matrix, state_from_physical
-from .tracking import track_poles
+from .tracking import landing
 
 BATCH_ENTRIES = 200_000  # loops per batch × (2N)²: bounds the memory of one batch
 _CHUNK_SAMPLES = 2_000_000  # pairs per batch × 2N poles × time samples, with a scenario
@@ -113,8 +114,7 @@ def placement_map(modes: ModalResult, damping: Rayleigh | None, *, mode: int, si
     F_all, T_all = F_all.real, T_all.real
     r, q = np.triu_indices(n)
     maxres = np.max(np.abs(V[r] * V[q]), axis=1)
-    candidate = (~is_zero_of_h(H[r, q], maxres, mu, w[d])
-                 & np.isfinite(F_all[r, q]) & np.isfinite(T_all[r, q]))
+    candidate = ~is_zero_of_h(H[r, q], maxres, mu, w[d]) & gains_allowed(F_all[r, q], T_all[r, q])
 
     chunk = BATCH_ENTRIES // (4 * n * n)
     if scenario is not None:
@@ -126,8 +126,7 @@ def placement_map(modes: ModalResult, damping: Rayleigh | None, *, mode: int, si
         sl = slice(start, start + chunk)
         rc, qc = r[sl][candidate[sl]], q[sl][candidate[sl]]
         Fc, Tc = F_all[rc, qc], T_all[rc, qc]
-        end = track_poles(V[rc] * V[qc], c, w ** 2, Fc, Tc, d)
-        ok = lands_at(end, mu)
+        ok = landing(V[rc] * V[qc], c, w ** 2, Fc, Tc, d, mu, w).lands
         rc, qc, Fc, Tc = rc[ok], qc[ok], Fc[ok], Tc[ok]
         if scenario is None:
             kk = feedback_rows(V, w, rc, Fc, Tc)

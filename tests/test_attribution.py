@@ -21,7 +21,8 @@ def followed_labels(md, damping, r, q, F, T, steps=2000):
     0 (the open-loop poles, labelled by mode) to 1, each step matched to the previous one."""
     from scipy.optimize import linear_sum_assignment
 
-    sig, w = damping.sigma(md.omega_rad_s), md.omega_rad_s
+    w = md.omega_rad_s
+    sig = np.zeros_like(w) if damping is None else damping.sigma(w)
     root = 1j * np.sqrt((w ** 2 - sig ** 2).astype(complex))
     prev = np.concatenate([-sig + root, -sig - root])
     for k in np.linspace(0.0, 1.0, steps + 1)[1:]:

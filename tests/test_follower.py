@@ -1,0 +1,83 @@
+"""The pole follower (tracking.py) behind design_pd and placement_map: adaptive steps with
+error control, a uniqueness check, refusals that give the actual reason. References: the
+dense eq. 28 eigenvalues followed as the gains grow (tests/test_attribution.py)."""
+import numpy as np
+import pytest
+
+from beamavc_core import DesignError, build_model, design_pd, modal_analysis, placement_map
+from beamavc_core.design import solve_gains
+from beamavc_core.receptance import receptance
+
+from .test_attribution import followed_labels
+
+# the issue's reproductions, 0-based: (N, r, q, d, σ, Ω)
+WRONG_MODE = (10, 8, 8, 2, 7.765199415148139, 7261.697312014585)  # mode 3 vs mode 4
+NOT_A_NODE = (2, 1, 1, 1, 205.7357694466805, 409.48915511638825)  # residue the largest
+HUGE_SIGMA = (2, 1, 1, 1, 1e7, None)
+
+
+def formula_gains(md, r, q, d, sigma, omega):
+    mu = complex(-sigma, omega)
+    F, T = solve_gains(receptance(md, None, sensor=r, actuator=q, s=mu), mu)
+    return mu, float(F.real), float(T.real)
+
+
+def true_ends(md, r, q, F, T, steps):
+    """Each mode's upper pole at full gain, by the dense homotopy (independent of tracking)."""
+    lam, label = followed_labels(md, None, r, q, F, T, steps=steps)
+    return np.array([lam[(label == m)][np.argmax(lam[label == m].imag)] for m in range(md.n)])
+
+
+def test_design_for_the_wrong_mode_is_refused():
+    """Issue: both mode 3 and mode 4 were said to end at μ; a 200 000-step follow says mode 3
+    ends at −0.0488 + 5760.79j and mode 4 at μ."""
+    n, r, q, d, sigma, omega = WRONG_MODE
+    md = modal_analysis(build_model(n=n))
+    mu, F, T = formula_gains(md, r, q, d, sigma, omega)
+    ends = true_ends(md, r, q, F, T, steps=20000)
+    assert abs(ends[3] - mu) <= 1e-6 * abs(mu)
+    assert ends[2] == pytest.approx(-0.0488 + 5760.79j, abs=0.01)
+    with pytest.raises(DesignError, match=r"mode 3 cannot be moved.*drag mode 4 onto μ while mode 3's pole ends at "
+                                          r"-0\.0488\d*\+5761j") as exc:
+        design_pd(md, sensor=r, actuator=q, mode=d, sigma_per_s=sigma, omega_rad_s=omega)
+    assert "node" not in str(exc.value).replace("no node is to blame", "")
+    # mode 4 itself, asked for directly with the same target, is the design these gains make
+    des = design_pd(md, sensor=r, actuator=q, mode=3, sigma_per_s=sigma, omega_rad_s=omega)
+    assert (des.F, des.T) == pytest.approx((F, T), rel=1e-12)
+
+
+def test_refusal_blames_a_node_only_near_a_node():
+    n, r, q, d, sigma, omega = NOT_A_NODE
+    md = modal_analysis(build_model(n=n))
+    mu, F, T = formula_gains(md, r, q, d, sigma, omega)
+    assert abs(true_ends(md, r, q, F, T, steps=5000)[0] - mu) <= 1e-6 * abs(mu)  # mode 1 goes to μ
+    assert abs(md.residue(r, q)[d]) == np.max(np.abs(md.residue(r, q)))
+    with pytest.raises(DesignError, match=r"μ lies on mode 1's path.*100 % of the largest, so no node is to blame"
+                                          r".*drag mode 1 onto μ"):
+        design_pd(md, sensor=r, actuator=q, mode=d, sigma_per_s=sigma, omega_rad_s=omega)
+    md68 = modal_analysis(build_model(n=68))  # element 34 on a node of mode 3
+    with pytest.raises(DesignError, match=r"only 8\.7\d*e-08 % of the largest: r or q is near a node of mode 3"):
+        design_pd(md68, sensor=33, actuator=33, mode=2, sigma_per_s=5.0)
+
+
+def test_gains_beyond_the_limit_are_refused_without_nan():
+    n, r, q, d, sigma, omega = HUGE_SIGMA
+    md = modal_analysis(build_model(n=n))
+    with pytest.raises(DesignError, match=r"no finite gains within ±1e\+12 \(F = 1\.138e\+13 N/m") as exc:
+        design_pd(md, sensor=r, actuator=q, mode=d, sigma_per_s=sigma, omega_rad_s=omega)
+    assert "nan" not in str(exc.value).lower()
+
+
+@pytest.mark.parametrize("case", [WRONG_MODE, NOT_A_NODE, HUGE_SIGMA, (10, 8, 8, 3, 7.765199415148139, 7261.697312014585)])
+def test_map_cells_equal_one_by_one_designs(case):
+    n, _, _, d, sigma, omega = case
+    md = modal_analysis(build_model(n=n))
+    pm = placement_map(md, None, mode=d, sigma_per_s=sigma, omega_rad_s=omega)
+    for r in range(n):
+        for q in range(n):
+            try:
+                des = design_pd(md, sensor=r, actuator=q, mode=d, sigma_per_s=sigma, omega_rad_s=omega)
+            except DesignError:
+                assert not pm.feasible[r, q], (r, q)
+                continue
+            assert pm.feasible[r, q] and pm.F[r, q] == pytest.approx(des.F, rel=1e-9), (r, q)
