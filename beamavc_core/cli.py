@@ -3,10 +3,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 
 import numpy as np
 
+from . import _validate as v
 from . import defaults as D
 from ._validate import BeamAVCError
 from .beam import STIFFNESS_CHOICES, Beam
@@ -25,9 +27,41 @@ from .simulate import METHODS, simulate
 from .statics import self_weight_deflection, tip_force_deflection
 
 
+# a negative number, e-notation and -inf/-nan included, is a value, not an option
+NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+MAX_LOAD_BYTES = 1_000_000  # a lab-state file larger than this is refused before it is read
+# the core's argument names and the flags they come from (for the one-line messages)
+FLAGS = {"length_m": "--length", "width_m": "--width", "height_m": "--height",
+         "youngs_modulus_pa": "--E", "density_kg_m3": "--rho", "alpha_per_s": "--alpha",
+         "beta_s": "--beta", "n": "--n", "sigma_per_s": "--sigma", "omega_rad_s": "--omega",
+         "duration_s": "--duration", "dt_s": "--dt", "force_n": "--force",
+         "frequency_hz": "--frequency", "force_limit_n": "--force-limit", "F": "--F", "T": "--T",
+         "design_on": "--design-on", "method": "--method"}
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBER  # argparse's misses -1e3
+
     def error(self, message):  # one line, no usage dump
         self.exit(2, f"beamavc_core: error: {message}\n")
+
+
+def _flagged(message: str) -> str:
+    """Put the CLI flag before a message that starts with a core argument's name."""
+    m = re.match(r"(\w+) (=|must|contains)", message)
+    flag = FLAGS.get(m.group(1)) if m else None
+    return f"{flag}: {message}" if flag else message
+
+
+def _numbers(args, n: int) -> None:
+    """The 1-based element and mode numbers, checked in the paper's terms before conversion."""
+    for flag, what in (("sensor", "element"), ("actuator", "element"), ("mode", "mode"),
+                       ("element", "element")):
+        value = getattr(args, flag, None)
+        if value is not None and not 1 <= value <= n:
+            raise v.ParameterError(f"--{flag} = {value} is out of range; allowed: {what}s 1 to {n} (N = {n})")
 
 
 def _beam(args) -> Beam:
@@ -36,7 +70,9 @@ def _beam(args) -> Beam:
 
 
 def _modes(args):
-    return modal_analysis(build_model(_beam(args), args.n, args.stiffness))
+    modes = modal_analysis(build_model(_beam(args), args.n, args.stiffness))
+    _numbers(args, modes.n)
+    return modes
 
 
 def _damping(args) -> Rayleigh:
@@ -155,8 +191,12 @@ def cmd_export_design(args) -> dict:
 
 
 def cmd_load(args) -> dict:
-    with open(args.path) as fh:
-        state = load_lab_state(fh.read())
+    with open(args.path, "rb") as fh:  # at most the cap + 1 bytes: /dev/zero cannot hang it
+        data = fh.read(MAX_LOAD_BYTES + 1)
+    if len(data) > MAX_LOAD_BYTES:
+        raise v.ParameterError(f"{args.path} is larger than {MAX_LOAD_BYTES} bytes; a lab state is "
+                               "far smaller (allowed: at most that)")
+    state = load_lab_state(data)
     return {"n": state["n"], "stiffness": state["stiffness"], "sensor": to_paper(state["sensor"]),
             "actuator": to_paper(state["actuator"]), "mode": to_paper(state["mode"]),
             "sigma": state["sigma_per_s"], "omega": state["omega_rad_s"],
@@ -246,14 +286,15 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         out = COMMANDS[args.command](args)
+        text = (json.dumps({"report": out}) if args.json else out) if isinstance(out, str) else (
+            json.dumps(out, allow_nan=False) if args.json else
+            "\n".join(f"{key}: {value}" for key, value in out.items()))
     except (BeamAVCError, OSError) as exc:
-        print(f"beamavc_core {args.command}: error: {exc}", file=sys.stderr)
+        print(f"beamavc_core {args.command}: error: {_flagged(str(exc))}", file=sys.stderr)
         return 2
-    if isinstance(out, str):
-        print(json.dumps({"report": out}) if args.json else out)
-    elif args.json:
-        print(json.dumps(out, allow_nan=False))
-    else:
-        for key, value in out.items():
-            print(f"{key}: {value}")
+    except ValueError as exc:  # json refusing NaN or inf: a result beyond the model
+        print(f"beamavc_core {args.command}: error: the result is not finite ({exc}); "
+              "the parameters lie beyond what the model can compute", file=sys.stderr)
+        return 2
+    print(text)
     return 0

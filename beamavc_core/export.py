@@ -16,7 +16,9 @@ from . import _validate as v
 from .beam import STIFFNESS_CHOICES, Beam
 from .closed_loop import closed_loop
 from .damping import Rayleigh
-from .design import MAX_RATE, MIN_RATE, PDDesign
+from .design import MAX_RATE, MIN_RATE, PDDesign, design_pd
+from .modal import modal_analysis
+from .model import build_model
 from .modal import ModalResult, euler_bernoulli_frequencies_hz
 from .defaults import DESIGN_ON, MAX_ELEMENTS
 from .numbering import from_paper, to_paper
@@ -110,18 +112,54 @@ def _reject_constant(token):
     raise v.ParameterError(f"{token} is not a number JSON allows; every value must be finite")
 
 
+def _unique_keys(pairs):
+    """A JSON object that names no key twice (json.loads would keep the last silently)."""
+    keys = [k for k, _ in pairs]
+    twice = sorted({k for k in keys if keys.count(k) > 1})
+    if twice:
+        raise v.ParameterError(f"the lab state names {', '.join(map(repr, twice))} twice; each key once")
+    return dict(pairs)
+
+
+GAINS_RTOL = 1e-6  # F, T in a file must equal the design its σ, Ω, mode and design_on make
+
+
+def _check_gains(out: dict) -> None:
+    """Recompute the stated design and compare its gains with the file's F and T."""
+    modes = modal_analysis(build_model(out["beam"], out["n"], out["stiffness"]))
+    try:
+        des = design_pd(modes, out["damping"], sensor=out["sensor"], actuator=out["actuator"],
+                        mode=out["mode"], sigma_per_s=out["sigma_per_s"],
+                        omega_rad_s=out["omega_rad_s"], design_on=out["design_on"])
+    except v.BeamAVCError as exc:
+        raise v.ParameterError(f"the design the lab state states cannot be made: {exc}") from None
+    for name, got, want in (("F", out["F"], des.F), ("T", out["T"], des.T)):
+        if not abs(got - want) <= GAINS_RTOL * max(abs(want), 1e-12):
+            raise v.ParameterError(
+                f"design.{name} = {got:.10g} does not match the design of the stated mode, σ, Ω "
+                f"and design_on ({name} = {want:.10g}; allowed: within {GAINS_RTOL:g} relative)")
+
+
 def load_lab_state(text) -> dict:
     """Validated parameters from a lab-state file: beam (Beam), n, stiffness, damping (Rayleigh
     or None), sensor, actuator, mode (0-based), sigma_per_s, omega_rad_s, design_on, F, T,
-    scenario (Scenario or None). Raises ParameterError/ParameterTypeError otherwise."""
-    if isinstance(text, bytes):
-        text = text.decode("utf-8", errors="replace")
+    scenario (Scenario or None). Refused (ParameterError/ParameterTypeError): not UTF-8,
+    not JSON, a key named twice, any value out of range, or F, T that are not the design of
+    the stated mode, σ, Ω and design_on (recomputed, GAINS_RTOL)."""
+    if isinstance(text, (bytes, bytearray)):
+        if len(text) > 4 * MAX_TEXT:
+            raise v.ParameterError(f"the lab state has {len(text)} bytes; at most {MAX_TEXT} characters are read")
+        try:
+            text = bytes(text).decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise v.ParameterError(f"the lab state is not UTF-8 text (byte {exc.object[exc.start]:#04x} "
+                                   f"at position {exc.start}); allowed: UTF-8 JSON") from None
     if not isinstance(text, str):
         raise v.ParameterTypeError(f"a lab state is JSON text, got {type(text).__name__}")
     if len(text) > MAX_TEXT:
         raise v.ParameterError(f"the lab state has {len(text)} characters; at most {MAX_TEXT} are read")
     try:
-        doc = json.loads(text, parse_constant=_reject_constant)
+        doc = json.loads(text, parse_constant=_reject_constant, object_pairs_hook=_unique_keys)
     except (ValueError, RecursionError) as exc:
         if isinstance(exc, v.BeamAVCError):
             raise
@@ -160,4 +198,5 @@ def load_lab_state(text) -> dict:
         freq = None if sc["frequency_hz"] is None else v.real("scenario.frequency_hz", sc["frequency_hz"])
         out["scenario"] = Scenario(v.choice("scenario.kind", sc["kind"], SCENARIO_KINDS), element,
                                    v.real("scenario.force_n", sc["force_n"]), freq)
+    _check_gains(out)
     return out

@@ -40,7 +40,7 @@ class Scenario:
                                v.positive("frequency_hz", self.frequency_hz, high=MAX_FREQUENCY_HZ))
         elif self.frequency_hz is not None:
             raise v.ParameterError(f"frequency_hz = {self.frequency_hz!r} is only for kind 'harmonic'; "
-                                   f"kind {self.kind!r} takes none (None)")
+                                   f"kind {self.kind!r} takes no frequency (None)")
 
     def force_vector(self, modes: ModalResult) -> np.ndarray:
         """The spatial force pattern p [N] (or [N s] for an impulse)."""

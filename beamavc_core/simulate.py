@@ -135,7 +135,9 @@ class ClosedFormResponse:
         def blocks():
             for i in range(0, t.size, _BLOCK):
                 tb = t[i:i + _BLOCK]
-                yield slice(i, i + tb.size), self._coef, np.exp(np.outer(self._rate, tb)), np.exp(self._sf * tb)
+                with np.errstate(over="ignore", invalid="ignore"):
+                    E, f = np.exp(np.outer(self._rate, tb)), np.exp(self._sf * tb)
+                yield slice(i, i + tb.size), self._coef, E, f
         return self._result(t, blocks())
 
     def evaluate_grid(self, dt_s: float, count: int) -> SimulationResult:
@@ -143,16 +145,20 @@ class ClosedFormResponse:
         dt = v.positive("dt_s", dt_s, high=1e5)
         t = dt * np.arange(count)
         size = min(_BLOCK, count)
-        E0 = np.exp(np.outer(self._rate, t[:size]))
-        f0 = np.exp(self._sf * t[:size])
-        jump, fjump = np.exp(self._rate * t[1] * size if count > 1 else 0), np.exp(self._sf * dt * size)
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverging loop: _truncate stops it
+            E0 = np.exp(np.outer(self._rate, t[:size]))
+            f0 = np.exp(self._sf * t[:size])
+            jump = np.exp(self._rate * t[1] * size if count > 1 else 0)
+            fjump = np.exp(self._sf * dt * size)
 
         def blocks():
             scale, fscale = np.ones_like(self._rate), 1.0 + 0j
             for i in range(0, count, size):
                 nb = min(size, count - i)
-                yield slice(i, i + nb), self._coef * scale, E0[:, :nb], f0[:nb] * fscale
-                scale, fscale = scale * jump, fscale * fjump
+                with np.errstate(over="ignore", invalid="ignore"):
+                    block = slice(i, i + nb), self._coef * scale, E0[:, :nb], f0[:nb] * fscale
+                    scale, fscale = scale * jump, fscale * fjump
+                yield block
         return self._result(t, blocks())
 
 
@@ -176,9 +182,10 @@ def time_grid(duration_s: float, dt_s: float, n: int) -> np.ndarray:
 
 
 def stepping_cost_s(n: int, steps: int) -> float:
-    """A generous estimate of newmark_stepping's run time [s] (two n×n solves and a
-    Python step each; measured ~25 µs + 4 ns·n² per step on a loaded 2-core machine)."""
-    return steps * (25e-6 + 4e-9 * n * n)
+    """An estimate of newmark_stepping's run time on a quiet machine [s]: a Python step and
+    up to two n×n triangular solves each, ~50 µs + 5 ns·n² per step (issue 8: 10⁶ steps at
+    N = 5 took 51 s; on a loaded 2-core machine, load 20, 320-640 µs per step were measured)."""
+    return steps * (50e-6 + 5e-9 * n * n)
 
 
 def newmark_stepping(modes, damping, scenario, *, sensor, actuator, F, T, avc=True,
