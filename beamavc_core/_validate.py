@@ -63,7 +63,8 @@ def integer(name: str, value, low: int, high: int) -> int:
         raise ParameterTypeError(f"{name} must be an integer in [{low}, {high}], got {value!r}")
     value = int(value)
     if not low <= value <= high:
-        raise ParameterError(f"{name} = {_int_text(value)} is out of range; allowed: integers {_int_text(low)} to {_int_text(high)}")
+        raise ParameterError(f"{name} = {_int_text(value)} is out of range; "
+                             f"allowed: integers {_int_text(low)} to {_int_text(high)}")
     return value
 
 

@@ -98,7 +98,8 @@ def test_pole_table_matches_closed_loop(lab):
         assert float(cells[6].replace("−", "-")) == pytest.approx(bare[k], rel=1e-3, abs=1e-9)
     x, s_open, s_closed, s_bare = lab.panels.decay_plot.data
     np.testing.assert_allclose(s_closed, cl.sigma_closed)
-    np.testing.assert_allclose(s_bare, core.closed_loop(modes, None, sensor=9, actuator=0, F=design.F, T=design.T).sigma_closed)
+    bare_loop = core.closed_loop(modes, None, sensor=9, actuator=0, F=design.F, T=design.T)
+    np.testing.assert_allclose(s_bare, bare_loop.sigma_closed)
     np.testing.assert_allclose(x, np.arange(1, 11))
 
 

@@ -39,7 +39,8 @@ def test_placement_map_matches_the_core_and_one_by_one_designs(lab):
     assert f"{int(ref.feasible.sum())} of 100 placements" in lab.explore.map_md.content
     # peak control force (tip release, 0.5 s) for N ≤ 30: the current cell against simulate()
     d = core.design_pd(snap.modes, sensor=9, actuator=0, mode=0, sigma_per_s=5.0)
-    sim = core.simulate(snap.modes, core.Rayleigh(), core.Scenario(), sensor=9, actuator=0, F=d.F, T=d.T, duration_s=0.5,
+    sim = core.simulate(snap.modes, core.Rayleigh(), core.Scenario(), sensor=9, actuator=0, F=d.F, T=d.T,
+                        duration_s=0.5,
                         dt_s=1e-3, method="exact")
     assert m.peak_control_force_n[9, 0] == pytest.approx(np.abs(sim.control_force_n).max(), rel=1e-7)
     assert "peak force" in lab.explore.map_md.content

@@ -68,7 +68,7 @@ def test_gains_beyond_the_limit_are_refused_without_nan():
     assert "nan" not in str(exc.value).lower()
 
 
-@pytest.mark.parametrize("case", [WRONG_MODE, NOT_A_NODE, HUGE_SIGMA, (10, 8, 8, 3, 7.765199415148139, 7261.697312014585)])
+@pytest.mark.parametrize("case", [WRONG_MODE, NOT_A_NODE, HUGE_SIGMA, (10, 8, 8, 3) + WRONG_MODE[4:]])
 def test_map_cells_equal_one_by_one_designs(case):
     n, _, _, d, sigma, omega = case
     md = modal_analysis(build_model(n=n))

@@ -135,7 +135,8 @@ def test_simulation_finite_or_reported():
     def check(F, T, alpha, beta, kind, freq, method):
         md = modes_of(4)
         try:
-            res = simulate(md, Rayleigh(alpha, beta), Scenario(kind, force_n=1.0, frequency_hz=freq if kind == "harmonic" else None),
+            scenario = Scenario(kind, force_n=1.0, frequency_hz=freq if kind == "harmonic" else None)
+            res = simulate(md, Rayleigh(alpha, beta), scenario,
                            sensor=3, actuator=0, F=F, T=T, duration_s=2.0, dt_s=2e-3, method=method)
         except BeamAVCError as exc:
             record(outcomes, "refused")

@@ -60,7 +60,8 @@ def test_newmark_closed_form_equals_stepped_newmark(paper5, damping, scenario):
 
 def test_newmark_without_damping_keeps_energy():
     md = modal_analysis(build_model(n=20))
-    res = newmark_stepping(md, None, Scenario(), sensor=19, actuator=0, F=0.0, T=0.0, avc=False, duration_s=0.5, dt_s=1e-4)
+    res = newmark_stepping(md, None, Scenario(), sensor=19, actuator=0, F=0.0, T=0.0, avc=False, duration_s=0.5,
+                           dt_s=1e-4)
     M, K = md.model.M, md.model.K
     energy = (0.5 * np.einsum("ti,ij,tj->t", res.v_m_s, M, res.v_m_s)
               + 0.5 * np.einsum("ti,ij,tj->t", res.y_m, K, res.y_m))
@@ -69,10 +70,12 @@ def test_newmark_without_damping_keeps_energy():
 
 
 def test_newmark_converges_to_exact_at_second_order(paper5, damping):
-    ref = simulate(paper5, damping, Scenario(), sensor=4, actuator=0, F=F5, T=T5, duration_s=0.1, dt_s=1e-3, method="exact")
+    ref = simulate(paper5, damping, Scenario(), sensor=4, actuator=0, F=F5, T=T5, duration_s=0.1, dt_s=1e-3,
+                   method="exact")
     errors = []
     for dt in (1e-4, 5e-5, 2.5e-5):
-        res = simulate(paper5, damping, Scenario(), sensor=4, actuator=0, F=F5, T=T5, duration_s=0.1, dt_s=dt, method="newmark")
+        res = simulate(paper5, damping, Scenario(), sensor=4, actuator=0, F=F5, T=T5, duration_s=0.1, dt_s=dt,
+                       method="newmark")
         step = int(round(1e-3 / dt))
         errors.append(np.abs(res.y_m[::step] - ref.y_m).max())
     ratios = np.array(errors[:-1]) / np.array(errors[1:])
@@ -81,7 +84,8 @@ def test_newmark_converges_to_exact_at_second_order(paper5, damping):
 
 def test_diverging_loop_is_stopped_and_explained(paper5):
     """The paper's design without damping destabilises modes 2 and 4: growth is reported."""
-    res = simulate(paper5, None, Scenario(), sensor=4, actuator=0, F=F5, T=T5, duration_s=20.0, dt_s=1e-3, method="exact")
+    res = simulate(paper5, None, Scenario(), sensor=4, actuator=0, F=F5, T=T5, duration_s=20.0, dt_s=1e-3,
+                   method="exact")
     assert res.diverged and "grows without bound" in res.message
     assert res.t_s[-1] < 20.0 and np.all(np.isfinite(res.y_m)) and np.abs(res.y_m).max() <= 0.5
     stepped = newmark_stepping(paper5, None, Scenario(), sensor=4, actuator=0, F=F5, T=T5, duration_s=20.0, dt_s=1e-3)
@@ -102,7 +106,8 @@ def test_saturation_limits_the_force_and_is_inactive_when_large(paper5, damping)
 
 
 def test_avc_off_sends_no_force_and_decays_at_rayleigh_rate(paper5, damping):
-    res = simulate(paper5, damping, Scenario(), sensor=4, actuator=0, F=F5, T=T5, avc=False, duration_s=2.0, dt_s=1e-3, method="exact")
+    res = simulate(paper5, damping, Scenario(), sensor=4, actuator=0, F=F5, T=T5, avc=False, duration_s=2.0,
+                   dt_s=1e-3, method="exact")
     assert np.all(res.control_force_n == 0)
     env0 = np.abs(res.y_m[:200, -1]).max()
     env1 = np.abs(res.y_m[-200:, -1]).max()
