@@ -12,6 +12,14 @@ from . import _validate as v
 from . import defaults as D
 from ._validate import BeamAVCError
 from .beam import STIFFNESS_CHOICES, Beam
+from .cli_realbeam import (
+    add_loop_options,
+    format_report,
+    loop_design,
+    loop_simulate,
+    realbeam_report,
+    uses_loop_options,
+)
 from .closed_loop import closed_loop
 from .damping import Rayleigh
 from .design import design_pd
@@ -122,6 +130,10 @@ def _loop_summary(modes, damping, r, q, F, T) -> dict:
 
 
 def cmd_design(args) -> dict:
+    if uses_loop_options(args):
+        return loop_design(args, _modes, _damping)
+    if args.sigma is None:
+        raise BeamAVCError("--sigma is required: the target decay rate of the PD design [1/s]")
     modes = _modes(args)
     d = _design(args, modes)
     out = {"n": modes.n, "sensor": args.sensor, "actuator": args.actuator, "mode": args.mode,
@@ -133,6 +145,11 @@ def cmd_design(args) -> dict:
 
 
 def cmd_simulate(args) -> dict:
+    if uses_loop_options(args):
+        res, out = loop_simulate(args, _modes, _damping)
+        if args.csv:
+            _write(args.csv, simulation_csv(res))
+        return {**out, "method": res.method, "csv": args.csv}
     modes = _modes(args)
     r, q = from_paper(args.sensor), from_paper(args.actuator)
     if args.F is not None or args.T is not None:
@@ -207,6 +224,11 @@ def cmd_report(args) -> str:
     return paper_report(_beam(args), _damping(args))
 
 
+def cmd_realbeam(args):
+    rep = realbeam_report(_beam(args), _damping(args))
+    return rep if args.json else format_report(rep)
+
+
 def _beam_and_damping(p):
     p.add_argument("--length", type=float, default=D.LENGTH_M, help="beam length L [m]")
     p.add_argument("--width", type=float, default=D.WIDTH_M, help="width b [m]")
@@ -240,9 +262,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", type=float, default=D.LOAD_N, help="tip force for the static deflection [N]")
     p = sub.add_parser("design", help="PD design by partial pole placement")
     _common(p)
-    p.add_argument("--sigma", type=float, required=True, help="target decay rate [1/s]")
+    p.add_argument("--sigma", type=float, default=None, help="target decay rate [1/s] (PD)")
+    add_loop_options(p)
     p = sub.add_parser("simulate", help="time response, CSV")
     _common(p)
+    add_loop_options(p)
     p.add_argument("--sigma", type=float, default=None)
     p.add_argument("--F", type=float, default=None, help="proportional gain [N/m]")
     p.add_argument("--T", type=float, default=None, help="derivative gain [N s/m]")
@@ -257,6 +281,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force-limit", type=float, default=None, help="actuator saturation [N]")
     p.add_argument("--csv", default=None, help="write the time histories here")
     p = sub.add_parser("report", help="the paper's tables beside ours (N = 10 and N = 5, as the paper)")
+    _beam_and_damping(p)
+    p = sub.add_parser("realbeam", help="the real (FE) beam: the paper's design judged on it, delays, controllers")
     _beam_and_damping(p)
     p = sub.add_parser("sweep", help="placement map: the design at every (sensor, actuator) pair")
     _common(p, model_only=True)
@@ -278,7 +304,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 COMMANDS = {"modes": cmd_modes, "design": cmd_design, "simulate": cmd_simulate, "report": cmd_report,
-            "sweep": cmd_sweep, "export-modes": cmd_export_modes, "export-design": cmd_export_design,
+            "realbeam": cmd_realbeam, "sweep": cmd_sweep, "export-modes": cmd_export_modes, "export-design": cmd_export_design,
             "load": cmd_load}
 
 
