@@ -38,7 +38,7 @@ def paper_report(beam: Beam | None = None, damping: Rayleigh | None = None) -> s
         lines.append(f"{label:>10} {d.F:>8.2f} {p['F']:>8.1f} {100 * (d.F / p['F'] - 1):>+7.2f} "
                      f"{d.T:>8.2f} {p['T']:>8.1f} {100 * (d.T / p['T'] - 1):>+7.2f}")
     cl = closed_loop(m5, damping, sensor=p["sensor"], actuator=p["actuator"], F=p["F"], T=p["T"])
-    lines += ["", "The paper's F = 66.8, T = 20.7 in the closed loop (eq. 28), per mode:",
+    lines += ["", f"The paper's F = {p['F']:g}, T = {p['T']:g} in the closed loop (eq. 28), per mode:",
               f"{'mode':>4} {'sigma open':>11} {'sigma closed':>13} {'undamped loop':>14}"]
     for i in range(m5.n):
         lines.append(f"{to_paper(i):>4} {cl.sigma_open[i]:>11.3f} {cl.sigma_closed[i]:>13.3f} "
