@@ -10,11 +10,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 
 from . import _validate as v
 from . import defaults as D
-from .damping import Rayleigh
+from .damping import Rayleigh, modal_decay
 from .modal import ModalResult
 from .scenario import Scenario
 from .state import (feedback_vectors, force_input, loop_eigensystem, loop_inputs, output_maps,
@@ -182,25 +181,27 @@ def time_grid(duration_s: float, dt_s: float, n: int) -> np.ndarray:
 
 
 def stepping_cost_s(n: int, steps: int) -> float:
-    """An estimate of newmark_stepping's run time on a quiet machine [s]: a Python step and
-    up to two n×n triangular solves each, ~50 µs + 5 ns·n² per step (issue 8: 10⁶ steps at
-    N = 5 took 51 s; on a loaded 2-core machine, load 20, 320-640 µs per step were measured)."""
-    return steps * (50e-6 + 5e-9 * n * n)
+    """An estimate of newmark_stepping's run time on a quiet machine [s]: a dozen small
+    numpy operations per step (O(N) each), then two (steps × N) × (N × N) products."""
+    return steps * (30e-6 + 2e-9 * n + 4e-9 * n * n)
 
 
 def newmark_stepping(modes, damping, scenario, *, sensor, actuator, F, T, avc=True,
                      duration_s=D.DURATION_S, dt_s=D.DT_S, force_limit_n=None) -> SimulationResult:
-    """Newmark's average-acceleration method stepped in physical coordinates.
+    """Newmark's average-acceleration method stepped, O(N) per step, in modal coordinates.
 
-    With force_limit_n the actuator force saturates at ±limit [N]: a step whose linear
-    force would exceed it is solved again with the force held at the limit. Runs whose
-    estimated time (`stepping_cost_s`) exceeds defaults.STEPPING_BUDGET_S are refused.
+    Newmark (β = 1/4, γ = 1/2) is the trapezoidal rule of ż = A0 z + b u + f in the scaled
+    modal coordinates z = [ω∘η, η̇], where A0 is 2×2 blocks: each step solves N 2×2
+    systems, and the scalar force u enters through one vector. With force_limit_n the
+    actuator force saturates at ±limit [N]: a step whose linear force would exceed it is
+    taken again with the force held at the limit. Runs whose estimated time
+    (`stepping_cost_s`) exceeds defaults.STEPPING_BUDGET_S are refused.
     """
     r, q, F, T = loop_inputs(modes, damping, sensor, actuator, F, T)
     v.instance("scenario", scenario, Scenario)
     avc = v.flag("avc", avc)
     t = time_grid(duration_s, dt_s, modes.n)
-    model, n, h = modes.model, modes.n, float(dt_s)
+    n, h, w, V = modes.n, float(dt_s), modes.omega_rad_s, modes.shapes
     cost = stepping_cost_s(n, t.size)
     if cost > D.STEPPING_BUDGET_S:
         raise v.ParameterError(
@@ -209,40 +210,36 @@ def newmark_stepping(modes, damping, scenario, *, sensor, actuator, F, T, avc=Tr
             "duration or a smaller N")
     limit = None if force_limit_n is None else v.real(
         "force_limit_n", force_limit_n, low=D.FORCE_LIMIT_RANGE_N[0], high=D.FORCE_LIMIT_RANGE_N[1])
-    F, T = (F, T) if avc else (0.0, 0.0)
-    M, K = model.M, model.K
-    C = np.zeros((n, n)) if damping is None else damping.matrix(model)
-    Kc, Cc = K.copy(), C.copy()
-    Kc[q, r] += F
-    Cc[q, r] += T
-    c0, c1 = 4.0 / h ** 2, 2.0 / h
-    lu_closed = sla.lu_factor(Kc + c1 * Cc + c0 * M)
-    lu_open = sla.lu_factor(K + c1 * C + c0 * M)
-    p_shape, p_time = scenario.force_vector(modes), scenario.force_at(t)
-    e_q = np.zeros(n)
-    e_q[q] = 1.0
-    control = lambda yy, vv: -(F * yy[r] + T * vv[r])
-    sat = (lambda x: x) if limit is None else (lambda x: float(np.clip(x, -limit, limit)))
-    y, vel = scenario.initial_state(modes)
-    u = sat(control(y, vel))
-    acc = np.linalg.solve(M, p_time[0] * p_shape - C @ vel - K @ y + u * e_q)
-    Y, V, U = np.full((t.size, n), np.nan), np.full((t.size, n), np.nan), np.full(t.size, np.nan)
-    Y[0], V[0], U[0] = y, vel, u
-    for i in range(1, t.size):
-        rhs = p_time[i] * p_shape + M @ (c0 * y + 2.0 * c1 * vel + acc)
-        y_new = sla.lu_solve(lu_closed, rhs + Cc @ (c1 * y + vel), check_finite=False)
-        v_new = c1 * (y_new - y) - vel
-        u = control(y_new, v_new)
-        if limit is not None and abs(u) > limit:
-            u = sat(u)
-            y_new = sla.lu_solve(lu_open, rhs + C @ (c1 * y + vel) + u * e_q, check_finite=False)
-            v_new = c1 * (y_new - y) - vel
-        acc = c0 * (y_new - y) - 2.0 * c1 * vel - acc
-        y, vel = y_new, v_new
-        Y[i], V[i], U[i] = y, vel, u
-        if not np.abs(y).max() <= model.beam.length_m:
-            break
-    return _truncate(t, Y, V, U, model.beam.length_m, "newmark", avc, None)
+    _, k = feedback_vectors(modes, r, q, F, T) if avc else (None, np.zeros(2 * n))
+    kx, kv = k[:n], k[n:]
+    hw, hs = h * w / 2.0, h * modal_decay(w, damping)  # I − h/2 A0 = [[1, −hw], [hw, 1 + hs]]
+    det = 1.0 + hs + hw * hw
+    bq = V[q] * (h / 2.0)  # h/2 · b (the velocity half; the other half is 0)
+    cx, cv = hw * bq / det, bq / det  # z1's response to u1 = 1
+    gain = 1.0 - (kx @ cx + kv @ cv)
+    fq, p_time = V.T @ scenario.force_vector(modes) * (h / 2.0), scenario.force_at(t)
+    y0, v0 = scenario.initial_state(modes)
+    z0 = state_from_physical(modes, y0, v0)
+    x, vel = z0[:n].copy(), z0[n:].copy()
+    sat = (lambda u: u) if limit is None else (lambda u: min(max(u, -limit), limit))
+    u = sat(float(kx @ x + kv @ vel))
+    X, W, U = np.full((t.size, n), np.nan), np.full((t.size, n), np.nan), np.full(t.size, np.nan)
+    X[0], W[0], U[0] = x, vel, u
+    # |y| ≥ |η| / √λ_max(M) / √N (Vᵀ M V = I): past 10 beam lengths it has surely diverged
+    stop = 10.0 * modes.model.beam.length_m * np.sqrt(n * np.linalg.eigvalsh(modes.model.M)[-1])
+    with np.errstate(over="ignore", invalid="ignore"):
+        for i in range(1, t.size):
+            rx = x + hw * vel
+            rv = (1.0 - hs) * vel - hw * x + bq * u + fq * (p_time[i - 1] + p_time[i])
+            x, vel = ((1.0 + hs) * rx + hw * rv) / det, (rv - hw * rx) / det
+            u_lin = (kx @ x + kv @ vel) / gain
+            u = sat(u_lin)
+            x, vel = x + cx * u, vel + cv * u
+            X[i], W[i], U[i] = x, vel, u
+            if not np.abs(x / w).max() <= stop:  # diverged (or NaN): _truncate says where
+                break
+        Y, Vel = (X / w) @ V.T, W @ V.T
+    return _truncate(t, Y, Vel, U, modes.model.beam.length_m, "newmark", avc, None)
 
 
 def simulate(modes, damping, scenario, *, sensor, actuator, F, T, avc=True,
