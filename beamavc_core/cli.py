@@ -122,6 +122,7 @@ def _loop_summary(modes, damping, r, q, F, T) -> dict:
             "unstable_modes": [to_paper(i) for i in cl.unstable_modes],
             "unstable_modes_undamped": [to_paper(i) for i in cl.unstable_modes_undamped],
             "marginal_modes": [to_paper(i) for i in cl.marginal_modes],
+            "static_divergence_modes": [to_paper(i) for i in cl.static_divergence_modes],
             "marginal_modes_undamped": [to_paper(i) for i in cl.marginal_modes_undamped],
             "worse_modes": [to_paper(i) for i in cl.worse_modes],
             "spectral_abscissa": cl.spectral_abscissa, "modes": mode_rows,
@@ -304,8 +305,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 COMMANDS = {"modes": cmd_modes, "design": cmd_design, "simulate": cmd_simulate, "report": cmd_report,
-            "realbeam": cmd_realbeam, "sweep": cmd_sweep, "export-modes": cmd_export_modes, "export-design": cmd_export_design,
-            "load": cmd_load}
+            "realbeam": cmd_realbeam, "sweep": cmd_sweep, "export-modes": cmd_export_modes,
+            "export-design": cmd_export_design, "load": cmd_load}
 
 
 def main(argv=None) -> int:

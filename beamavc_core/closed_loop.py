@@ -177,6 +177,12 @@ class ClosedLoop:
     marginal_modes_undamped = property(lambda self: self.undamped.marginal_modes())
 
     @property
+    def static_divergence_modes(self) -> tuple[int, ...]:
+        """Unstable modes whose growing pole is real: they creep away without oscillating."""
+        p = self.damped.mode_poles
+        return tuple(m for m in self.unstable_modes if abs(p[m].imag) <= 1e-12 * abs(p[m]))
+
+    @property
     def worse_modes(self) -> tuple[int, ...]:
         """Modes whose decay rate the controller reduced (spillover)."""
         tol = 1e-9 * np.abs(self.open_loop_mode_poles)

@@ -45,7 +45,7 @@ def test_real_unstable_pole_is_attributed_to_its_mode(n, r, q, d, sigma, design_
     worst = int(np.argmax(lam.real))
     assert abs(lam[worst].imag) < 1e-9 * abs(lam[worst]) and lam[worst].real > 0  # real, growing
     m = int(label[worst])
-    assert not cl.stable and cl.unstable_modes == (m,) == (0,)
+    assert not cl.stable and cl.unstable_modes == (m,) == (0,) == cl.static_divergence_modes
     # the mode is shown by its worst pole; its partner is the other pole the homotopy gives it
     mine = lam[label == m]
     assert np.all(np.abs(mine.imag) < 1e-9 * np.abs(mine))
@@ -72,3 +72,4 @@ def test_every_pole_is_owned_once(seed, damping):
         growing = {i for i in range(n) if max(cl.damped.mode_poles[i].real, cl.damped.mode_partner_poles[i].real)
                    > 1e-9 * abs(cl.damped.mode_poles[i])}
         assert set(cl.unstable_modes) == growing and bool(growing) == (not cl.stable)
+        assert set(cl.static_divergence_modes) <= growing

@@ -143,3 +143,13 @@ def test_load_refuses_gains_that_are_not_the_stated_design(good_file, tmp_path, 
     path = tmp_path / f"edited-{key}.json"
     path.write_text(json.dumps(doc))
     refused(["load", str(path)], "does not match the design of the stated mode, σ, Ω")
+
+
+def test_design_names_the_static_divergence():
+    """Issue 8: stable false with unstable_modes [] while a real pole sat at +616.4."""
+    code, out, err = run_cli(["design", "--n", "8", "--sensor", "8", "--actuator", "4", "--mode", "4", "--sigma", "3",
+                              "--design-on", "damped", "--json"])
+    got = json.loads(out)
+    assert code == 0 and got["stable"] is False and got["unstable_modes"] == [1] == got["static_divergence_modes"]
+    assert got["modes"][0]["sigma_closed"] == pytest.approx(-got["spectral_abscissa"], rel=1e-12)
+    assert got["spectral_abscissa"] == pytest.approx(616.42, abs=0.01)
