@@ -70,6 +70,9 @@ def test_zero_gain_loop_validates_its_indices(paper5, damping):
     (lambda: core.build_model(n=5.0), "n must be an integer"),
     (lambda: core.build_model(beam="steel"), "beam must be a Beam"),
     (lambda: core.modal_analysis("model"), "model must be a LumpedModel"),
+    (lambda: core.self_weight_deflection(None), "model must be a LumpedModel"),
+    (lambda: core.tip_force_deflection(None), "model must be a LumpedModel"),
+    (lambda: core.euler_bernoulli_tip_deflection_m(None), "beam must be a Beam"),
 ])
 def test_foreign_types_are_named(call, match):
     with pytest.raises(ParameterTypeError, match=match):
