@@ -21,7 +21,8 @@ def followed_labels(md, damping, r, q, F, T, steps=2000):
     0 (the open-loop poles, labelled by mode) to 1, each step matched to the previous one."""
     from scipy.optimize import linear_sum_assignment
 
-    sig, w = damping.sigma(md.omega_rad_s), md.omega_rad_s
+    w = md.omega_rad_s
+    sig = np.zeros_like(w) if damping is None else damping.sigma(w)
     root = 1j * np.sqrt((w ** 2 - sig ** 2).astype(complex))
     prev = np.concatenate([-sig + root, -sig - root])
     for k in np.linspace(0.0, 1.0, steps + 1)[1:]:
@@ -44,7 +45,7 @@ def test_real_unstable_pole_is_attributed_to_its_mode(n, r, q, d, sigma, design_
     worst = int(np.argmax(lam.real))
     assert abs(lam[worst].imag) < 1e-9 * abs(lam[worst]) and lam[worst].real > 0  # real, growing
     m = int(label[worst])
-    assert not cl.stable and cl.unstable_modes == (m,) == (0,)
+    assert not cl.stable and cl.unstable_modes == (m,) == (0,) == cl.static_divergence_modes
     # the mode is shown by its worst pole; its partner is the other pole the homotopy gives it
     mine = lam[label == m]
     assert np.all(np.abs(mine.imag) < 1e-9 * np.abs(mine))
@@ -71,3 +72,4 @@ def test_every_pole_is_owned_once(seed, damping):
         growing = {i for i in range(n) if max(cl.damped.mode_poles[i].real, cl.damped.mode_partner_poles[i].real)
                    > 1e-9 * abs(cl.damped.mode_poles[i])}
         assert set(cl.unstable_modes) == growing and bool(growing) == (not cl.stable)
+        assert set(cl.static_divergence_modes) <= growing
