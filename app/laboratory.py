@@ -103,8 +103,8 @@ class Laboratory:
             elif target is panels.omega_auto and p.omega_rad_s is not None and self.snapshot is not None:
                 with self._silenced():  # start from the mode's own frequency
                     omega = float(self.snapshot.modes.omega_rad_s[min(p.mode, self.snapshot.params.n - 1)])
-                    panels.omega.value = round(omega, 3)
-                p = dataclasses.replace(p, omega_rad_s=round(omega, 3))
+                    panels.omega.value = omega  # unrounded: F is sensitive to Ω
+                p = dataclasses.replace(p, omega_rad_s=omega)
             panels.follow_switches()
             self.params = p
         self.request()

@@ -509,3 +509,19 @@ def test_a_dragged_load_shows_its_force(lab):
     force = lab.params.force_n
     assert lab.panels.force.value == pytest.approx(force)
     assert f"release of {plots.fmt(force)} N at element 7" in lab.panels.force_md.content
+
+
+def test_unticking_omega_and_ticking_gains_start_from_the_design_in_one_computation(lab):
+    lab.apply(Params(n=10, sensor=9, actuator=9))
+    _, computed = counts(lab)
+    modes = core.modal_analysis(core.build_model(core.Beam(), 10))
+    lab.panels.omega_auto.value = False  # the user's own change: Ω starts at ω₁, shown in its input
+    assert counts(lab)[1] == computed + 1
+    assert lab.panels.omega.value == pytest.approx(modes.omega_rad_s[0], abs=1e-3)
+    assert lab.params.omega_rad_s == lab.panels.omega.value and lab.panels.omega.visible
+    design = core.design_pd(modes, sensor=9, actuator=9, mode=0, sigma_per_s=5.0)  # Ω = ω₁ by default
+    assert lab.snapshot.design.F == pytest.approx(design.F, rel=1e-9)  # so the design did not move
+    lab.panels.manual.value = True  # gains by hand start from the design
+    assert counts(lab)[1] == computed + 2
+    assert lab.params.gains == pytest.approx((design.F, design.T), rel=1e-5)
+    assert lab.snapshot.loop.F == pytest.approx(design.F, rel=1e-5)
