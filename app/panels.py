@@ -120,7 +120,7 @@ class Panels:
                  {**_points("#1f6fc0", True), "label": "σ closed"},
                  {**_points("#d0501e", False), "label": "σ closed, no damping"}),
                 title="Decay rate σ = −Re s per mode (1/s, asinh scale)",
-                scales={**_NUM, "y": {"distr": 4, "asinh": 1}}, aspect=2.2)
+                scales={**_NUM, "y": {"distr": 4, "asinh": 1}}, aspect=2.8)
             with gui.add_folder("Poles per mode", expand_by_default=False):
                 self.pole_md = gui.add_markdown("")
         with self._tab("Simulate"):
@@ -135,18 +135,19 @@ class Panels:
                                         hint="Size of the load: a force in N (an impulse in N s for a kick).")
             self.frequency = gui.add_number(L["frequency_hz"], 10.0, min=0.0, step=0.1, visible=False,
                                             hint="Frequency of the harmonic force.")
-            self.method = gui.add_dropdown(L["method"], tuple(METHODS),
-                                           hint="Newmark's average acceleration (as the paper) or the exact "
-                                                "solution of the linear equations.")
-            self.newmark_dt = gui.add_number(L["newmark_dt_s"], D.DT_S, min=D.DASHBOARD_DT_RANGE_S[0],
-                                             max=D.DASHBOARD_DT_RANGE_S[1], step=1e-5,
-                                             hint="Newmark time step (1e-6…1e-3 s); the paper's 1e-4 s.")
             self.duration = gui.add_slider(L["duration_s"], *D.DASHBOARD_DURATION_RANGE_S, 0.1, D.DURATION_S,
                                            hint="Simulated time. 3 s shows the paper's design's spillover.")
             self.force_limit = gui.add_number(
                 L["force_limit_n"], 0.0, min=0.0, step=0.5,
                 hint="The largest force the actuator can give (N); 0 = no limit. A limit saturates the "
                      "controller: the loop becomes nonlinear and Newmark is stepped (slower).")
+            with gui.add_folder("Integrator and time step", expand_by_default=False):
+                self.method = gui.add_dropdown(L["method"], tuple(METHODS),
+                                               hint="Newmark's average acceleration (as the paper) or the exact "
+                                                    "solution of the linear equations.")
+                self.newmark_dt = gui.add_number(L["newmark_dt_s"], D.DT_S, min=D.DASHBOARD_DT_RANGE_S[0],
+                                                 max=D.DASHBOARD_DT_RANGE_S[1], step=1e-5,
+                                                 hint="Newmark time step (1e-6…1e-3 s); the paper's 1e-4 s.")
             self.play = gui.add_button("▶ Play", hint="Play the simulation (AVC off beside on).")
             self.pause = gui.add_button("❚❚ Pause", hint="Hold the beams where they are.")
             self.reset = gui.add_button("↺ Reset", hint="Back to t = 0.")
@@ -158,11 +159,11 @@ class Panels:
                 (np.zeros(2), np.zeros(2), np.zeros(2)),
                 (uplot.Series(label="t (s)"), uplot.Series(label="tip, AVC on (mm)", stroke="#1f6fc0", width=2),
                  uplot.Series(label="tip, AVC off (mm)", stroke="#999999", width=1.5)),
-                title="Tip displacement", scales=_NUM, aspect=2.2)
+                title="Tip displacement", scales=_NUM, aspect=2.8)
             self.force_plot = gui.add_uplot(
                 (np.zeros(2), np.zeros(2)),
                 (uplot.Series(label="t (s)"), uplot.Series(label="control force (N)", stroke="#d0501e", width=2)),
-                title="Control force u(t)", scales=_NUM, aspect=3.0)
+                title="Control force u(t)", scales=_NUM, aspect=3.6)
         self._tab("Explore")  # filled by Explore
         with self._tab("Lesson"):
             self.lesson_steps = tuple(gui.add_button(title) for title in lesson_titles)
