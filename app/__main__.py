@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import os
+import signal
 import socket
 import sys
+import threading
 import time
 import warnings
 
@@ -15,38 +18,42 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 
-def port_is_free(host: str, port: int) -> bool:
-    """True if host:port can be bound (viser itself would silently move to port + 1)."""
-    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM) as sock:
-        try:
-            sock.bind((host, port))
-        except OSError:
-            return False
-    return True
-
-
 def parse(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m app", description="beamavc browser laboratory")
-    parser.add_argument("--host", default="127.0.0.1", help="interface to listen on (default 127.0.0.1)")
+    parser.add_argument("--host", default="127.0.0.1",
+                        help="interface to listen on (default 127.0.0.1; 0.0.0.0 or :: for every interface)")
     parser.add_argument("--port", type=int, default=8080, help="TCP port (default 8080)")
     parser.add_argument("--shared", action="store_true",
                         help="one laboratory that every browser sees and drives (default: one each)")
+    parser.add_argument("--allow-origin", action="append", default=[], metavar="URL",
+                        help="also accept browsers whose page came from URL (e.g. https://lab.school.example "
+                             "behind a proxy); repeatable")
     args = parser.parse_args(argv)
     if not 1 <= args.port <= 65535:
         parser.error(f"--port {args.port} is outside 1…65535")
+    for origin in args.allow_origin:
+        if not origin.startswith(("http://", "https://")):
+            parser.error(f"--allow-origin {origin!r} must start with http:// or https://")
     return args
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse(argv)
+    from .listen import Edge, bind, url, viser_server
+
     everyone = args.host in ("0.0.0.0", "::")
     if everyone:
         print("warning: listening on all interfaces — anyone on the network can connect.", file=sys.stderr)
-    if not port_is_free(args.host, args.port):
-        print(f"error: port {args.port} on {args.host} is already in use; choose another with --port.",
-              file=sys.stderr)
+    try:  # the bind is the port check: nothing can take the port in between
+        sock = bind(args.host, args.port)
+    except OSError as exc:
+        busy = exc.errno == errno.EADDRINUSE
+        why = "is already in use; choose another with --port" if busy else f"cannot be opened ({exc.strerror})"
+        print(f"error: port {args.port} on {args.host} {why}.", file=sys.stderr)
         return 1
-    import viser
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
 
     from .server import Labs
 
@@ -54,23 +61,35 @@ def main(argv: list[str] | None = None) -> int:
     # message it can no longer deliver; that is expected, not an error.
     warnings.filterwarnings("ignore", message=r"Queued a \w+ on a closed connection")
 
-    server = viser.ViserServer(host=args.host, port=args.port, verbose=False)
-    labs = Labs(server, shared=args.shared)
-    shown = "localhost" if args.host in ("127.0.0.1", "0.0.0.0", "::") else args.host
+    edge = Edge(args.port, tuple(args.allow_origin))
+    server = viser_server(sock, edge, verbose=False)
+    labs = Labs(server, shared=args.shared, edge=edge)
+    shown = {"127.0.0.1": "localhost", "0.0.0.0": "localhost", "::": "localhost"}.get(args.host, args.host)
     mode = "shared laboratory" if args.shared else "one laboratory per browser"
-    print(f"beamavc laboratory ({mode}): open http://{shown}:{args.port}", flush=True)
+    print(f"beamavc laboratory ({mode}): open {url(shown, args.port)}", flush=True)
+    if args.host == "::":
+        print(f"listening on every IPv6 and IPv4 interface ({url('::', args.port)} and 0.0.0.0:{args.port})",
+              flush=True)
     if everyone:
-        print(f"on other machines: http://{socket.gethostname()}:{args.port} (or this machine's "
+        print(f"on other machines: {url(socket.gethostname(), args.port)} (or this machine's "
               "network address)", flush=True)
-    try:
-        while True:
-            time.sleep(3600)
-    except KeyboardInterrupt:
+    while not stop.wait(0.5):
         pass
-    finally:
-        labs.close()
-        server.stop()
+    shutdown(labs, server)
     return 0
+
+
+def shutdown(labs, server, timeout_s: float = 1.5) -> None:
+    """Cancel every job, stop the frame loop and viser, within timeout_s; then leave at once
+    (a job still inside one long core call is a daemon thread and does not hold the exit)."""
+    deadline = time.monotonic() + timeout_s
+    labs.close(timeout_s / 3)
+    stopper = threading.Thread(target=server.stop, daemon=True, name="beamavc-stop")
+    stopper.start()
+    stopper.join(max(0.0, deadline - time.monotonic()))
+    print("beamavc laboratory stopped.", flush=True)
+    sys.stderr.flush()
+    os._exit(0)
 
 
 if __name__ == "__main__":

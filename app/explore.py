@@ -1,9 +1,8 @@
 """Beyond the paper: placement maps over (r, q), the stability region in (F, T), model fidelity,
-export and loading of designs. Every computation runs as a job in the laboratory's pool."""
+export and loading of designs. Every computation is a job of the laboratory's scheduler queue:
+sized before it runs (`costs`), expensive ones in the heavy lane with a progress bar and Cancel."""
 
 from __future__ import annotations
-
-import traceback
 
 import numpy as np
 from viser import uplot
@@ -14,9 +13,10 @@ from beamavc_core.fidelity import fidelity_curves
 from beamavc_core.placement import placement_map
 from beamavc_core.region import default_ranges, stability_region
 
-from . import heatmap, plots
+from . import costs, heatmap, plots
 from .params import gui_number, number
 from .scene import finite
+from .scheduler import Cancelled
 
 MAP_VIEWS = {"Worst decay rate (spectral abscissa)": "spectral_abscissa", "|F|": "F", "|T|": "T",
              "Residue v_rd·v_qd": "residue", "Peak control force, tip release": "peak_control_force_n"}
@@ -29,6 +29,14 @@ BEST = 8
 FIDELITY_N = tuple(range(3, 41)) + tuple(range(45, 201, 5))
 _MARK = (0, 0, 0)
 _PAPER = (255, 140, 0)
+WHAT = {"map": "computing the placement map", "region": "computing the stability region",
+        "fidelity": "computing the convergence with N", "design": "preparing the design file",
+        "modes": "preparing the modes file", "sim": "preparing the simulation file",
+        "load": "loading the design file", "draw-map": "drawing the map", "draw-region": "drawing the region",
+        "best": "applying the placement", "pick": "applying the controller"}
+HEAVY = ("map", "region", "fidelity", "sim")
+DOWNLOADS = ("design", "modes", "sim")
+NOT_YET = "**Not yet:** the first result is still being computed; try again in a moment."
 
 
 class Explore:
@@ -38,6 +46,9 @@ class Explore:
         self.lab, self._send_file = lab, send_file
         self.map = self.region = None
         with gui.add_folder("5 · Explore beyond the paper", expand_by_default=False):
+            self.job_md = gui.add_markdown("")
+            self.job_progress = gui.add_progress_bar(0.0, visible=False)
+            self.cancel = gui.add_button("Cancel", visible=False)
             with gui.add_folder("Placement map (every r, q)"):
                 gui.add_markdown("The current design (mode d, σ, Ω, damping) made at every sensor r "
                                  "(rows, 1 at the top) and actuator q (columns, 1 at the left). "
@@ -45,7 +56,6 @@ class Explore:
                                  "current r, q.")
                 self.map_view = gui.add_dropdown("Map shows", tuple(MAP_VIEWS))
                 self.map_button = gui.add_button("Compute placement map")
-                self.map_progress = gui.add_progress_bar(0.0, visible=False)
                 self.map_image = gui.add_image(np.full((2, 2, 3), 255, np.uint8), visible=False)
                 self.map_md = gui.add_markdown("")
                 self.best = gui.add_dropdown("Best placements", ("—",), visible=False)
@@ -88,50 +98,111 @@ class Explore:
             self._draw_map()
 
     def _wire(self) -> None:
-        job = lambda fn: (lambda _: self.lab.run_job(lambda: self._guard(fn)))  # noqa: E731
-        self.map_button.on_click(job(self._compute_map))
-        self.map_view.on_update(lambda _: self._draw_map())
-        self.use_best.on_click(lambda _: self._apply_best())
-        self.region_button.on_click(job(self._compute_region))
+        for button, key in ((self.map_button, "map"), (self.region_button, "region"),
+                            (self.fidelity_button, "fidelity"), (self.get_design, "design"),
+                            (self.get_modes, "modes"), (self.get_sim, "sim"), (self.use_best, "best"),
+                            (self.use_pick, "pick")):
+            button.on_click(lambda event, key=key: self.submit(key, event))
+        self.map_view.on_update(lambda event: self.submit("draw-map", event))
         for handle in (self.pick_F, self.pick_T):
-            handle.on_update(lambda _: self._draw_region())
-        self.use_pick.on_click(lambda _: self._apply_pick())
-        self.fidelity_button.on_click(job(self._compute_fidelity))
-        self.get_design.on_click(job(self._export_design))
-        self.get_modes.on_click(job(self._export_modes))
-        self.get_sim.on_click(job(self._export_sim))
-        self.upload.on_upload(lambda _: self.lab.run_job(lambda: self._guard(self._load)))
+            handle.on_update(lambda event: self.submit("draw-region", event))
+        self.upload.on_upload(lambda event: self.submit("load", event))
+        self.cancel.on_click(lambda _: self.lab.jobs.cancel())
 
-    def _guard(self, fn) -> None:
-        """Run fn; a bad case becomes a message, never a dead laboratory."""
+    def submit(self, key: str, event=None) -> bool:
+        """Size the request, then queue it (the newest per key wins); refusals are said at once.
+
+        A download goes to the browser whose click it was (`event.client`), never to everyone.
+        """
+        snap = self.lab.snapshot
+        if snap is None and key != "load":
+            self.say(NOT_YET)
+            return False
+        refusal = self._refusal(key, snap)
+        if refusal:
+            self.say(f"**Not done:** {refusal}")
+            return False
+        client = getattr(event, "client", None)
+        send = self._send_file if client is None else client.send_file_download
+        heavy = key in HEAVY
+        fn = getattr(self, {"map": "_compute_map", "region": "_compute_region", "fidelity": "_compute_fidelity",
+                            "design": "_export_design", "modes": "_export_modes", "sim": "_export_sim",
+                            "load": "_load", "draw-map": "_draw_map", "draw-region": "_draw_region",
+                            "best": "_apply_best", "pick": "_apply_pick"}[key])
+        job_key = f"download:{getattr(client, 'client_id', '-')}:{key}" if key in DOWNLOADS else f"explore:{key}"
+        return self.lab.run_job(job_key, lambda job: self._guard(job, key, fn, send), heavy=heavy,
+                                token=(key, snap.params) if heavy else None,
+                                on_progress=self._progress if heavy else None)
+
+    def _refusal(self, key: str, snap) -> str:
+        """Why this request is too expensive (sized before anything is computed), or ""."""
+        if snap is None:
+            return ""
+        p = snap.params
+        if key in ("map", "region") and p.n > MAP_MAX_N:
+            what = "placement maps" if key == "map" else "stability regions"
+            return (f"{what} are made for N ≤ {MAP_MAX_N} (N = {p.n} would take minutes and hold up "
+                    "every other laboratory); reduce N")
+        cost_s = (costs.map_s(p.n, p.n <= PEAK_FORCE_MAX_N) if key == "map" else
+                  costs.region_s(p.n, region_points(p.n)) if key == "region" else 0.0)
+        if key == "sim":
+            size, cost_s = costs.simulation_csv(p.n, p.duration_s, p.newmark_dt_s)
+            if size > costs.DOWNLOAD_MAX_BYTES:
+                dt = costs.smallest_csv_dt_s(p.n, p.duration_s)
+                return (f"this simulation file would be about {size / 2**20:.0f} MB (the limit is "
+                        f"{costs.DOWNLOAD_MAX_BYTES / 2**20:.0f} MB); use a Newmark time step of at least "
+                        f"{dt:.2g} s or a shorter duration")
+        if cost_s > costs.HEAVY_BUDGET_S:
+            return (f"this would take about {cost_s:.0f} s (the limit is {costs.HEAVY_BUDGET_S:.0f} s: "
+                    "one worker serves every browser); reduce N")
+        return ""
+
+    def _progress(self, fraction: float) -> None:
+        self.job_progress.value = 100.0 * fraction
+
+    def _guard(self, job, key: str, fn, send) -> None:
+        """Run one request: expected refusals become a message, Cancel says so, progress is shown."""
+        heavy = key in HEAVY
+        if heavy:
+            self.job_md.content = f"{WHAT[key][0].upper()}{WHAT[key][1:]}… (Cancel stops it)"
+            self.job_progress.value, self.job_progress.visible, self.cancel.visible = 0.0, True, True
         try:
-            fn()
+            if key in DOWNLOADS:
+                fn(job, send)
+            elif heavy:
+                fn(job)
+            else:
+                fn()
+            if heavy:
+                self.job_md.content = ""
         except core.BeamAVCError as exc:
-            self._say(f"**Not done:** {exc}")
-        except Exception as exc:
-            traceback.print_exc()
-            self._say(f"**Not done** ({type(exc).__name__}: {exc})")
+            self.say(f"**Not done:** {exc}")
+        except Cancelled:
+            self.job_md.content = f"Cancelled {WHAT[key]}."
+            raise
         finally:
-            self.map_progress.visible = False
+            if heavy:
+                self.job_progress.visible = self.cancel.visible = False
 
-    def _say(self, text: str) -> None:
+    def job_failed(self, key: str) -> None:
+        """A job raised something unexpected (the scheduler logged it): a plain message here."""
+        what = WHAT.get(key.split(":")[-1], "working")
+        self.say(f"**Something went wrong** while {what} (noted in the server's log). Try again, "
+                  "or change a value first.")
+
+    def say(self, text: str) -> None:
         """A message at the top of the panel and beside the export buttons."""
         self.lab.panels.status.content = self.io_md.content = text
 
     # -- placement map ------------------------------------------------------
-    def _compute_map(self) -> None:
+    def _compute_map(self, job) -> None:
         snap = self.lab.snapshot
         p = snap.params
-        if p.n > MAP_MAX_N:
-            raise core.BeamAVCError(f"placement maps are made for N ≤ {MAP_MAX_N} (N = {p.n} would take "
-                                    "minutes and hold up every other laboratory); reduce N")
-        self.map_progress.visible, self.map_progress.value = True, 0.0
         self.map_md.content = f"Computing {p.n * (p.n + 1) // 2} designs, each with all closed-loop poles…"
-        progress = lambda f: setattr(self.map_progress, "value", 100.0 * f)  # noqa: E731
         scenario = core.Scenario() if p.n <= PEAK_FORCE_MAX_N else None
         self.map = placement_map(snap.modes, snap.damping, p.mode, p.sigma_per_s, p.omega_rad_s,
                                  "damped" if p.design_on_damped else "undamped", scenario=scenario,
-                                 duration_s=0.5, dt_s=1e-3, progress=progress, workers=2)
+                                 duration_s=0.5, dt_s=1e-3, progress=job.progress, workers=1)
         order = np.argsort(np.where(self.map.feasible, self.map.spectral_abscissa, np.inf), axis=None)[:BEST]
         options = tuple(f"r = {gui_number(r)}, q = {gui_number(q)}: worst decay {plots.fmt(-self.map.spectral_abscissa[r, q])} 1/s"
                         for r, q in zip(*np.unravel_index(order, self.map.feasible.shape)) if self.map.feasible[r, q])
@@ -181,13 +252,11 @@ class Explore:
         self.lab.panels.manual.value = False
 
     # -- stability region ---------------------------------------------------
-    def _compute_region(self) -> None:
+    def _compute_region(self, job) -> None:
         snap = self.lab.snapshot
         p = snap.params
         if snap.design is None and p.gains is None:
             raise core.BeamAVCError("no controller to centre the region on: make a design first")
-        if p.n > MAP_MAX_N:
-            raise core.BeamAVCError(f"stability regions are made for N ≤ {MAP_MAX_N}; reduce N")
         if snap.design is not None:
             F_range, T_range = default_ranges(snap.design)
         else:
@@ -196,7 +265,7 @@ class Explore:
             T_range = (-3 * abs(T) - 0.01, 3 * abs(T) + 0.01)
         self.region = stability_region(snap.modes, snap.damping, p.sensor, p.actuator, F_range, T_range,
                                        points=(region_points(p.n),) * 2, mode=p.mode,
-                                       sigma_per_s=p.sigma_per_s)
+                                       sigma_per_s=p.sigma_per_s, progress=job.progress)
         self.pick_F.visible = self.pick_T.visible = self.use_pick.visible = True
         self._draw_region()
 
@@ -250,7 +319,7 @@ class Explore:
         self.lab.start()
 
     # -- fidelity -----------------------------------------------------------
-    def _compute_fidelity(self) -> None:
+    def _compute_fidelity(self, job) -> None:
         beam = self.lab.snapshot.modes.model.beam
         curves = fidelity_curves(beam, FIDELITY_N, modes=3)
         n = np.asarray(curves.n_values, dtype=float)
@@ -259,7 +328,7 @@ class Explore:
         self.fidelity_plot.visible = True
 
     # -- export / load ------------------------------------------------------
-    def _export_design(self) -> None:
+    def _export_design(self, job, send) -> None:
         snap = self.lab.snapshot
         if snap.design is None:
             raise core.BeamAVCError("there is no design to export (gains by hand or no feasible design)")
@@ -267,12 +336,12 @@ class Explore:
         scenario = core.Scenario(p.scenario, p.load_element, p.force_n,
                                  p.frequency_hz if p.scenario == "harmonic" else None)
         text = export.design_to_json(snap.modes, snap.damping, snap.design, scenario)
-        self._send("beamavc-design.json", text)
+        self._send(job, send, "beamavc-design.json", text)
 
-    def _export_modes(self) -> None:
-        self._send("beamavc-modes.csv", export.modal_csv(self.lab.snapshot.modes))
+    def _export_modes(self, job, send) -> None:
+        self._send(job, send, "beamavc-modes.csv", export.modal_csv(self.lab.snapshot.modes))
 
-    def _export_sim(self) -> None:
+    def _export_sim(self, job, send) -> None:
         snap = self.lab.snapshot
         p = snap.params
         F, T = (snap.loop.F, snap.loop.T) if snap.loop is not None else (0.0, 0.0)
@@ -281,11 +350,16 @@ class Explore:
         res = core.simulate(snap.modes, snap.damping, scenario, p.sensor, p.actuator, F, T,
                             avc=snap.loop is not None, duration_s=p.duration_s, dt_s=p.newmark_dt_s,
                             method=p.method)
-        self._send("beamavc-simulation.csv", export.simulation_csv(res))
+        job.check()  # the browser may have left while it was simulated
+        self._send(job, send, "beamavc-simulation.csv", export.simulation_csv(res))
 
-    def _send(self, name: str, text: str) -> None:
-        self._send_file(name, text.encode())
-        self.io_md.content = f"Sent {name} ({len(text) / 1024:.1f} kB) to this browser."
+    def _send(self, job, send, name: str, text: str) -> None:
+        """Encode and hand the file to the one browser that asked (unless it has gone meanwhile)."""
+        data = text.encode()
+        del text
+        job.check()
+        send(name, data)
+        self.io_md.content = f"Sent {name} ({len(data) / 1024:.1f} kB) to this browser."
 
     def _load(self) -> None:
         state = export.load_lab_state(self.upload.value.content)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import threading
 import time
-import traceback
 
 import numpy as np
 
@@ -17,29 +16,34 @@ from .explore import Explore
 from .panels import Panels
 from .params import PRESETS, SCENARIOS, Params, ViewParams
 from .scene import LabScene, Layout, control_layouts
+from .scheduler import HEAVY, QUICK, Job, Scheduler
+
+RECOMPUTE = "recompute"
+FAILED = ("**Something went wrong** while {what} (noted in the server's log). The laboratory "
+          "is ready: change a value or press the button again.")
 
 TRACE_S = 0.25
 
 
 class Laboratory:
-    """GUI callbacks only record the newest Params; a pool job recomputes; `tick` draws.
+    """GUI callbacks only record the newest Params; a scheduler job recomputes; `tick` draws.
 
-    The server (`Labs`) owns the worker pool and the one frame loop that ticks every
+    The server (`Labs`) owns the scheduler and the one frame loop that ticks every
     laboratory, so a laboratory owns no thread and a closed one leaves nothing running.
     """
 
-    def __init__(self, gui, scene, atomic, pool, send_file=lambda name, content: None):
+    def __init__(self, gui, scene, atomic, scheduler: Scheduler, send_file=lambda name, content: None,
+                 name: str = "shared"):
+        self.jobs = scheduler.queue(name, self._job_failed)
+        self._lock = threading.Lock()
+        self._generation = 0  # counts requests: a result of an older one is not shown
+        self._requested: Params | None = None
+        self.closed = False
         self.panels = Panels(gui)
         self.explore = Explore(gui, self, send_file)
         self.scene = LabScene(scene, on_drag=self._on_drag)
         self._atomic = atomic
-        self._pool = pool
-        self._cond = threading.Condition()
         self._gui_lock = threading.RLock()
-        self._pending: Params | None = None
-        self._queued = False  # a recomputation job is in the pool or running
-        self._jobs: set = set()  # explore jobs not finished yet
-        self._requested: Params | None = None
         self.snapshot: Snapshot | None = None
         self.view: ViewParams = self.panels.read_view()
         self.t_s, self.playing, self._dirty = 0.0, False, True
@@ -48,7 +52,6 @@ class Laboratory:
         self._factor = 1.0  # the exaggeration last drawn
         self._display_text = ""
         self.computations = 0
-        self.closed = False
         self._last_tick, self._last_trace = time.monotonic(), 0.0
         self._wire()
         self.request()
@@ -103,17 +106,14 @@ class Laboratory:
         self.t_s, self._play_when = 0.0, self.panels.read_params()
 
     def request(self) -> None:
-        """Record the newest GUI state; the worker picks it up (older pending ones are dropped)."""
-        with self._cond:
-            if self.closed:
+        """Record the newest GUI state; one pending recomputation reads it (older ones coalesce)."""
+        params = self.panels.read_params()
+        with self._lock:
+            if self.closed or params == self._requested:
                 return
-            params = self.panels.read_params()
-            if params == self._requested:
-                return
-            self._requested = self._pending = params
-            if not self._queued:
-                self._queued = True
-                self._pool.submit(self._work)
+            self._requested = params
+            self._generation += 1
+        self.jobs.submit(RECOMPUTE, self._work)
 
     def start(self) -> None:
         snap = self.snapshot
@@ -130,46 +130,36 @@ class Laboratory:
         self.playing, self._dirty = playing, True
 
     # -- worker -------------------------------------------------------------
-    def run_job(self, fn) -> None:
-        """Run fn in the compute pool (behind recomputations), unless this laboratory has closed."""
-        if not self.closed:
-            job = self._pool.submit(lambda: None if self.closed else fn())
-            self._jobs.add(job)
-            job.add_done_callback(self._jobs.discard)
+    def run_job(self, key: str, fn, *, heavy: bool = False, token=None, on_progress=None) -> bool:
+        """Queue fn(job) for this laboratory (newest per key wins); False if closed or a repeat."""
+        return self.jobs.submit(key, fn, lane=HEAVY if heavy else QUICK, token=token, on_progress=on_progress)
 
     def wait_idle(self, timeout_s: float = 30.0) -> bool:
         """Block until every requested recomputation and job has finished (tests, benchmarks)."""
-        deadline = time.monotonic() + timeout_s
-        for job in list(self._jobs):  # explore jobs too
-            job.exception(timeout=max(0.0, deadline - time.monotonic()))
-        with self._cond:
-            while self._queued and time.monotonic() < deadline:
-                self._cond.wait(0.01)
-            return not self._queued
+        return self.jobs.wait_idle(timeout_s)
 
-    def _work(self) -> None:
-        """One recomputation of the newest Params; requeued behind other laboratories if newer came."""
-        with self._cond:
-            params, self._pending = self._pending, None
+    def _work(self, job: Job) -> None:
+        """One recomputation of the newest Params; not shown if a newer request came meanwhile."""
+        with self._lock:
+            params, generation = self._requested, self._generation
         snap, error = None, ""
-        if params is not None and not self.closed:
-            try:
-                snap = compute(params)
-            except core.BeamAVCError as exc:
-                error = str(exc)
-            except Exception as exc:  # never let bad input kill the laboratory
-                traceback.print_exc()
-                error = f"Could not compute this case ({type(exc).__name__}: {exc})."
-        with self._cond:
-            stale = self._pending is not None
-        if params is not None and not stale and not self.closed:
+        try:
+            snap = compute(params)
+        except core.BeamAVCError as exc:
+            error = str(exc)
+        with self._lock:
+            stale = generation != self._generation or self.closed
+        if not stale:
             self._publish(snap, error)
-        with self._cond:  # newer Params may have arrived at any point above
-            if self._pending is not None and not self.closed:
-                self._pool.submit(self._work)
-            else:
-                self._queued = False
-                self._cond.notify_all()
+
+    def _job_failed(self, key: str, exc: Exception) -> None:
+        """A job raised (the scheduler logged it): say so in this browser; the next request runs."""
+        if key == RECOMPUTE:
+            with self._lock:
+                self._requested = None  # the same values may be computed again
+            self.panels.status.content = FAILED.format(what="recomputing")
+        else:
+            self.explore.job_failed(key)
 
     def _publish(self, snap: Snapshot | None, error: str) -> None:
         if snap is None:
@@ -200,9 +190,9 @@ class Laboratory:
         self._dirty = False
         try:
             self.draw(snap, view, now, traces)
-        except Exception:  # a closing browser can drop mid-frame
+        except Exception as exc:  # a closing browser can drop mid-frame
             if not self.closed:
-                traceback.print_exc()
+                self.jobs.note("drawing a frame", exc)
         if traces:
             self._last_trace = now
 
@@ -268,8 +258,7 @@ class Laboratory:
                                        f"{plots.fmt(1 / view.speed, 3)} s")
 
     def close(self) -> None:
-        """Stop drawing and computing (browser closed); pending jobs return at once."""
-        with self._cond:
+        """Stop drawing and computing (browser closed): pending jobs dropped, running ones cancelled."""
+        with self._lock:
             self.closed = True
-            self._pending = None
-            self._cond.notify_all()
+        self.jobs.close()

@@ -4,40 +4,59 @@ from __future__ import annotations
 
 import threading
 import time
-import traceback
-from concurrent.futures import ThreadPoolExecutor
 
 import viser
 
 from .laboratory import Laboratory
+from .scheduler import Scheduler
 
 FRAME_S = 1 / 30
 WORKERS = 2  # recomputations of different laboratories run side by side (LAPACK releases the GIL)
+HEAVY_WORKERS = 1  # expensive jobs (maps, regions, long downloads) never take the other worker
 
 
 class Labs:
     """The laboratories alive on a server, by client id (0 when shared), and their frame loop."""
 
-    def __init__(self, server: viser.ViserServer, shared: bool):
+    def __init__(self, server: viser.ViserServer, shared: bool, edge=None):
+        """edge: the `listen.Edge` the server was started with (None in-process: no inlets)."""
         self.by_client: dict[int, Laboratory] = {}
+        self._server = server
         self._gone: set[int] = set()  # clients that left before their laboratory was built
         self._lock = threading.Lock()
-        self._pool = ThreadPoolExecutor(WORKERS, thread_name_prefix="beamavc-compute")
+        self.scheduler = Scheduler(WORKERS, HEAVY_WORKERS)
         self._stop = threading.Event()
         server.initial_camera.position = (0.0, -0.75, 0.3)
         server.initial_camera.look_at = (0.0, 0.0, 0.26)
         server.gui.configure_theme(control_width="large", show_share_button=False)
         if shared:
-            self.by_client[0] = Laboratory(server.gui, server.scene, server.atomic, self._pool,
+            self.by_client[0] = Laboratory(server.gui, server.scene, server.atomic, self.scheduler,
                                            server.send_file_download)
+            server.on_client_disconnect(self._left_shared)
+            if edge is not None:
+                lab = self.by_client[0]
+                edge.on_inlet = lambda inlet: self._attach(inlet, (server.gui,), lab)
         else:
             server.on_client_connect(self._connect)
             server.on_client_disconnect(self._disconnect)
         self._frames = threading.Thread(target=self._frame_loop, daemon=True, name="beamavc-frames")
         self._frames.start()
 
+    @staticmethod
+    def _attach(inlet, guis: tuple, lab: Laboratory) -> None:
+        """Let a browser's inlet check values against these controls and speak in this laboratory."""
+        def expire(transfer_uuid: str) -> None:
+            for gui in guis:
+                gui._current_file_upload_states.pop(transfer_uuid, None)
+        inlet.attach(guis, lab.explore.say, expire)
+
     def _connect(self, client: viser.ClientHandle) -> None:
-        lab = Laboratory(client.gui, client.scene, client.atomic, self._pool, client.send_file_download)
+        connection = self._server._websock_server._live_connections.get(client.client_id)
+        inlet = getattr(connection, "inlet", None)
+        lab = Laboratory(client.gui, client.scene, client.atomic, self.scheduler, client.send_file_download,
+                         name=str(client.client_id))
+        if inlet is not None:
+            self._attach(inlet, (client.gui,), lab)
         with self._lock:
             left = client.client_id in self._gone
             self._gone.discard(client.client_id)
@@ -54,6 +73,12 @@ class Labs:
         if lab is not None:
             lab.close()
 
+    def _left_shared(self, client: viser.ClientHandle) -> None:
+        """A browser left the shared laboratory: its download is no longer computed."""
+        lab = self.by_client.get(0)
+        if lab is not None:
+            lab.jobs.cancel(key=f"download:{client.client_id}")
+
     def _frame_loop(self) -> None:
         """Tick every laboratory on a fixed schedule (re-anchored if more than a frame late)."""
         due = time.monotonic()
@@ -64,19 +89,20 @@ class Labs:
             for lab in labs:
                 try:
                     lab.tick(now)
-                except Exception:  # one laboratory's failure must not stop the others
-                    traceback.print_exc()
+                except Exception as exc:  # one laboratory's failure must not stop the others
+                    lab.jobs.note("a frame", exc)
             due += FRAME_S
             late = time.monotonic() - due
             if late > FRAME_S:
                 due = time.monotonic()
             self._stop.wait(max(0.0, due - time.monotonic()))
 
-    def close(self) -> None:
+    def close(self, timeout_s: float = 1.0) -> None:
+        """Stop the frame loop and every laboratory; running jobs are cancelled, not awaited long."""
         self._stop.set()
         with self._lock:
             labs, self.by_client = list(self.by_client.values()), {}
         for lab in labs:
             lab.close()
-        self._frames.join(timeout=2.0)
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        self.scheduler.close(timeout_s / 2)
+        self._frames.join(timeout=timeout_s / 2)

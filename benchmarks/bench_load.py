@@ -29,7 +29,7 @@ import threading
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from viser_client import (ACTUATOR, DURATION, LAST, N_LABEL, PLAY, SENSOR, SIGMA, SPEED,  # noqa: E402
                           ViserClient)
 

@@ -100,13 +100,14 @@ def test_export_and_load_round_trip(lab):
     lab.panels.n.value = 12
     drain(lab)
     lab.explore.upload = SimpleNamespace(value=SimpleNamespace(content=sent["beamavc-design.json"]))
-    lab.explore._guard(lab.explore._load)
+    lab.explore.submit("load")
     drain(lab)
     p = lab.snapshot.params
     assert (p.n, p.sensor, p.actuator, p.mode) == (5, 4, 0, 0)
     assert lab.snapshot.design.F == pytest.approx(doc["design"]["F"], rel=1e-9)
     lab.explore.upload = SimpleNamespace(value=SimpleNamespace(content=b'{"format": "x"}'))
-    lab.explore._guard(lab.explore._load)
+    lab.explore.submit("load")
+    drain(lab)
     assert "Not done" in lab.explore.io_md.content and lab.snapshot.params.n == 5
 
 
@@ -140,4 +141,4 @@ def test_placement_map_refuses_large_n_in_words(lab):
     click(lab.explore.map_button)
     drain(lab)
     assert lab.explore.map is None
-    assert "N ≤ 60" in lab.panels.status.content and not lab.explore.map_progress.visible
+    assert "N ≤ 60" in lab.panels.status.content and not lab.explore.job_progress.visible

@@ -2,13 +2,15 @@
 touch another browser's laboratory, and nothing the server sends may contain NaN or inf.
 
 Runs `python -m app` in a subprocess (OPENBLAS_NUM_THREADS=1) and talks viser's protocol with
-benchmarks/viser_client.py.
+tests/viser_client.py.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
+import random
 import re
 import sys
 import time
@@ -19,8 +21,8 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 from bench_load import Server  # noqa: E402
-from viser_client import (ACTUATOR, DURATION, LAST, N_LABEL, PLAY, SENSOR, SIGMA, SPEED,  # noqa: E402
-                          ViserClient)
+from tests.viser_client import (ACTUATOR, DURATION, LAST, N_LABEL, PLAY, SENSOR, SIGMA, SPEED,  # noqa: E402
+                                ViserClient)
 
 NONFINITE_TEXT = re.compile(r"(?<![\w.])(nan|-?inf|-?infinity)(?![\w])", re.I)
 
@@ -32,8 +34,32 @@ def server():
     srv.close()
 
 
-def run(coro, timeout_s: float = 30.0):
-    return asyncio.run(asyncio.wait_for(coro, timeout_s))
+def run(body, timeout_s: float = 30.0):
+    """asyncio.run(body(clients)) where every client opened through `clients` is closed in the end."""
+    async def main():
+        async with contextlib.AsyncExitStack() as stack:
+            await asyncio.wait_for(body(Clients(stack)), timeout_s)
+    return asyncio.run(main())
+
+
+class Clients:
+    """Opens clients and registers each one's close with the exit stack (closed even on failure)."""
+
+    def __init__(self, stack: contextlib.AsyncExitStack):
+        self._stack = stack
+
+    async def raw(self, url: str) -> ViserClient:
+        c = ViserClient(url)
+        self._stack.push_async_callback(c.close)
+        return await c.connect()
+
+    async def lab(self, url: str) -> ViserClient:
+        c = ViserClient(url, scan=True, keep=True)
+        self._stack.push_async_callback(c.close)
+        await c.connect()
+        await c.wait_for_gui(LAST, timeout_s=15)
+        assert await until(lambda: first_drawn(c), 20), "the first result was never drawn"
+        return c
 
 
 async def until(predicate, timeout_s: float = 8.0, step_s: float = 0.05) -> bool:
@@ -45,11 +71,9 @@ async def until(predicate, timeout_s: float = 8.0, step_s: float = 0.05) -> bool
     return predicate()
 
 
-async def lab(url: str) -> ViserClient:
-    c = await ViserClient(url, scan=True, keep=True).connect()
-    await c.wait_for_gui(LAST, timeout_s=15)
-    await until(lambda: c.by_label[SENSOR].props.get("max") == 10 or c.stats.beam_frames > 0, 5)
-    return c
+def first_drawn(c: ViserClient) -> bool:
+    """The frame loop has drawn a result (it writes the exaggeration readout then)."""
+    return any(str(g.props.get("_markdown", "")).startswith("Exaggeration") for g in list(c.gui.values()))
 
 
 LONG_NUMBER = re.compile(r"\d{25,}")
@@ -81,29 +105,32 @@ def _strings(obj):
             yield from _strings(v)
 
 
+def markdown(c: ViserClient) -> list[str]:
+    return [str(g.props.get("_markdown", "")) for g in list(c.gui.values()) if g.kind == "GuiMarkdownMessage"]
+
+
 async def victim_still_works(victim: ViserClient) -> None:
-    """The victim's readouts follow its own σ, and its Play still produces frames."""
-    before = victim.stats.by_type.get("GuiUpdateMessage", 0)
-    await victim.set(SIGMA, 7.3 if victim.value(SIGMA) != 7.3 else 6.1)
-    assert await until(lambda: victim.stats.by_type.get("GuiUpdateMessage", 0) > before + 2), \
-        "victim's readouts did not update after its σ changed"
+    """The victim's design follows its own σ (a new result is shown), and its Play gives frames."""
+    sigma = 7.3 if victim.value(SIGMA) != 7.3 else 6.1
+    await victim.set(SIGMA, sigma)
+    assert await until(lambda: any(f"−{sigma}" in md for md in markdown(victim)), 20), \
+        f"the readouts did not show the new target σ = {sigma}: {markdown(victim)[:6]}"
     frames = victim.stats.beam_frames
     await victim.click(PLAY)
     assert await until(lambda: victim.stats.beam_frames > frames + 10), "victim's Play gives no frames"
     assert victim.alive, victim.closed_reason
 
 
-async def fresh_client_answers(url: str) -> None:
-    c = await lab(url)
+async def fresh_client_answers(clients: Clients, url: str) -> None:
+    c = await clients.lab(url)
     await c.click(PLAY)
     assert await until(lambda: c.stats.beam_frames > 5), "a fresh client gets no frames"
     assert not c.stats.bad, c.stats.bad[:5]
-    await c.close()
 
 
 def test_protocol_garbage_does_not_crash_server_or_touch_others(server):
-    async def body():
-        victim = await lab(server.url)
+    async def body(clients):
+        victim = await clients.lab(server.url)
         garbage = [
             b"\x00\x01\x02garbage\xff\xfe",                                   # not msgpack
             "a text frame, not bytes",                                          # str frame
@@ -118,26 +145,23 @@ def test_protocol_garbage_does_not_crash_server_or_touch_others(server):
             msgspec.msgpack.encode({"type": "GuiUpdateMessage", "uuid": "u" * 100_000, "updates": {}}),
         ]
         for data in garbage:  # a new connection for each: viser closes a socket after bad input
-            attacker = await ViserClient(server.url).connect()
-            try:
+            attacker = await clients.raw(server.url)
+            with contextlib.suppress(Exception):
                 await attacker.send_raw(data)
-            except Exception:
-                pass
             await asyncio.sleep(0.05)
             await attacker.close()
         assert server.proc.poll() is None, "server process died"
         await victim_still_works(victim)
-        await fresh_client_answers(server.url)
+        await fresh_client_answers(clients, server.url)
         assert not victim.stats.bad, victim.stats.bad[:5]
-        await victim.close()
 
-    run(body(), 60)
+    run(body, 60)
 
 
 def test_hostile_gui_values_are_contained(server):
-    async def body():
-        victim = await lab(server.url)
-        attacker = await lab(server.url)
+    async def body(clients):
+        victim = await clients.lab(server.url)
+        attacker = await clients.lab(server.url)
         n, sigma = attacker.uuid(N_LABEL), attacker.uuid(SIGMA)
         await asyncio.sleep(0.5)
         victim_frames = victim.stats.beam_frames
@@ -178,7 +202,7 @@ def test_hostile_gui_values_are_contained(server):
         assert victim.stats.beam_frames <= victim_frames + 2, "another browser's Play started this laboratory"
         await victim_still_works(victim)
         assert victim.value(N_LABEL) == 10, "another browser changed this browser's N"
-        await fresh_client_answers(server.url)
+        await fresh_client_answers(clients, server.url)
         # The attacker's own laboratory recovers once it sends sane values again.
         if attacker.alive:
             await attacker.set(SIGMA, 5.0)
@@ -188,16 +212,14 @@ def test_hostile_gui_values_are_contained(server):
         for who, c in (("victim", victim), ("attacker", attacker)):
             assert not c.stats.bad, f"{who} received non-finite numbers: {c.stats.bad[:8]}"
             assert not text_problems(c), f"{who} received NaN/inf as text: {text_problems(c)[:5]}"
-        await victim.close()
-        await attacker.close()
 
-    run(body(), 90)
+    run(body, 90)
 
 
 def test_hostile_values_raise_no_tracebacks_in_app_code(server):
     """Bad values must become a status message, not an exception in a laboratory callback."""
-    async def body():
-        c = await lab(server.url)
+    async def body(clients):
+        c = await clients.lab(server.url)
         before = server.stderr()
         for label, value in ((N_LABEL, float("nan")), (N_LABEL, float("inf")), (SIGMA, 5.5),
                              ("Load case", "no such case"), (SIGMA, 5.6), ("Integrator", "no such method"),
@@ -208,15 +230,14 @@ def test_hostile_values_raise_no_tracebacks_in_app_code(server):
         new = server.stderr()[len(before):]
         app_frames = [ln for ln in new.splitlines() if "/app/" in ln and "File " in ln]
         assert not app_frames, "app code raised on hostile input:\n" + new[-3000:]
-        await c.close()
 
-    run(body(), 30)
+    run(body, 30)
 
 
 def test_server_sends_no_nonfinite_in_normal_use(server):
     """Extreme but legal inputs (tiny/huge σ, N = 200, every view) never put NaN/inf on the wire."""
-    async def body():
-        c = await lab(server.url)
+    async def body(clients):
+        c = await clients.lab(server.url)
         for label, value in ((N_LABEL, 200), (SIGMA, 50.0), (SIGMA, 0.1), ("Show", "Static"),
                              ("Show", "Mode"), ("Show mode", 200), ("Show", "Control"), (N_LABEL, 1),
                              ("Gravity g (m/s²)", 0.0), ("Force (N) / impulse (N s)", 0.0)):
@@ -227,11 +248,75 @@ def test_server_sends_no_nonfinite_in_normal_use(server):
         assert c.alive
         assert not c.stats.bad, c.stats.bad[:8]
         assert not text_problems(c), text_problems(c)[:5]
-        await c.close()
 
-    run(body(), 40)
+    run(body, 40)
 
 
 def test_server_survives(server):
     assert server.proc.poll() is None
     assert math.isfinite(server.cpu_s())
+
+
+HOSTILE_KEYS = ({"gui_api": 0}, {"value": 1.0, "gui_api": 0}, {"_impl": None}, {"update_cb": []},
+                {"value": 120.0, "visible": False}, {"removed": True}, {"uuid": "x"}, {})
+
+
+@pytest.mark.parametrize("shared", [False, True], ids=["per-browser", "shared"])
+def test_unknown_update_keys_never_stop_recomputation(shared):
+    """viser applies any key of `updates` to the handle's state; {"gui_api": 0} on Ω used to make
+    every later recomputation raise inside its job, silently, for good (with --shared: for all)."""
+    srv = Server(shared=shared)
+    try:
+        async def body(clients):
+            c = await clients.lab(srv.url)
+            omega = c.uuid("Ω (rad/s)")
+            for updates in HOSTILE_KEYS:
+                for uuid in (omega, c.uuid(SIGMA), c.uuid(PLAY)):
+                    await c.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": updates})
+            for _ in range(2):  # it keeps recomputing, change after change
+                await victim_still_works(c)
+            await fresh_client_answers(clients, srv.url)
+
+        run(body, 90)
+        assert srv.proc.poll() is None
+        assert "Traceback" not in srv.stderr(), srv.stderr()[-3000:]
+    finally:
+        srv.close()
+
+
+def test_gui_fuzz_leaves_no_traceback_and_at_most_one_line_per_cause(server):
+    """Every input of one laboratory × hostile values (incl. "Show mode" = −1e308, which used to
+    print a traceback every frame): nothing on stderr but one-line notes, none repeated."""
+    values = (-1e308, 1e308, -1, 0, 0.5, 1e9, float("nan"), float("inf"), "abc", "", None, True, [1, 2],
+              {"a": 1}, "x" * 5000, -5, 3, 2**63)
+
+    async def body(clients):
+        c = await clients.lab(server.url)
+        before = len(server.stderr())
+        rng = random.Random(13)
+        inputs = [g for g in c.gui.values() if g.kind in ("GuiSliderMessage", "GuiNumberMessage", "GuiDropdownMessage",
+                                                          "GuiCheckboxMessage", "GuiTextMessage")]
+        assert len(inputs) >= 20
+        for g in inputs:
+            for v in rng.sample(values, len(values)):
+                await c.send({"type": "GuiUpdateMessage", "uuid": g.uuid, "updates": {"value": v}})
+        await c.set("Show", "Mode")
+        await c.send({"type": "GuiUpdateMessage", "uuid": c.uuid("Show mode"), "updates": {"value": -1e308}})
+        frames = c.stats.by_type.get("SceneNodeUpdateMessage", 0)
+        assert await until(lambda: c.stats.by_type.get("SceneNodeUpdateMessage", 0) > frames + 30, 20), \
+            "the Mode view does not animate after the fuzz"
+        await c.click("Reset")  # the fuzz left values the core refuses (said in the status); start over
+        await c.set("Show", "Control")
+        for sigma in (7.3, 6.1, 7.3):  # the Reset runs on viser's thread pool and may land after a σ
+            await c.set(SIGMA, sigma)
+            if await until(lambda s=sigma: any(f"−{s} ±" in md for md in markdown(c)), 10):
+                break
+        else:
+            raise AssertionError(f"the laboratory no longer recomputes after the fuzz: {markdown(c)[:6]}")
+        new = server.stderr()[before:]
+        assert "Traceback" not in new, new[-3000:]
+        lines = [ln for ln in new.splitlines() if ln.strip()]
+        assert len(lines) == len(set(lines)), f"a cause was logged twice: {lines}"
+        assert server.proc.poll() is None
+
+    run(body, 120)

@@ -1,0 +1,42 @@
+"""Cost estimates of the expensive requests, made before they run, and the budget they must fit.
+
+Coefficients are rough fits on this project's 2-core machine with one BLAS thread (seconds);
+they only decide "run with a progress bar" versus "refuse with a message", so a factor of two
+does not matter. Downloads are also sized in bytes before anything is computed.
+"""
+
+from __future__ import annotations
+
+HEAVY_BUDGET_S = 20.0  # above this an expensive request is refused (one worker serves every browser)
+DOWNLOAD_MAX_BYTES = 16 * 2**20  # a larger file is refused before it is computed
+UPLOAD_MAX_BYTES = 2**20  # a design file is a few kB
+UPLOAD_MAX_PER_CONNECTION = 8 * 2**20  # declared bytes of every upload of one browser together
+UPLOAD_TIMEOUT_S = 60.0  # an upload not finished by then is dropped
+
+_MAP_S_PER_N5 = 5e-9  # placement map: N(N+1)/2 designs × (2N)³ eigenvalues ≈ N⁵ (1.6 s at N = 50)
+_PEAK_FORCE_FACTOR = 4.0  # with eigenvectors and the 0.5 s peak-force evaluation (N ≤ 30)
+_REGION_S_PER_CELL_N3 = 3e-10  # one (2N)³ eigensystem with eigenvectors per grid cell
+_CSV_BYTES_PER_NUMBER = 16  # repr(float) and a comma: 488 MB for 5·10⁶ rows × 6 columns
+_CSV_S_PER_NUMBER = 5e-6  # formatting dominates: 156 s for 3·10⁷ numbers
+
+
+def map_s(n: int, peak_force: bool) -> float:
+    """Seconds for a placement map at N elements."""
+    return _MAP_S_PER_N5 * n ** 5 * (_PEAK_FORCE_FACTOR if peak_force else 1.0)
+
+
+def region_s(n: int, points: int) -> float:
+    """Seconds for a points × points stability region at N elements (eigenvectors included)."""
+    return _REGION_S_PER_CELL_N3 * points * points * (2 * n) ** 3
+
+
+def simulation_csv(n: int, duration_s: float, dt_s: float) -> tuple[int, float]:
+    """(bytes, seconds) of a simulation CSV: one row of N + 2 numbers per time step."""
+    numbers = (int(duration_s / dt_s) + 2) * (n + 2)
+    return _CSV_BYTES_PER_NUMBER * numbers, _CSV_S_PER_NUMBER * numbers
+
+
+def smallest_csv_dt_s(n: int, duration_s: float) -> float:
+    """The smallest Newmark step whose simulation CSV fits DOWNLOAD_MAX_BYTES (for the message)."""
+    rows = DOWNLOAD_MAX_BYTES / (_CSV_BYTES_PER_NUMBER * (n + 2))
+    return duration_s / max(rows - 2, 1.0)

@@ -1,0 +1,233 @@
+"""One scheduler for every laboratory on a server: fair turns, newest request wins, two lanes.
+
+Each laboratory gets a `Queue`. A queue holds at most one *pending* job per key (a newer
+submission with the same key replaces it: coalescing) and runs at most one job per lane at a
+time. Workers serve the queue that was served least recently (round-robin in effect), so one
+busy laboratory cannot starve the others. Expensive jobs (maps, regions, long downloads) run
+in the "heavy" lane, which may use only `heavy_workers` of the workers: the rest always stay
+free for the quick lane (slider recomputations of every browser).
+
+A job is `fn(job)`; a heavy job reports `job.progress(fraction)`, which raises `Cancelled`
+once the job was cancelled (Cancel button, browser gone, server stopping), so the core's
+progress callbacks stop it. Every job's whole body is guarded: an exception is logged once
+per laboratory and cause on stderr (one line, never per frame) and handed to the queue's
+`on_error`, which shows a plain message in that browser; the queue stays usable.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from pathlib import Path
+
+QUICK, HEAVY = "quick", "heavy"
+
+
+class Cancelled(Exception):
+    """Raised inside a job (by `Job.progress` or `Job.check`) once it was cancelled."""
+
+
+class Job:
+    """One submitted piece of work; `token` identifies equal requests (a repeat is ignored)."""
+
+    def __init__(self, key: str, fn: Callable[[Job], None], lane: str, token,
+                 on_progress: Callable[[float], None] | None):
+        self.key, self.fn, self.lane, self.token = key, fn, lane, token
+        self._on_progress = on_progress
+        self._cancelled = threading.Event()
+
+    @property
+    def cancelled(self) -> bool:
+        return self._cancelled.is_set()
+
+    def cancel(self) -> None:
+        self._cancelled.set()
+
+    def check(self) -> None:
+        """Raise Cancelled if this job was cancelled (call between slices of work)."""
+        if self._cancelled.is_set():
+            raise Cancelled(self.key)
+
+    def progress(self, fraction: float) -> None:
+        """Report progress (0…1) to the browser; raises Cancelled if the job was cancelled."""
+        self.check()
+        if self._on_progress is not None:
+            self._on_progress(min(max(float(fraction), 0.0), 1.0))
+
+
+def cause(exc: BaseException) -> str:
+    """A short, stable name of where an exception came from: type and innermost frame."""
+    frames = traceback.extract_tb(exc.__traceback__)
+    where = frames[-1] if frames else None
+    place = f"{Path(where.filename).name}:{where.lineno} in {where.name}" if where else "?"
+    return f"{type(exc).__name__} at {place}"
+
+
+class Queue:
+    """The jobs of one laboratory (see the module docstring)."""
+
+    def __init__(self, scheduler: Scheduler, name: str, on_error: Callable[[str, Exception], None]):
+        self._sched, self.name, self._on_error = scheduler, name, on_error
+        self._pending: dict[str, Job] = {}
+        self._running: dict[str, Job] = {}  # by lane
+        self.served_at = 0.0
+        self.closed = False
+        self._logged: set[str] = set()
+        self.failures = 0
+
+    def submit(self, key: str, fn: Callable[[Job], None], *, lane: str = QUICK, token=None,
+               on_progress: Callable[[float], None] | None = None) -> bool:
+        """Queue fn under key (replacing a pending job with that key); False if closed or a repeat.
+
+        With a token, a request equal to the one pending or running under that key is ignored.
+        """
+        with self._sched._cond:
+            if self.closed or self._sched.closed:
+                return False
+            if token is not None:
+                same = [j for j in (self._pending.get(key), *self._running.values())
+                        if j is not None and j.key == key and j.token == token and not j.cancelled]
+                if same:
+                    return False
+            self._pending[key] = Job(key, fn, lane, token, on_progress)
+            self._sched._cond.notify_all()
+            return True
+
+    def cancel(self, lane: str = HEAVY, key: str | None = None) -> bool:
+        """Drop pending jobs of a lane (or those whose key is key or starts with "key:") and
+        cancel the running ones too; True if anything was."""
+        def hit(j: Job) -> bool:
+            return j.lane == lane if key is None else j.key == key or j.key.startswith(key + ":")
+        with self._sched._cond:
+            dropped = [k for k, j in self._pending.items() if hit(j)]
+            for k in dropped:
+                del self._pending[k]
+            running = [j for j in self._running.values() if hit(j)]
+            for job in running:
+                job.cancel()
+            self._sched._cond.notify_all()
+            return bool(dropped or running)
+
+    def busy(self, lane: str | None = None) -> bool:
+        with self._sched._cond:
+            jobs = list(self._pending.values()) + list(self._running.values())
+            return any(lane is None or j.lane == lane for j in jobs)
+
+    def wait_idle(self, timeout_s: float = 30.0) -> bool:
+        """Block until nothing of this laboratory is pending or running (tests, benchmarks)."""
+        deadline = time.monotonic() + timeout_s
+        with self._sched._cond:
+            while (self._pending or self._running) and not self.closed:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self._sched._cond.wait(min(left, 0.1))
+            return True
+
+    def close(self) -> None:
+        """No more jobs: pending ones are dropped, running ones cancelled."""
+        with self._sched._cond:
+            self.closed = True
+            self._pending.clear()
+            for job in self._running.values():
+                job.cancel()
+            self._sched._queues.discard(self)
+            self._sched._cond.notify_all()
+
+    def _ready(self, heavy_free: bool) -> Job | None:
+        """The oldest-submitted pending job whose lane is free (dicts keep insertion order)."""
+        for job in self._pending.values():
+            if job.lane not in self._running and (job.lane == QUICK or heavy_free):
+                return job
+        return None
+
+    def note(self, what: str, exc: BaseException) -> None:
+        """Log a failure on stderr, once per laboratory and cause (one line, no traceback)."""
+        why = cause(exc)
+        with self._sched._cond:
+            if why in self._logged:
+                return
+            self._logged.add(why)
+        print(f"beamavc: laboratory {self.name}: {what} failed: {why}: {str(exc)[:200]!r} "
+              "(logged once per laboratory and cause)", file=sys.stderr, flush=True)
+
+    def _fail(self, job: Job, exc: Exception) -> None:
+        self.failures += 1
+        self.note(f"job {job.key!r}", exc)
+        try:
+            self._on_error(job.key, exc)
+        except Exception as inner:  # the message itself failed (browser gone): log once, go on
+            self.note(f"reporting the failure of job {job.key!r}", inner)
+
+
+class Scheduler:
+    """`workers` daemon threads shared by every queue; at most `heavy_workers` run heavy jobs."""
+
+    def __init__(self, workers: int = 2, heavy_workers: int = 1):
+        if not 1 <= heavy_workers < workers:
+            raise ValueError(f"heavy_workers = {heavy_workers} must be in 1…workers − 1 = {workers - 1}")
+        self._cond = threading.Condition()
+        self._queues: set[Queue] = set()
+        self._heavy_running = 0
+        self._heavy_workers = heavy_workers
+        self.closed = False
+        self._threads = [threading.Thread(target=self._worker, daemon=True, name=f"beamavc-compute-{i}")
+                         for i in range(workers)]
+        for t in self._threads:
+            t.start()
+
+    def queue(self, name: str, on_error: Callable[[str, Exception], None]) -> Queue:
+        q = Queue(self, name, on_error)
+        with self._cond:
+            self._queues.add(q)
+        return q
+
+    def _next(self) -> tuple[Queue, Job] | None:
+        """The least recently served queue with a runnable job (called with the lock held)."""
+        heavy_free = self._heavy_running < self._heavy_workers
+        best = None
+        for q in self._queues:
+            job = q._ready(heavy_free)
+            if job is not None and (best is None or q.served_at < best[0].served_at):
+                best = (q, job)
+        return best
+
+    def _worker(self) -> None:
+        while True:
+            with self._cond:
+                while not self.closed and (pick := self._next()) is None:
+                    self._cond.wait()
+                if self.closed:
+                    return
+                q, job = pick
+                del q._pending[job.key]
+                q._running[job.lane] = job
+                q.served_at = time.monotonic()
+                self._heavy_running += job.lane == HEAVY
+            try:
+                job.check()
+                job.fn(job)
+            except Cancelled:
+                pass
+            except Exception as exc:  # every job's whole body: a message, never a dead laboratory
+                if not q.closed:
+                    q._fail(job, exc)
+            finally:
+                with self._cond:
+                    q._running.pop(job.lane, None)
+                    self._heavy_running -= job.lane == HEAVY
+                    self._cond.notify_all()
+
+    def close(self, timeout_s: float = 1.0) -> None:
+        """Cancel everything and stop the workers (waits at most timeout_s: they are daemons)."""
+        with self._cond:
+            self.closed = True
+            queues = list(self._queues)
+        for q in queues:
+            q.close()
+        deadline = time.monotonic() + timeout_s
+        for t in self._threads:
+            t.join(max(0.0, deadline - time.monotonic()))
