@@ -167,6 +167,7 @@ def viser_server(sock: socket.socket, edge: Edge, **kwargs) -> viser.ViserServer
         return real(edge.handler(handler), **kw)
 
     host, port = sock.getsockname()[:2]
+    host = f"[{host}]" if ":" in host else host  # only shown (viser's banner); the socket is bound
     with _START_LOCK:
         ws_server.serve = serve
         try:

@@ -48,16 +48,17 @@ def free_port() -> int:
 class Server:
     """`python -m app` in a subprocess with OPENBLAS_NUM_THREADS=1; stderr kept in a file."""
 
-    def __init__(self, shared: bool = False):
+    def __init__(self, shared: bool = False, args: tuple[str, ...] = ()):
         self.port = free_port()
         self.err_path = Path(tempfile.mkstemp(prefix="beamavc-server-", suffix=".err")[1])
         env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONUNBUFFERED="1", PYTHONFAULTHANDLER="1")
         cmd = [sys.executable, "-m", "app", "--host", "127.0.0.1", "--port", str(self.port)]
         if shared:
             cmd.append("--shared")
+        cmd.extend(args)
         self._err = open(self.err_path, "w")
         self.proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=self._err, text=True)
-        seen = ""
+        seen, self.stdout_tail = "", ""
         for _ in range(60):  # viser's banner comes first; our "open http://…" line ends the start-up
             line = self.proc.stdout.readline()
             seen += line
@@ -72,8 +73,8 @@ class Server:
         self.url = f"ws://127.0.0.1:{self.port}"
 
     def _drain_stdout(self) -> None:
-        for _ in self.proc.stdout:
-            pass
+        for line in self.proc.stdout:
+            self.stdout_tail = (self.stdout_tail + line)[-4000:]
         self.proc.stdout.close()
 
     def cpu_s(self) -> float:

@@ -53,8 +53,8 @@ class Clients:
         self._stack.push_async_callback(c.close)
         return await c.connect()
 
-    async def lab(self, url: str) -> ViserClient:
-        c = ViserClient(url, scan=True, keep=True)
+    async def lab(self, url: str, origin: str | None = None) -> ViserClient:
+        c = ViserClient(url, scan=True, keep=True, origin=origin)
         self._stack.push_async_callback(c.close)
         await c.connect()
         await c.wait_for_gui(LAST, timeout_s=15)

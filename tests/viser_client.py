@@ -100,8 +100,8 @@ class ClientStats:
 class ViserClient:
     """Connect, keep a GUI table (label -> uuid/value), count frames/bytes, send GUI updates."""
 
-    def __init__(self, url: str, scan: bool = False, keep: bool = False):
-        self.url, self.scan, self.keep = url, scan, keep
+    def __init__(self, url: str, scan: bool = False, keep: bool = False, origin: str | None = None):
+        self.url, self.scan, self.keep, self.origin = url, scan, keep, origin
         self.ws = None
         self.gui: dict[str, Gui] = {}
         self.by_label: dict[str, Gui] = {}
@@ -114,7 +114,7 @@ class ViserClient:
 
     async def connect(self, timeout_s: float = 10.0) -> "ViserClient":
         self.ws = await asyncio.wait_for(
-            websockets.connect(self.url, subprotocols=[SUBPROTOCOL], max_size=64 * 2**20,
+            websockets.connect(self.url, subprotocols=[SUBPROTOCOL], max_size=64 * 2**20, origin=self.origin,
                                compression=None, open_timeout=timeout_s), timeout_s)
         self._task = asyncio.create_task(self._recv_loop())
         await self.send_camera()  # viser registers a client (and runs on_client_connect) on its first camera
