@@ -58,7 +58,10 @@ def _number(value) -> float | None:
 
 
 def clean_value(handle, value):
-    """The value clamped to what this control can hold, or None to drop the update."""
+    """The value clamped to what this control can hold, or None to drop the update (also for a
+    disabled control: no browser can change one)."""
+    if getattr(handle, "disabled", False):
+        return None
     current = handle.value
     if isinstance(current, bool):
         return value if isinstance(value, bool) else None

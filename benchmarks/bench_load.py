@@ -3,6 +3,11 @@
     python benchmarks/bench_load.py [--clients 1,10,30] [--seconds 20] [--json PATH]
     python benchmarks/bench_load.py --churn 1000 [--parallel 5]
     python benchmarks/bench_load.py --soak 120 [--soak-clients 4]
+    python benchmarks/bench_load.py --adversary maps,flood [--seconds 20] [--compare /tmp/old-tree]
+
+Adversary: 10 watching browsers (N = 50, playing, a σ change every ~0.5 s whose recomputation
+latency is timed until their design readout shows it) beside one browser doing one row of
+issue 14's table; --compare runs the same against another source tree first (old vs new).
 
 Load: each client gets its own laboratory, sets N = 50, Duration = 5 s and playback speed 10^-2
 (one play lasts 500 s of wall time, longer than any measurement), presses Play, and counts the
@@ -30,8 +35,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-from viser_client import (ACTUATOR, DURATION, LAST, N_LABEL, PLAY, SENSOR, SIGMA, SPEED,  # noqa: E402
-                          ViserClient)
+from viser_client import (ACTUATOR, DURATION, FRAME_NODE, LAST, N_LABEL, PLAY, SENSOR, SIGMA,  # noqa: E402
+                          SPEED, ViserClient)
 
 ROOT = Path(__file__).resolve().parent.parent
 TARGET_FPS = 30.0
@@ -48,7 +53,7 @@ def free_port() -> int:
 class Server:
     """`python -m app` in a subprocess with OPENBLAS_NUM_THREADS=1; stderr kept in a file."""
 
-    def __init__(self, shared: bool = False, args: tuple[str, ...] = ()):
+    def __init__(self, shared: bool = False, args: tuple[str, ...] = (), root: str | Path = ROOT):
         self.port = free_port()
         self.err_path = Path(tempfile.mkstemp(prefix="beamavc-server-", suffix=".err")[1])
         env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONUNBUFFERED="1", PYTHONFAULTHANDLER="1")
@@ -57,7 +62,7 @@ class Server:
             cmd.append("--shared")
         cmd.extend(args)
         self._err = open(self.err_path, "w")
-        self.proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=self._err, text=True)
+        self.proc = subprocess.Popen(cmd, cwd=root, env=env, stdout=subprocess.PIPE, stderr=self._err, text=True)
         seen, self.stdout_tail = "", ""
         for _ in range(60):  # viser's banner comes first; our "open http://…" line ends the start-up
             line = self.proc.stdout.readline()
@@ -274,8 +279,144 @@ async def soak(server: Server, seconds: float, n_clients: int, seed: int = 1) ->
             "frames_per_client": frames, "samples": samples, **answer}
 
 
+ADVERSARIES = ("none", "maps", "regions", "csv", "nflip", "flood", "drags", "join100", "join300")
+WATCHERS = 10
+
+
+def design_uuid(c: ViserClient) -> str:
+    """The markdown that shows the design (its target pole s = −σ ± …): the latency probe reads it."""
+    return next(g.uuid for g in c.gui.values()
+                if g.kind == "GuiMarkdownMessage" and "target pole" in str(g.props.get("_markdown", "")))
+
+
+async def latency_probe(c: ViserClient, stop: asyncio.Event, out: list, timeout_s: float = 30.0) -> None:
+    """σ changes every ~0.5 s; the time until this browser's design readout shows the new σ."""
+    uuid, k = design_uuid(c), 0
+    while not stop.is_set():
+        k += 1
+        sigma = round(5.0 + (k % 49) * 0.1, 1)
+        t0 = time.monotonic()
+        await c.set(SIGMA, sigma)
+        text = f"−{sigma:g} ±"
+        while text not in str(c.gui[uuid].props.get("_markdown", "")) and time.monotonic() - t0 < timeout_s:
+            await asyncio.sleep(0.005)
+        out.append(time.monotonic() - t0 if text in str(c.gui[uuid].props.get("_markdown", "")) else None)
+        await asyncio.sleep(0.5)
+
+
+async def adversary(kind: str, url: str, stop: asyncio.Event, seconds: float) -> dict:
+    """One browser doing one row of issue 14's table (legal GUI inputs only)."""
+    if kind == "none":
+        return {}
+    if kind.startswith("join"):
+        count, t0 = int(kind[4:]), time.monotonic()
+        clients = [ViserClient(url) for _ in range(count)]
+
+        async def join(c):
+            try:
+                await c.connect(timeout_s=60)
+                await c.wait_for_gui(LAST, timeout_s=120)
+                return time.monotonic() - t0
+            except Exception:  # a refused or timed-out join is counted, not raised
+                return None
+        times = await asyncio.gather(*(join(c) for c in clients))
+        await stop.wait()
+        for c in clients:
+            await c.close()
+        ok = [t for t in times if t is not None]
+        return {"joined": len(ok), "all_guis_s": round(max(ok), 2) if len(ok) == count else None}
+    n = {"maps": 60, "regions": 60, "csv": 4, "nflip": 150, "flood": 50, "drags": 200}[kind]
+    a = await open_lab(url, n=n)
+    await wait_computed([a], n, 60)
+    sent = 0
+    if kind in ("maps", "regions"):
+        label = "Compute placement map" if kind == "maps" else "Compute stability region"
+        for _ in range(10):
+            await a.click(label)
+            sent += 1
+            await asyncio.sleep(0.2)
+    elif kind == "csv":
+        await a.set(DURATION, 4.99)
+        await a.set("Newmark step (s)", 1e-6)
+        await asyncio.sleep(1.0)
+        for _ in range(2):
+            await a.click("Download simulation (CSV)")
+            sent += 1
+    elif kind == "nflip":
+        while not stop.is_set():
+            await a.set(N_LABEL, 200 if sent % 2 == 0 else 150)
+            sent += 1
+            await asyncio.sleep(0.2)
+    elif kind == "flood":
+        uuid, t_end = a.uuid(SIGMA), time.monotonic() + min(10.0, seconds)
+        while time.monotonic() < t_end and a.alive:
+            await a.send({"type": "GuiUpdateMessage", "uuid": uuid, "updates": {"value": 0.1 + (sent % 499) * 0.1}})
+            sent += 1
+    elif kind == "drags":
+        owner = a.drag_owner.get(FRAME_NODE, "")
+        base = {"type": "SceneNodeDragMessage", "name": FRAME_NODE, "instance_index": 150,
+                "start_position": [0.0, 0.0, 0.3], "start_screen_pos": [0.5, 0.5], "end_screen_pos": [0.5, 0.5],
+                "button": "left", "modifier": None, "owner": owner}
+        await a.send({**base, "phase": "start", "end_position": [0.0, 0.0, 0.3]})
+        t_end = time.monotonic() + min(20.0, seconds)
+        while time.monotonic() < t_end and a.alive:
+            await a.send({**base, "phase": "update", "end_position": [0.001 * (sent % 50), 0.0, 0.3]})
+            sent += 1
+            if sent % 50 == 0:
+                await asyncio.sleep(0)
+        await a.send({**base, "phase": "end", "end_position": [0.01, 0.0, 0.3]})
+    await stop.wait()
+    status = [str(g.props.get("_markdown", ""))[:160] for g in a.gui.values()
+              if g.kind == "GuiMarkdownMessage" and str(g.props.get("_markdown", "")).startswith("**")]
+    await a.close()
+    return {"sent": sent, "attacker_alive": a.alive, "attacker_messages": status[:3]}
+
+
+async def adversary_case(server: Server, kind: str, seconds: float) -> dict:
+    watchers = [await open_lab(server.url) for _ in range(WATCHERS)]
+    await wait_computed(watchers, 50, 90)
+    for c in watchers:
+        await c.click(PLAY)
+    await asyncio.sleep(2.0)
+    stop, lat = asyncio.Event(), [[] for _ in watchers]
+    probes = [asyncio.create_task(latency_probe(c, stop, out)) for c, out in zip(watchers, lat)]
+    f0, rss0, t0 = [c.stats.beam_frames for c in watchers], server.status()["rss_mb"], time.monotonic()
+    bad = asyncio.create_task(adversary(kind, server.url, stop, seconds))
+    await asyncio.sleep(seconds)
+    dt = time.monotonic() - t0
+    fps = [(c.stats.beam_frames - f) / dt for c, f in zip(watchers, f0)]
+    rss_peak = server.status()["rss_mb"]
+    stop.set()
+    await asyncio.gather(*probes)
+    extra = await bad
+    for c in watchers:
+        await c.close()
+    await asyncio.sleep(3.0)
+    flat = [x for out in lat for x in out]
+    done = [x for x in flat if x is not None]
+    return {"adversary": kind, "seconds": round(dt, 1), "fps_median": round(statistics.median(fps), 1),
+            "fps_min": round(min(fps), 1), "fraction_of_30fps_min": round(min(fps) / TARGET_FPS, 3),
+            "latency_median_s": round(statistics.median(done), 3) if done else None,
+            "latency_max_s": round(max(done), 3) if done else None, "unanswered": len(flat) - len(done),
+            "rss_before_mb": rss0, "rss_peak_mb": rss_peak, "rss_after_mb": server.status()["rss_mb"], **extra}
+
+
 async def run(args) -> dict:
     out: dict = {}
+    if args.adversary:
+        out["adversary"] = []
+        for root in ([args.compare] if args.compare else []) + [str(ROOT)]:
+            for kind in args.adversary.split(","):
+                server = Server(root=root)
+                try:
+                    row = {"server": "old" if root != str(ROOT) else "new",
+                           **await adversary_case(server, kind, args.seconds)}
+                finally:
+                    server.close()
+                row["server_stderr"] = stderr_summary(server.stderr())
+                print(json.dumps(row, ensure_ascii=False), flush=True)
+                out["adversary"].append(row)
+        return out
     server = Server()
     try:
         out["start"] = server.status()
@@ -309,6 +450,9 @@ def main() -> None:
     parser.add_argument("--parallel", type=int, default=5, help="simultaneous churn clients (default 5)")
     parser.add_argument("--soak", type=float, default=0, help="soak seconds (clients moving sliders)")
     parser.add_argument("--soak-clients", type=int, default=4)
+    parser.add_argument("--adversary", help=f"comma-separated kinds of one misbehaving browser beside {WATCHERS} "
+                                             f"watchers: {', '.join(ADVERSARIES)}")
+    parser.add_argument("--compare", help="also run the server from this source tree first (old vs new)")
     parser.add_argument("--timeout", type=float, default=1800.0, help="global limit in seconds")
     parser.add_argument("--json", help="also write the results to this file")
     args = parser.parse_args()
@@ -316,6 +460,14 @@ def main() -> None:
     if "load" in result:
         print()
         print_load(result["load"])
+    if "adversary" in result:
+        print()
+        cols = ["server", "adversary", "fps_median", "fps_min", "latency_median_s", "latency_max_s", "unanswered",
+                "rss_before_mb", "rss_peak_mb", "rss_after_mb"]
+        print(" | ".join(cols))
+        for r in result["adversary"]:
+            print(" | ".join(str(r.get(c)) for c in cols))
+        return
     for key in ("churn", "soak"):
         if key in result:
             print(json.dumps(result[key], indent=1, ensure_ascii=False))

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.test_hostile import Clients, markdown, run, until
+from tests.test_hostile import markdown, run, until
 from tests.viser_client import N_LABEL, SUBPROTOCOL
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
@@ -26,7 +26,7 @@ KEY = "dGhlIHNhbXBsZSBub25jZQ=="
 
 def handshake(port: int, origin: str | None, host: str | None = None, protocol: str = SUBPROTOCOL) -> str:
     """The status line the server answers a websocket upgrade with (raw HTTP, no client library)."""
-    lines = [f"GET / HTTP/1.1", f"Host: {host or f'127.0.0.1:{port}'}", "Upgrade: websocket",
+    lines = ["GET / HTTP/1.1", f"Host: {host or f'127.0.0.1:{port}'}", "Upgrade: websocket",
              "Connection: Upgrade", f"Sec-WebSocket-Key: {KEY}", "Sec-WebSocket-Version: 13",
              f"Sec-WebSocket-Protocol: {protocol}"]
     if origin is not None:

@@ -108,6 +108,7 @@ class ViserClient:
         self.stats = ClientStats()
         self.replay_done = asyncio.Event()
         self.kept: list[dict] = []
+        self.drag_owner: dict[str, str] = {}  # scene node name -> owner to echo in drag messages
         self.closed_reason: str | None = None
         self._task: asyncio.Task | None = None
         self.counting = True
@@ -164,6 +165,8 @@ class ViserClient:
                     if "value" in upd:
                         g.value = upd["value"]
                     g.props.update({k: v for k, v in upd.items() if k != "value"})
+            elif kind == "SetSceneNodeDragBindingsMessage":
+                self.drag_owner[m.get("name")] = m.get("owner", "")
             elif kind == "ReplayDoneMessage":
                 self.replay_done.set()
             elif kind.startswith("Gui") and "uuid" in m and "props" in m:
