@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import threading
 import time
 
@@ -13,6 +15,18 @@ from .scheduler import Scheduler
 FRAME_S = 1 / 30
 WORKERS = 2  # recomputations of different laboratories run side by side (LAPACK releases the GIL)
 HEAVY_WORKERS = 1  # expensive jobs (maps, regions, long downloads) never take the other worker
+TRIM_S = 5.0  # at most this often, freed heap is handed back to the OS after a browser left
+
+
+def _malloc_trim():
+    """glibc's malloc_trim(0), or None elsewhere: without it RSS stays at its peak for good."""
+    try:
+        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
+    except (OSError, AttributeError):
+        return None
+
+
+_TRIM = _malloc_trim()
 
 
 class Labs:
@@ -26,6 +40,7 @@ class Labs:
         self._lock = threading.Lock()
         self.scheduler = Scheduler(WORKERS, HEAVY_WORKERS)
         self._stop = threading.Event()
+        self._left = False  # a laboratory closed since the last trim
         server.initial_camera.position = (0.0, -0.75, 0.3)
         server.initial_camera.look_at = (0.0, 0.0, 0.26)
         server.gui.configure_theme(control_width="large", show_share_button=False)
@@ -72,16 +87,18 @@ class Labs:
                 self._gone.add(client.client_id)
         if lab is not None:
             lab.close()
+            self._left = True
 
     def _left_shared(self, client: viser.ClientHandle) -> None:
         """A browser left the shared laboratory: its download is no longer computed."""
         lab = self.by_client.get(0)
         if lab is not None:
             lab.jobs.cancel(key=f"download:{client.client_id}")
+        self._left = True
 
     def _frame_loop(self) -> None:
         """Tick every laboratory on a fixed schedule (re-anchored if more than a frame late)."""
-        due = time.monotonic()
+        due = trimmed = time.monotonic()
         while not self._stop.is_set():
             now = time.monotonic()
             with self._lock:
@@ -91,6 +108,9 @@ class Labs:
                     lab.tick(now)
                 except Exception as exc:  # one laboratory's failure must not stop the others
                     lab.jobs.note("a frame", exc)
+            if self._left and _TRIM is not None and now - trimmed > TRIM_S:
+                self._left, trimmed = False, now
+                _TRIM(0)
             due += FRAME_S
             late = time.monotonic() - due
             if late > FRAME_S:

@@ -4,6 +4,7 @@
     python benchmarks/bench_load.py --churn 1000 [--parallel 5]
     python benchmarks/bench_load.py --soak 120 [--soak-clients 4]
     python benchmarks/bench_load.py --adversary maps,flood [--seconds 20] [--compare /tmp/old-tree]
+    python benchmarks/bench_load.py --probe-memory [--probe-browsers 30] [--seconds 30] [--compare …]
 
 Adversary: 10 watching browsers (N = 50, playing, a σ change every ~0.5 s whose recomputation
 latency is timed until their design readout shows it) beside one browser doing one row of
@@ -401,8 +402,82 @@ async def adversary_case(server: Server, kind: str, seconds: float) -> dict:
             "rss_before_mb": rss0, "rss_peak_mb": rss_peak, "rss_after_mb": server.status()["rss_mb"], **extra}
 
 
+async def rss_after(server: Server, seconds: float) -> float:
+    """The server's RSS after `seconds` of rest (the frame loop trims the heap after browsers leave)."""
+    await asyncio.sleep(seconds)
+    return server.status()["rss_mb"]
+
+
+async def memory_probe(server: Server, browsers: int, rest_s: float) -> dict:
+    """Issue 13's memory probe: refused uploads, downloads, abrupt resets mid-download, 300 joins."""
+    out = {"idle_mb": await rss_after(server, 3.0)}
+    clients = [await open_lab(server.url, n=50) for _ in range(browsers)]
+    await wait_computed(clients, 50, 120)
+    peak = server.status()["rss_mb"]
+    for k, c in enumerate(clients):
+        upload = c.uuid("Load a design file")
+        for j, size in enumerate((100 * 2**20,) * 4 + (50 * 2**20,)):  # declared sizes: refused before buffering
+            tid = f"probe-{k}-{j}"
+            await c.send({"type": "FileTransferStartUpload", "source_component_uuid": upload, "transfer_uuid": tid,
+                          "filename": "big.json", "mime_type": "application/json",
+                          "part_count": size // (512 * 1024), "size_bytes": size})
+            for part in range(4):
+                await c.send({"type": "FileTransferPart", "source_component_uuid": upload, "transfer_uuid": tid,
+                              "part_index": part, "content": b"\0" * (512 * 1024)})
+        for label in ("Download design (JSON)", "Download modes (CSV)", "Download simulation (CSV)"):
+            await c.click(label)
+        peak = max(peak, server.status()["rss_mb"])
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and sum(c.stats.by_type.get("FileTransferStartDownload", 0)
+                                              for c in clients) < 3 * browsers:
+        peak = max(peak, server.status()["rss_mb"])
+        await asyncio.sleep(0.2)
+    out["downloads_received"] = sum(c.stats.by_type.get("FileTransferStartDownload", 0) for c in clients)
+    for c in clients:
+        await c.close()
+    out.update(peak_with_browsers_mb=peak, right_after_mb=server.status()["rss_mb"])
+    out[f"after_{rest_s:g}s_mb"] = await rss_after(server, rest_s)
+    t0 = time.monotonic()
+    for _ in range(100):  # abrupt resets mid-download
+        c = await open_lab(server.url, n=50)
+        await c.click("Download simulation (CSV)")
+        c.ws.transport.abort()
+        await c.close()
+    out["resets_s"] = round(time.monotonic() - t0, 1)
+    out["resets_cpu_s"] = round(server.cpu_s(), 1)
+    out[f"after_resets_{rest_s:g}s_mb"] = await rss_after(server, rest_s)
+    many = [ViserClient(server.url) for _ in range(300)]
+
+    async def join(c):
+        try:
+            await c.connect(timeout_s=60)
+            await c.wait_for_gui(LAST, timeout_s=120)
+        except Exception:  # counted below
+            pass
+    await asyncio.gather(*(join(c) for c in many))
+    out["joined_of_300"] = sum(LAST in c.by_label for c in many)
+    out["with_300_mb"] = server.status()["rss_mb"]
+    for c in many:
+        await c.close()
+    out[f"after_300_left_{rest_s:g}s_mb"] = await rss_after(server, rest_s)
+    return out
+
+
 async def run(args) -> dict:
     out: dict = {}
+    if args.probe_memory:
+        out["memory"] = []
+        for root in ([args.compare] if args.compare else []) + [str(ROOT)]:
+            server = Server(root=root)
+            try:
+                row = {"server": "old" if root != str(ROOT) else "new",
+                       **await memory_probe(server, args.probe_browsers, args.seconds)}
+            finally:
+                server.close()
+            row["server_stderr"] = stderr_summary(server.stderr())
+            print(json.dumps(row, ensure_ascii=False), flush=True)
+            out["memory"].append(row)
+        return out
     if args.adversary:
         out["adversary"] = []
         for root in ([args.compare] if args.compare else []) + [str(ROOT)]:
@@ -452,6 +527,9 @@ def main() -> None:
     parser.add_argument("--soak-clients", type=int, default=4)
     parser.add_argument("--adversary", help=f"comma-separated kinds of one misbehaving browser beside {WATCHERS} "
                                              f"watchers: {', '.join(ADVERSARIES)}")
+    parser.add_argument("--probe-memory", action="store_true",
+                        help="issue 13's memory probe (uploads, downloads, resets, 300 joins); --seconds of rest")
+    parser.add_argument("--probe-browsers", type=int, default=30)
     parser.add_argument("--compare", help="also run the server from this source tree first (old vs new)")
     parser.add_argument("--timeout", type=float, default=1800.0, help="global limit in seconds")
     parser.add_argument("--json", help="also write the results to this file")
