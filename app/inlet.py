@@ -97,7 +97,7 @@ class Inlet:
         self._buckets = {kind: Bucket(RATE_PER_S, BURST) for kind in ("gui", "drag", "camera")}
         self._held: dict[tuple, tuple[str, bytes]] = {}
         self._cameras = 0
-        self._uploads: dict[str, list] = {}  # transfer uuid -> [declared, received, started]
+        self._uploads: dict[str, list] = {}  # transfer uuid -> [bytes declared, received, started, parts left]
         self.declared_bytes = 0
         self.dropped = 0
 
@@ -110,10 +110,13 @@ class Inlet:
             ready = self._release()
             if ready is not None:
                 return ready
-            wait = min((self._buckets[k].wait_s() for k, _ in self._held.values()), default=None)
+            now = time.monotonic()
+            waits = [self._buckets[k].wait_s() for k, _ in self._held.values()]
+            waits += [s[2] + costs.UPLOAD_TIMEOUT_S - now for s in self._uploads.values()]
+            wait = max(0.0, min(waits)) if waits else None
             try:
-                raw = await (self._recv() if wait is None else asyncio.wait_for(self._recv(), wait))
-            except asyncio.TimeoutError:  # a held message's turn came (recv is cancel-safe)
+                raw = await (self._recv() if wait is None else asyncio.wait_for(self._recv(), wait + 1e-3))
+            except asyncio.TimeoutError:  # a held message's turn, or an upload's time, came (recv is cancel-safe)
                 continue
             out = self._admit(raw)
             if out is not None:
@@ -200,7 +203,7 @@ class Inlet:
             return False
         self.declared_bytes += size
         if parts:
-            self._uploads[uuid] = [size, 0, time.monotonic()]
+            self._uploads[uuid] = [size, 0, time.monotonic(), parts]
         return True
 
     def _upload_part(self, msg: dict) -> bool:
@@ -209,11 +212,12 @@ class Inlet:
         if state is None or not isinstance(content, bytes):
             return False
         state[1] += len(content)
-        if state[1] > state[0]:  # more than it declared: drop the whole transfer
+        state[3] -= 1
+        if state[1] > state[0] or (state[3] == 0) != (state[1] == state[0]):  # not what it declared: drop it
             del self._uploads[uuid]
             self.expire(uuid)
             return False
-        if state[1] == state[0]:
+        if state[3] == 0:
             del self._uploads[uuid]
         return True
 

@@ -86,10 +86,24 @@ def test_uploads_are_refused_by_declared_size_and_liars_dropped():
     part = lambda tid, n: enc({"type": "FileTransferPart", "transfer_uuid": tid, "source_component_uuid": "u",  # noqa: E731
                                "part_index": 0, "content": b"\0" * n})
     frames = [start("big", 100 * 2**20, 200), part("big", 1000), start("liar", 10, 1), part("liar", 11),
-              start("ok", 100, 1), part("ok", 100)]
+              start("short", 10, 1), part("short", 9), start("ok", 100, 1), part("ok", 100)]
     inlet = Inlet(Feed(frames).recv)
     inlet.attach((), said.append, expired.append)
     got = [msgspec.msgpack.decode(m)["transfer_uuid"] for m in collect(inlet, 0.5)]
-    assert got == ["liar", "ok", "ok"]  # big refused with its parts; the liar's oversize part dropped
-    assert expired == ["liar"] and "at most 1 MB" in said[0]
-    assert inlet.declared_bytes == 110 <= costs.UPLOAD_MAX_PER_CONNECTION
+    assert got == ["liar", "short", "ok", "ok"]  # big refused with its parts; parts that lie dropped
+    assert expired == ["liar", "short"] and "at most 1 MB" in said[0]
+    assert inlet.declared_bytes == 120 <= costs.UPLOAD_MAX_PER_CONNECTION
+
+
+def test_an_unfinished_upload_is_dropped_after_its_timeout(monkeypatch):
+    """The browser goes silent mid-upload: its parts are forgotten (viser's buffer too) in time."""
+    monkeypatch.setattr(costs, "UPLOAD_TIMEOUT_S", 0.2)
+    said, expired = [], []
+    frames = [enc({"type": "FileTransferStartUpload", "transfer_uuid": "slow", "source_component_uuid": "u",
+                   "filename": "f", "mime_type": "x", "part_count": 2, "size_bytes": 2000}),
+              enc({"type": "FileTransferPart", "transfer_uuid": "slow", "source_component_uuid": "u",
+                   "part_index": 0, "content": b"\0" * 500})]
+    inlet = Inlet(Feed(frames).recv)
+    inlet.attach((), said.append, expired.append)
+    got = collect(inlet, 1.0)  # two frames pass, then silence: the inlet wakes itself for the timeout
+    assert len(got) == 2 and expired == ["slow"] and "did not finish" in said[0]
