@@ -368,9 +368,10 @@ async def adversary(kind: str, url: str, stop: asyncio.Event, seconds: float) ->
         await a.send({**base, "phase": "end", "end_position": [0.01, 0.0, 0.3]})
     await stop.wait()
     status = [str(g.props.get("_markdown", ""))[:160] for g in a.gui.values()
-              if g.kind == "GuiMarkdownMessage" and str(g.props.get("_markdown", "")).startswith("**")]
+              if g.kind == "GuiMarkdownMessage" and str(g.props.get("_markdown", "")).startswith("**Not")]
+    alive = a.alive
     await a.close()
-    return {"sent": sent, "attacker_alive": a.alive, "attacker_messages": status[:3]}
+    return {"sent": sent, "attacker_alive": alive, "attacker_messages": status[:3]}
 
 
 async def adversary_case(server: Server, kind: str, seconds: float) -> dict:
@@ -440,6 +441,7 @@ async def memory_probe(server: Server, browsers: int, rest_s: float) -> dict:
     t0 = time.monotonic()
     for _ in range(100):  # abrupt resets mid-download
         c = await open_lab(server.url, n=50)
+        await c.wait_for_gui("Load a design file", timeout_s=30)  # the Explore folder is built last
         await c.click("Download simulation (CSV)")
         c.ws.transport.abort()
         await c.close()
@@ -463,34 +465,29 @@ async def memory_probe(server: Server, browsers: int, rest_s: float) -> dict:
     return out
 
 
+async def on_each_tree(args, case) -> list[dict]:
+    """case(server) on a fresh server from --compare's tree (old) first, then this one (new)."""
+    rows = []
+    for root in ([args.compare] if args.compare else []) + [str(ROOT)]:
+        server = Server(root=root)
+        try:
+            row = {"server": "old" if root != str(ROOT) else "new", **await case(server)}
+        finally:
+            server.close()
+        row["server_stderr"] = stderr_summary(server.stderr())
+        print(json.dumps(row, ensure_ascii=False), flush=True)
+        rows.append(row)
+    return rows
+
+
 async def run(args) -> dict:
     out: dict = {}
     if args.probe_memory:
-        out["memory"] = []
-        for root in ([args.compare] if args.compare else []) + [str(ROOT)]:
-            server = Server(root=root)
-            try:
-                row = {"server": "old" if root != str(ROOT) else "new",
-                       **await memory_probe(server, args.probe_browsers, args.seconds)}
-            finally:
-                server.close()
-            row["server_stderr"] = stderr_summary(server.stderr())
-            print(json.dumps(row, ensure_ascii=False), flush=True)
-            out["memory"].append(row)
+        out["memory"] = await on_each_tree(args, lambda s: memory_probe(s, args.probe_browsers, args.seconds))
         return out
     if args.adversary:
-        out["adversary"] = []
-        for root in ([args.compare] if args.compare else []) + [str(ROOT)]:
-            for kind in args.adversary.split(","):
-                server = Server(root=root)
-                try:
-                    row = {"server": "old" if root != str(ROOT) else "new",
-                           **await adversary_case(server, kind, args.seconds)}
-                finally:
-                    server.close()
-                row["server_stderr"] = stderr_summary(server.stderr())
-                print(json.dumps(row, ensure_ascii=False), flush=True)
-                out["adversary"].append(row)
+        out["adversary"] = [row for kind in args.adversary.split(",")
+                            for row in await on_each_tree(args, lambda s, kind=kind: adversary_case(s, kind, args.seconds))]
         return out
     server = Server()
     try:
