@@ -487,8 +487,9 @@ async def run(args) -> dict:
         out["memory"] = await on_each_tree(args, lambda s: memory_probe(s, args.probe_browsers, args.seconds))
         return out
     if args.adversary:
-        out["adversary"] = [row for kind in args.adversary.split(",")
-                            for row in await on_each_tree(args, lambda s, kind=kind: adversary_case(s, kind, args.seconds))]
+        out["adversary"] = []
+        for kind in args.adversary.split(","):
+            out["adversary"] += await on_each_tree(args, lambda s, kind=kind: adversary_case(s, kind, args.seconds))
         return out
     server = Server()
     try:

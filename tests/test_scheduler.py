@@ -13,14 +13,13 @@ import pytest
 import beamavc_core as core
 from app.scheduler import HEAVY, Cancelled, Scheduler
 
+from .polling import wait_until
+
 
 def until(predicate, timeout_s: float = 20.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.005)
-    return predicate()
+    """True once predicate() holds (polled every 5 ms); fails the test on timeout."""
+    return bool(wait_until(predicate, timeout_s, getattr(predicate, "__name__", "the condition"),
+                           interval_s=0.005))
 
 
 @pytest.fixture

@@ -80,28 +80,14 @@ def test_page_has_security_headers(server):
 
 
 def test_page_works_in_chromium_under_its_csp(server):
-    """viser's page runs under the CSP: the GUI appears and no console error mentions the policy."""
-    chromium = "/usr/bin/chromium"
-    if not os.path.exists(chromium):
-        pytest.skip(f"{chromium} is not installed")
-    from playwright.sync_api import sync_playwright
+    """viser's page runs under the CSP: the first result is shown and no console error mentions the policy."""
+    from .browser import chromium, lab_page
 
-    from tests.test_browser import ARGS
-
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=chromium, args=ARGS)
-        try:
-            page = browser.new_page()
-            console = []
-            page.on("console", lambda m: console.append(f"{m.type}: {m.text}"))
-            page.on("pageerror", lambda e: console.append(f"pageerror: {e}"))
-            page.goto(f"http://127.0.0.1:{server.port}")
-            page.get_by_text("N elements").first.wait_for(timeout=60000)
-            page.get_by_text("Exaggeration").first.wait_for(timeout=60000)  # a result arrived and was drawn
-        finally:
-            browser.close()
-    policy = [m for m in console if "Content Security Policy" in m or "Refused to" in m]
+    with chromium() as browser, lab_page(browser, f"http://127.0.0.1:{server.port}") as (page, errors):
+        page.get_by_text("N elements").first.wait_for()
+    policy = [m for m in errors if "Content Security Policy" in m or "Refused to" in m]
     assert not policy, policy
+    assert not errors, errors
 
 
 def start(*args: str) -> subprocess.Popen:
