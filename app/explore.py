@@ -115,6 +115,14 @@ class Explore:
 
         A download goes to the browser whose click it was (`event.client`), never to everyone.
         """
+        try:
+            return self._submit(key, event)
+        except Exception as exc:  # a GUI callback: never a traceback, never a dead button
+            self.lab.jobs.note(f"request {key!r}", exc)
+            self.job_failed(key)
+            return False
+
+    def _submit(self, key: str, event) -> bool:
         snap = self.lab.snapshot
         if snap is None and key != "load":
             self.say(NOT_YET)

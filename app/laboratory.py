@@ -35,6 +35,7 @@ class Laboratory:
     def __init__(self, gui, scene, atomic, scheduler: Scheduler, send_file=lambda name, content: None,
                  name: str = "shared"):
         self.jobs = scheduler.queue(name, self._job_failed)
+        self.snapshot: Snapshot | None = None  # before any control exists: a click may come at once
         self._lock = threading.Lock()
         self._generation = 0  # counts requests: a result of an older one is not shown
         self._requested: Params | None = None
@@ -44,7 +45,6 @@ class Laboratory:
         self.scene = LabScene(scene, on_drag=self._on_drag)
         self._atomic = atomic
         self._gui_lock = threading.RLock()
-        self.snapshot: Snapshot | None = None
         self.view: ViewParams = self.panels.read_view()
         self.t_s, self.playing, self._dirty = 0.0, False, True
         self._held: np.ndarray | None = None  # static shape while the beam is dragged [m]

@@ -544,10 +544,13 @@ def main() -> None:
         print(" | ".join(cols))
         for r in result["adversary"]:
             print(" | ".join(str(r.get(c)) for c in cols))
-        return
     for key in ("churn", "soak"):
         if key in result:
             print(json.dumps(result[key], indent=1, ensure_ascii=False))
+    if "server_stderr" not in result:  # probes and adversaries report it per row
+        if args.json:
+            Path(args.json).write_text(json.dumps(result, indent=1, ensure_ascii=False))
+        return
     print("server stderr:", result["server_stderr"])
     if result["server_stderr"]["bytes"]:
         print(result["server_stderr_head"][:1500])

@@ -320,3 +320,30 @@ def test_gui_fuzz_leaves_no_traceback_and_at_most_one_line_per_cause(server):
         assert server.proc.poll() is None
 
     run(body, 120)
+
+
+def test_explore_buttons_before_the_first_result_say_so(server):
+    """Clicks from the moment the Explore controls exist until the first result: a plain message,
+    never a traceback. (The build race itself — a click between Explore's wiring and the
+    laboratory's `snapshot` attribute, seen 4 times in 100 probe joins — is closed by setting the
+    attribute first; this test does not hit that window reliably.)"""
+    buttons = ("Compute placement map", "Compute stability region", "Show convergence with N",
+               "Download design (JSON)", "Download modes (CSV)", "Download simulation (CSV)")
+
+    async def body(clients):
+        before = len(server.stderr())
+        for _ in range(6):
+            c = await clients.raw(server.url)
+            await c.wait_for_gui("Load a design file", timeout_s=30)  # Explore's last control: wired next
+            deadline = time.monotonic() + 30
+            while not first_drawn(c) and time.monotonic() < deadline:  # click on until the first result
+                for label in buttons:
+                    await c.click(label)
+                await asyncio.sleep(0.002)
+            await c.close()
+        c = await clients.lab(server.url)
+        new = server.stderr()[before:]
+        assert "Traceback" not in new and "AttributeError" not in new, new[-3000:]
+        assert not any("NoneType" in md for md in markdown(c))
+
+    run(body, 120)
