@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import gc
 import threading
 import time
 
@@ -15,7 +16,7 @@ from .scheduler import Scheduler
 FRAME_S = 1 / 30
 WORKERS = 2  # recomputations of different laboratories run side by side (LAPACK releases the GIL)
 HEAVY_WORKERS = 1  # expensive jobs (maps, regions, long downloads) never take the other worker
-TRIM_S = 5.0  # at most this often, freed heap is handed back to the OS after a browser left
+TRIM_S = 5.0  # at most this often, after a browser left: collect its laboratory, return the heap to the OS
 
 
 def _malloc_trim():
@@ -108,9 +109,11 @@ class Labs:
                     lab.tick(now)
                 except Exception as exc:  # one laboratory's failure must not stop the others
                     lab.jobs.note("a frame", exc)
-            if self._left and _TRIM is not None and now - trimmed > TRIM_S:
+            if self._left and now - trimmed > TRIM_S:  # closed laboratories are reference cycles
                 self._left, trimmed = False, now
-                _TRIM(0)
+                gc.collect()
+                if _TRIM is not None:
+                    _TRIM(0)
             due += FRAME_S
             late = time.monotonic() - due
             if late > FRAME_S:
