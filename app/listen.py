@@ -88,6 +88,7 @@ class Edge:
         self.names = {"localhost", socket.gethostname().lower(), socket.getfqdn().lower()}
         self.inlets: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
         self.on_inlet = lambda inlet: None  # the server attaches laboratories to new inlets
+        self.busy = lambda: False  # the server is still building earlier laboratories: wait
         self._tokens, self._last = float(JOIN_BURST), None
 
     def origin_ok(self, origin: str | None, host_header: str | None) -> bool:
@@ -126,8 +127,11 @@ class Edge:
         return process
 
     async def admit(self) -> None:
-        """Wait for a join token (JOINS_PER_S, bursts of JOIN_BURST); one event loop, no lock."""
+        """Wait until the server is not busy building laboratories, then for a join token
+        (JOINS_PER_S, bursts of JOIN_BURST); one event loop, no lock."""
         loop = asyncio.get_running_loop()
+        while self.busy():
+            await asyncio.sleep(0.02)
         while True:
             now = loop.time()
             if self._last is not None:

@@ -16,6 +16,7 @@ from .scheduler import Scheduler
 FRAME_S = 1 / 30
 WORKERS = 2  # recomputations of different laboratories run side by side (LAPACK releases the GIL)
 HEAVY_WORKERS = 1  # expensive jobs (maps, regions, long downloads) never take the other worker
+BUILDING_MAX = 2  # laboratories built at once; further joins wait at the door (the GIL is shared)
 TRIM_S = 5.0  # at most this often, after a browser left: collect its laboratory, return the heap to the OS
 
 
@@ -42,6 +43,7 @@ class Labs:
         self.scheduler = Scheduler(WORKERS, HEAVY_WORKERS)
         self._stop = threading.Event()
         self._left = False  # a laboratory closed since the last trim
+        self._building = 0  # laboratories under construction (joins wait while BUILDING_MAX are)
         server.initial_camera.position = (0.0, -0.75, 0.3)
         server.initial_camera.look_at = (0.0, 0.0, 0.26)
         server.gui.configure_theme(control_width="large", show_share_button=False)
@@ -55,6 +57,8 @@ class Labs:
         else:
             server.on_client_connect(self._connect)
             server.on_client_disconnect(self._disconnect)
+            if edge is not None:
+                edge.busy = lambda: self._building >= BUILDING_MAX
         self._frames = threading.Thread(target=self._frame_loop, daemon=True, name="beamavc-frames")
         self._frames.start()
 
@@ -69,8 +73,14 @@ class Labs:
     def _connect(self, client: viser.ClientHandle) -> None:
         connection = self._server._websock_server._live_connections.get(client.client_id)
         inlet = getattr(connection, "inlet", None)
-        lab = Laboratory(client.gui, client.scene, client.atomic, self.scheduler, client.send_file_download,
-                         name=str(client.client_id))
+        with self._lock:
+            self._building += 1
+        try:
+            lab = Laboratory(client.gui, client.scene, client.atomic, self.scheduler, client.send_file_download,
+                             name=str(client.client_id))
+        finally:
+            with self._lock:
+                self._building -= 1
         if inlet is not None:
             self._attach(inlet, (client.gui,), lab)
         with self._lock:
