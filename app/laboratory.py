@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 import time
@@ -11,12 +12,12 @@ import numpy as np
 
 import beamavc_core as core
 
-from . import plots
+from . import captions, plots
 from .compute import Snapshot, compute
 from .explore import Explore
 from .panels import Panels
 from .params import PRESETS, SCENARIOS, Params, ViewParams
-from .scene import LabScene, Layout, control_layouts
+from .scene import Frame, LabScene, Layout, control_layouts
 
 TRACE_S = 0.25
 
@@ -85,7 +86,7 @@ class Laboratory:
         async: viser awaits these in order, so "end" always comes after the last "update".
         """
         snap, e = self.snapshot, event.instance_index
-        if snap is None or e is None or self.view.view != "Control":
+        if snap is None or e is None or e >= snap.params.n or self.view.view != "Control":
             return
         model, lay = snap.modes.model, control_layouts(snap.modes.model.beam.length_m)[0]
         w = (np.dot(event.end_position, lay.lateral) - np.dot(lay.origin, lay.lateral)) / self._factor
@@ -210,30 +211,29 @@ class Laboratory:
         motion = snap.motion
         self.t_s = min(self.t_s + dt_s, motion.end_s)
         if self.t_s >= motion.end_s:
-            self.playing = False
+            self.playing, self._dirty = False, True  # the last frame's captions say "paused"
             if motion.message:
                 self.panels.status.content = (f"**Simulation stopped itself at t = {plots.fmt(motion.end_s)} s:** "
                                               f"{motion.message}")
 
     def draw(self, snap: Snapshot, view: ViewParams, wall_s: float, traces: bool = True) -> None:
-        """Hand this frame's displacements to the scene (one atomic update)."""
+        """Hand this frame to the scene: one update message; labels and traces only when `traces`."""
         p = snap.params
         beam = snap.modes.model.beam
         length = beam.length_m
         size = (length, beam.width_m, beam.height_m)
-        kw = dict(size=size, sensor=p.sensor, actuator=p.actuator)
         if view.view == "Static":
             factor, note = self._exaggeration(view, float(np.max(np.abs(snap.static_y))), length), "self-weight"
-            lay = Layout((-length / 2, 0.0, 0.3), False)
-            w = factor * snap.static_y
-            args = dict(lay_on=lay, lay_off=None, w_on=w, w_off=w, force_fraction=None)
+            frame = Frame(Layout((-length / 2, 0.0, 0.3), False), None, size, factor * snap.static_y, None, None, None)
+            texts = captions.static(snap, factor) if traces else None
         elif view.view == "Mode":
             k = min(view.shown_mode, p.n - 1)
             shape = snap.modes.shapes[:, k] / max(float(np.max(np.abs(snap.modes.shapes[:, k]))), 1e-300)
             factor = self._exaggeration(view, 1e-3, length)
             w = factor * 1e-3 * shape * math.sin(2 * math.pi * plots.DISPLAY_MODE_HZ * wall_s)
             note = f"mode {k + 1} (1 mm peak), slow motion 1 : {plots.fmt(plots.slow_motion(snap.modes.f_hz[k]), 3)}"
-            args = dict(lay_on=Layout((0.0, 0.0, 0.04), True), lay_off=None, w_on=w, w_off=w, force_fraction=None)
+            frame = Frame(Layout((0.0, 0.0, 0.04), True), None, size, w, None, None, None)
+            texts = captions.mode(snap, k, factor) if traces else None
         else:
             m, held = snap.motion, self._held
             y_on, y_off, u = m.at(self.t_s) if held is None else (held, held, 0.0)
@@ -241,15 +241,20 @@ class Laboratory:
             note = "simulation" if held is None else "held — let go to release"
             u_ref = m.peak_force_n
             lay_on, lay_off = control_layouts(length)
-            args = dict(lay_on=lay_on, lay_off=lay_off, w_on=factor * y_on, w_off=factor * y_off,
-                        force_fraction=u / u_ref if u_ref > 0 else 0.0)
+            controlled = captions.has_controller(snap)
+            frame = Frame(lay_on, lay_off, size, factor * y_on, factor * y_off, p.sensor,
+                          p.actuator if controlled else None, u / u_ref if u_ref > 0 else 0.0)
+            texts = captions.control(snap, view, t_s=self.t_s, playing=self.playing, factor=factor,
+                                     force_n=u, held=held is not None) if traces else None
         self._factor = factor
         with self._atomic():
-            self.scene.show(**args, **kw)
-            text = f"Exaggeration ×{plots.fmt(factor, 3)} ({'auto' if view.auto_exaggeration else 'manual'}, {note})"
-            if text != self._display_text:
-                self.panels.display_md.content = self._display_text = text
-            if traces:
+            self.scene.show(frame)
+            if texts is not None:
+                self.scene.caption(dataclasses.asdict(texts))
+                how = "auto" if view.auto_exaggeration else "manual"
+                text = f"Exaggeration ×{plots.fmt(factor, 3)} ({how}, {note})"
+                if text != self._display_text:
+                    self.panels.display_md.content = self._display_text = text
                 self._show_time(snap, view)
 
     @staticmethod

@@ -1,4 +1,11 @@
-"""3D scene: clamp, batched rigid elements, undeformed ghost, sensor and actuator markers."""
+"""3D scene: everything that moves in ONE batched mesh (one message per frame), the still ghost,
+clamps and the projector layer's labels.
+
+Each beam's skin is gap-free at any exaggeration: element i is a box along the chord between its
+deflected end points (so neighbours meet exactly at the shared node) and every interior node
+carries a joint box of the beam's thickness, which covers the wedge that opens between two
+tilted neighbours (it contains the disc of radius thickness/2 around the node).
+"""
 
 from __future__ import annotations
 
@@ -6,6 +13,7 @@ import dataclasses
 from functools import lru_cache
 
 import numpy as np
+from viser._messages import SceneNodeUpdateMessage
 
 _CUBE_V = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)],
                    dtype=np.float32)
@@ -13,13 +21,22 @@ _CUBE_F = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5
                     [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]],
                    dtype=np.uint32)
 _SQ = 0.5 ** 0.5
-# Local element frame: x along the beam, y across its width, z through its thickness.
+# Local box frame: x along the beam, y across its width, z through its thickness (= lateral).
 _FRAMES = {  # (axis, lateral, base wxyz)
     False: (np.array([1.0, 0, 0]), np.array([0, 0, 1.0]), (1.0, 0.0, 0.0, 0.0)),
     True: (np.array([0, 0, 1.0]), np.array([1.0, 0, 0]), (0.0, _SQ, 0.0, _SQ)),
 }
 ON_COLORS = ((38, 110, 190), (62, 140, 215))
 OFF_COLORS = ((150, 150, 150), (120, 120, 120))
+SENSOR_COLOR = (20, 170, 60)
+ARROW_COLOR = (225, 70, 20)
+GHOST_COLOR = (200, 200, 200)
+CAPTION_SCALE = 1.6  # viser: 12 CSS px per unit -> 19 px
+MARKER_SCALE = 1.5  # 18 px
+HEADLINE_SCALE = 2.0  # 24 px
+ARROW_MIN, ARROW_MAX = 0.12, 0.3  # shaft length as a fraction of the beam length (|u| = 0 .. peak)
+ARROW_BAR_M = 0.005  # shaft and barb thickness
+BARB_RAD = 0.6  # barb angle from the shaft
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,129 +72,254 @@ def finite(a, fallback: float = 0.0) -> np.ndarray:
     return np.nan_to_num(a, nan=fallback, posinf=fallback, neginf=fallback)
 
 
-@lru_cache(maxsize=64)
-def _straight(lay: Layout, length_m: float, n: int) -> np.ndarray:
-    """Centres of the N elements of the undeformed beam (float32, read-only)."""
-    h = length_m / n
-    centres = (lay.origin + np.outer(np.arange(n) * h + h / 2, lay.axis)).astype(np.float32)
-    centres.setflags(write=False)
-    return centres
+@dataclasses.dataclass(frozen=True)
+class Poses:
+    """Boxes of the batched mesh: centres [m], orientations (wxyz), sizes [m] (all (k, ·))."""
+
+    positions: np.ndarray
+    wxyzs: np.ndarray
+    scales: np.ndarray
+
+    @staticmethod
+    def join(parts) -> Poses:
+        return Poses(*(np.concatenate([getattr(p, f) for p in parts]).astype(np.float32)
+                       for f in ("positions", "wxyzs", "scales")))
 
 
-def element_poses(lay: Layout, length_m: float, w_m: np.ndarray):
-    """Centres and orientations (wxyz), float32, of N rigid elements with lateral offsets w_m."""
+def tilted(lay: Layout, angle_rad) -> np.ndarray:
+    """wxyz of boxes whose x axis is turned by angle_rad from the beam axis toward the lateral."""
+    half = -0.5 * np.asarray(angle_rad, dtype=float)
+    c, s = np.cos(half), np.sin(half)
+    w1, x1, y1, z1 = _FRAMES[lay.vertical][2]
+    return np.stack([w1 * c - y1 * s, x1 * c - z1 * s, w1 * s + y1 * c, x1 * s + z1 * c], axis=-1)
+
+
+def _points(lay: Layout, s_m, w_m) -> np.ndarray:
+    """World points at arc position s_m along the axis and lateral offset w_m."""
+    return lay.origin + np.outer(s_m, lay.axis) + np.outer(w_m, lay.lateral)
+
+
+@dataclasses.dataclass(frozen=True)
+class Skin:
+    """One deflected beam: node offsets, element tilt angles and the boxes that draw it."""
+
+    nodes_m: np.ndarray  # lateral offsets of the N + 1 nodes (0 at the clamp)
+    angles_rad: np.ndarray  # tilt of each element's chord
+    poses: Poses  # N element boxes, then N - 1 joint boxes
+
+
+def beam_skin(lay: Layout, size, w_m) -> Skin:
+    """Boxes of one beam with lateral element-end offsets w_m [m] (already exaggerated)."""
+    length, width, height = size
     n = len(w_m)
-    h = length_m / n
+    h = length / n
     w = np.empty(n + 1)
     w[0] = 0.0
     w[1:] = finite(w_m)
     dw = w[1:] - w[:-1]
-    centres = _straight(lay, length_m, n) + np.outer(0.5 * (w[:-1] + w[1:]), lay.lateral).astype(np.float32)
-    half = -0.5 * np.arctan2(dw, h)
-    c, sn = np.cos(half), np.sin(half)
-    w1, x1, y1, z1 = _FRAMES[lay.vertical][2]
-    wxyz = np.empty((n, 4), dtype=np.float32)
-    wxyz[:, 0], wxyz[:, 1] = w1 * c - y1 * sn, x1 * c - z1 * sn
-    wxyz[:, 2], wxyz[:, 3] = w1 * sn + y1 * c, x1 * sn + z1 * c
-    return centres, wxyz
+    angles = np.arctan2(dw, h)
+    s = _stations(n, length)
+    mid = 0.5 * (w[:-1] + w[1:])
+    elem_scales = np.empty((n, 3))
+    elem_scales[:, 0] = np.hypot(h, dw)
+    elem_scales[:, 1], elem_scales[:, 2] = width, height
+    joints = max(n - 1, 0)
+    joint_scales = np.tile([height, width, height], (joints, 1))
+    poses = Poses(np.concatenate([_points(lay, s[:-1] + h / 2, mid), _points(lay, s[1:-1], w[1:-1])]),
+                  np.concatenate([tilted(lay, angles), tilted(lay, 0.5 * (angles[:-1] + angles[1:]))]),
+                  np.concatenate([elem_scales, joint_scales]))
+    return Skin(w, angles, poses)
 
 
-class BeamDrawing:
-    """One beam: all N elements in ONE batched mesh, plus its clamp and a caption."""
+@lru_cache(maxsize=64)
+def _stations(n: int, length_m: float) -> np.ndarray:
+    s = np.linspace(0.0, length_m, n + 1)
+    s.setflags(write=False)
+    return s
 
-    def __init__(self, scene, name: str, colors, caption: str, opacity: float | None = None,
-                 on_drag=None):
-        self._scene, self._name, self._colors = scene, name, colors
-        self._opacity, self._on_drag = opacity, on_drag
-        self.mesh, self._mesh_key = None, None
-        self.clamp = scene.add_box(f"{name}/clamp", color=(70, 70, 78), dimensions=(0.1, 0.1, 0.04))
-        self.caption = scene.add_label(f"{name}/caption", caption, font_screen_scale=0.8)
 
-    def _colors_for(self, n: int) -> np.ndarray:
-        return np.array([self._colors[i % 2] for i in range(n)], dtype=np.uint8)
+def sensor_collar(lay: Layout, size, skin: Skin, element: int) -> Poses:
+    """A band around element `element`, centred on it and turned with it: always on the beam."""
+    length, width, height = size
+    n = len(skin.angles_rad)
+    pos = skin.poses.positions[element:element + 1]
+    band = min(0.6 * length / n, 0.03)
+    return Poses(pos, tilted(lay, skin.angles_rad[element:element + 1]),
+                 np.array([[band, width + 0.008, height + 0.008]]))
 
-    def bend(self, lay: Layout, size: tuple[float, float, float], w_m: np.ndarray) -> np.ndarray:
-        """Draw with lateral offsets w_m (already exaggerated); returns the element centres.
 
-        The mesh is rebuilt only when N or the beam's size changes; per frame only positions
-        and orientations are sent (an element's stretch under exaggeration is not drawn).
-        """
-        length, width, height = size
-        pos, wxyz = element_poses(lay, length, w_m)
-        key = (len(w_m), size)
-        if self.mesh is None or key != self._mesh_key:
-            if self.mesh is not None:
-                self.mesh.remove()
-            self._mesh_key = key
-            scales = np.tile([length / len(w_m), width, height], (len(w_m), 1))
-            self.mesh = self._scene.add_batched_meshes_simple(
-                f"{self._name}/elements", _CUBE_V, _CUBE_F, batched_wxyzs=wxyz, batched_positions=pos,
-                batched_scales=scales, batched_colors=self._colors_for(len(w_m)),
-                opacity=self._opacity, lod="off", flat_shading=True)
-            if self._on_drag is not None:
-                self.mesh.on_drag(self._on_drag)
-        else:
-            self.mesh.batched_positions = pos
-            self.mesh.batched_wxyzs = wxyz
-        return pos
+def actuator_arrow(lay: Layout, size, skin: Skin, element: int, fraction: float) -> Poses:
+    """Shaft and two barbs pushing on element `element` along its normal; |fraction| ≤ 1 scales
+    the shaft between ARROW_MIN and ARROW_MAX of the beam length (visible at zero force)."""
+    length, _, height = size
+    f = float(np.clip(finite(fraction), -1.0, 1.0))
+    theta = float(skin.angles_rad[element])
+    point = theta + (np.pi / 2 if f >= 0 else -np.pi / 2)  # the direction the force pushes
+    back = point + np.pi
+    centre = skin.poses.positions[element]
+    direction = lambda a: np.cos(a) * lay.axis + np.sin(a) * lay.lateral
+    tip = centre - direction(point) * (height / 2 + 0.002)
+    shaft = length * (ARROW_MIN + (ARROW_MAX - ARROW_MIN) * abs(f))
+    barb = 0.035 * length
+    angles = np.array([back, back + BARB_RAD, back - BARB_RAD])
+    lengths = np.array([shaft, barb, barb])
+    positions = np.stack([tip + direction(a) * (0.5 * ln - ARROW_BAR_M / 2) for a, ln in zip(angles, lengths)])
+    scales = np.column_stack([lengths, np.full(3, ARROW_BAR_M), np.full(3, ARROW_BAR_M)])
+    return Poses(positions, tilted(lay, angles), scales)
 
-    def arrange(self, lay: Layout, size, visible: bool, caption: bool):
-        """Clamp, caption and visibility: only when the layout changes."""
-        length, width, _ = size
-        horizontal = not lay.vertical
-        self.clamp.dimensions = (0.03, width * 3, 0.3) if horizontal else (0.08, width * 2.5, 0.04)
-        self.clamp.position = tuple(lay.origin - lay.axis * (0.015 if horizontal else 0.02))
-        self.caption.position = tuple(lay.origin + lay.axis * (length + 0.04))
-        self.mesh.visible = self.clamp.visible = visible
-        self.caption.visible = visible and caption
+
+@dataclasses.dataclass(frozen=True)
+class Frame:
+    """What one frame draws. w_* are lateral element-end offsets [m], already exaggerated."""
+
+    lay_on: Layout
+    lay_off: Layout | None  # None: one beam (Static, Mode)
+    size: tuple[float, float, float]  # length, width, thickness [m]
+    w_on: np.ndarray
+    w_off: np.ndarray | None
+    sensor: int | None  # None: no markers
+    actuator: int | None  # None: no arrow (no controller)
+    force_fraction: float = 0.0  # control force / its peak, in [-1, 1]
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """Which boxes the batched mesh holds, in order: on beam, off beam, sensor band, arrow."""
+
+    n: int
+    two: bool
+    sensor: bool
+    arrow: bool
+
+    @property
+    def skin_count(self) -> int:
+        return 2 * self.n - 1
+
+    def colors(self) -> np.ndarray:
+        def skin(pair):
+            elements = [pair[i % 2] for i in range(self.n)]
+            return elements + elements[:-1]  # joint i takes the colour of the element below it
+        rows = skin(ON_COLORS) + (skin(OFF_COLORS) if self.two else [])
+        rows += [SENSOR_COLOR] * self.sensor + [ARROW_COLOR] * (3 * self.arrow)
+        return np.array(rows, dtype=np.uint8)
+
+
+def frame_poses(frame: Frame) -> tuple[Plan, Poses, Skin]:
+    """Every moving box of one frame (and the AVC-on beam's skin, for the labels and tests)."""
+    on = beam_skin(frame.lay_on, frame.size, frame.w_on)
+    parts = [on.poses]
+    if frame.lay_off is not None:
+        parts.append(beam_skin(frame.lay_off, frame.size, frame.w_off).poses)
+    if frame.sensor is not None:
+        parts.append(sensor_collar(frame.lay_on, frame.size, on, frame.sensor))
+    if frame.actuator is not None:
+        parts.append(actuator_arrow(frame.lay_on, frame.size, on, frame.actuator, frame.force_fraction))
+    plan = Plan(len(frame.w_on), frame.lay_off is not None, frame.sensor is not None, frame.actuator is not None)
+    return plan, Poses.join(parts), on
+
+
+def send_props(handle, **arrays) -> None:
+    """Set several array properties of one scene node in ONE update message.
+
+    viser 1.1.1 sends one message per assignment (after a cast, a comparison and two copies);
+    here the fresh float32 arrays are stored and queued as they are (never mutated afterwards).
+    """
+    impl = handle._impl
+    for name, value in arrays.items():
+        setattr(impl.props, name, value)
+    impl.api._queue_scene_message(SceneNodeUpdateMessage(impl.name, arrays))
 
 
 class LabScene:
-    """Everything in one laboratory's 3D view; `show` updates it in place."""
+    """Everything in one laboratory's 3D view; `show` draws a Frame, `caption` sets the labels."""
+
+    MOVING = "/beams/elements"
 
     def __init__(self, scene, on_drag=None):
-        """on_drag(event) receives drags of the controlled beam (its elements are instances)."""
+        """on_drag(event) receives drags of the moving mesh (instance i < N: AVC-on element i)."""
+        self._scene, self._on_drag = scene, on_drag
         scene.add_grid("/grid", width=2.0, height=2.0, cell_size=0.05, section_size=0.25,
                        plane="xy", position=(0.0, 0.0, 0.0))
-        self.ghost = BeamDrawing(scene, "/ghost", ((200, 200, 200), (200, 200, 200)), "", opacity=0.25)
-        self.ghost.caption.visible = False
-        self.on = BeamDrawing(scene, "/beam_on", ON_COLORS, "AVC on", on_drag=on_drag)
-        self.off = BeamDrawing(scene, "/beam_off", OFF_COLORS, "AVC off")
-        self.sensor = scene.add_icosphere("/sensor", radius=0.008, color=(40, 180, 80))
-        self.sensor_label = scene.add_label("/sensor/label", "sensor r", font_screen_scale=0.7,
-                                            position=(0.0, 0.0, 0.02))
-        self.actuator = scene.add_arrows("/actuator", points=np.zeros((1, 2, 3)), colors=(200, 80, 40),
-                                         shaft_radius=0.003, head_radius=0.008, head_length=0.015)
-        self._key, self._sensor_at, self._heat = None, None, None
+        self.mesh, self.ghost = None, None
+        self.clamps = [scene.add_box(f"/clamp_{k}", color=(70, 70, 78), dimensions=(0.1, 0.1, 0.04))
+                       for k in range(2)]
+        self.labels = {name: scene.add_label(f"/captions/{name}", "", font_screen_scale=scale,
+                                             anchor=anchor, visible=False)
+                       for name, scale, anchor in (("headline", HEADLINE_SCALE, "bottom-center"),
+                                                   ("on", CAPTION_SCALE, "bottom-center"),
+                                                   ("off", CAPTION_SCALE, "bottom-center"),
+                                                   ("sensor", MARKER_SCALE, "center-left"),
+                                                   ("actuator", MARKER_SCALE, "center-left"))}
+        self._plan, self._layout_key, self._texts = None, None, {}
+        self.skin: Skin | None = None  # the AVC-on beam as last drawn
 
-    def show(self, *, lay_on: Layout, lay_off: Layout | None, size, w_on, w_off,
-             sensor: int, actuator: int, force_fraction: float | None):
-        """Redraw: lateral offsets w_on/w_off (metres, exaggerated); force_fraction in [-1, 1]."""
-        n = len(w_on)
-        pos = self.on.bend(lay_on, size, w_on)
-        key = (lay_on, lay_off, size, n, force_fraction is None)
-        if lay_off is not None or key != self._key:
-            self.off.bend(lay_off or lay_on, size, w_off if lay_off is not None else w_on)
-        if key != self._key:
-            self._key = key
-            self.ghost.bend(lay_on, size, np.zeros(n))
-            self.ghost.arrange(lay_on, size, True, False)
-            self.on.arrange(lay_on, size, True, lay_off is not None)
-            self.off.arrange(lay_off or lay_on, size, lay_off is not None, True)
-            self.sensor.visible = self.sensor_label.visible = force_fraction is not None
-            self.actuator.visible = force_fraction is not None
-        if force_fraction is None:
-            return
-        sensor_at = tuple(float(x) for x in pos[sensor] - np.array([0.0, size[1] / 2 + 0.01, 0.0]))
-        if sensor_at != self._sensor_at:  # a marker that did not move is not sent again
-            self.sensor.position = self._sensor_at = sensor_at
-        frac = float(np.clip(finite(force_fraction), -1.0, 1.0))
-        sign = 1.0 if frac >= 0 else -1.0
-        head = pos[actuator] - sign * lay_on.lateral * (size[2] / 2 + 0.002)
-        tail = head - sign * lay_on.lateral * (0.02 + 0.1 * abs(frac))
-        self.actuator.points = np.array([[tail, head]], dtype=np.float32)
-        heat = round(abs(frac) * 8) / 8  # eight shades: the colour is sent only when it changes
-        if heat != self._heat:
-            self._heat = heat
-            self.actuator.colors = np.array([int(120 + 115 * heat), int(120 - 60 * heat),
-                                             int(120 - 90 * heat)], dtype=np.uint8)
+    def show(self, frame: Frame) -> None:
+        """One frame: one update message for every moving box (the mesh is rebuilt when its
+        plan changes: N, view, markers); ghost, clamps and label places only on a new layout."""
+        plan, poses, self.skin = frame_poses(frame)
+        if plan != self._plan:
+            self._rebuild(plan, poses)
+        else:
+            send_props(self.mesh, batched_positions=poses.positions, batched_wxyzs=poses.wxyzs,
+                       batched_scales=poses.scales)
+        key = (frame.lay_on, frame.lay_off, frame.size, plan, frame.sensor, frame.actuator)
+        if key != self._layout_key:
+            self._layout_key = key
+            self._arrange(frame, plan)
+
+    def caption(self, texts: dict[str, str | None]) -> None:
+        """Label texts by name (None hides the label); only changed ones are sent."""
+        for name, text in texts.items():
+            if self._texts.get(name, "") == text:
+                continue
+            self._texts[name] = text
+            label = self.labels[name]
+            if text is not None:
+                label.text = text
+            label.visible = text is not None
+
+    def _rebuild(self, plan: Plan, poses: Poses) -> None:
+        if self.mesh is not None:
+            self.mesh.remove()
+        self._plan = plan
+        self.mesh = self._scene.add_batched_meshes_simple(
+            self.MOVING, _CUBE_V, _CUBE_F, batched_wxyzs=poses.wxyzs, batched_positions=poses.positions,
+            batched_scales=poses.scales, batched_colors=plan.colors(), lod="off", flat_shading=True)
+        if self._on_drag is not None:
+            self.mesh.on_drag(self._on_drag)
+
+    def _arrange(self, frame: Frame, plan: Plan) -> None:
+        length, width, _ = frame.size
+        lay = frame.lay_on
+        if self.ghost is not None:
+            self.ghost.remove()
+        still = beam_skin(lay, frame.size, np.zeros(plan.n)).poses
+        self.ghost = self._scene.add_batched_meshes_simple(
+            "/ghost", _CUBE_V, _CUBE_F, batched_wxyzs=still.wxyzs.astype(np.float32),
+            batched_positions=still.positions.astype(np.float32), batched_scales=still.scales.astype(np.float32),
+            batched_colors=np.array(GHOST_COLOR, dtype=np.uint8), opacity=0.25, lod="off", flat_shading=True)
+        for clamp, beam in zip(self.clamps, (lay, frame.lay_off)):
+            clamp.visible = beam is not None
+            if beam is None:
+                continue
+            horizontal = not beam.vertical
+            clamp.dimensions = (0.03, width * 3, 0.3) if horizontal else (0.08, width * 2.5, 0.04)
+            clamp.position = tuple(beam.origin - beam.axis * (0.015 if horizontal else 0.02))
+        top = lay.axis * (length + 0.03)
+        self.labels["on"].position = tuple(lay.origin + top)
+        if frame.lay_off is not None:
+            self.labels["off"].position = tuple(frame.lay_off.origin + top)
+            centre = 0.5 * (lay.origin + frame.lay_off.origin)
+        else:
+            centre = lay.origin + lay.axis * (length / 2 if not lay.vertical else 0.0)
+        self.labels["headline"].position = tuple(centre + np.array([0.0, 0.0, 0.1]) +
+                                                 (lay.axis * length if lay.vertical else 0.0))
+        side = lay.lateral * (0.17 * length)  # beside the beam, beyond its auto-exaggerated swing
+        h = length / plan.n
+        for name, element in (("sensor", frame.sensor), ("actuator", frame.actuator)):
+            if element is not None:
+                self.labels[name].position = tuple(lay.origin + lay.axis * (h * (element + 0.5)) + side)
+        if frame.sensor is not None and frame.actuator is not None and abs(frame.sensor - frame.actuator) * h < 0.08:
+            at = h * (frame.actuator + 0.5)
+            at += 0.08 if at < length / 2 else -0.08  # two lines apart, toward the middle
+            self.labels["actuator"].position = tuple(lay.origin + lay.axis * at + side)

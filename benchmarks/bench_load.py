@@ -3,10 +3,11 @@
     python benchmarks/bench_load.py [--clients 1,10,30] [--seconds 20] [--json PATH]
     python benchmarks/bench_load.py --churn 1000 [--parallel 5]
     python benchmarks/bench_load.py --soak 120 [--soak-clients 4]
+    python benchmarks/bench_load.py --profile-frame [--clients 30] [--seconds 10]
 
 Load: each client gets its own laboratory, sets N = 50, Duration = 5 s and playback speed 10^-2
 (one play lasts 500 s of wall time, longer than any measurement), presses Play, and counts the
-beam frames it receives (SceneNodeUpdateMessage of /beam_on/elements with batched_positions).
+beam frames it receives (SceneNodeUpdateMessage of /beams/elements with batched_positions).
 Reported per K: server CPU (from /proc/<pid>/stat) per delivered frame and in cores, frames per
 client per second (min/median), fraction of the app's 30 fps target, worst inter-frame gap, bytes
 per client per second. Everything is bounded: --seconds per K and --timeout overall.
@@ -300,6 +301,16 @@ async def run(args) -> dict:
     return out
 
 
+def profile_frame(args) -> None:
+    """The frame profile (benchmarks/frame_profile.py) for the first K of --clients."""
+    import frame_profile
+
+    result = frame_profile.profile(int(args.clients.split(",")[0]), args.seconds)
+    frame_profile.print_profile(result)
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=1, ensure_ascii=False))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--clients", default="1,10,30", help="comma-separated K values (default 1,10,30)")
@@ -309,8 +320,12 @@ def main() -> None:
     parser.add_argument("--soak", type=float, default=0, help="soak seconds (clients moving sliders)")
     parser.add_argument("--soak-clients", type=int, default=4)
     parser.add_argument("--timeout", type=float, default=1800.0, help="global limit in seconds")
+    parser.add_argument("--profile-frame", action="store_true",
+                        help="in-process server: CPU per delivered frame by thread and section (one K)")
     parser.add_argument("--json", help="also write the results to this file")
     args = parser.parse_args()
+    if args.profile_frame:
+        return profile_frame(args)
     result = asyncio.run(asyncio.wait_for(run(args), args.timeout))
     if "load" in result:
         print()

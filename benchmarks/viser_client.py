@@ -11,7 +11,7 @@ Protocol, as implemented by the installed viser (infra/_infra.py):
   * client -> server is a plain msgpack dict with a ``"type"`` key, e.g.
     ``{"type": "GuiUpdateMessage", "uuid": <gui uuid>, "updates": {"value": 50}}``; a button press is
     ``updates={"value": True}``.
-A new beam frame is a ``SceneNodeUpdateMessage`` for ``/beam_on/elements`` carrying ``batched_positions``.
+A new beam frame is a ``SceneNodeUpdateMessage`` for ``/beams/elements`` carrying ``batched_positions``.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ import viser
 import websockets
 import zstandard
 
-FRAME_NODE = "/beam_on/elements"
+FRAME_NODE = "/beams/elements"  # app/scene.py LabScene.MOVING
 SUBPROTOCOL = f"viser-v{viser.__version__}"
 _ZSTD = zstandard.ZstdDecompressor()
 

@@ -158,7 +158,7 @@ def test_hostile_gui_values_are_contained(server):
             {"type": "GuiUpdateMessage", "uuid": sigma, "updates": {"max": float("nan")}},
             upd(victim.uuid(PLAY), True),  # another browser's handle: must do nothing
             upd(victim.uuid(N_LABEL), 3),
-            {"type": "SceneNodeUpdateMessage", "name": "/beam_on/elements",
+            {"type": "SceneNodeUpdateMessage", "name": "/beams/elements",
              "updates": {"batched_positions": float("nan")}, "owner": ""},
             {"type": "ViewerCameraMessage", "wxyz": [float("nan")] * 4, "position": [float("inf")] * 3,
              "fov": float("nan"), "near": -1.0, "far": float("nan"), "image_height": -1, "image_width": 0,

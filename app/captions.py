@@ -1,0 +1,88 @@
+"""The texts of the 3D view's projector layer, from a Snapshot, the view and the clock (pure)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from beamavc_core import euler_bernoulli_tip_deflection_m
+from beamavc_core.numbering import mode_list, to_paper
+
+from .compute import Snapshot
+from .params import ViewParams
+from .plots import fmt, slow_motion
+
+NO_CONTROLLER = "no controller — AVC off"
+
+
+@dataclasses.dataclass(frozen=True)
+class Captions:
+    """Label texts; None means the label (and, for the actuator, its arrow) is hidden."""
+
+    headline: str
+    on: str | None
+    off: str | None
+    sensor: str | None
+    actuator: str | None
+
+
+def has_controller(snap: Snapshot) -> bool:
+    """True when the controlled beam is really controlled (a design or gains by hand exist)."""
+    return snap.loop is not None
+
+
+def verdict(snap: Snapshot) -> str:
+    """One line: stable, or which modes grow; or why there is no controller."""
+    cl = snap.loop
+    if cl is None:
+        return "no controller: " + _first_sentence(snap.design_error)
+    if cl.stable:
+        return f"STABLE: every mode decays (slowest σ = {fmt(-cl.spectral_abscissa)} 1/s)"
+    return f"UNSTABLE: {mode_list(cl.unstable_modes)} grow{'s' if len(cl.unstable_modes) == 1 else ''}"
+
+
+def _first_sentence(text: str, limit: int = 70) -> str:
+    first = text.split(". ")[0].rstrip(".")
+    return first if len(first) <= limit else first[:limit - 1] + "…"
+
+
+def gains_line(snap: Snapshot) -> str:
+    p = snap.params
+    place = f"r = {to_paper(p.sensor)}, q = {to_paper(p.actuator)}"
+    if snap.loop is None:
+        return place
+    how = "by hand" if p.gains is not None else f"placed for mode {to_paper(p.mode)}"
+    return f"F = {fmt(snap.loop.F)} N/m, T = {fmt(snap.loop.T)} N s/m ({how}; {place})"
+
+
+def control(snap: Snapshot, view: ViewParams, *, t_s: float, playing: bool, factor: float,
+            force_n: float, held: bool = False) -> Captions:
+    """Time, playback factor, F and T, the verdict; the two beams and the markers."""
+    p, end = snap.params, snap.motion.end_s
+    state = "held — let go to release" if held else "playing" if playing else "paused"
+    clock = (f"t = {t_s:.3f} s of {fmt(end, 3)} s ({state}) · playback ×{fmt(view.speed, 2)}"
+             f" · displacements ×{fmt(factor, 3)}")
+    controlled = has_controller(snap)
+    return Captions(
+        headline="\n".join((clock, gains_line(snap), verdict(snap))),
+        on="AVC on" if controlled else NO_CONTROLLER, off="AVC off",
+        sensor=f"← sensor r = {to_paper(p.sensor)}",
+        actuator=f"← actuator q = {to_paper(p.actuator)}\n    u = {fmt(force_n, 3)} N" if controlled else None)
+
+
+def mode(snap: Snapshot, k: int, factor: float) -> Captions:
+    """Mode number, its frequency and the Euler–Bernoulli beam's."""
+    f, eb = float(snap.modes.f_hz[k]), float(snap.eb_hz[k])
+    return Captions(
+        headline=(f"Mode {to_paper(k)}: f = {fmt(f)} Hz (Euler–Bernoulli {fmt(eb)} Hz)\n"
+                  f"slow motion 1 : {fmt(slow_motion(f), 3)} · displacements ×{fmt(factor, 3)}"),
+        on=None, off=None, sensor=None, actuator=None)
+
+
+def static(snap: Snapshot, factor: float) -> Captions:
+    """Tip deflection under self-weight beside Euler–Bernoulli's."""
+    eb = euler_bernoulli_tip_deflection_m(snap.modes.model.beam, self_weight=True)
+    return Captions(
+        headline=(f"Self-weight: tip deflection {fmt(float(snap.static_y[-1]) * 1e3)} mm "
+                  f"(Euler–Bernoulli {fmt(eb * 1e3)} mm)\n"
+                  f"N = {snap.params.n} elements · displacements ×{fmt(factor, 3)}"),
+        on=None, off=None, sensor=None, actuator=None)
