@@ -10,6 +10,7 @@ tilted neighbours (it contains the disc of radius thickness/2 around the node).
 from __future__ import annotations
 
 import dataclasses
+import math
 from functools import lru_cache
 
 import numpy as np
@@ -80,92 +81,16 @@ class Poses:
     wxyzs: np.ndarray
     scales: np.ndarray
 
-    @staticmethod
-    def join(parts) -> Poses:
-        return Poses(*(np.concatenate([getattr(p, f) for p in parts]).astype(np.float32)
-                       for f in ("positions", "wxyzs", "scales")))
-
 
 def tilted(lay: Layout, angle_rad) -> np.ndarray:
     """wxyz of boxes whose x axis is turned by angle_rad from the beam axis toward the lateral."""
     half = -0.5 * np.asarray(angle_rad, dtype=float)
     c, s = np.cos(half), np.sin(half)
     w1, x1, y1, z1 = _FRAMES[lay.vertical][2]
-    return np.stack([w1 * c - y1 * s, x1 * c - z1 * s, w1 * s + y1 * c, x1 * s + z1 * c], axis=-1)
-
-
-def _points(lay: Layout, s_m, w_m) -> np.ndarray:
-    """World points at arc position s_m along the axis and lateral offset w_m."""
-    return lay.origin + np.outer(s_m, lay.axis) + np.outer(w_m, lay.lateral)
-
-
-@dataclasses.dataclass(frozen=True)
-class Skin:
-    """One deflected beam: node offsets, element tilt angles and the boxes that draw it."""
-
-    nodes_m: np.ndarray  # lateral offsets of the N + 1 nodes (0 at the clamp)
-    angles_rad: np.ndarray  # tilt of each element's chord
-    poses: Poses  # N element boxes, then N - 1 joint boxes
-
-
-def beam_skin(lay: Layout, size, w_m) -> Skin:
-    """Boxes of one beam with lateral element-end offsets w_m [m] (already exaggerated)."""
-    length, width, height = size
-    n = len(w_m)
-    h = length / n
-    w = np.empty(n + 1)
-    w[0] = 0.0
-    w[1:] = finite(w_m)
-    dw = w[1:] - w[:-1]
-    angles = np.arctan2(dw, h)
-    s = _stations(n, length)
-    mid = 0.5 * (w[:-1] + w[1:])
-    elem_scales = np.empty((n, 3))
-    elem_scales[:, 0] = np.hypot(h, dw)
-    elem_scales[:, 1], elem_scales[:, 2] = width, height
-    joints = max(n - 1, 0)
-    joint_scales = np.tile([height, width, height], (joints, 1))
-    poses = Poses(np.concatenate([_points(lay, s[:-1] + h / 2, mid), _points(lay, s[1:-1], w[1:-1])]),
-                  np.concatenate([tilted(lay, angles), tilted(lay, 0.5 * (angles[:-1] + angles[1:]))]),
-                  np.concatenate([elem_scales, joint_scales]))
-    return Skin(w, angles, poses)
-
-
-@lru_cache(maxsize=64)
-def _stations(n: int, length_m: float) -> np.ndarray:
-    s = np.linspace(0.0, length_m, n + 1)
-    s.setflags(write=False)
-    return s
-
-
-def sensor_collar(lay: Layout, size, skin: Skin, element: int) -> Poses:
-    """A band around element `element`, centred on it and turned with it: always on the beam."""
-    length, width, height = size
-    n = len(skin.angles_rad)
-    pos = skin.poses.positions[element:element + 1]
-    band = min(0.6 * length / n, 0.03)
-    return Poses(pos, tilted(lay, skin.angles_rad[element:element + 1]),
-                 np.array([[band, width + 0.008, height + 0.008]]))
-
-
-def actuator_arrow(lay: Layout, size, skin: Skin, element: int, fraction: float) -> Poses:
-    """Shaft and two barbs pushing on element `element` along its normal; |fraction| ≤ 1 scales
-    the shaft between ARROW_MIN and ARROW_MAX of the beam length (visible at zero force)."""
-    length, _, height = size
-    f = float(np.clip(finite(fraction), -1.0, 1.0))
-    theta = float(skin.angles_rad[element])
-    point = theta + (np.pi / 2 if f >= 0 else -np.pi / 2)  # the direction the force pushes
-    back = point + np.pi
-    centre = skin.poses.positions[element]
-    direction = lambda a: np.cos(a) * lay.axis + np.sin(a) * lay.lateral
-    tip = centre - direction(point) * (height / 2 + 0.002)
-    shaft = length * (ARROW_MIN + (ARROW_MAX - ARROW_MIN) * abs(f))
-    barb = 0.035 * length
-    angles = np.array([back, back + BARB_RAD, back - BARB_RAD])
-    lengths = np.array([shaft, barb, barb])
-    positions = np.stack([tip + direction(a) * (0.5 * ln - ARROW_BAR_M / 2) for a, ln in zip(angles, lengths)])
-    scales = np.column_stack([lengths, np.full(3, ARROW_BAR_M), np.full(3, ARROW_BAR_M)])
-    return Poses(positions, tilted(lay, angles), scales)
+    out = np.empty(c.shape + (4,))
+    out[..., 0], out[..., 1] = w1 * c - y1 * s, x1 * c - z1 * s
+    out[..., 2], out[..., 3] = w1 * s + y1 * c, x1 * s + z1 * c
+    return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -184,7 +109,8 @@ class Frame:
 
 @dataclasses.dataclass(frozen=True)
 class Plan:
-    """Which boxes the batched mesh holds, in order: on beam, off beam, sensor band, arrow."""
+    """Which boxes the batched mesh holds, in order: per beam (AVC on, then off) N elements and
+    N - 1 joints; then the sensor band; then the arrow's shaft and two barbs."""
 
     n: int
     two: bool
@@ -192,7 +118,7 @@ class Plan:
     arrow: bool
 
     @property
-    def skin_count(self) -> int:
+    def per_beam(self) -> int:
         return 2 * self.n - 1
 
     def colors(self) -> np.ndarray:
@@ -204,18 +130,89 @@ class Plan:
         return np.array(rows, dtype=np.uint8)
 
 
+@dataclasses.dataclass(frozen=True)
+class Skin:
+    """The AVC-on beam as drawn: node offsets (N + 1, 0 at the clamp) and element chord tilts."""
+
+    nodes_m: np.ndarray
+    angles_rad: np.ndarray
+
+
+@lru_cache(maxsize=64)
+def _template(plan: Plan, lays: tuple[Layout, ...], size: tuple[float, float, float]):
+    """Straight-beam centres and all constant sizes (read-only), the lateral column, h."""
+    length, width, height = size
+    n = plan.n
+    h = length / n
+    s = np.linspace(0.0, length, n + 1)
+    along = np.concatenate([s[:-1] + h / 2, s[1:-1]])
+    beams = [lay.origin + np.outer(along, lay.axis) for lay in lays]
+    skin = np.concatenate([np.tile([h, width, height], (n, 1)), np.tile([height, width, height], (n - 1, 1))])
+    extras = ([[min(0.6 * h, 0.03), width + 0.008, height + 0.008]] if plan.sensor else []) + \
+        [[0.0, ARROW_BAR_M, ARROW_BAR_M], [0.035 * length, ARROW_BAR_M, ARROW_BAR_M],
+         [0.035 * length, ARROW_BAR_M, ARROW_BAR_M]] * plan.arrow
+    centres = np.concatenate(beams + [np.zeros((len(extras), 3))])
+    scales = np.concatenate([skin] * len(lays) + [np.reshape(extras, (-1, 3))])
+    for a in (centres, scales):
+        a.setflags(write=False)
+    return centres, scales, int(np.argmax(lays[0].lateral)), h
+
+
+def _arrow(lay: Layout, size, centre, theta: float, fraction: float):
+    """Centres, tilts and shaft length of an arrow pushing on the box at `centre` (tilt theta)
+    along its normal; |fraction| ≤ 1 scales the shaft between ARROW_MIN and ARROW_MAX of the
+    beam length, so it stays visible at zero force. Plain floats: three boxes."""
+    length, _, height = size
+    f = min(max(fraction, -1.0), 1.0) if math.isfinite(fraction) else 0.0
+    point = theta + (math.pi / 2 if f >= 0 else -math.pi / 2)  # the direction the force pushes
+    back = point + math.pi
+    ax, lat = lay.axis.tolist(), lay.lateral.tolist()
+    gap = height / 2 + 0.002
+    tip = [c - gap * (math.cos(point) * a + math.sin(point) * b) for c, a, b in zip(centre, ax, lat)]
+    shaft = length * (ARROW_MIN + (ARROW_MAX - ARROW_MIN) * abs(f))
+    angles = (back, back + BARB_RAD, back - BARB_RAD)
+    reach = (0.5 * shaft - ARROW_BAR_M / 2,) + (0.5 * 0.035 * length - ARROW_BAR_M / 2,) * 2
+    centres = [[t + r * (math.cos(g) * a + math.sin(g) * b) for t, a, b in zip(tip, ax, lat)]
+               for g, r in zip(angles, reach)]
+    return centres, angles, shaft
+
+
 def frame_poses(frame: Frame) -> tuple[Plan, Poses, Skin]:
-    """Every moving box of one frame (and the AVC-on beam's skin, for the labels and tests)."""
-    on = beam_skin(frame.lay_on, frame.size, frame.w_on)
-    parts = [on.poses]
-    if frame.lay_off is not None:
-        parts.append(beam_skin(frame.lay_off, frame.size, frame.w_off).poses)
-    if frame.sensor is not None:
-        parts.append(sensor_collar(frame.lay_on, frame.size, on, frame.sensor))
-    if frame.actuator is not None:
-        parts.append(actuator_arrow(frame.lay_on, frame.size, on, frame.actuator, frame.force_fraction))
-    plan = Plan(len(frame.w_on), frame.lay_off is not None, frame.sensor is not None, frame.actuator is not None)
-    return plan, Poses.join(parts), on
+    """Every box of one frame in float32, both beams in one vectorised pass (the whole frame
+    costs about 25 numpy calls), and the AVC-on beam's skin."""
+    two = frame.lay_off is not None
+    n = len(frame.w_on)
+    plan = Plan(n, two, frame.sensor is not None, frame.actuator is not None)
+    lays = (frame.lay_on, frame.lay_off) if two else (frame.lay_on,)
+    centres, scales0, lat, h = _template(plan, lays, tuple(frame.size))
+    k, m = len(lays), plan.per_beam
+    w = np.zeros((k, n + 1))
+    w[0, 1:] = frame.w_on
+    if two:
+        w[1, 1:] = frame.w_off
+    w = finite(w)
+    dw = w[:, 1:] - w[:, :-1]
+    tilt = np.arctan2(dw, h)
+    positions = centres.copy()
+    positions[:k * m, lat] += np.concatenate([0.5 * (w[:, :-1] + w[:, 1:]), w[:, 1:-1]], axis=1).ravel()
+    scales = scales0.copy()
+    scales[:k * m].reshape(k, m, 3)[:, :n, 0] = np.hypot(h, dw)
+    angles = [np.concatenate([tilt, 0.5 * (tilt[:, :-1] + tilt[:, 1:])], axis=1).ravel()]
+    at = k * m
+    if plan.sensor:
+        positions[at] = positions[frame.sensor]
+        angles.append(tilt[0, frame.sensor:frame.sensor + 1])
+        at += 1
+    if plan.arrow:
+        q = frame.actuator
+        arrow, arrow_angles, shaft = _arrow(frame.lay_on, frame.size, positions[q].tolist(), float(tilt[0, q]),
+                                            float(frame.force_fraction))
+        positions[at:at + 3] = arrow
+        scales[at, 0] = shaft
+        angles.append(arrow_angles)
+    poses = Poses(positions.astype(np.float32), tilted(frame.lay_on, np.concatenate(angles)).astype(np.float32),
+                  scales.astype(np.float32))
+    return plan, poses, Skin(w[0], tilt[0])
 
 
 def send_props(handle, **arrays) -> None:
@@ -293,10 +290,10 @@ class LabScene:
         lay = frame.lay_on
         if self.ghost is not None:
             self.ghost.remove()
-        still = beam_skin(lay, frame.size, np.zeros(plan.n)).poses
+        _, still, _ = frame_poses(Frame(lay, None, frame.size, np.zeros(plan.n), None, None, None))
         self.ghost = self._scene.add_batched_meshes_simple(
-            "/ghost", _CUBE_V, _CUBE_F, batched_wxyzs=still.wxyzs.astype(np.float32),
-            batched_positions=still.positions.astype(np.float32), batched_scales=still.scales.astype(np.float32),
+            "/ghost", _CUBE_V, _CUBE_F, batched_wxyzs=still.wxyzs, batched_positions=still.positions,
+            batched_scales=still.scales,
             batched_colors=np.array(GHOST_COLOR, dtype=np.uint8), opacity=0.25, lod="off", flat_shading=True)
         for clamp, beam in zip(self.clamps, (lay, frame.lay_off)):
             clamp.visible = beam is not None

@@ -191,11 +191,11 @@ def test_impossible_design_is_explained_and_beam_still_shown(lab):
 def test_play_moves_the_beam_and_force_arrow(lab):
     lab.panels.view.value = "Control"
     settle(lab, 0.2)
-    before = np.array(lab.scene.on.mesh.batched_positions)
+    before = np.array(lab.scene.mesh.batched_positions)
     lab.panels.speed.value = -1.0
     lab.panels.play.value = True
     time.sleep(0.6)
-    after = np.array(lab.scene.on.mesh.batched_positions)
+    after = np.array(lab.scene.mesh.batched_positions)
     assert lab.t_s > 0 and lab.playing
     assert np.all(np.isfinite(after)) and not np.allclose(before, after)
     tip_t, tip_on, tip_off = lab.panels.tip_plot.data
@@ -229,22 +229,23 @@ def test_diverging_simulation_stops_itself(lab):
 
 
 def test_scene_is_one_batched_mesh_resized_with_n(lab):
+    """Control view: 2 beams × (37 elements + 36 joints), the sensor band and 3 arrow boxes."""
     lab.panels.n.value = 37
     settle(lab)
     deadline = time.monotonic() + 5
-    mesh = lambda: lab.scene.ghost.mesh  # noqa: E731 (drawn by the frame loop)
-    while (mesh() is None or len(mesh().batched_positions) != 37) and time.monotonic() < deadline:
+    count = lambda: len(lab.scene.ghost.batched_positions) if lab.scene.ghost is not None else 0  # noqa: E731
+    while count() != 2 * 37 - 1 and time.monotonic() < deadline:  # drawn by the frame loop
         time.sleep(0.02)
-    for drawing in (lab.scene.on, lab.scene.off, lab.scene.ghost):
-        assert len(drawing.mesh.batched_positions) == 37
-        assert np.all(np.isfinite(drawing.mesh.batched_wxyzs))
+    assert count() == 2 * 37 - 1
+    assert len(lab.scene.mesh.batched_positions) == 2 * (2 * 37 - 1) + 1 + 3
+    assert np.all(np.isfinite(lab.scene.mesh.batched_wxyzs))
 
 
 def test_views_switch_orientation(lab):
     for view, vertical in (("Static", False), ("Mode", True), ("Control", True)):
         lab.panels.view.value = view
         settle(lab, 0.2)
-        pos = np.array(lab.scene.on.mesh.batched_positions)
+        pos = np.array(lab.scene.mesh.batched_positions)
         spread = np.ptp(pos, axis=0)
         assert (spread[2] > spread[0]) == vertical, view
         assert "Exaggeration ×" in lab.panels.display_md.content
