@@ -4,6 +4,7 @@ one scene message per frame."""
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import re
 import time
@@ -123,7 +124,7 @@ def _skin_samples(lay: Layout, length, nodes, radius, per=24) -> np.ndarray:
     s = np.linspace(0.0, length, len(nodes))
     p = lay.origin + np.outer(s, lay.axis) + np.outer(nodes, lay.lateral)
     out = []
-    for a, b in zip(p[:-1], p[1:]):
+    for a, b in itertools.pairwise(p):
         t = (b - a) / np.linalg.norm(b - a)
         normal = np.cross(np.array([0.0, 1.0, 0.0]), t)
         for u in np.linspace(0.02, 0.98, per):
@@ -144,7 +145,7 @@ def test_skin_has_no_gaps_at_huge_exaggeration(vertical):
     lay = Layout((0.1, 0.0, 0.04), vertical)
     n = 8
     w = 0.15 * np.array([1, -1, 1, 1, -1, 0.5, -1, 1.0])
-    plan, poses, skin = frame_poses(Frame(lay, None, size, w, None, None, None))
+    _, poses, skin = frame_poses(Frame(lay, None, size, w, None, None, None))
     pts = _skin_samples(lay, size[0], skin.nodes_m, 0.49 * size[2])
     inside = _inside_any(pts, poses.positions, poses.wxyzs, poses.scales, tol=1e-6)
     assert inside.all(), f"{(~inside).sum()} skin points uncovered"
@@ -163,7 +164,7 @@ def test_sensor_band_sits_on_its_element_and_arrow_touches_the_actuator():
     n, r, q = 10, 6, 2
     w = 0.05 * np.sin(np.arange(1, n + 1))
     for fraction in (0.0, 1.0, -0.4):
-        plan, poses, skin = frame_poses(Frame(lay_on, lay_off, size, w, 0.5 * w, r, q, fraction))
+        plan, poses, _ = frame_poses(Frame(lay_on, lay_off, size, w, 0.5 * w, r, q, fraction))
         band = 2 * plan.per_beam
         np.testing.assert_array_equal(poses.positions[band], poses.positions[r])
         np.testing.assert_array_equal(poses.wxyzs[band], poses.wxyzs[r])
