@@ -1,21 +1,34 @@
 """Server-side cost of a slider change (design, poles, 1 s AVC on/off traces, redraw) and of a frame.
 
-    python benchmarks/bench_app.py [--json PATH]
+    python benchmarks/bench_app.py [--json PATH] [--baseline REV | --no-baseline] [--frames-only]
+
+The frame rows are measured for this tree and, in a subprocess in the same run, for the app of
+git revision REV (default: the merge base with main), so old and new share the machine's load.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import socket
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
+import msgspec
 import viser
+import zstandard
 
 from app.server import Labs
 
+ROOT = Path(__file__).resolve().parent.parent
+
 SIZES = (10, 50, 200)
+TRACE_EVERY = 8  # frames per trace/caption update: 30 fps / 4 Hz
 REPEATS = 5
 
 
@@ -39,21 +52,62 @@ def slider_change_ms(lab, n: int) -> float:
     return 1e3 * statistics.median(times)
 
 
-def frame_ms(lab, n: int, frames: int = 300) -> float:
-    """Server CPU per frame of a live simulation (scene update + traces every third frame)."""
+def frame_costs(server, lab, n: int, frames: int = 600) -> dict:
+    """CPU of the frame thread per frame of a live simulation (scene update; traces and captions
+    every 8th frame, as the app's 4 Hz at 30 fps): drawing (poses, messages queued) and the wire
+    encoding viser's producer does per browser (as_serializable_dict, msgpack, zstd; not the
+    websocket send and the event loop's wake-up, see bench_load.py --profile-frame)."""
     lab.panels.n.value = n
     lab.wait_idle(120)
     snap, view = lab.snapshot, lab.view
-    t0 = time.process_time()
-    for k in range(frames):
-        lab.t_s = snap.motion.end_s * k / frames
-        lab.draw(snap, view, time.monotonic(), traces=k % 3 == 0)
-    return 1e3 * (time.process_time() - t0) / frames
+    ws = server._websock_server
+    queued = []
+    push = ws.queue_message
+    ws.queue_message = lambda m: (queued.append(m), push(m))
+    zstd = zstandard.ZstdCompressor(level=1)
+    draw_s = encode_s = 0.0
+    size = messages = 0
+    try:
+        for k in range(frames):
+            lab.t_s = snap.motion.end_s * k / frames
+            queued.clear()
+            t0 = time.thread_time()
+            lab.draw(snap, view, time.monotonic(), traces=k % TRACE_EVERY == 0)
+            t1 = time.thread_time()
+            buffers: list = []
+            inner = msgspec.msgpack.encode({"messages": tuple(m.as_serializable_dict(buffers) for m in queued),
+                                            "timestampSec": 0.0, "binaryBufferLengths": tuple(b.nbytes for b in buffers)})
+            size += len(zstd.compress(inner)) + sum(b.nbytes for b in buffers)
+            encode_s += time.thread_time() - t1
+            draw_s += t1 - t0
+            messages += len(queued)
+    finally:
+        ws.queue_message = push
+    return {f"frame_draw_ms_N{n}": round(1e3 * draw_s / frames, 3),
+            f"frame_encode_ms_N{n}": round(1e3 * encode_s / frames, 3),
+            f"frame_messages_N{n}": round(messages / frames, 2),
+            f"frame_bytes_N{n}": round(size / frames)}
+
+
+def baseline(rev: str) -> dict:
+    """The frame rows for the app and core of git revision `rev` (exported to a temporary tree)."""
+    with tempfile.TemporaryDirectory(prefix="beamavc-baseline-") as tmp:
+        archive = subprocess.run(["git", "archive", rev, "app", "beamavc_core"], cwd=ROOT, check=True,
+                                 capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        out = Path(tmp) / "rows.json"
+        env = dict(os.environ, PYTHONPATH=tmp)
+        subprocess.run([sys.executable, __file__, "--frames-only", "--no-baseline", "--json", str(out)],
+                       cwd=tmp, env=env, check=True, stdout=subprocess.DEVNULL)
+        return json.loads(out.read_text())
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--json", help="also write the results to this file")
+    parser.add_argument("--baseline", help="git revision to compare the frame rows with (default: merge base with main)")
+    parser.add_argument("--no-baseline", action="store_true", help="skip the comparison")
+    parser.add_argument("--frames-only", action="store_true", help="only the frame rows")
     args = parser.parse_args()
     server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     labs = Labs(server, shared=True)
@@ -61,14 +115,24 @@ def main() -> None:
     lab.wait_idle(120)
     results = {}
     try:
-        results = {f"slider_change_ms_N{n}": round(slider_change_ms(lab, n), 2) for n in SIZES}
-        results["frame_ms_N50"] = round(frame_ms(lab, 50), 3)
+        if not args.frames_only:
+            results = {f"slider_change_ms_N{n}": round(slider_change_ms(lab, n), 2) for n in SIZES}
+        for n in (10, 50):
+            results.update(frame_costs(server, lab, n))
     finally:
         labs.close()
         server.stop()
-    print(f"{'measurement':<28}{'value':>10}")
+    old = {}
+    if not args.no_baseline:
+        rev = args.baseline or subprocess.run(["git", "merge-base", "HEAD", "main"], cwd=ROOT, check=True,
+                                              capture_output=True, text=True).stdout.strip()
+        old = baseline(rev)
+        results["baseline_rev"] = rev[:12]
+        results.update({f"baseline_{k}": v for k, v in old.items()})
+    print(f"{'measurement':<28}{'value':>10}{'baseline':>10}")
     for key, value in results.items():
-        print(f"{key:<28}{value:>10}")
+        if not key.startswith("baseline_"):
+            print(f"{key:<28}{value:>10}{old.get(key, ''):>10}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=2)
