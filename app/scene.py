@@ -2,9 +2,10 @@
 clamps and the projector layer's labels.
 
 Each beam's skin is gap-free at any exaggeration: element i is a box along the chord between its
-deflected end points (so neighbours meet exactly at the shared node) and every interior node
-carries a joint box of the beam's thickness, which covers the wedge that opens between two
-tilted neighbours (it contains the disc of radius thickness/2 around the node).
+deflected end points (so neighbours meet at the shared node), lengthened by half the thickness
+beyond each interior node. That overhang contains the square of side `thickness` around the node,
+hence the disc of radius thickness/2 that the wedge between two tilted neighbours lies in — at
+any angle between them. The tip element is not lengthened at the tip.
 """
 
 from __future__ import annotations
@@ -109,22 +110,17 @@ class Frame:
 
 @dataclasses.dataclass(frozen=True)
 class Plan:
-    """Which boxes the batched mesh holds, in order: per beam (AVC on, then off) N elements and
-    N - 1 joints; then the sensor band; then the arrow's shaft and two barbs."""
+    """Which boxes the batched mesh holds, in order: the N elements of each beam (AVC on, then
+    off); then the sensor band; then the arrow's shaft and two barbs."""
 
     n: int
     two: bool
     sensor: bool
     arrow: bool
 
-    @property
-    def per_beam(self) -> int:
-        return 2 * self.n - 1
-
     def colors(self) -> np.ndarray:
         def skin(pair):
-            elements = [pair[i % 2] for i in range(self.n)]
-            return elements + elements[:-1]  # joint i takes the colour of the element below it
+            return [pair[i % 2] for i in range(self.n)]
         rows = skin(ON_COLORS) + (skin(OFF_COLORS) if self.two else [])
         rows += [SENSOR_COLOR] * self.sensor + [ARROW_COLOR] * (3 * self.arrow)
         return np.array(rows, dtype=np.uint8)
@@ -145,9 +141,8 @@ def _template(plan: Plan, lays: tuple[Layout, ...], size: tuple[float, float, fl
     n = plan.n
     h = length / n
     s = np.linspace(0.0, length, n + 1)
-    along = np.concatenate([s[:-1] + h / 2, s[1:-1]])
-    beams = [lay.origin + np.outer(along, lay.axis) for lay in lays]
-    skin = np.concatenate([np.tile([h, width, height], (n, 1)), np.tile([height, width, height], (n - 1, 1))])
+    beams = [lay.origin + np.outer(s[:-1] + h / 2, lay.axis) for lay in lays]
+    skin = np.tile([h, width, height], (n, 1))
     extras = ([[min(0.6 * h, 0.03), width + 0.008, height + 0.008]] if plan.sensor else []) + \
         [[0.0, ARROW_BAR_M, ARROW_BAR_M], [0.035 * length, ARROW_BAR_M, ARROW_BAR_M],
          [0.035 * length, ARROW_BAR_M, ARROW_BAR_M]] * plan.arrow
@@ -179,13 +174,13 @@ def _arrow(lay: Layout, size, centre, theta: float, fraction: float):
 
 def frame_poses(frame: Frame) -> tuple[Plan, Poses, Skin]:
     """Every box of one frame in float32, both beams in one vectorised pass (the whole frame
-    costs about 25 numpy calls), and the AVC-on beam's skin."""
+    costs about 30 numpy calls), and the AVC-on beam's skin."""
     two = frame.lay_off is not None
     n = len(frame.w_on)
     plan = Plan(n, two, frame.sensor is not None, frame.actuator is not None)
     lays = (frame.lay_on, frame.lay_off) if two else (frame.lay_on,)
     centres, scales0, lat, h = _template(plan, lays, tuple(frame.size))
-    k, m = len(lays), plan.per_beam
+    k = len(lays)
     w = np.zeros((k, n + 1))
     w[0, 1:] = frame.w_on
     if two:
@@ -193,12 +188,19 @@ def frame_poses(frame: Frame) -> tuple[Plan, Poses, Skin]:
     w = finite(w)
     dw = w[:, 1:] - w[:, :-1]
     tilt = np.arctan2(dw, h)
+    thickness = frame.size[2]
     positions = centres.copy()
-    positions[:k * m, lat] += np.concatenate([0.5 * (w[:, :-1] + w[:, 1:]), w[:, 1:-1]], axis=1).ravel()
+    positions[:k * n, lat] += (0.5 * (w[:, :-1] + w[:, 1:])).ravel()
     scales = scales0.copy()
-    scales[:k * m].reshape(k, m, 3)[:, :n, 0] = np.hypot(h, dw)
-    angles = [np.concatenate([tilt, 0.5 * (tilt[:, :-1] + tilt[:, 1:])], axis=1).ravel()]
-    at = k * m
+    chord = np.hypot(h, dw) + thickness  # half the thickness beyond each end...
+    chord[:, -1] -= thickness / 2  # ...but not beyond the tip: that element moves back by a quarter
+    scales[:k * n, 0] = chord.ravel()
+    tips = np.arange(1, k + 1) * n - 1
+    back = -thickness / 4
+    positions[tips] += back * (np.outer(np.cos(tilt[:, -1]), frame.lay_on.axis) +
+                               np.outer(np.sin(tilt[:, -1]), frame.lay_on.lateral))
+    angles = [tilt.ravel()]
+    at = k * n
     if plan.sensor:
         positions[at] = positions[frame.sensor]
         angles.append(tilt[0, frame.sensor:frame.sensor + 1])

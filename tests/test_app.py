@@ -229,15 +229,15 @@ def test_diverging_simulation_stops_itself(lab):
 
 
 def test_scene_is_one_batched_mesh_resized_with_n(lab):
-    """Control view: 2 beams × (37 elements + 36 joints), the sensor band and 3 arrow boxes."""
+    """Control view: 2 beams × 37 elements, the sensor band and 3 arrow boxes."""
     lab.panels.n.value = 37
     settle(lab)
     deadline = time.monotonic() + 5
     count = lambda: len(lab.scene.ghost.batched_positions) if lab.scene.ghost is not None else 0  # noqa: E731
-    while count() != 2 * 37 - 1 and time.monotonic() < deadline:  # drawn by the frame loop
+    while count() != 37 and time.monotonic() < deadline:  # drawn by the frame loop
         time.sleep(0.02)
-    assert count() == 2 * 37 - 1
-    assert len(lab.scene.mesh.batched_positions) == 2 * (2 * 37 - 1) + 1 + 3
+    assert count() == 37
+    assert len(lab.scene.mesh.batched_positions) == 2 * 37 + 1 + 3
     assert np.all(np.isfinite(lab.scene.mesh.batched_wxyzs))
 
 

@@ -140,22 +140,32 @@ def _skin_samples(lay: Layout, length, nodes, radius, per=24) -> np.ndarray:
 @pytest.mark.parametrize("vertical", [True, False])
 def test_skin_has_no_gaps_at_huge_exaggeration(vertical):
     """A zig-zag of ±0.3 L per element (mode 4 at ×10⁵ looks like this): every point of the
-    thickened centreline lies in an element or joint box; without the joints it would not."""
+    thickened centreline lies in some element box; boxes only as long as their chords (a comb
+    at the joints) would leave points uncovered, so the test can fail."""
     size = (0.5, 0.04, 0.005)
+    t = size[2]
     lay = Layout((0.1, 0.0, 0.04), vertical)
     n = 8
     w = 0.15 * np.array([1, -1, 1, 1, -1, 0.5, -1, 1.0])
     _, poses, skin = frame_poses(Frame(lay, None, size, w, None, None, None))
-    pts = _skin_samples(lay, size[0], skin.nodes_m, 0.49 * size[2])
+    pts = _skin_samples(lay, size[0], skin.nodes_m, 0.49 * t)
     inside = _inside_any(pts, poses.positions, poses.wxyzs, poses.scales, tol=1e-6)
     assert inside.all(), f"{(~inside).sum()} skin points uncovered"
-    elements_only = _inside_any(pts, poses.positions[:n], poses.wxyzs[:n], poses.scales[:n], tol=1e-6)
-    assert not elements_only.all()  # the comb: the test can fail
-    # neighbouring element end faces meet at the shared node
+    axes = np.array([_rotation(q) @ [1, 0, 0] for q in poses.wxyzs])
+    chord_only = poses.scales.copy()
+    chord_only[:, 0] -= t
+    chord_only[-1, 0] += t / 2
+    combed = poses.positions + np.where(np.arange(n)[:, None] == n - 1, t / 4, 0.0) * axes
+    assert not _inside_any(pts, combed, poses.wxyzs, chord_only, tol=1e-6).all()
+    # each interior node lies on both neighbours' axes, half a thickness inside both ends
+    s = np.linspace(0.0, size[0], n + 1)
+    nodes = lay.origin + np.outer(s, lay.axis) + np.outer(skin.nodes_m, lay.lateral)
     for i in range(n - 1):
-        ends = [poses.positions[j] + sign * poses.scales[j, 0] / 2 * (_rotation(poses.wxyzs[j]) @ [1, 0, 0])
-                for j, sign in ((i, 1), (i + 1, -1))]
-        np.testing.assert_allclose(ends[0], ends[1], atol=1e-6)
+        for j, sign in ((i, 1), (i + 1, -1)):
+            end = poses.positions[j] + sign * poses.scales[j, 0] / 2 * axes[j]
+            np.testing.assert_allclose(end - sign * t / 2 * axes[j], nodes[i + 1], atol=2e-6)
+    tip = poses.positions[-1] + poses.scales[-1, 0] / 2 * axes[-1]
+    np.testing.assert_allclose(tip, nodes[-1], atol=2e-6)  # not lengthened at the tip
 
 
 def test_sensor_band_sits_on_its_element_and_arrow_touches_the_actuator():
@@ -164,8 +174,8 @@ def test_sensor_band_sits_on_its_element_and_arrow_touches_the_actuator():
     n, r, q = 10, 6, 2
     w = 0.05 * np.sin(np.arange(1, n + 1))
     for fraction in (0.0, 1.0, -0.4):
-        plan, poses, _ = frame_poses(Frame(lay_on, lay_off, size, w, 0.5 * w, r, q, fraction))
-        band = 2 * plan.per_beam
+        _, poses, _ = frame_poses(Frame(lay_on, lay_off, size, w, 0.5 * w, r, q, fraction))
+        band = 2 * n
         np.testing.assert_array_equal(poses.positions[band], poses.positions[r])
         np.testing.assert_array_equal(poses.wxyzs[band], poses.wxyzs[r])
         assert poses.scales[band, 1] > size[1] and poses.scales[band, 2] > size[2]
@@ -219,11 +229,11 @@ def test_labels_follow_the_view_and_the_missing_controller(lab):
     assert lab.wait_idle()
     until(lambda: lab.scene.labels["on"].text == "no controller — AVC off")
     assert not lab.scene.labels["actuator"].visible and lab.scene.labels["sensor"].visible
-    until(lambda: len(lab.scene.mesh.batched_positions) == 2 * 5 + 1)  # two beams + band, no arrow
+    until(lambda: len(lab.scene.mesh.batched_positions) == 2 * 3 + 1)  # two beams + band, no arrow
     p.sigma.value = 5.0
     assert lab.wait_idle()
     until(lambda: lab.scene.labels["on"].text == "AVC on" and lab.scene.labels["actuator"].visible)
-    until(lambda: len(lab.scene.mesh.batched_positions) == 2 * 5 + 1 + 3)
+    until(lambda: len(lab.scene.mesh.batched_positions) == 2 * 3 + 1 + 3)
     lab.view, lab._dirty = dataclasses.replace(lab.view, view="Mode", shown_mode=1), True
     f = lab.snapshot.modes.f_hz[1]
     until(lambda: lab.scene.labels["headline"].text.startswith("Mode 2:"))
