@@ -34,15 +34,10 @@ def verdict(snap: Snapshot) -> str:
     """One line: stable, or which modes grow; or why there is no controller."""
     cl = snap.loop
     if cl is None:
-        return "no controller: " + _first_sentence(snap.design_error)
+        return "no controller: the design is impossible (the Control panel says why)"
     if cl.stable:
         return f"STABLE: every mode decays (slowest σ = {fmt(-cl.spectral_abscissa)} 1/s)"
     return f"UNSTABLE: {mode_list(cl.unstable_modes)} grow{'s' if len(cl.unstable_modes) == 1 else ''}"
-
-
-def _first_sentence(text: str, limit: int = 70) -> str:
-    first = text.split(". ")[0].rstrip(".")
-    return first if len(first) <= limit else first[:limit - 1] + "…"
 
 
 def gains_line(snap: Snapshot) -> str:
@@ -82,7 +77,7 @@ def static(snap: Snapshot, factor: float) -> Captions:
     """Tip deflection under self-weight beside Euler–Bernoulli's."""
     eb = euler_bernoulli_tip_deflection_m(snap.modes.model.beam, self_weight=True)
     return Captions(
-        headline=(f"Self-weight: tip deflection {fmt(float(snap.static_y[-1]) * 1e3)} mm "
-                  f"(Euler–Bernoulli {fmt(eb * 1e3)} mm)\n"
-                  f"N = {snap.params.n} elements · displacements ×{fmt(factor, 3)}"),
+        headline=(f"Self-weight, N = {snap.params.n} elements · displacements ×{fmt(factor, 3)}\n"
+                  f"tip deflection {fmt(float(snap.static_y[-1]) * 1e3)} mm\n"
+                  f"Euler–Bernoulli beam: {fmt(eb * 1e3)} mm"),
         on=None, off=None, sensor=None, actuator=None)

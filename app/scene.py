@@ -33,9 +33,9 @@ OFF_COLORS = ((150, 150, 150), (120, 120, 120))
 SENSOR_COLOR = (20, 170, 60)
 ARROW_COLOR = (225, 70, 20)
 GHOST_COLOR = (200, 200, 200)
-CAPTION_SCALE = 1.6  # viser: 12 CSS px per unit -> 19 px
-MARKER_SCALE = 1.5  # 18 px
-HEADLINE_SCALE = 2.0  # 24 px
+CAPTION_SCALE = 1.8  # viser: 12 CSS px per unit -> 22 px
+MARKER_SCALE = 1.6  # 19 px
+HEADLINE_SCALE = 2.3  # 28 px
 ARROW_MIN, ARROW_MAX = 0.12, 0.3  # shaft length as a fraction of the beam length (|u| = 0 .. peak)
 ARROW_BAR_M = 0.005  # shaft and barb thickness
 BARB_RAD = 0.6  # barb angle from the shaft
@@ -311,8 +311,8 @@ class LabScene:
             centre = 0.5 * (lay.origin + frame.lay_off.origin)
         else:
             centre = lay.origin + lay.axis * (length / 2 if not lay.vertical else 0.0)
-        self.labels["headline"].position = tuple(centre + np.array([0.0, 0.0, 0.1]) +
-                                                 (lay.axis * length if lay.vertical else 0.0))
+        above = lay.axis * (length + 0.1) if lay.vertical else np.array([0.0, 0.0, 0.22])  # over the clamp
+        self.labels["headline"].position = tuple(centre + above)
         side = lay.lateral * (0.17 * length)  # beside the beam, beyond its auto-exaggerated swing
         h = length / plan.n
         for name, element in (("sensor", frame.sensor), ("actuator", frame.actuator)):
