@@ -38,13 +38,13 @@ def _lines(mask: np.ndarray) -> list[int]:
     return bands + ([run] if run else [])
 
 
-def _poll(fn, what: str, timeout_s: float = 60.0):
+def _poll(fn, what, timeout_s: float = 60.0):
     deadline = time.monotonic() + timeout_s
     while True:
         value = fn()
         if value is not None:
             return value
-        assert time.monotonic() < deadline, f"{what}: not met in {timeout_s} s"
+        assert time.monotonic() < deadline, f"{what() if callable(what) else what}: not met in {timeout_s} s"
 
 
 def test_captions_are_large_and_live(browser, url):  # noqa: F811
@@ -56,7 +56,7 @@ def test_captions_are_large_and_live(browser, url):  # noqa: F811
         m = _text_mask(page)
         seen[:] = bands = _lines(m)
         return m if sum(b >= 18 for b in bands) >= 3 and sum(b >= 15 for b in bands) >= 4 else None
-    mask = _poll(captions_drawn, f"text bands ≥ 18 px and ≥ 15 px (last seen {seen})")
+    mask = _poll(captions_drawn, lambda: f"text bands ≥ 18 px and ≥ 15 px (last seen {seen})")
     # Play: the time in the headline changes (labels follow the simulation clock)
     page.get_by_role("button", name="▶ Play").click()
     _poll(lambda: True if (_text_mask(page) != mask).sum() > 50 else None, "the headline changes")
