@@ -34,9 +34,9 @@ def verdict(snap: Snapshot) -> str:
     """One line: stable, or which modes grow; or why there is no controller."""
     cl = snap.loop
     if cl is None:
-        return "no controller: the design is impossible (the Control panel says why)"
+        return "no controller: design impossible (see the panel)"
     if cl.stable:
-        return f"STABLE: every mode decays (slowest σ = {fmt(-cl.spectral_abscissa)} 1/s)"
+        return f"STABLE: all modes decay, slowest σ = {fmt(-cl.spectral_abscissa)} 1/s"
     return f"UNSTABLE: {mode_list(cl.unstable_modes)} grow{'s' if len(cl.unstable_modes) == 1 else ''}"
 
 
@@ -45,8 +45,8 @@ def gains_line(snap: Snapshot) -> str:
     place = f"r = {to_paper(p.sensor)}, q = {to_paper(p.actuator)}"
     if snap.loop is None:
         return place
-    how = "by hand" if p.gains is not None else f"placed for mode {to_paper(p.mode)}"
-    return f"F = {fmt(snap.loop.F)} N/m, T = {fmt(snap.loop.T)} N s/m ({how}; {place})"
+    how = " (by hand)" if p.gains is not None else ""
+    return f"F = {fmt(snap.loop.F)} N/m, T = {fmt(snap.loop.T)} N s/m{how} · {place}"
 
 
 def control(snap: Snapshot, view: ViewParams, *, t_s: float, playing: bool, factor: float,
@@ -54,11 +54,10 @@ def control(snap: Snapshot, view: ViewParams, *, t_s: float, playing: bool, fact
     """Time, playback factor, F and T, the verdict; the two beams and the markers."""
     p, end = snap.params, snap.motion.end_s
     state = "held — let go to release" if held else "playing" if playing else "paused"
-    clock = (f"t = {t_s:.3f} s of {fmt(end, 3)} s ({state}) · playback ×{fmt(view.speed, 2)}"
-             f" · displacements ×{fmt(factor, 3)}")
     controlled = has_controller(snap)
     return Captions(
-        headline="\n".join((clock, gains_line(snap), verdict(snap))),
+        headline="\n".join((f"t = {t_s:.3f} s of {fmt(end, 3)} s ({state}) · playback ×{fmt(view.speed, 2)}",
+                            gains_line(snap), f"{verdict(snap)} · displacements ×{fmt(factor, 3)}")),
         on="AVC on" if controlled else NO_CONTROLLER, off="AVC off",
         sensor=f"← sensor r = {to_paper(p.sensor)}",
         actuator=f"← actuator q = {to_paper(p.actuator)}\n    u = {fmt(force_n, 3)} N" if controlled else None)

@@ -11,7 +11,6 @@ import numpy as np
 from .test_browser import PANEL_LEFT_PX, browser, open_lab, url  # noqa: F401 (fixtures)
 
 TOP_ROWS = 0.4  # the captions sit above the beams, in the upper part of the view
-NOTICE = (340, 170)  # right and bottom edge [px] of viser's notification box
 
 
 def _text_mask(page) -> np.ndarray:
@@ -20,9 +19,7 @@ def _text_mask(page) -> np.ndarray:
 
     img = np.asarray(Image.open(BytesIO(page.screenshot())).convert("RGB")).astype(int)
     top = img[: int(TOP_ROWS * img.shape[0]), :PANEL_LEFT_PX]
-    mask = top.max(axis=2) < 60
-    mask[:NOTICE[1], :NOTICE[0]] = False  # viser's "software WebGL" notification, top left
-    return mask
+    return top.max(axis=2) < 60
 
 
 def _lines(mask: np.ndarray) -> list[int]:
@@ -49,6 +46,7 @@ def _poll(fn, what, timeout_s: float = 60.0):
 
 def test_captions_are_large_and_live(browser, url):  # noqa: F811
     page, errors = open_lab(browser, url)
+    page.add_style_tag(content=".mantine-Notifications-root{display:none !important}")  # "software WebGL"
 
     seen = []
 

@@ -79,7 +79,7 @@ def test_control_caption_gives_time_gains_and_the_verdict_of_the_closed_loop():
     K, C = loop_matrices(modes.model, core.Rayleigh(), 4, 0, design.F, design.T)
     grows = np.linalg.eigvals(physical_state_matrix(modes.model, K, C)).real.max() > 0
     assert grows and line_verdict.startswith("UNSTABLE")
-    assert numbers(line_verdict) == [k + 1 for k in snap.loop.unstable_modes]
+    assert numbers(line_verdict.split("·")[0]) == [k + 1 for k in snap.loop.unstable_modes]
     assert (c.on, c.off) == ("AVC on", "AVC off")
     assert c.sensor.endswith("sensor r = 5") and "q = 1" in c.actuator and after(c.actuator, "u =") == -1.5
 
