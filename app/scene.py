@@ -195,10 +195,10 @@ def frame_poses(frame: Frame) -> tuple[Plan, Poses, Skin]:
     chord = np.hypot(h, dw) + thickness  # half the thickness beyond each end...
     chord[:, -1] -= thickness / 2  # ...but not beyond the tip: that element moves back by a quarter
     scales[:k * n, 0] = chord.ravel()
-    tips = np.arange(1, k + 1) * n - 1
-    back = -thickness / 4
-    positions[tips] += back * (np.outer(np.cos(tilt[:, -1]), frame.lay_on.axis) +
-                               np.outer(np.sin(tilt[:, -1]), frame.lay_on.lateral))
+    along = int(np.argmax(frame.lay_on.axis))
+    for b, theta in enumerate(tilt[:, -1].tolist()):
+        positions[b * n + n - 1, along] -= thickness / 4 * math.cos(theta)
+        positions[b * n + n - 1, lat] -= thickness / 4 * math.sin(theta)
     angles = [tilt.ravel()]
     at = k * n
     if plan.sensor:
