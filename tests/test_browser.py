@@ -145,12 +145,16 @@ def test_dragging_the_beam_bends_it_and_letting_go_plays(browser, url):
     from PIL import Image
 
     page, errors = open_lab(browser, url)
-    time.sleep(1.0)
-    img = np.asarray(Image.open(BytesIO(page.screenshot())).convert("RGB")).astype(int)
-    blue = (np.abs(img[..., 0] - 50) < 40) & (np.abs(img[..., 1] - 125) < 40) & (img[..., 2] > 160)
-    blue[:, PANEL_LEFT_PX:] = False  # not the GUI panel
-    ys, xs = np.nonzero(blue)
-    assert ys.size > 100, "the blue beam is not on screen"
+    deadline = time.monotonic() + 30
+    while True:  # until the frame loop has drawn the blue beam (above the axes widget's row)
+        img = np.asarray(Image.open(BytesIO(page.screenshot())).convert("RGB")).astype(int)
+        blue = (np.abs(img[..., 0] - 50) < 40) & (np.abs(img[..., 1] - 125) < 40) & (img[..., 2] > 160)
+        blue[:, PANEL_LEFT_PX:] = False  # not the GUI panel
+        blue[BEAM_REGION[3]:] = False  # not viser's axes widget, bottom left
+        ys, xs = np.nonzero(blue)
+        if ys.size > 100:
+            break
+        assert time.monotonic() < deadline, "the blue beam is not on screen"
     upper = ys < ys.min() + 0.35 * (ys.max() - ys.min())
     x0, y0 = int(np.median(xs[upper])), int(np.median(ys[upper]))
     before = beam_pixels(page)
