@@ -3,26 +3,33 @@ glyphs, no DOM text), so these tests poll pixel conditions of the canvas."""
 
 from __future__ import annotations
 
-import time
-from io import BytesIO
-
 import numpy as np
+import pytest
 
-from .test_browser import PANEL_LEFT_PX, browser, open_lab, url  # noqa: F401 (fixtures)
+from .browser import PANEL_LEFT_PX, chromium, lab_page, poll_value, running_app, screenshot_rgb
 
 TOP_ROWS = 0.4  # the captions sit above the beams, in the upper part of the view
 
 
-def _text_mask(page) -> np.ndarray:
-    """Near-black pixels (the labels' glyphs) in the upper part of the 3D view."""
-    from PIL import Image
+@pytest.fixture(scope="module")
+def url():
+    with running_app() as app:
+        yield app.url
 
-    img = np.asarray(Image.open(BytesIO(page.screenshot())).convert("RGB")).astype(int)
+
+@pytest.fixture(scope="module")
+def browser():
+    with chromium() as b:
+        yield b
+
+
+def text_mask(img: np.ndarray) -> np.ndarray:
+    """Near-black pixels (the labels' glyphs) in the upper part of the 3D view."""
     top = img[: int(TOP_ROWS * img.shape[0]), :PANEL_LEFT_PX]
     return top.max(axis=2) < 60
 
 
-def _lines(mask: np.ndarray) -> list[int]:
+def lines(mask: np.ndarray) -> list[int]:
     """Heights [px] of the horizontal bands of rows that contain glyph pixels."""
     rows = mask.sum(axis=1) > 2
     bands, run = [], 0
@@ -35,28 +42,19 @@ def _lines(mask: np.ndarray) -> list[int]:
     return bands + ([run] if run else [])
 
 
-def _poll(fn, what, timeout_s: float = 60.0):
-    deadline = time.monotonic() + timeout_s
-    while True:
-        value = fn()
-        if value is not None:
-            return value
-        assert time.monotonic() < deadline, f"{what() if callable(what) else what}: not met in {timeout_s} s"
+def large_captions(mask: np.ndarray) -> bool:
+    """The headline's three lines (28 px font: bands ≥ 18 px) and the beams' captions (22 px)."""
+    bands = lines(mask)
+    return sum(b >= 18 for b in bands) >= 3 and sum(b >= 15 for b in bands) >= 4
 
 
-def test_captions_are_large_and_live(browser, url):  # noqa: F811
-    page, errors = open_lab(browser, url)
-    page.add_style_tag(content=".mantine-Notifications-root{display:none !important}")  # "software WebGL"
-
-    seen = []
-
-    def captions_drawn():  # the headline's 3 lines (28 px font) and the beams' captions (22 px)
-        m = _text_mask(page)
-        seen[:] = bands = _lines(m)
-        return m if sum(b >= 18 for b in bands) >= 3 and sum(b >= 15 for b in bands) >= 4 else None
-    mask = _poll(captions_drawn, lambda: f"text bands ≥ 18 px and ≥ 15 px (last seen {seen})")
-    # Play: the time in the headline changes (labels follow the simulation clock)
-    page.get_by_role("button", name="▶ Play").click()
-    _poll(lambda: True if (_text_mask(page) != mask).sum() > 50 else None, "the headline changes")
-    assert errors == []
-    page.close()
+def test_captions_are_large_and_follow_the_clock(browser, url):
+    with lab_page(browser, url) as (page, errors):
+        page.add_style_tag(content=".mantine-Notifications-root{display:none !important}")  # "software WebGL"
+        mask = poll_value(lambda: text_mask(screenshot_rgb(page)), large_captions, page=page, interval_s=0.25,
+                          what="large caption text above the beams", describe=lambda m: f"bands {lines(m)}")
+        page.get_by_role("button", name="▶ Play").click()
+        poll_value(lambda: text_mask(screenshot_rgb(page)), lambda m: (m != mask).sum() > 50, page=page,
+                   interval_s=0.25, what="the headline's time to change on Play",
+                   describe=lambda m: f"{(m != mask).sum()} pixels changed")
+        assert errors == []
