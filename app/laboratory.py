@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import threading
 import time
@@ -20,6 +21,7 @@ from .params import PRESETS, SCENARIOS, Params, ViewParams
 from .scene import Frame, LabScene, Layout, control_layouts
 
 TRACE_S = 0.25
+_PHASES = itertools.count()
 
 
 class Laboratory:
@@ -50,7 +52,8 @@ class Laboratory:
         self._display_text = ""
         self.computations = 0
         self.closed = False
-        self._last_tick, self._last_trace = time.monotonic(), 0.0
+        self._last_tick, self._last_trace = time.monotonic(), 0
+        self._trace_phase = next(_PHASES) * 0.618034 % 1.0  # golden-ratio spread of trace frames
         self._wire()
         self.request()
 
@@ -197,7 +200,9 @@ class Laboratory:
             self._advance(snap, (now - last) * view.speed)
         if not (self._dirty or self.playing or view.view == "Mode"):
             return
-        traces = self._dirty or now - self._last_trace > TRACE_S
+        # traces and captions at 4 Hz, each laboratory in its own phase: not all in one frame
+        slot = math.floor(now / TRACE_S + self._trace_phase)
+        traces = self._dirty or slot != self._last_trace
         self._dirty = False
         try:
             self.draw(snap, view, now, traces)
@@ -205,7 +210,7 @@ class Laboratory:
             if not self.closed:
                 traceback.print_exc()
         if traces:
-            self._last_trace = now
+            self._last_trace = slot
 
     def _advance(self, snap: Snapshot, dt_s: float) -> None:
         motion = snap.motion

@@ -275,7 +275,8 @@ class LabScene:
             label = self.labels[name]
             if text is not None:
                 label.text = text
-            label.visible = text is not None
+            if label.visible != (text is not None):  # viser sends every visibility assignment
+                label.visible = text is not None
 
     def _rebuild(self, plan: Plan, poses: Poses) -> None:
         if self.mesh is not None:
