@@ -39,6 +39,7 @@ HEADLINE_SCALE = 2.3  # 28 px
 ARROW_MIN, ARROW_MAX = 0.12, 0.3  # shaft length as a fraction of the beam length (|u| = 0 .. peak)
 ARROW_BAR_M = 0.005  # shaft and barb thickness
 BARB_RAD = 0.6  # barb angle from the shaft
+W_LIMIT_M = 1e3  # drawn offsets are clipped here, so the float32 poses stay finite
 
 
 @dataclasses.dataclass(frozen=True)
@@ -185,7 +186,7 @@ def frame_poses(frame: Frame) -> tuple[Plan, Poses, Skin]:
     w[0, 1:] = frame.w_on
     if two:
         w[1, 1:] = frame.w_off
-    w = finite(w)
+    w = np.clip(finite(w), -W_LIMIT_M, W_LIMIT_M)
     dw = w[:, 1:] - w[:, :-1]
     tilt = np.arctan2(dw, h)
     thickness = frame.size[2]

@@ -191,6 +191,17 @@ def test_sensor_band_sits_on_its_element_and_arrow_touches_the_actuator():
         assert np.sign(pushes) == (1 if fraction >= 0 else -1)
 
 
+@pytest.mark.parametrize("w", [[np.nan], [np.inf, -np.inf, 1e300], [1e-320] * 4])
+def test_poses_stay_finite_for_any_offsets(w):
+    size = (0.5, 0.04, 0.005)
+    lay_on, lay_off = control_layouts(size[0])
+    w = np.array(w)
+    for frame in (Frame(lay_on, lay_off, size, w, w, 0, len(w) - 1, float("nan")),
+                  Frame(Layout((-0.25, 0.0, 0.3), False), None, size, w, None, None, None)):
+        _, poses, _ = frame_poses(frame)
+        assert all(np.isfinite(a).all() for a in (poses.positions, poses.wxyzs, poses.scales))
+
+
 # -- the laboratory's scene -----------------------------------------------------------------
 
 def _counting(lab, monkeypatch) -> list:
