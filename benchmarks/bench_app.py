@@ -75,8 +75,9 @@ def frame_costs(server, lab, n: int, frames: int = 600) -> dict:
             lab.draw(snap, view, time.monotonic(), traces=k % TRACE_EVERY == 0)
             t1 = time.thread_time()
             buffers: list = []
-            inner = msgspec.msgpack.encode({"messages": tuple(m.as_serializable_dict(buffers) for m in queued),
-                                            "timestampSec": 0.0, "binaryBufferLengths": tuple(b.nbytes for b in buffers)})
+            messages_out = tuple(m.as_serializable_dict(buffers) for m in queued)
+            inner = msgspec.msgpack.encode({"messages": messages_out, "timestampSec": 0.0,
+                                            "binaryBufferLengths": tuple(b.nbytes for b in buffers)})
             size += len(zstd.compress(inner)) + sum(b.nbytes for b in buffers)
             encode_s += time.thread_time() - t1
             draw_s += t1 - t0
@@ -105,7 +106,8 @@ def baseline(rev: str) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--json", help="also write the results to this file")
-    parser.add_argument("--baseline", help="git revision to compare the frame rows with (default: merge base with main)")
+    parser.add_argument("--baseline", help="git revision to compare the frame rows with (default: merge base "
+                                           "with main)")
     parser.add_argument("--no-baseline", action="store_true", help="skip the comparison")
     parser.add_argument("--frames-only", action="store_true", help="only the frame rows")
     args = parser.parse_args()

@@ -4,23 +4,11 @@ glyphs, no DOM text), so these tests poll pixel conditions of the canvas."""
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
-from .browser import PANEL_LEFT_PX, chromium, lab_page, poll_value, running_app, screenshot_rgb
+from .browser import PANEL_LEFT_PX, lab_page, poll_value, screenshot_rgb
+from .test_browser import browser, url  # noqa: F401 (the app and chromium, shared fixtures)
 
 TOP_ROWS = 0.4  # the captions sit above the beams, in the upper part of the view
-
-
-@pytest.fixture(scope="module")
-def url():
-    with running_app() as app:
-        yield app.url
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with chromium() as b:
-        yield b
 
 
 def text_mask(img: np.ndarray) -> np.ndarray:
@@ -48,7 +36,7 @@ def large_captions(mask: np.ndarray) -> bool:
     return sum(b >= 18 for b in bands) >= 3 and sum(b >= 15 for b in bands) >= 4
 
 
-def test_captions_are_large_and_follow_the_clock(browser, url):
+def test_captions_are_large_and_follow_the_clock(browser, url):  # noqa: F811
     with lab_page(browser, url) as (page, errors):
         page.add_style_tag(content=".mantine-Notifications-root{display:none !important}")  # "software WebGL"
         mask = poll_value(lambda: text_mask(screenshot_rgb(page)), large_captions, page=page, interval_s=0.25,
