@@ -2,8 +2,9 @@
 
 H_rq(μ) for all pairs is V diag(g) Vᵀ; F, T follow from `design.solve_gains`. H_rq = H_qr,
 so (r, q) and (q, r) share F, T and poles and only r ≤ q is computed. Feasibility is
-design_pd's own criterion (finite gains, μ not a zero of H_rq, and the pole continued from
-mode d's open-loop pole ends at μ), with the continuation run for all pairs in lockstep.
+design_pd's own criterion (gains within the limit, μ not a zero of H_rq, and the pole
+continued from mode d's open-loop pole, alone of its rivals, ends at μ: `tracking.landing`),
+with the continuation run for all pairs in lockstep.
 """
 from __future__ import annotations
 
@@ -14,15 +15,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _validate as v
-from . import stability
+from . import secular, stability, state
 from .damping import Rayleigh, modal_decay
 from .defaults import DEFAULT_DESIGN_ON
-from .design import design_target, is_zero_of_h, lands_at, solve_gains
+from .design import design_target, gains_allowed, is_zero_of_h, solve_gains
 from .modal import ModalResult
 from .scenario import Scenario
 from .simulate import time_grid
 from .state import open_loop_matrix, state_from_physical
-from .tracking import track_poles
+from .tracking import landing
 
 BATCH_ENTRIES = 200_000  # loops per batch × (2N)²: bounds the memory of one batch
 _CHUNK_SAMPLES = 2_000_000  # pairs per batch × 2N poles × time samples, with a scenario
@@ -86,7 +87,10 @@ def placement_map(modes: ModalResult, damping: Rayleigh | None, *, mode: int, si
 
     With a free-vibration `scenario` (release or impulse) also the peak control force on
     0, dt, …, duration (exact closed form, AVC on). `progress(fraction)` after each batch,
-    in the calling thread; `workers` threads share the batches.
+    in the calling thread; `workers` threads share the batches. An exception raised by
+    `progress` cancels the batches not yet started and propagates once the running ones end
+    (no worker thread outlives the call). Without a scenario the spectral abscissa comes from
+    `secular.AbscissaPlan` (LAPACK for the loops whose local roots do not settle).
     """
     d, sigma, omega, design_damping = design_target(modes, damping, mode, sigma_per_s, omega_rad_s,
                                                     design_on)
@@ -113,12 +117,16 @@ def placement_map(modes: ModalResult, damping: Rayleigh | None, *, mode: int, si
     F_all, T_all = F_all.real, T_all.real
     r, q = np.triu_indices(n)
     maxres = np.max(np.abs(V[r] * V[q]), axis=1)
-    candidate = (~is_zero_of_h(H[r, q], maxres, mu, w[d])
-                 & np.isfinite(F_all[r, q]) & np.isfinite(T_all[r, q]))
+    candidate = ~is_zero_of_h(H[r, q], maxres, mu, w[d]) & gains_allowed(F_all[r, q], T_all[r, q])
 
-    chunk = BATCH_ENTRIES // (4 * n * n)
-    if scenario is not None:
-        chunk = min(chunk, _CHUNK_SAMPLES // (4 * n * t.size))
+    structured = scenario is None and not state.DENSE
+    if structured:
+        plan = secular.AbscissaPlan(w, modal_decay(w, damping))
+        chunk = plan.batch
+    elif scenario is None:
+        chunk = BATCH_ENTRIES // (4 * n * n)
+    else:
+        chunk = min(BATCH_ENTRIES // (4 * n * n), _CHUNK_SAMPLES // (4 * n * t.size))
     chunk = max(1, chunk)
 
     def batch(start):
@@ -126,13 +134,20 @@ def placement_map(modes: ModalResult, damping: Rayleigh | None, *, mode: int, si
         sl = slice(start, start + chunk)
         rc, qc = r[sl][candidate[sl]], q[sl][candidate[sl]]
         Fc, Tc = F_all[rc, qc], T_all[rc, qc]
-        end = track_poles(V[rc] * V[qc], c, w ** 2, Fc, Tc, d)
-        ok = lands_at(end, mu)
+        ok = landing(V[rc] * V[qc], c, w ** 2, Fc, Tc, d, mu, w).lands
         rc, qc, Fc, Tc = rc[ok], qc[ok], Fc[ok], Tc[ok]
-        if scenario is None:
+        if scenario is None and not structured:
             kk = feedback_rows(V, w, rc, Fc, Tc)
             lam = np.linalg.eigvals(loop_stack(A0, V, qc, kk))
             return rc, qc, lam.real.max(axis=1), stability.stable(lam), None
+        if scenario is None:
+            sa, st, ok = plan.abscissa(V[rc] * V[qc], Fc, Tc)
+            if not ok.all():  # the local roots did not settle: LAPACK for those loops
+                secular.count_fallback(int(np.count_nonzero(~ok)))
+                kk = feedback_rows(V, w, rc[~ok], Fc[~ok], Tc[~ok])
+                lam = np.linalg.eigvals(loop_stack(A0, V, qc[~ok], kk))
+                sa[~ok], st[~ok] = lam.real.max(axis=1), stability.stable(lam)
+            return rc, qc, sa, st, None
         # u = kᵀ z is not symmetric in (r, q): both orders
         r2, q2, F2, T2 = (np.concatenate([x, y]) for x, y in ((rc, qc), (qc, rc), (Fc, Fc), (Tc, Tc)))
         kk = feedback_rows(V, w, r2, F2, T2)
@@ -145,7 +160,8 @@ def placement_map(modes: ModalResult, damping: Rayleigh | None, *, mode: int, si
     abscissa = np.zeros((n, n))
     peak = None if scenario is None else np.zeros((n, n))
     starts = range(0, r.size, chunk)
-    with ThreadPoolExecutor(workers) as pool:  # LAPACK releases the GIL
+    pool = ThreadPoolExecutor(workers)  # BLAS and LAPACK release the GIL
+    try:
         for i, (rc, qc, sa, st, pk) in enumerate(pool.map(batch, starts)):
             feasible[rc, qc] = feasible[qc, rc] = True
             stable[rc, qc] = stable[qc, rc] = st
@@ -153,7 +169,9 @@ def placement_map(modes: ModalResult, damping: Rayleigh | None, *, mode: int, si
             if pk is not None:
                 peak[np.concatenate([rc, qc]), np.concatenate([qc, rc])] = pk
             if progress is not None:
-                progress((i + 1) / len(starts))
+                progress((i + 1) / len(starts))  # may raise to cancel: the queue is dropped
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
     F_map, T_map = np.zeros((n, n)), np.zeros((n, n))
     for full, tri in ((F_map, F_all[r, q]), (T_map, T_all[r, q])):  # exactly symmetric
         full[r, q] = full[q, r] = np.where(feasible[r, q], tri, 0.0)

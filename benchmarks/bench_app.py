@@ -1,7 +1,9 @@
 """Server-side cost of a slider change (design, poles, 1 s AVC on/off traces, redraw) and of a frame.
 
-    python benchmarks/bench_app.py [--json PATH] [--baseline REV | --no-baseline] [--frames-only]
+    python benchmarks/bench_app.py [--json PATH] [--dense-too] [--baseline REV | --no-baseline] [--frames-only]
 
+--dense-too: also every slider change with LAPACK only (beamavc_core.state.DENSE, the switch the
+environment variable BEAMAVC_DENSE_EIG=1 sets), in the same run: old beside new.
 The frame rows are measured for this tree and, in a subprocess in the same run, for the app of
 git revision REV (default: the merge base with main), so old and new share the machine's load.
 """
@@ -24,6 +26,7 @@ import viser
 import zstandard
 
 from app.server import Labs
+from beamavc_core import state
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -106,6 +109,7 @@ def baseline(rev: str) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--json", help="also write the results to this file")
+    parser.add_argument("--dense-too", action="store_true", help="also measure the LAPACK-only path")
     parser.add_argument("--baseline", help="git revision to compare the frame rows with (default: merge base "
                                            "with main)")
     parser.add_argument("--no-baseline", action="store_true", help="skip the comparison")
@@ -118,7 +122,13 @@ def main() -> None:
     results = {}
     try:
         if not args.frames_only:
-            results = {f"slider_change_ms_N{n}": round(slider_change_ms(lab, n), 2) for n in SIZES}
+            paths = ((False, ""), (True, "_dense")) if args.dense_too else ((state.DENSE, ""),)
+            for n in SIZES:
+                for dense, suffix in paths:
+                    state.DENSE = dense
+                    state.loop_eigensystem.cache_clear()
+                    results[f"slider_change_ms_N{n}{suffix}"] = round(slider_change_ms(lab, n), 2)
+            state.DENSE = paths[0][0]
         for n in (10, 50):
             results.update(frame_costs(server, lab, n))
     finally:
