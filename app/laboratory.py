@@ -5,24 +5,30 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import io
+import itertools
 import math
 import threading
 import time
-import traceback
 
 import numpy as np
 
 import beamavc_core as core
 
-from . import lesson, plots
+from . import captions, lesson, plots
 from .compute import Snapshot, compute
 from .explore import Explore
 from .panels import SAVE, Panels
 from .params import BEAM_FIELDS, PRESETS, Params, ViewParams
 from .params import element_at, gui_number, number, position_of, whole
-from .scene import LabScene, Layout, control_layouts
+from .scene import Frame, LabScene, Layout, control_layouts
+from .scheduler import HEAVY, QUICK, Job, Scheduler
+
+RECOMPUTE = "recompute"
+FAILED = ("**Something went wrong** while {what} (noted in the server's log). The laboratory "
+          "is ready: change a value or press the button again.")
 
 TRACE_S = 0.25
+_PHASES = itertools.count()
 MAX_N = 200
 _PLACES = ("sensor", "actuator", "load_element")  # Params fields, and Panels inputs of the same name
 GIF_FRAMES = 30  # an animated GIF: this many browser renders ...
@@ -32,25 +38,25 @@ GIF_SECONDS = 6.0  # playing this long
 
 
 class Laboratory:
-    """GUI callbacks only record the newest Params; a pool job recomputes; `tick` draws.
+    """GUI callbacks only record the newest Params; a scheduler job recomputes; `tick` draws.
 
-    The server (`Labs`) owns the worker pool and the one frame loop that ticks every
+    The server (`Labs`) owns the scheduler and the one frame loop that ticks every
     laboratory, so a laboratory owns no thread and a closed one leaves nothing running.
     """
 
-    def __init__(self, gui, scene, atomic, pool, send_file=lambda name, content: None):
+    def __init__(self, gui, scene, atomic, scheduler: Scheduler, send_file=lambda name, content: None,
+                 name: str = "shared"):
+        self.jobs = scheduler.queue(name, self._job_failed)
+        self.snapshot: Snapshot | None = None  # before any control exists: a click may come at once
+        self._lock = threading.Lock()
+        self._generation = 0  # counts requests: a result of an older one is not shown
+        self._requested: Params | None = None
+        self.closed = False
         self.panels = Panels(gui, lesson.TITLES)
         self.explore = Explore(gui, self, send_file, self.panels.tabs["Explore"])
         self.scene = LabScene(scene, on_drag=self._on_drag)
         self._atomic = atomic
-        self._pool = pool
-        self._cond = threading.Condition()
         self._gui_lock = threading.RLock()  # input callbacks, presets and lesson steps, one at a time
-        self._pending: Params | None = None
-        self._queued = False  # a recomputation job is in the pool or running
-        self._jobs: set = set()  # explore jobs not finished yet
-        self._requested: Params | None = None
-        self.snapshot: Snapshot | None = None
         self.params = Params()  # the truth: the GUI's inputs only mirror it
         self.view = ViewParams()
         self._positions: dict[str, float] = {}  # sensor/actuator/load: fraction of L, kept across N
@@ -64,8 +70,8 @@ class Laboratory:
         self._display_text = ""
         self.computations = 0
         self.callbacks = 0  # input callbacks received (the ones the Laboratory caused included)
-        self.closed = False
-        self._last_tick, self._last_trace = time.monotonic(), 0.0
+        self._last_tick, self._last_trace = time.monotonic(), 0
+        self._trace_phase = next(_PHASES) * 0.618034 % 1.0  # golden-ratio spread of trace frames
         self._wire()
         lesson.apply_step(self, 0)  # the first screen: lesson step 1, a stable design
 
@@ -231,7 +237,7 @@ class Laboratory:
         async: viser awaits these in order, so "end" always comes after the last "update".
         """
         snap, e = self.snapshot, event.instance_index
-        if snap is None or e is None or self.view.view != "Control":
+        if snap is None or e is None or e >= snap.params.n or self.view.view != "Control":
             return
         model, lay = snap.modes.model, control_layouts(snap.modes.model.beam.length_m)[0]
         w = (np.dot(event.end_position, lay.lateral) - np.dot(lay.origin, lay.lateral)) / self._factor
@@ -248,17 +254,14 @@ class Laboratory:
                    play=True)
 
     def request(self) -> None:
-        """Record the newest GUI state; the worker picks it up (older pending ones are dropped)."""
-        with self._cond:
-            if self.closed:
+        """Record the newest Params; one pending recomputation reads it (older ones coalesce)."""
+        params = self.params
+        with self._lock:
+            if self.closed or params == self._requested:
                 return
-            params = self.params
-            if params == self._requested:
-                return
-            self._requested = self._pending = params
-            if not self._queued:
-                self._queued = True
-                self._pool.submit(self._work)
+            self._requested = params
+            self._generation += 1
+        self.jobs.submit(RECOMPUTE, self._work)
 
     def start(self) -> None:
         snap = self.snapshot
@@ -278,7 +281,7 @@ class Laboratory:
     def _export(self, client, make) -> None:
         if client is not None and self.snapshot is not None:
             self.panels.export_md.content = "Rendering in this browser…"
-            self.run_job(lambda: self._guard_export(client, make))
+            self.run_job("export", lambda job: self._guard_export(client, make), heavy=True)
 
     def _guard_export(self, client, make) -> None:
         try:
@@ -336,46 +339,36 @@ class Laboratory:
         return "beamavc-simulation.gif", out.getvalue()
 
     # -- worker -------------------------------------------------------------
-    def run_job(self, fn) -> None:
-        """Run fn in the compute pool (behind recomputations), unless this laboratory has closed."""
-        if not self.closed:
-            job = self._pool.submit(lambda: None if self.closed else fn())
-            self._jobs.add(job)
-            job.add_done_callback(self._jobs.discard)
+    def run_job(self, key: str, fn, *, heavy: bool = False, token=None, on_progress=None) -> bool:
+        """Queue fn(job) for this laboratory (newest per key wins); False if closed or a repeat."""
+        return self.jobs.submit(key, fn, lane=HEAVY if heavy else QUICK, token=token, on_progress=on_progress)
 
     def wait_idle(self, timeout_s: float = 30.0) -> bool:
         """Block until every requested recomputation and job has finished (tests, benchmarks)."""
-        deadline = time.monotonic() + timeout_s
-        for job in list(self._jobs):  # explore jobs too
-            job.exception(timeout=max(0.0, deadline - time.monotonic()))
-        with self._cond:
-            while self._queued and time.monotonic() < deadline:
-                self._cond.wait(0.01)
-            return not self._queued
+        return self.jobs.wait_idle(timeout_s)
 
-    def _work(self) -> None:
-        """One recomputation of the newest Params; requeued behind other laboratories if newer came."""
-        with self._cond:
-            params, self._pending = self._pending, None
+    def _work(self, job: Job) -> None:
+        """One recomputation of the newest Params; not shown if a newer request came meanwhile."""
+        with self._lock:
+            params, generation = self._requested, self._generation
         snap, error = None, ""
-        if params is not None and not self.closed:
-            try:
-                snap = compute(params)
-            except core.BeamAVCError as exc:
-                error = str(exc)
-            except Exception as exc:  # never let bad input kill the laboratory
-                traceback.print_exc()
-                error = f"Could not compute this case ({type(exc).__name__}: {exc})."
-        with self._cond:
-            stale = self._pending is not None
-        if params is not None and not stale and not self.closed:
+        try:
+            snap = compute(params)
+        except core.BeamAVCError as exc:
+            error = str(exc)
+        with self._lock:
+            stale = generation != self._generation or self.closed
+        if not stale:
             self._publish(snap, error)
-        with self._cond:  # newer Params may have arrived at any point above
-            if self._pending is not None and not self.closed:
-                self._pool.submit(self._work)
-            else:
-                self._queued = False
-                self._cond.notify_all()
+
+    def _job_failed(self, key: str, exc: Exception) -> None:
+        """A job raised (the scheduler logged it): say so in this browser; the next request runs."""
+        if key == RECOMPUTE:
+            with self._lock:
+                self._requested = None  # the same values may be computed again
+            self.panels.status.content = FAILED.format(what="recomputing")
+        else:
+            self.explore.job_failed(key)
 
     def _publish(self, snap: Snapshot | None, error: str) -> None:
         if snap is None:
@@ -402,44 +395,45 @@ class Laboratory:
             self._advance(snap, (now - last) * view.speed)
         if not (self._dirty or self.playing or view.view == "Mode"):
             return
-        traces = self._dirty or now - self._last_trace > TRACE_S
+        # traces and captions at 4 Hz, each laboratory in its own phase: not all in one frame
+        slot = math.floor(now / TRACE_S + self._trace_phase)
+        traces = self._dirty or slot != self._last_trace
         self._dirty = False
         try:
             self.draw(snap, view, now, traces)
-        except Exception:  # a closing browser can drop mid-frame
+        except Exception as exc:  # a closing browser can drop mid-frame
             if not self.closed:
-                traceback.print_exc()
+                self.jobs.note("drawing a frame", exc)
         if traces:
-            self._last_trace = now
+            self._last_trace = slot
 
     def _advance(self, snap: Snapshot, dt_s: float) -> None:
         motion = snap.motion
         self.t_s = min(self.t_s + dt_s, motion.end_s)
         if self.t_s >= motion.end_s:
-            self.playing = False
+            self.playing, self._dirty = False, True  # the last frame's captions say "paused"
             if motion.message:
                 self.panels.status.content = (f"**Simulation stopped itself at t = {plots.fmt(motion.end_s)} s:** "
                                               f"{motion.message}")
 
     def draw(self, snap: Snapshot, view: ViewParams, wall_s: float, traces: bool = True) -> None:
-        """Hand this frame's displacements to the scene (one atomic update)."""
+        """Hand this frame to the scene: one update message; labels and traces only when `traces`."""
         p = snap.params
         beam = snap.modes.model.beam
         length = beam.length_m
         size = (length, beam.width_m, beam.height_m)
-        kw = dict(size=size, sensor=p.sensor, actuator=p.actuator)
         if view.view == "Static":
             factor, note = self._exaggeration(view, float(np.max(np.abs(snap.static_y))), length), "self-weight"
-            lay = Layout((-length / 2, 0.0, 0.3), False)
-            w = factor * snap.static_y
-            args = dict(lay_on=lay, lay_off=None, w_on=w, w_off=w, force_fraction=None)
+            frame = Frame(Layout((-length / 2, 0.0, 0.3), False), None, size, factor * snap.static_y, None, None, None)
+            texts = captions.static(snap, factor) if traces else None
         elif view.view == "Mode":
             k = min(view.shown_mode, p.n - 1)
             shape = snap.modes.shapes[:, k] / max(float(np.max(np.abs(snap.modes.shapes[:, k]))), 1e-300)
             factor = self._exaggeration(view, 1e-3, length)
             w = factor * 1e-3 * shape * math.sin(2 * math.pi * plots.DISPLAY_MODE_HZ * wall_s)
             note = f"mode {k + 1} (1 mm peak), slow motion 1 : {plots.fmt(plots.slow_motion(snap.modes.f_hz[k]), 3)}"
-            args = dict(lay_on=Layout((0.0, 0.0, 0.04), True), lay_off=None, w_on=w, w_off=w, force_fraction=None)
+            frame = Frame(Layout((0.0, 0.0, 0.04), True), None, size, w, None, None, None)
+            texts = captions.mode(snap, k, factor) if traces else None
         else:
             m, held = snap.motion, self._held
             y_on, y_off, u = m.at(self.t_s) if held is None else (held, held, 0.0)
@@ -447,15 +441,20 @@ class Laboratory:
             note = "simulation" if held is None else "held — let go to release"
             u_ref = m.peak_force_n
             lay_on, lay_off = control_layouts(length)
-            args = dict(lay_on=lay_on, lay_off=lay_off, w_on=factor * y_on, w_off=factor * y_off,
-                        force_fraction=u / u_ref if u_ref > 0 else 0.0)
+            controlled = captions.has_controller(snap)
+            frame = Frame(lay_on, lay_off, size, factor * y_on, factor * y_off, p.sensor,
+                          p.actuator if controlled else None, u / u_ref if u_ref > 0 else 0.0)
+            texts = captions.control(snap, view, t_s=self.t_s, playing=self.playing, factor=factor,
+                                     force_n=u, held=held is not None) if traces else None
         self._factor = factor
         with self._atomic():
-            self.scene.show(**args, **kw)
-            text = f"Exaggeration ×{plots.fmt(factor, 3)} ({'auto' if view.auto_exaggeration else 'manual'}, {note})"
-            if text != self._display_text:
-                self.panels.display_md.content = self._display_text = text
-            if traces:
+            self.scene.show(frame)
+            if texts is not None:
+                self.scene.caption(dataclasses.asdict(texts))
+                how = "auto" if view.auto_exaggeration else "manual"
+                text = f"Exaggeration ×{plots.fmt(factor, 3)} ({how}, {note})"
+                if text != self._display_text:
+                    self.panels.display_md.content = self._display_text = text
                 self._show_time(snap, view)
 
     @staticmethod
@@ -474,8 +473,7 @@ class Laboratory:
                                        f"{plots.fmt(1 / view.speed, 3)} s")
 
     def close(self) -> None:
-        """Stop drawing and computing (browser closed); pending jobs return at once."""
-        with self._cond:
+        """Stop drawing and computing (browser closed): pending jobs dropped, running ones cancelled."""
+        with self._lock:
             self.closed = True
-            self._pending = None
-            self._cond.notify_all()
+        self.jobs.close()

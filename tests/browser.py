@@ -190,6 +190,15 @@ def reveal(page, target, *headers: str, timeout_s: float = DEADLINE_S):
     return target
 
 
+FIRST_SCREEN = "Lesson 1 of"  # the lesson box of the first screen (the Beam tab)
+
+
+def show_tab(page, tab: str) -> None:
+    """Click a tab of the tab bar (a DOM click: notifications can cover the bar) and wait for it."""
+    page.get_by_role("button", name=tab, exact=True).first.dispatch_event("click")
+    wait_text(page, f"{tab} —")
+
+
 def number_box(page, label: str):
     """The number box that viser shows beside a slider or number input labelled `label`."""
     target = page.locator("label", has_text=label).first.get_attribute("for")

@@ -12,13 +12,12 @@ import numpy as np
 import pytest
 from playwright.sync_api import expect
 
-from .browser import (PANEL_LEFT_PX, blue_beam_mask, chromium, lab_page, number_box, poll_value, running_app,
-                      screenshot_rgb, set_number, wait_for_blue_beam, wait_text)
+from .browser import (FIRST_SCREEN, PANEL_LEFT_PX, blue_beam_mask, chromium, lab_page, number_box, poll_value,
+                      running_app, screenshot_rgb, set_number, show_tab, wait_for_blue_beam, wait_text)
 
 BEAM_REGION = (slice(150, 700), slice(150, PANEL_LEFT_PX))  # rows, columns: the 3D view beside the panel
 # viser 1.1.1's own drag handler logs this Chromium notice on pointer drags; nothing else may
 PASSIVE_NOTICE = "preventDefault inside passive event listener"
-FIRST_SCREEN = "Lesson 1 of"  # the lesson box of the first screen (the Beam tab)
 TAB_INPUTS = {  # labels that belong to one tab only
     "Beam": ("N elements", "Joint stiffness", "Damping"),
     "Modes": ("Show mode",),
@@ -38,12 +37,6 @@ def url():
 def browser():
     with chromium() as b:
         yield b
-
-
-def show_tab(page, tab: str) -> None:
-    """Click a tab of the tab bar (a DOM click: notifications can cover the bar) and wait for it."""
-    page.get_by_role("button", name=tab, exact=True).first.dispatch_event("click")
-    wait_text(page, f"{tab} —")
 
 
 def beam_view(img: np.ndarray) -> np.ndarray:

@@ -10,12 +10,11 @@ from urllib.parse import urlsplit
 
 import pytest
 
-from .browser import chromium, new_page, open_lab, reveal, running_app, wait_text, wait_until
+from .browser import FIRST_SCREEN, chromium, new_page, open_lab, reveal, running_app, show_tab, wait_text, wait_until
 
 LOCAL_HOSTS = {"127.0.0.1", "localhost", "::1", "[::1]"}
 DOWNLOADS = ("Download design (JSON)", "Download modes (CSV)", "Download simulation (CSV)")
 DOWNLOADS_FOLDERS = ("Export and load",)  # the folder in the Explore tab that holds them
-FIRST_SCREEN = "Lesson 1 of"  # the lesson box of the first screen
 
 
 def is_local(url: str) -> bool:
@@ -36,12 +35,6 @@ def listing(path: Path) -> list[str]:
 def browser():
     with chromium() as b:
         yield b
-
-
-def show_tab(page, tab: str) -> None:
-    """Click a tab of the tab bar (a DOM click: notifications can cover the bar) and wait for it."""
-    page.get_by_role("button", name=tab, exact=True).first.dispatch_event("click")
-    wait_text(page, f"{tab} —")
 
 
 def download_each(page) -> list[str]:
