@@ -234,6 +234,7 @@ def test_one_scene_message_per_frame_and_none_while_paused(lab, monkeypatch):
 
 def test_labels_follow_the_view_and_the_missing_controller(lab):
     p = lab.panels
+    p.tab.value = "Simulate"  # AVC on beside off (the first screen is the Beam tab)
     p.n.value = 3
     p.sensor.value, p.actuator.value, p.mode.value = 1, 1, 1
     p.sigma.value = 500.0  # the design is impossible
@@ -245,7 +246,7 @@ def test_labels_follow_the_view_and_the_missing_controller(lab):
     assert lab.wait_idle()
     until(lambda: lab.scene.labels["on"].text == "AVC on" and lab.scene.labels["actuator"].visible)
     until(lambda: len(lab.scene.mesh.batched_positions) == 2 * 3 + 1 + 3)
-    lab.view, lab._dirty = dataclasses.replace(lab.view, view="Mode", shown_mode=1), True
+    lab.view, lab._dirty = dataclasses.replace(lab.view, tab="Modes", shown_mode=1), True
     f = lab.snapshot.modes.f_hz[1]
     until(lambda: lab.scene.labels["headline"].text.startswith("Mode 2:"))
     assert after(lab.scene.labels["headline"].text, "f =") == pytest.approx(f, rel=5e-4)
@@ -253,7 +254,7 @@ def test_labels_follow_the_view_and_the_missing_controller(lab):
 
 
 def test_static_view_at_a_million_times_is_gap_free(lab):
-    lab.view = dataclasses.replace(lab.view, view="Static", auto_exaggeration=False, log10_exaggeration=6.0)
+    lab.view = dataclasses.replace(lab.view, tab="Beam", auto_exaggeration=False, log10_exaggeration=6.0)
     lab._dirty = True
     until(lambda: lab.scene.skin is not None and abs(lab.scene.skin.nodes_m[-1]) > 0.1)
     skin, mesh = lab.scene.skin, lab.scene.mesh
