@@ -190,7 +190,8 @@ def reveal(page, target, *headers: str, timeout_s: float = DEADLINE_S):
     return target
 
 
-FIRST_SCREEN = "Lesson 1 of"  # the lesson box of the first screen (the Beam tab)
+#: The first screen (lesson step 1, the Beam tab) once its first result is drawn.
+FIRST_SCREEN = "Tip deflection (self-weight)"
 
 
 def show_tab(page, tab: str) -> None:
