@@ -6,29 +6,27 @@ from __future__ import annotations
 import traceback
 
 import numpy as np
-from viser import uplot
 
 import beamavc_core as core
 from beamavc_core import export
 from beamavc_core.fidelity import fidelity_curves
 from beamavc_core.placement import placement_map
+from beamavc_core.ranking import RANK_DIGITS, rank_placements
 from beamavc_core.region import default_ranges, stability_region
 
-from . import heatmap, plots
+from . import charts, plots
 from .params import gui_number, number
-from .scene import finite
 
 MAP_VIEWS = {"Worst decay rate (spectral abscissa)": "spectral_abscissa", "|F|": "F", "|T|": "T",
-             "Residue v_rd·v_qd": "residue", "Peak control force, tip release": "peak_control_force_n"}
-PEAK_FORCE_MAX_N = 30  # the peak-force map needs every loop's eigenvectors: ~1 s at N = 30
+             "Residue v_rd·v_qd": "residue", "Peak control force (load case)": "peak_control_force_n"}
+PEAK_FORCE_MAX_N = 30  # the peak-force map and the ranking need every loop's eigenvectors: ~2 s at N = 30
+PEAK_HORIZON_S, PEAK_DT_S = 0.5, 1e-3
 MAP_MAX_N = 60  # the map's cost grows like N⁵: 0.9 s at N = 50, ~20 s at N = 100 (one worker for everyone)
 def region_points(n: int) -> int:
     """Grid points per axis: every point needs all 2N eigenvectors (N = 60: 25² loops, ~3 s)."""
     return 61 if n <= 10 else 41 if n <= 30 else 25
 BEST = 8
 FIDELITY_N = tuple(range(3, 41)) + tuple(range(45, 201, 5))
-_MARK = (0, 0, 0)
-_PAPER = (255, 140, 0)
 
 
 class Explore:
@@ -36,27 +34,30 @@ class Explore:
 
     def __init__(self, gui, lab, send_file):
         self.lab, self._send_file = lab, send_file
-        self.map = self.region = None
+        self.map = self.region = self.curves = None
+        self.ranked, self.load_text = (), ""
         with gui.add_folder("5 · Explore beyond the paper", expand_by_default=False):
             with gui.add_folder("Placement map (every r, q)"):
                 gui.add_markdown("The current design (mode d, σ, Ω, damping) made at every sensor r "
-                                 "(rows, 1 at the top) and actuator q (columns, 1 at the left). "
-                                 "Grey: no design (r or q at a node of mode d). Black frame: the "
-                                 "current r, q.")
+                                 "(rows, 1 at the top) and actuator q (columns, 1 at the left); "
+                                 "element 1 is at the clamp. Empty: no design (r or q at a node of "
+                                 "mode d). Framed: the current r, q; star: ranked first. Hover a "
+                                 "cell for its numbers.")
                 self.map_view = gui.add_dropdown("Map shows", tuple(MAP_VIEWS))
                 self.map_button = gui.add_button("Compute placement map")
                 self.map_progress = gui.add_progress_bar(0.0, visible=False)
-                self.map_image = gui.add_image(np.full((2, 2, 3), 255, np.uint8), visible=False)
+                self.map_chart = charts.add(gui, "placement-map", visible=False)
                 self.map_md = gui.add_markdown("")
+                self.ranking_md = gui.add_markdown("")
                 self.best = gui.add_dropdown("Best placements", ("—",), visible=False)
                 self.use_best = gui.add_button("Use this placement", visible=False)
             with gui.add_folder("Stability region in (F, T)", expand_by_default=False):
                 gui.add_markdown("Every loop u = −(F y_r + T ẏ_r) for this r, q around the design. "
-                                 "Blue: every mode decays (darker: faster); red: unstable; green: "
-                                 "stable and the target met. Black frame: the design; orange: the "
-                                 "paper's F = 66.8, T = 20.7; white: your pick.")
+                                 "Blue: every mode decays (darker: faster); red: a mode grows; green "
+                                 "outline: stable and the target met. Square: the design; diamond: "
+                                 "the paper's F = 66.8, T = 20.7; pink ×: your pick.")
                 self.region_button = gui.add_button("Compute stability region")
-                self.region_image = gui.add_image(np.full((2, 2, 3), 255, np.uint8), visible=False)
+                self.region_chart = charts.add(gui, "stability-region", visible=False)
                 self.region_md = gui.add_markdown("")
                 self.pick_F = gui.add_slider("Pick F (fraction of range)", -1.0, 1.0, 0.01, 0.0, visible=False)
                 self.pick_T = gui.add_slider("Pick T (fraction of range)", -1.0, 1.0, 0.01, 0.0, visible=False)
@@ -66,14 +67,7 @@ class Explore:
                 gui.add_markdown("f_n(N) / f_n Euler–Bernoulli for modes 1–3: the paper's joint "
                                  "stiffness 3EI/ΔL tends to √3, the consistent EI/ΔL to 1.")
                 self.fidelity_button = gui.add_button("Show convergence with N")
-                self.fidelity_plot = gui.add_uplot(
-                    (np.array([3.0, 200.0]),) + (np.ones(2),) * 6,
-                    (uplot.Series(label="N"),) + tuple(
-                        uplot.Series(label=f"{kind} mode {k}", stroke=color, width=w)
-                        for kind, color, w in (("paper", "#d0501e", 2), ("consistent", "#1f6fc0", 2))
-                        for k in (1, 2, 3)),
-                    title="Frequency ratio to Euler–Bernoulli", scales={"x": {"time": False, "distr": 3}},
-                    aspect=1.4, visible=False)
+                self.fidelity_chart = charts.add(gui, "fidelity", visible=False)
             with gui.add_folder("Export and load", expand_by_default=False):
                 self.get_design = gui.add_button("Download design (JSON)")
                 self.get_modes = gui.add_button("Download modes (CSV)")
@@ -128,16 +122,56 @@ class Explore:
         self.map_progress.visible, self.map_progress.value = True, 0.0
         self.map_md.content = f"Computing {p.n * (p.n + 1) // 2} designs, each with all closed-loop poles…"
         progress = lambda f: setattr(self.map_progress, "value", 100.0 * f)  # noqa: E731
-        scenario = core.Scenario() if p.n <= PEAK_FORCE_MAX_N else None
+        scenario, self.load_text = self._load_case(p)
         self.map = placement_map(snap.modes, snap.damping, p.mode, p.sigma_per_s, p.omega_rad_s,
-                                 "damped" if p.design_on_damped else "undamped", scenario=scenario,
-                                 duration_s=0.5, dt_s=1e-3, progress=progress, workers=2)
-        order = np.argsort(np.where(self.map.feasible, self.map.spectral_abscissa, np.inf), axis=None)[:BEST]
-        options = tuple(f"r = {gui_number(r)}, q = {gui_number(q)}: worst decay {plots.fmt(-self.map.spectral_abscissa[r, q])} 1/s"
-                        for r, q in zip(*np.unravel_index(order, self.map.feasible.shape)) if self.map.feasible[r, q])
-        self.best.options = options or ("no feasible placement",)
+                                 "damped" if p.design_on_damped else "undamped",
+                                 scenario=scenario if p.n <= PEAK_FORCE_MAX_N else None,
+                                 duration_s=PEAK_HORIZON_S, dt_s=PEAK_DT_S, progress=progress, workers=2)
+        self.ranked = (rank_placements(self.map, snap.modes, snap.damping, limit=BEST)
+                       if p.n <= PEAK_FORCE_MAX_N else ())
+        options = tuple(f"{i + 1} · r = {gui_number(e.sensor)}, q = {gui_number(e.actuator)}"
+                        for i, e in enumerate(self.ranked))
+        self.best.options = options or ("no ranked placement",)
         self.best.visible = self.use_best.visible = bool(options)
+        self.ranking_md.content = self._ranking_text(p)
         self._draw_map()
+
+    @staticmethod
+    def _load_case(p) -> tuple[core.Scenario, str]:
+        """The current load case for the peak force; a forced one is replaced by its release."""
+        at = f"at element {gui_number(p.load_element)}"
+        if p.scenario == "impulse":
+            return core.Scenario("impulse", p.load_element, p.force_n), f"kick {plots.fmt(p.force_n)} N s {at}"
+        text = f"release of {plots.fmt(p.force_n)} N {at}"
+        if p.scenario != "release":
+            text += " (the map needs free vibration: the release of the same force stands in)"
+        return core.Scenario("release", p.load_element, p.force_n), text
+
+    def _ranking_text(self, p) -> str:
+        """The ranked list with each entry's numbers (markdown)."""
+        if p.n > PEAK_FORCE_MAX_N:
+            return (f"Placements are ranked for N ≤ {PEAK_FORCE_MAX_N}: each candidate needs its peak "
+                    "control force, which is slow beyond.")
+        if not self.ranked:
+            return "**No placement is stable** with this design: nothing to recommend."
+        m = self.map
+        lines = [f"**Best placements** — ranked by (1) mode {gui_number(m.mode)} decays at least at "
+                 f"σ = {plots.fmt(m.sigma_per_s)} 1/s with every mode stable, (2) the least peak control "
+                 f"force |u| over {PEAK_HORIZON_S:g} s after a {self.load_text}, (3) the largest decay rate "
+                 f"of the second-slowest mode; compared at {RANK_DIGITS} significant digits."]
+        for i, e in enumerate(self.ranked):
+            ties = ""
+            if e.ties:
+                pairs = ", ".join(f"({gui_number(r)}, {gui_number(q)})" for r, q in e.ties[:4])
+                more = f" and {len(e.ties) - 4} more" if len(e.ties) > 4 else ""
+                ties = f"; ties on every criterion with (r, q) = {pairs}{more}"
+            miss = "" if e.meets_target else " — **misses the target**"
+            lines.append(f"{i + 1}. **r = {gui_number(e.sensor)}, q = {gui_number(e.actuator)}**{miss}: "
+                         f"peak |u| {plots.fmt(e.peak_control_force_n, RANK_DIGITS)} N, second-slowest "
+                         f"σ {plots.fmt(e.second_slowest_decay_per_s, RANK_DIGITS)} 1/s, mode "
+                         f"{gui_number(m.mode)} σ {plots.fmt(e.mode_decay_per_s)} 1/s; F = {plots.fmt(e.F)} N/m, "
+                         f"T = {plots.fmt(e.T)} N s/m{ties}")
+        return "\n".join(lines)
 
     def _draw_map(self) -> None:
         m, snap = self.map, self.lab.snapshot
@@ -147,13 +181,10 @@ class Explore:
         if getattr(m, key) is None:
             self.map_md.content = f"The peak-force map is computed for N ≤ {PEAK_FORCE_MAX_N} only (it is slow)."
             return
-        values = getattr(m, key)
-        valid = m.feasible | (key == "residue")
         p = snap.params
-        marks = ((p.sensor, p.actuator, _MARK),) if p.sensor < m.F.shape[0] and p.actuator < m.F.shape[0] else ()
-        self.map_image.image = heatmap.grid_image(values, valid, diverging=key in ("spectral_abscissa", "residue"),
-                                                  marks=marks)
-        self.map_image.visible = True
+        best = (self.ranked[0].sensor, self.ranked[0].actuator) if self.ranked else None
+        self.map_chart.figure = charts.placement_map(m, key, current=(p.sensor, p.actuator), best=best)
+        self.map_chart.visible = True
         stable = m.stable
         self.map_md.content = (
             f"Mode {gui_number(m.mode)}, σ = {plots.fmt(m.sigma_per_s)} 1/s, Ω = {plots.fmt(m.omega_rad_s)} rad/s "
@@ -174,9 +205,9 @@ class Explore:
 
     def _apply_best(self) -> None:
         text = str(self.best.value)
-        if not text.startswith("r = "):
+        if " · r = " not in text:
             return
-        r, q = (int(part.split("=")[1]) for part in text.split(":")[0].split(","))
+        r, q = (int(part.split("=")[1]) for part in text.split(" · ")[1].split(","))
         self.lab.panels.sensor.value, self.lab.panels.actuator.value = r, q
         self.lab.panels.manual.value = False
 
@@ -207,29 +238,15 @@ class Explore:
         T = reg.T_values[0] + (fT + 1) / 2 * (reg.T_values[-1] - reg.T_values[0])
         return float(F), float(T)
 
-    def _cell(self, F: float, T: float) -> tuple[int, int]:
-        """(row, col) of (F, T) in the image: T upwards, F to the right."""
-        reg = self.region
-        col = int(np.argmin(np.abs(reg.F_values - F)))
-        row = len(reg.T_values) - 1 - int(np.argmin(np.abs(reg.T_values - T)))
-        return row, col
-
     def _draw_region(self) -> None:
         reg, snap = self.region, self.lab.snapshot
         if reg is None or snap is None:
             return
-        sa = reg.spectral_abscissa.T[::-1]  # rows: T from high to low; columns: F
         F, T = self._pick()
-        marks = [(*self._cell(F, T), (255, 255, 255))]
-        if snap.design is not None:
-            marks.append((*self._cell(snap.design.F, snap.design.T), _MARK))
+        design = None if snap.design is None else (snap.design.F, snap.design.T)
+        self.region_chart.figure = charts.stability_region(reg, design, (F, T))
+        self.region_chart.visible = True
         fv, tv = reg.F_values, reg.T_values
-        if fv[0] <= 66.8 <= fv[-1] and tv[0] <= 20.7 <= tv[-1]:
-            marks.append((*self._cell(66.8, 20.7), _PAPER))
-        meets = reg.meets_target.T[::-1] & reg.stable.T[::-1]
-        self.region_image.image = heatmap.grid_image(sa, np.isfinite(sa), diverging=True, marks=tuple(marks),
-                                                     highlight=meets)
-        self.region_image.visible = True
         share = float(reg.stable.mean())
         self.region_md.content = (f"F from {plots.fmt(fv[0])} to {plots.fmt(fv[-1])} N/m (→), T from "
                                   f"{plots.fmt(tv[0])} to {plots.fmt(tv[-1])} N s/m (↑); stable in "
@@ -237,7 +254,7 @@ class Explore:
                                   f"{gui_number(reg.mode)} decays at least at σ = {plots.fmt(reg.sigma_per_s)} 1/s.")
         cl = core.closed_loop(snap.modes, snap.damping, reg.sensor, reg.actuator, F, T)
         verdict = "stable" if cl.stable else "UNSTABLE"
-        self.pick_md.content = (f"White frame: F = {plots.fmt(F)}, T = {plots.fmt(T)} → {verdict}, "
+        self.pick_md.content = (f"Your pick: F = {plots.fmt(F)}, T = {plots.fmt(T)} → {verdict}, "
                                 f"spectral abscissa {plots.fmt(cl.spectral_abscissa)} 1/s")
 
     def _apply_pick(self) -> None:
@@ -252,11 +269,9 @@ class Explore:
     # -- fidelity -----------------------------------------------------------
     def _compute_fidelity(self) -> None:
         beam = self.lab.snapshot.modes.model.beam
-        curves = fidelity_curves(beam, FIDELITY_N, modes=3)
-        n = np.asarray(curves.n_values, dtype=float)
-        series = [finite(curves.ratio[kind][:, k]) for kind in ("paper", "consistent") for k in range(3)]
-        self.fidelity_plot.data = (n, *series)
-        self.fidelity_plot.visible = True
+        self.curves = fidelity_curves(beam, FIDELITY_N, modes=3)
+        self.fidelity_chart.figure = charts.fidelity(self.curves)
+        self.fidelity_chart.visible = True
 
     # -- export / load ------------------------------------------------------
     def _export_design(self) -> None:

@@ -7,19 +7,13 @@ import math
 import numpy as np
 from viser import uplot
 
-from . import plots
+from . import charts, plots
 from .compute import Snapshot
 from .params import METHODS, PRESETS, SCENARIOS, VIEWS, Params, ViewParams
 from .params import element_index, gui_number, number, remap_element, whole
 
 _DAMPING = ("Rayleigh α, β", "Fit to ξ₁ at f₁ and ξ₂ at f₂")
 _NUM = dict(x={"time": False})
-
-
-def _points(color: str, filled: bool) -> uplot.Series:
-    return uplot.Series(label="", stroke="rgba(0,0,0,0)", width=0,
-                        points={"show": True, "size": 7, "stroke": color, "width": 2,
-                                "fill": color if filled else "#ffffff", "space": 0})
 
 
 def _key(choices: dict[str, str], value: str) -> str:
@@ -72,15 +66,8 @@ class Panels:
             self.manual_T = gui.add_number("T (N s/m)", 20.71, step=0.01, visible=False)
             self.design_md = gui.add_markdown("")
             self.verdict_md = gui.add_markdown("")
-            self.pole_map = gui.add_image(np.full((2, 2, 3), 255, np.uint8), label="Pole map (upper half-plane)",
-                                          format="png")
-            self.decay_plot = gui.add_uplot(
-                (np.arange(1.0, 3.0), np.zeros(2), np.zeros(2), np.zeros(2)),
-                (uplot.Series(label="mode"), {**_points("#888888", False), "label": "σ open"},
-                 {**_points("#1f6fc0", True), "label": "σ closed"},
-                 {**_points("#d0501e", False), "label": "σ closed, no damping"}),
-                title="Decay rate σ = −Re s per mode (1/s, asinh scale)",
-                scales={**_NUM, "y": {"distr": 4, "asinh": 1}}, aspect=1.6)
+            self.pole_map = charts.add_pole_map(gui)
+            self.decay_plot = charts.add_decay_plot(gui)
             with gui.add_folder("Poles per mode", expand_by_default=False):
                 self.pole_md = gui.add_markdown("")
         with gui.add_folder("4 · Simulation"):
@@ -231,8 +218,7 @@ class Panels:
         self.design_md.content = plots.design_md(snap)
         self.verdict_md.content = plots.verdict_md(snap)
         self.pole_md.content = plots.pole_table_md(snap)
-        self.pole_map.image = plots.pole_map_image(snap)
-        self.decay_plot.data = plots.decay_data(snap)
+        charts.show_loop(self.pole_map, self.decay_plot, snap)
         if self.omega_auto.value:
             self.omega.value = round(float(snap.modes.omega_rad_s[snap.params.mode]), 3)
         if snap.design is not None and not self.manual.value:  # start hand-tuning from the design

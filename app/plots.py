@@ -7,10 +7,8 @@ import math
 import numpy as np
 
 from beamavc_core import euler_bernoulli_tip_deflection_m
-from beamavc_core.closed_loop import open_loop_poles
 
 from .compute import Snapshot
-from .polemap import pole_map
 from .params import gui_number
 from .scene import finite
 
@@ -97,26 +95,6 @@ def pole_table_md(snap: Snapshot) -> str:
                     f"{fmt(cl.sigma_closed[k])} | {fmt(cl.xi_closed[k], 3)} | {fmt(cl.omega_closed_rad_s[k])} | "
                     f"{fmt(cl.sigma_closed_undamped[k])} |")
     return "\n".join(rows)
-
-
-def pole_map_image(snap: Snapshot) -> np.ndarray:
-    """Open-loop, closed-loop (with and without damping) and target poles, mode by mode."""
-    cl = snap.loop
-    if cl is None:
-        return pole_map(open_loop_poles(snap.modes, snap.damping), np.array([]), np.array([]), None)
-    target = snap.design.target if snap.design is not None else None
-    return pole_map(cl.open_loop_mode_poles, cl.damped.mode_poles, cl.undamped.mode_poles, target)
-
-
-def decay_data(snap: Snapshot) -> tuple[np.ndarray, ...]:
-    """(mode number, σ open, σ closed, σ closed without damping), mode by mode."""
-    n = snap.params.n
-    modes = np.arange(1, n + 1, dtype=float)
-    if snap.loop is None:
-        sigma = finite(snap.damping.sigma(snap.modes.omega_rad_s))
-        return modes, sigma, sigma, np.zeros(n)
-    cl = snap.loop
-    return modes, finite(cl.sigma_open), finite(cl.sigma_closed), finite(cl.sigma_closed_undamped)
 
 
 def trace_data(snap: Snapshot, t_now: float) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:

@@ -73,10 +73,11 @@ def test_pole_table_matches_closed_loop(lab):
         assert float(cells[3].replace("−", "-")) == pytest.approx(cl.sigma_closed[k], rel=1e-3, abs=1e-9)
         bare = core.closed_loop(modes, None, sensor=9, actuator=0, F=design.F, T=design.T).sigma_closed
         assert float(cells[6].replace("−", "-")) == pytest.approx(bare[k], rel=1e-3, abs=1e-9)
-    x, s_open, s_closed, s_bare = lab.panels.decay_plot.data
-    np.testing.assert_allclose(s_closed, cl.sigma_closed)
-    np.testing.assert_allclose(s_bare, core.closed_loop(modes, None, 9, 0, design.F, design.T).sigma_closed)
-    np.testing.assert_allclose(x, np.arange(1, 11))
+    series = {t.name: t for t in lab.panels.decay_plot.figure.data}
+    np.testing.assert_allclose(series["closed loop"].customdata, cl.sigma_closed)
+    np.testing.assert_allclose(series["no damping"].customdata,
+                               core.closed_loop(modes, None, 9, 0, design.F, design.T).sigma_closed)
+    np.testing.assert_allclose(series["closed loop"].x, np.arange(1, 11))
 
 
 def test_fig7_verdict_names_spillover_with_and_without_damping(lab):

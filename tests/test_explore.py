@@ -8,6 +8,7 @@ import pytest
 import beamavc_core as core
 from beamavc_core.fidelity import fidelity_curves
 from beamavc_core.placement import placement_map
+from beamavc_core.ranking import rank_placements
 
 
 def drain(lab):
@@ -34,8 +35,8 @@ def test_placement_map_matches_the_core_and_one_by_one_designs(lab):
         cl = core.closed_loop(snap.modes, core.Rayleigh(), r, q, d.F, d.T)
         assert m.feasible[r, q] and m.F[r, q] == pytest.approx(d.F, rel=1e-9)
         assert m.spectral_abscissa[r, q] == pytest.approx(cl.spectral_abscissa, rel=1e-7, abs=1e-9)
-    img = lab.explore.map_image.image
-    assert img.dtype == np.uint8 and img.shape[0] == img.shape[1] >= 300
+    heat = lab.explore.map_chart.figure.data[0]
+    assert heat.type == "heatmap" and len(heat.z) == 10 and lab.explore.map_chart.visible
     assert f"{int(ref.feasible.sum())} of 100 placements" in lab.explore.map_md.content
     # peak control force (tip release, 0.5 s) for N ≤ 30: the current cell against simulate()
     d = core.design_pd(snap.modes, 9, 0, 0, 5.0)
@@ -43,14 +44,20 @@ def test_placement_map_matches_the_core_and_one_by_one_designs(lab):
                         dt_s=1e-3, method="exact")
     assert m.peak_control_force_n[9, 0] == pytest.approx(np.abs(sim.control_force_n).max(), rel=1e-7)
     assert "peak force" in lab.explore.map_md.content
-    # the best placement, applied, gives that worst decay rate
+    # the ranked first placement (the core's ranking, for the load case's release), applied
+    ranked = rank_placements(placement_map(snap.modes, core.Rayleigh(), 0, 5.0, scenario=core.Scenario(element=9)),
+                             snap.modes, core.Rayleigh())
     best = lab.explore.best.value
+    first = ranked[0]
+    assert best == f"1 · r = {first.sensor + 1}, q = {first.actuator + 1}"
+    assert f"1. **r = {first.sensor + 1}, q = {first.actuator + 1}**" in lab.explore.ranking_md.content
+    assert len(lab.explore.best.options) == len(ranked) == 8
     click(lab.explore.use_best)
     drain(lab)
     p = lab.snapshot.params
-    assert best.startswith(f"r = {p.sensor + 1}, q = {p.actuator + 1}:")
-    assert lab.snapshot.loop.spectral_abscissa == pytest.approx(ref.spectral_abscissa[p.sensor, p.actuator], rel=1e-7)
-    assert lab.snapshot.loop.spectral_abscissa == pytest.approx(ref.spectral_abscissa[ref.feasible].min(), rel=1e-7)
+    assert (p.sensor, p.actuator) == (first.sensor, first.actuator)
+    assert lab.snapshot.loop.stable and lab.snapshot.loop.sigma_closed[0] >= 5.0
+    assert -lab.snapshot.loop.spectral_abscissa == pytest.approx(first.worst_decay_per_s, rel=1e-7)
 
 
 def test_stability_region_pick_and_simulate(lab):
@@ -75,11 +82,12 @@ def test_stability_region_pick_and_simulate(lab):
 def test_fidelity_plot_is_the_core_curves(lab):
     click(lab.explore.fidelity_button)
     drain(lab)
-    n, *series = lab.explore.fidelity_plot.data
+    lines = [t for t in lab.explore.fidelity_chart.figure.data if t.x != (None,)]
+    n = np.array(lines[0].x)
     ref = fidelity_curves(core.Beam(), [int(x) for x in n], modes=3)
-    np.testing.assert_allclose(series[0], ref.ratio["paper"][:, 0])
-    np.testing.assert_allclose(series[3], ref.ratio["consistent"][:, 0])
-    assert abs(series[3][-1] - 1) < 1.1 / n[-1]  # Euler–Bernoulli reached like 1/N
+    np.testing.assert_allclose(lines[0].y, ref.ratio["paper"][:, 0])
+    np.testing.assert_allclose(lines[3].y, ref.ratio["consistent"][:, 0])
+    assert abs(lines[3].y[-1] - 1) < 1.1 / n[-1]  # Euler–Bernoulli reached like 1/N
 
 
 def test_export_and_load_round_trip(lab):
@@ -108,30 +116,6 @@ def test_export_and_load_round_trip(lab):
     lab.explore.upload = SimpleNamespace(value=SimpleNamespace(content=b'{"format": "x"}'))
     lab.explore._guard(lab.explore._load)
     assert "Not done" in lab.explore.io_md.content and lab.snapshot.params.n == 5
-
-
-def test_pole_map_marks_every_pole_in_its_place():
-    """Each marker sits where its pole maps: check the pixel at the paper design's unstable mode 2."""
-    from app.polemap import BOTTOM, H, LEFT, RIGHT, TOP, W, pole_map
-
-    modes = core.modal_analysis(core.build_model(n=5))
-    cl = core.closed_loop(modes, core.Rayleigh(), 4, 0, 66.8, 20.7)
-    img = pole_map(cl.open_loop_mode_poles, cl.damped.mode_poles, cl.undamped.mode_poles, None)
-    assert img.shape == (H, W, 3) and img.dtype == np.uint8
-    unstable = cl.damped.mode_poles[1]
-    assert unstable.real > 0
-    # the shaded right half-plane holds a blue (closed-loop) marker: mode 2 grows
-    blue = (img[..., 2] > 150) & (img[..., 0] < 80)
-    pink = (img[..., 0] > 240) & (img[..., 1] > 215) & (img[..., 1] < 240)
-    cols = np.nonzero(pink.any(axis=0))[0]
-    x0 = cols.min()
-    assert blue[TOP:H - BOTTOM, x0:W - RIGHT].sum() > 10
-    stable_cl = core.closed_loop(modes, core.Rayleigh(), 4, 4, 0.0, 5.0)
-    img2 = pole_map(stable_cl.open_loop_mode_poles, stable_cl.damped.mode_poles, stable_cl.damped.mode_poles, None)
-    blue2 = (img2[..., 2] > 150) & (img2[..., 0] < 80)
-    pink2 = (img2[..., 0] > 240) & (img2[..., 1] > 215) & (img2[..., 1] < 240)
-    x2 = np.nonzero(pink2.any(axis=0))[0].min()
-    assert blue2[TOP:H - BOTTOM, x2:W - RIGHT].sum() == 0 and blue2[TOP:H - BOTTOM, LEFT:x2].sum() > 10
 
 
 def test_placement_map_refuses_large_n_in_words(lab):

@@ -1,0 +1,447 @@
+"""Plotly figures built from core results (pure functions, no viser), and the GUI handles for them.
+
+Every number goes to the browser as a finite float or null. Wide ranges use a log-like axis
+x ↦ sign(x)·log10(1 + |x|/c) whose tick labels are the real values. Element and mode
+numbers are the paper's, 1-based (beamavc_core.numbering).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import plotly.graph_objects as go
+
+from beamavc_core.numbering import to_paper
+
+FONT_PX = 15
+TICK_PX = 14
+PAPER_GAINS = (66.8, 20.7)  # the paper's F [N/m], T [N s/m]
+UNSTABLE_FILL = "rgba(214, 39, 40, 0.10)"
+SERIES = {  # name: (colour, marker symbol, filled)
+    "open loop": ("#7f7f7f", "circle-open", False),
+    "closed loop": ("#1f77b4", "circle", True),
+    "no damping": ("#ff7f0e", "x-thin-open", False),
+    "target μ": ("#000000", "cross-thin-open", False),
+}
+LONG_NAMES = {"no damping": "closed loop without the Rayleigh damping"}
+MODE_COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd")
+MAP_VIEWS = {  # map field: (colour bar title, scale kind)
+    "spectral_abscissa": ("worst decay −max Re s (1/s)", "diverging"),
+    "F": ("|F| (N/m)", "log"),
+    "T": ("|T| (N s/m)", "log"),
+    "residue": ("residue v_rd·v_qd (1/kg)", "diverging"),
+    "peak_control_force_n": ("peak |u| (N)", "log"),
+}
+_DIVERGING = ("#b2182b", "#f7f7f7", "#2166ac")  # unstable (growing) · 0 · stable (decaying)
+
+
+def config(name: str) -> dict:
+    """Plotly config: the modebar always shown, its camera button saves `name`.png at 3×."""
+    return {"displayModeBar": True, "displaylogo": False, "responsive": True,
+            "modeBarButtons": [["toImage", "resetScale2d"]],
+            "toImageButtonOptions": {"format": "png", "filename": f"beamavc-{name}", "scale": 3}}
+
+
+def fmt(x, digits: int = 4) -> str:
+    """A number for a label: a real minus sign, never 'nan'."""
+    if x is None or not math.isfinite(x):
+        return "—"
+    return f"{x:.{digits}g}".replace("-", "−")
+
+
+def clean(a, digits: int | None = None) -> list:
+    """Floats (nested lists) with NaN/inf → None, so no NaN or inf reaches the browser;
+    `digits` significant digits keep a large figure's JSON small."""
+    a = np.asarray(a, dtype=float)
+    ok = np.isfinite(a)
+    out = a.astype(object)
+    if digits is not None:
+        out[ok] = [float(f"{x:.{digits}g}") for x in a[ok]]
+    out[~ok] = None
+    return out.tolist()
+
+
+@dataclass(frozen=True)
+class LogAxis:
+    """u = sign(x)·log10(1 + |x|/c) (symmetric) or log10(x) (positive only, c unused)."""
+
+    c: float = 1.0
+    symmetric: bool = True
+
+    def forward(self, x):
+        x = np.asarray(x, dtype=float)
+        if self.symmetric:
+            return np.sign(x) * np.log10(1.0 + np.abs(x) / self.c)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(x > 0, np.log10(np.where(x > 0, x, 1.0)), np.nan)
+
+    def inverse(self, u):
+        u = np.asarray(u, dtype=float)
+        if self.symmetric:
+            return np.sign(u) * self.c * (10.0 ** np.abs(u) - 1.0)
+        return 10.0 ** u
+
+    def ticks(self, lo: float, hi: float, most: int = 7, ends: bool = False) -> dict:
+        """tickvals (axis units) and ticktext (real values) at 1, 10, 100, … inside [lo, hi]."""
+        if not (math.isfinite(lo) and math.isfinite(hi)) or hi <= lo:
+            lo, hi = -1.0, 1.0
+        values = []
+        if self.symmetric:
+            top = max(abs(self.inverse(lo)), abs(self.inverse(hi)), self.c)
+            decades = 10.0 ** np.arange(math.floor(math.log10(self.c)), math.ceil(math.log10(top)) + 1)
+            values = sorted({0.0, *decades, *(-decades)})
+        else:
+            values = list(10.0 ** np.arange(math.floor(lo), math.ceil(hi) + 1))
+        if ends:  # the extremes too, to two digits, inside the range
+            values += [float(f"{x:.2g}") for x in self.inverse([lo, hi]) if x != 0]
+            values = sorted(set(values))
+        values = [x for x in values if lo - 1e-9 <= float(self.forward(x)) <= hi + 1e-9]
+        values = _spaced(values, self.forward, (hi - lo) / most)
+        return {"tickmode": "array", "tickvals": [float(self.forward(x)) for x in values],
+                "ticktext": [_tick_text(x) for x in values]}
+
+
+def _spaced(values: list[float], forward, gap: float) -> list[float]:
+    """Ticks at least `gap` apart on the axis, chosen outwards from the one nearest 0."""
+    if not values:
+        return values
+    pos = [float(forward(x)) for x in values]
+    start = min(range(len(values)), key=lambda i: abs(pos[i]))
+    keep = [start]
+    for step in (1, -1):
+        last = pos[start]
+        i = start + step
+        while 0 <= i < len(values):
+            if abs(pos[i] - last) >= gap * 0.999:
+                keep.append(i)
+                last = pos[i]
+            i += step
+    return [values[i] for i in sorted(keep)]
+
+
+def _tick_text(x: float) -> str:
+    """A tick's real value: 0.01 … 10000 as decimals, beyond as m×10ᵏ (a real minus sign)."""
+    if x == 0:
+        return "0"
+    sign = "−" if x < 0 else ""
+    a = abs(x)
+    if 1e-3 <= a < 1e5:
+        return sign + f"{a:.6g}"
+    k = math.floor(math.log10(a) + 1e-9)
+    m = float(f"{a / 10 ** k:.2g}")
+    return f"{sign}{'' if m == 1 else f'{m:g}×'}10{_superscript(k)}"
+
+
+def _superscript(k: int) -> str:
+    return str(k).translate(str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹"))
+
+
+def _layout(title: str, x_title: str, y_title: str, **extra) -> dict:
+    axis = {"automargin": True, "showline": True, "linecolor": "#444", "mirror": True,
+            "gridcolor": "#e5e5e5", "zeroline": False, "tickfont": {"size": TICK_PX},
+            "ticks": "outside", "tickangle": 0}
+    layout = {
+        "template": "plotly_white", "font": {"size": FONT_PX, "family": "Arial, sans-serif", "color": "#222"},
+        "title": {"text": title, "font": {"size": FONT_PX + 1}, "x": 0.02, "xanchor": "left", "xref": "container",
+                  "y": 0.99, "yanchor": "top", "yref": "container"},
+        "margin": {"l": 10, "r": 12, "t": 34, "b": 10, "pad": 0}, "hoverlabel": {"font": {"size": FONT_PX}},
+        "modebar": {"bgcolor": "rgba(255,255,255,0.8)"},
+        "xaxis": {**axis, "title": {"text": x_title, "standoff": 6}},
+        "yaxis": {**axis, "title": {"text": y_title, "standoff": 6}},
+        "legend": {"orientation": "h", "x": 0, "xanchor": "left", "y": 1.0, "yanchor": "bottom",
+                   "font": {"size": TICK_PX}, "entrywidth": 0.5, "entrywidthmode": "fraction",
+                   "itemwidth": 30},
+    }
+    layout.update(extra)
+    return layout
+
+
+def _range(u: np.ndarray, pad: float = 0.06, include=()) -> tuple[float, float]:
+    u = np.concatenate([np.asarray(u, dtype=float).ravel(), np.asarray(include, dtype=float)])
+    u = u[np.isfinite(u)]
+    if not u.size:
+        return -1.0, 1.0
+    lo, hi = float(u.min()), float(u.max())
+    span = max(hi - lo, 1e-9)
+    return lo - pad * span, hi + pad * span
+
+
+# -- pole map ------------------------------------------------------------------
+def pole_map(open_loop, closed, undamped, target: complex | None) -> go.Figure:
+    """The poles of each set (index = mode, 0-based) in the upper half-plane, unstable half shaded.
+
+    Re s and Im s on log-like axes (c = 1/s); hover gives the mode, s and the frequency.
+    """
+    re_axis, im_axis = LogAxis(1.0), LogAxis(1.0)
+    sets = {"open loop": open_loop, "closed loop": closed, "no damping": undamped,
+            "target μ": [] if target is None else [target]}
+    traces, all_x, all_y = [], [], []
+    for name, poles in sets.items():
+        p = np.asarray(poles, dtype=complex).ravel()
+        keep = np.isfinite(p)
+        idx = np.nonzero(keep)[0]
+        p = p[keep]
+        x, y = re_axis.forward(p.real), im_axis.forward(np.abs(p.imag))
+        all_x.append(x)
+        all_y.append(y)
+        colour, symbol, filled = SERIES[name]
+        label = [name if name == "target μ" else f"mode {to_paper(k)}" for k in idx]
+        text = [f"{label[i]}<br>s = {fmt(s.real)} + {fmt(abs(s.imag))} i (1/s)"
+                f"<br>{fmt(abs(s.imag) / (2 * math.pi))} Hz" for i, s in enumerate(p)]
+        traces.append(go.Scatter(
+            x=clean(x), y=clean(y), mode="markers", name=name, text=text,
+            hovertemplate="%{text}<extra>" + LONG_NAMES.get(name, name) + "</extra>",
+            marker={"symbol": symbol, "size": 13 if name == "target μ" else 11, "color": colour,
+                    "line": {"width": 2.5, "color": colour}, "opacity": 1.0 if filled else 0.95}))
+    x_lo, x_hi = _range(np.concatenate(all_x), include=(-0.5, 0.5))
+    y_lo, y_hi = _range(np.concatenate(all_y), include=(0.0,))
+    layout = _layout("Poles (upper half-plane)", "Re s (1/s)", "Im s (rad/s)")
+    layout["xaxis"].update(range=[x_lo, x_hi], **re_axis.ticks(x_lo, x_hi, most=7))
+    layout["yaxis"].update(range=[y_lo, y_hi], **im_axis.ticks(y_lo, y_hi, most=6))
+    layout["shapes"] = [{"type": "rect", "xref": "x", "yref": "paper", "x0": 0, "x1": x_hi, "y0": 0, "y1": 1,
+                         "fillcolor": UNSTABLE_FILL, "line": {"width": 0}, "layer": "below"},
+                        {"type": "line", "xref": "x", "yref": "paper", "x0": 0, "x1": 0, "y0": 0, "y1": 1,
+                         "line": {"color": "#d62728", "width": 1.5}}]
+    layout["annotations"] = [{"text": "unstable", "xref": "x", "yref": "paper", "x": x_hi, "y": 1,
+                              "xanchor": "right", "yanchor": "top", "showarrow": False,
+                              "font": {"color": "#b2182b", "size": TICK_PX}}]
+    return go.Figure(data=traces, layout=layout)
+
+
+# -- per-mode decay ------------------------------------------------------------
+def decay(sigma_open, sigma_closed, sigma_undamped, target_sigma: float | None = None) -> go.Figure:
+    """σ = −Re s per mode (1/s) for each set on a log-like axis; below 0 the mode grows."""
+    axis = LogAxis(1.0)
+    series = {"open loop": sigma_open, "closed loop": sigma_closed, "no damping": sigma_undamped}
+    traces, all_u = [], []
+    for name, sigma in series.items():
+        if sigma is None:
+            continue
+        s = np.asarray(sigma, dtype=float)
+        u = axis.forward(s)
+        all_u.append(u)
+        colour, symbol, _ = SERIES[name]
+        traces.append(go.Scatter(
+            x=[to_paper(k) for k in range(s.size)], y=clean(u), customdata=clean(s), name=name,
+            mode="markers+lines" if s.size <= 40 else "lines", line={"color": colour, "width": 1},
+            marker={"symbol": symbol, "size": 10, "color": colour, "line": {"width": 2, "color": colour}},
+            hovertemplate="mode %{x}<br>σ = %{customdata:.4g} 1/s<extra>" + LONG_NAMES.get(name, name) + "</extra>"))
+    n = max((len(t.x) for t in traces), default=1)  # before the target line joins
+    lo, hi = _range(np.concatenate(all_u) if all_u else np.zeros(1), include=(-0.3, 0.3))
+    layout = _layout("Decay rate per mode", "mode number", "σ = −Re s (1/s)")
+    layout["yaxis"].update(range=[lo, hi], **axis.ticks(lo, hi, most=8))
+    layout["xaxis"].update(range=[0.4, n + 0.6], dtick=1 if n <= 12 else None)
+    layout["shapes"] = [{"type": "rect", "xref": "paper", "yref": "y", "x0": 0, "x1": 1, "y0": lo, "y1": 0,
+                         "fillcolor": UNSTABLE_FILL, "line": {"width": 0}, "layer": "below"},
+                        {"type": "line", "xref": "paper", "yref": "y", "x0": 0, "x1": 1, "y0": 0, "y1": 0,
+                         "line": {"color": "#d62728", "width": 1.5}}]
+    annotations = []
+    if lo < 0:
+        annotations.append({"text": "growing", "xref": "paper", "yref": "y", "x": 1, "y": lo, "xanchor": "right",
+                            "yanchor": "bottom", "showarrow": False, "font": {"color": "#b2182b", "size": TICK_PX}})
+    if target_sigma is not None and math.isfinite(target_sigma):
+        u = float(axis.forward(target_sigma))
+        traces.append(go.Scatter(x=[0.4, n + 0.6], y=[u, u], mode="lines", name=f"target σ = {fmt(target_sigma)}",
+                                 line={"color": "#000", "width": 1.5, "dash": "dash"}, hoverinfo="skip"))
+    layout["annotations"] = annotations
+    return go.Figure(data=traces, layout=layout)
+
+
+# -- colour scales -------------------------------------------------------------
+def _colour(values: np.ndarray, valid: np.ndarray, kind: str) -> tuple[np.ndarray, LogAxis, dict]:
+    """(z in axis units, the axis, heatmap colour arguments with a colour bar in real values)."""
+    v = np.where(valid, np.asarray(values, dtype=float), np.nan)
+    finite = v[np.isfinite(v)]
+    if kind == "log":
+        axis = LogAxis(symmetric=False)
+        z = axis.forward(np.abs(v))
+        zs = z[np.isfinite(z)]
+        lo, hi = (float(zs.min()), float(zs.max())) if zs.size else (0.0, 1.0)
+        if hi - lo < 1e-9:
+            lo, hi = lo - 0.5, hi + 0.5
+        return z, axis, {"colorscale": "Viridis", "zmin": lo, "zmax": hi, "ticks": axis.ticks(lo, hi, most=5, ends=True)}
+    scale = float(np.median(np.abs(finite))) if finite.size else 1.0
+    axis = LogAxis(c=max(scale, 1e-12) / 10.0)
+    z = axis.forward(v)
+    zs = z[np.isfinite(z)]
+    lo, hi = min(float(zs.min(initial=0.0)), 0.0), max(float(zs.max(initial=0.0)), 0.0)
+    if hi - lo < 1e-12:
+        lo, hi = -1.0, 1.0
+    if lo >= 0:  # all decaying: white at 0 to blue
+        stops = [[0, _DIVERGING[1]], [1, _DIVERGING[2]]]
+    elif hi <= 0:
+        stops = [[0, _DIVERGING[0]], [1, _DIVERGING[1]]]
+    else:  # each side to its own extreme: a thin unstable band stays red
+        mid = -lo / (hi - lo)
+        stops = [[0, _DIVERGING[0]], [mid, _DIVERGING[1]], [1, _DIVERGING[2]]]
+    return z, axis, {"colorscale": stops, "zmin": lo, "zmax": hi, "ticks": axis.ticks(lo, hi, most=6, ends=True)}
+
+
+def _heatmap(z, axis_info: dict, title: str, **kw) -> go.Heatmap:
+    ticks = axis_info.pop("ticks")
+    return go.Heatmap(z=clean(z), **axis_info, hoverongaps=False,
+                      colorbar={"title": {"text": title, "side": "top", "font": {"size": TICK_PX}},
+                                "orientation": "h", "y": -0.3, "yanchor": "top", "x": 0.5, "xanchor": "center",
+                                "tickfont": {"size": TICK_PX}, "thickness": 14, "len": 1.0,
+                                "outlinewidth": 1, **ticks}, **kw)
+
+
+def _frame(x: float, y: float, half_x: float, half_y: float) -> list[dict]:
+    """A cell framed white inside black: visible on any colour."""
+    return [{"type": "rect", "x0": x - half_x, "x1": x + half_x, "y0": y - half_y, "y1": y + half_y,
+             "line": {"color": colour, "width": width}, "layer": "above"}
+            for colour, width in (("#000", 5), ("#fff", 2))]
+
+
+# -- placement map -------------------------------------------------------------
+def placement_map(pmap, field: str, current: tuple[int, int] | None = None,
+                  best: tuple[int, int] | None = None) -> go.Figure:
+    """One field of a core PlacementMap over (actuator q → x, sensor r → y, 1 at the top).
+
+    Cells without a design are empty (residue is shown everywhere). current: the framed
+    (r, q), best: the starred (r, q) (0-based both).
+    """
+    title, kind = MAP_VIEWS[field]
+    values = getattr(pmap, field)
+    n = pmap.F.shape[0]
+    valid = np.ones((n, n), bool) if field == "residue" else pmap.feasible.copy()
+    shown = -np.asarray(pmap.spectral_abscissa) if field == "spectral_abscissa" else np.asarray(values)
+    z, _, colour = _colour(shown, valid, kind)
+    peak = pmap.peak_control_force_n
+    parts = [pmap.F, pmap.T, -pmap.spectral_abscissa, pmap.residue] + ([] if peak is None else [peak])
+    custom = np.stack([np.where(pmap.feasible | (i == 3), p, np.nan) for i, p in enumerate(parts)], axis=-1)
+    hover = ("sensor r = %{y}, actuator q = %{x}<br>F = %{customdata[0]:.4g} N/m"
+             "<br>T = %{customdata[1]:.4g} N s/m<br>worst decay %{customdata[2]:.4g} 1/s"
+             "<br>residue %{customdata[3]:.3g} 1/kg")
+    if peak is not None:
+        hover += "<br>peak force %{customdata[4]:.4g} N"
+    numbers = list(range(1, n + 1))
+    traces = [_heatmap(z, colour, title, x=numbers, y=numbers, customdata=clean(custom, 6),
+                       hovertemplate=hover + "<extra></extra>", xgap=1 if n <= 30 else 0,
+                       ygap=1 if n <= 30 else 0)]
+    if best is not None:
+        traces.append(go.Scatter(x=[to_paper(best[1])], y=[to_paper(best[0])], mode="markers", name="ranked first",
+                                 marker={"symbol": "star", "size": 16, "color": "#ffd700",
+                                         "line": {"color": "#000", "width": 1.5}},
+                                 hovertemplate="ranked first: r = %{y}, q = %{x}<extra></extra>"))
+    layout = _layout(f"Placement map, mode {to_paper(pmap.mode)}", "actuator q (1 = clamp)",
+                     "sensor r (1 = clamp)", showlegend=best is not None)
+    layout["legend"].update(x=1, xanchor="right", entrywidth=0, entrywidthmode="pixels")
+    tick = {"dtick": 1} if n <= 12 else {}
+    layout["xaxis"].update(range=[0.5, n + 0.5], showgrid=False, constrain="domain", **tick)
+    layout["yaxis"].update(range=[n + 0.5, 0.5], showgrid=False, scaleanchor="x", constrain="domain", **tick)
+    if current is not None and max(current) < n:
+        layout["shapes"] = _frame(to_paper(current[1]), to_paper(current[0]), 0.5, 0.5)
+    return go.Figure(data=traces, layout=layout)
+
+
+# -- stability region ----------------------------------------------------------
+def stability_region(reg, design: tuple[float, float] | None, pick: tuple[float, float] | None) -> go.Figure:
+    """Worst decay −max Re s over (F → x, T → y), the target-met region outlined, the design,
+    the paper's gains and the pick as markers."""
+    fv, tv = np.asarray(reg.F_values), np.asarray(reg.T_values)
+    z, _, colour = _colour(-np.asarray(reg.spectral_abscissa).T, np.ones((tv.size, fv.size), bool), "diverging")
+    hover = "F = %{x:.4g} N/m<br>T = %{y:.4g} N s/m<br>worst decay %{customdata[0]:.4g} 1/s"
+    custom = [-np.asarray(reg.spectral_abscissa).T]
+    if reg.mode_decay_per_s is not None:
+        hover += f"<br>mode {to_paper(reg.mode)} decay " + "%{customdata[1]:.4g} 1/s"
+        custom.append(np.asarray(reg.mode_decay_per_s).T)
+    traces = [_heatmap(z, colour, "worst decay −max Re s (1/s)", x=clean(fv), y=clean(tv),
+                       customdata=clean(np.stack(custom, axis=-1)), hovertemplate=hover + "<extra></extra>")]
+    if reg.meets_target is not None and (reg.meets_target & reg.stable).any():
+        met = (reg.meets_target & reg.stable).T.astype(float)
+        traces.append(go.Contour(x=clean(fv), y=clean(tv), z=clean(met), showscale=False, name="target met (inside)",
+                                 showlegend=True, hoverinfo="skip", contours={"start": 0.5, "end": 0.5, "size": 1,
+                                                                              "coloring": "none"},
+                                 line={"color": "#1a9850", "width": 3}))
+    points = [("design", design, "square", "#000000", 13), ("paper's gains", PAPER_GAINS, "diamond", "#ff7f0e", 14),
+              ("your pick", pick, "x", "#e7298a", 16)]
+    for name, at, symbol, colour_, size in points:
+        if at is None or not (fv[0] <= at[0] <= fv[-1] and tv[0] <= at[1] <= tv[-1]):
+            continue
+        traces.append(go.Scatter(x=[at[0]], y=[at[1]], mode="markers", name=name,
+                                 marker={"symbol": symbol, "size": size, "color": colour_,
+                                         "line": {"color": "#fff", "width": 2}},
+                                 hovertemplate=name + ": F = %{x:.4g} N/m, T = %{y:.4g} N s/m<extra></extra>"))
+    layout = _layout(f"Stability region, r = {to_paper(reg.sensor)}, q = {to_paper(reg.actuator)}",
+                     "F (N/m)", "T (N s/m)")
+    layout["xaxis"].update(range=[float(fv[0]), float(fv[-1])], showgrid=False)
+    layout["yaxis"].update(range=[float(tv[0]), float(tv[-1])], showgrid=False)
+    return go.Figure(data=traces, layout=layout)
+
+
+# -- model fidelity ------------------------------------------------------------
+STIFFNESS_LABELS = {"paper": ("paper 3EI/ΔL", "dash"), "consistent": ("consistent EI/ΔL", "solid")}
+
+
+def fidelity(curves) -> go.Figure:
+    """f_n(N) / f_EB,n against N (log axis), one line per joint stiffness and mode."""
+    n = np.asarray(curves.n_values, dtype=float)
+    traces = []
+    for kind, ratio in curves.ratio.items():
+        label, dash = STIFFNESS_LABELS.get(kind, (kind, "dot"))
+        for k in range(ratio.shape[1]):
+            traces.append(go.Scatter(
+                x=clean(n), y=clean(ratio[:, k]), mode="lines", name=f"mode {to_paper(k)}", legendgroup=f"mode {k}",
+                showlegend=kind == "consistent",
+                line={"color": MODE_COLOURS[k % len(MODE_COLOURS)], "width": 2.5, "dash": dash},
+                hovertemplate=f"{label}, mode {to_paper(k)}" + "<br>N = %{x}<br>f/f_EB = %{y:.4f}<extra></extra>"))
+    layout = _layout("Frequencies against Euler–Bernoulli", "N elements (log scale)", "f_n(N) / f_n,EB")
+    ticks = [x for x in (1, 2, 3, 5, 10, 20, 50, 100, 200) if n.min() <= x <= n.max()]
+    layout["xaxis"].update(type="log", tickmode="array", tickvals=ticks, ticktext=[str(x) for x in ticks])
+    for kind, (label, dash) in STIFFNESS_LABELS.items():  # the line styles' key
+        traces.append(go.Scatter(x=[None], y=[None], mode="lines", name=label, line={"color": "#333", "dash": dash,
+                                                                                     "width": 2.5}))
+    layout["legend"].update(entrywidth=0.5, traceorder="normal")
+    layout["shapes"] = [{"type": "line", "xref": "paper", "yref": "y", "x0": 0, "x1": 1, "y0": y, "y1": y,
+                         "line": {"color": "#555", "width": 1, "dash": "dot"}} for y in (1.0, math.sqrt(3.0))]
+    layout["annotations"] = [{"text": text, "xref": "paper", "yref": "y", "x": 1, "y": y, "xanchor": "right",
+                              "yanchor": "bottom", "showarrow": False, "font": {"size": TICK_PX}}
+                             for text, y in (("1", 1.0), ("√3", math.sqrt(3.0)))]
+    return go.Figure(data=traces, layout=layout)
+
+
+def empty(title: str, message: str) -> go.Figure:
+    """A placeholder figure with a message (before anything is computed)."""
+    layout = _layout(title, "", "")
+    layout["xaxis"].update(visible=False)
+    layout["yaxis"].update(visible=False)
+    layout["annotations"] = [{"text": message, "x": 0.5, "y": 0.5, "xref": "paper", "yref": "paper",
+                              "showarrow": False, "font": {"size": FONT_PX}}]
+    return go.Figure(layout=layout)
+
+
+# -- GUI handles (the only viser calls) ----------------------------------------
+ASPECT = {"pole-map": 1.05, "decay": 0.95, "placement-map": 1.15, "stability-region": 1.05, "fidelity": 1.2}
+
+
+def add(gui, name: str, figure: go.Figure | None = None, *, visible: bool = True):
+    """A Plotly chart in the panel; viser's aspect is height / width; the modebar saves name.png."""
+    figure = empty("", "computing…") if figure is None else figure
+    return gui.add_plotly(figure, config=config(name), aspect=ASPECT.get(name, 1.0), visible=visible)
+
+
+def add_pole_map(gui):
+    return add(gui, "pole-map")
+
+
+def add_decay_plot(gui):
+    return add(gui, "decay")
+
+
+def show_loop(pole_handle, decay_handle, snap) -> None:
+    """Both loop charts from one laboratory snapshot (app.compute.Snapshot)."""
+    cl, design = snap.loop, snap.design
+    target = design.target if design is not None else None
+    if cl is None:
+        from beamavc_core.closed_loop import open_loop_poles
+
+        p = open_loop_poles(snap.modes, snap.damping)
+        pole_handle.figure = pole_map(p, [], [], None)
+        decay_handle.figure = decay(-p.real, None, None)
+        return
+    pole_handle.figure = pole_map(cl.open_loop_mode_poles, cl.damped.mode_poles, cl.undamped.mode_poles, target)
+    decay_handle.figure = decay(cl.sigma_open, cl.sigma_closed, cl.sigma_closed_undamped,
+                                None if design is None else design.sigma_per_s)
