@@ -147,11 +147,11 @@ def _layout(title: str, x_title: str, y_title: str, **extra) -> dict:
         "title": {"text": title, "font": {"size": FONT_PX + 1}, "x": 0.02, "xanchor": "left", "xref": "container",
                   "y": 0.99, "yanchor": "top", "yref": "container"},
         "margin": {"l": 10, "r": 12, "t": 34, "b": 10, "pad": 0}, "hoverlabel": {"font": {"size": FONT_PX}},
-        "modebar": {"bgcolor": "rgba(255,255,255,0.8)"},
+        "modebar": {"bgcolor": "rgba(255,255,255,0.8)", "color": "#555", "activecolor": "#1f77b4"},
         "xaxis": {**axis, "title": {"text": x_title, "standoff": 6}},
         "yaxis": {**axis, "title": {"text": y_title, "standoff": 6}},
         "legend": {"orientation": "h", "x": 0, "xanchor": "left", "y": 1.0, "yanchor": "bottom",
-                   "font": {"size": TICK_PX}, "entrywidth": 0.5, "entrywidthmode": "fraction",
+                   "font": {"size": TICK_PX}, "entrywidth": 0.42, "entrywidthmode": "fraction",
                    "itemwidth": 30},
     }
     layout.update(extra)
@@ -284,7 +284,7 @@ def _heatmap(z, axis_info: dict, title: str, **kw) -> go.Heatmap:
     return go.Heatmap(z=clean(z), **axis_info, hoverongaps=False,
                       colorbar={"title": {"text": title, "side": "top", "font": {"size": TICK_PX}},
                                 "orientation": "h", "y": -0.3, "yanchor": "top", "x": 0.5, "xanchor": "center",
-                                "tickfont": {"size": TICK_PX}, "thickness": 14, "len": 1.0,
+                                "tickfont": {"size": TICK_PX}, "thickness": 14, "len": 0.85,
                                 "outlinewidth": 1, **ticks}, **kw)
 
 
@@ -327,8 +327,7 @@ def placement_map(pmap, field: str, current: tuple[int, int] | None = None,
                                          "line": {"color": "#000", "width": 1.5}},
                                  hovertemplate="ranked first: r = %{y}, q = %{x}<extra></extra>"))
     layout = _layout(f"Placement map, mode {to_paper(pmap.mode)}", "actuator q (1 = clamp)",
-                     "sensor r (1 = clamp)", showlegend=best is not None)
-    layout["legend"].update(x=1, xanchor="right", entrywidth=0, entrywidthmode="pixels")
+                     "sensor r (1 = clamp)", showlegend=False)
     tick = {"dtick": 1} if n <= 12 else {}
     layout["xaxis"].update(range=[0.5, n + 0.5], showgrid=False, constrain="domain", **tick)
     layout["yaxis"].update(range=[n + 0.5, 0.5], showgrid=False, scaleanchor="x", constrain="domain", **tick)
@@ -388,13 +387,13 @@ def fidelity(curves) -> go.Figure:
                 showlegend=kind == "consistent",
                 line={"color": MODE_COLOURS[k % len(MODE_COLOURS)], "width": 2.5, "dash": dash},
                 hovertemplate=f"{label}, mode {to_paper(k)}" + "<br>N = %{x}<br>f/f_EB = %{y:.4f}<extra></extra>"))
-    layout = _layout("Frequencies against Euler–Bernoulli", "N elements (log scale)", "f_n(N) / f_n,EB")
+    layout = _layout("Frequency / Euler–Bernoulli", "N elements (log scale)", "f_n(N) / f_n,EB")
     ticks = [x for x in (1, 2, 3, 5, 10, 20, 50, 100, 200) if n.min() <= x <= n.max()]
     layout["xaxis"].update(type="log", tickmode="array", tickvals=ticks, ticktext=[str(x) for x in ticks])
     for kind, (label, dash) in STIFFNESS_LABELS.items():  # the line styles' key
         traces.append(go.Scatter(x=[None], y=[None], mode="lines", name=label, line={"color": "#333", "dash": dash,
                                                                                      "width": 2.5}))
-    layout["legend"].update(entrywidth=0.5, traceorder="normal")
+    layout["legend"].update(traceorder="normal")
     layout["shapes"] = [{"type": "line", "xref": "paper", "yref": "y", "x0": 0, "x1": 1, "y0": y, "y1": y,
                          "line": {"color": "#555", "width": 1, "dash": "dot"}} for y in (1.0, math.sqrt(3.0))]
     layout["annotations"] = [{"text": text, "xref": "paper", "yref": "y", "x": 1, "y": y, "xanchor": "right",

@@ -158,18 +158,19 @@ class Explore:
         lines = [f"**Best placements** — ranked by (1) mode {gui_number(m.mode)} decays at least at "
                  f"σ = {plots.fmt(m.sigma_per_s)} 1/s with every mode stable, (2) the least peak control "
                  f"force |u| over {PEAK_HORIZON_S:g} s after a {self.load_text}, (3) the largest decay rate "
-                 f"of the second-slowest mode; compared at {RANK_DIGITS} significant digits."]
+                 f"σ₂ of the second-slowest mode; compared at {RANK_DIGITS} significant digits. Every "
+                 f"entry here meets the target unless it says so."]
         for i, e in enumerate(self.ranked):
             ties = ""
             if e.ties:
                 pairs = ", ".join(f"({gui_number(r)}, {gui_number(q)})" for r, q in e.ties[:4])
                 more = f" and {len(e.ties) - 4} more" if len(e.ties) > 4 else ""
                 ties = f"; ties on every criterion with (r, q) = {pairs}{more}"
-            miss = "" if e.meets_target else " — **misses the target**"
+            miss = "" if e.meets_target else (f" — **misses the target** (mode {gui_number(m.mode)} "
+                                               f"σ = {plots.fmt(e.mode_decay_per_s)} 1/s)")
             lines.append(f"{i + 1}. **r = {gui_number(e.sensor)}, q = {gui_number(e.actuator)}**{miss}: "
-                         f"peak |u| {plots.fmt(e.peak_control_force_n, RANK_DIGITS)} N, second-slowest "
-                         f"σ {plots.fmt(e.second_slowest_decay_per_s, RANK_DIGITS)} 1/s, mode "
-                         f"{gui_number(m.mode)} σ {plots.fmt(e.mode_decay_per_s)} 1/s; F = {plots.fmt(e.F)} N/m, "
+                         f"peak |u| {plots.fmt(e.peak_control_force_n, RANK_DIGITS)} N · σ₂ "
+                         f"{plots.fmt(e.second_slowest_decay_per_s, RANK_DIGITS)} 1/s · F = {plots.fmt(e.F)} N/m, "
                          f"T = {plots.fmt(e.T)} N s/m{ties}")
         return "\n".join(lines)
 

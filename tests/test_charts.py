@@ -226,3 +226,89 @@ def test_log_ticks_read_back_their_values(lo, hi):
         assert lo - 1e-9 <= u <= hi + 1e-9
         assert as_number(text) == pytest.approx(float(axis.inverse(u)), rel=0.03)
     assert re.fullmatch(r"[0-9.×⁰¹²³⁴⁵⁶⁷⁸⁹⁻−]+", "".join(t["ticktext"]))
+
+
+# -- in Chromium ---------------------------------------------------------------
+CHROMIUM = "/usr/bin/chromium"
+TITLES = "Array.from(document.querySelectorAll('.js-plotly-plot .g-xtitle, .js-plotly-plot .g-ytitle'))" \
+         ".map(e => e.textContent)"
+
+
+@pytest.fixture(scope="module")
+def page():
+    """The app in a subprocess and one Chromium page on it at 1600×1000."""
+    import os
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from playwright.sync_api import sync_playwright
+
+    from .conftest import free_port
+
+    if not os.path.exists(CHROMIUM):
+        pytest.skip(f"{CHROMIUM} is not installed")
+    port = free_port()
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.Popen([sys.executable, "-m", "app", "--host", "127.0.0.1", "--port", str(port)], cwd=root,
+                            env=dict(os.environ, OPENBLAS_NUM_THREADS="1"), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        for line in proc.stdout:
+            if "open http" in line or time.monotonic() > deadline:
+                break
+        assert proc.poll() is None, "the app exited"
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=["--headless", "--no-sandbox", "--disable-gpu"])
+            try:
+                pg = browser.new_page(viewport={"width": 1600, "height": 1000}, accept_downloads=True)
+                pg.errors = []
+                pg.on("console", lambda m: pg.errors.append(m.text) if m.type == "error" else None)
+                pg.on("pageerror", lambda e: pg.errors.append(str(e)))
+                pg.goto(f"http://127.0.0.1:{port}")
+                yield pg
+            finally:
+                browser.close()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+        proc.stdout.close()
+
+
+def test_loop_charts_render_with_axis_titles(page):
+    page.wait_for_function(f"{TITLES}.some(t => t.includes('Re s (1/s)'))", timeout=60000)
+    page.wait_for_function(f"{TITLES}.some(t => t.includes('mode number'))", timeout=30000)
+    titles = page.evaluate(TITLES)
+    assert "Im s (rad/s)" in titles and "σ = −Re s (1/s)" in titles
+    legend = page.evaluate("Array.from(document.querySelectorAll('.js-plotly-plot .legendtext'))"
+                           ".map(e => e.textContent)")
+    assert {"open loop", "closed loop", "no damping"} <= set(legend)
+    assert page.errors == []
+
+
+def test_heatmap_hover_names_r_and_q_and_the_png_downloads(page):
+    page.get_by_text("5 · Explore beyond the paper", exact=True).first.click()
+    page.get_by_role("button", name="Compute placement map").click()
+    page.wait_for_function(f"{TITLES}.some(t => t.includes('actuator q'))", timeout=60000)
+    plot = page.locator(".js-plotly-plot", has=page.locator(".colorbar")).first
+    assert "worst decay" in plot.locator(".colorbar").first.text_content()
+    plot.scroll_into_view_if_needed()
+    box = plot.locator(".nsewdrag").first.bounding_box()
+    n, r, q = 10, 3, 4  # the default N; cell r = 3 (row 3 from the top), q = 4
+    x, y = box["x"] + (q - 0.5) / n * box["width"], box["y"] + (r - 0.5) / n * box["height"]
+    text = ""
+    for _ in range(100):  # poll: move until Plotly shows the hover label (bounded)
+        page.mouse.move(x + 1, y)
+        page.mouse.move(x, y)
+        label = page.locator(".hoverlayer .hovertext")
+        if label.count() and "sensor r" in (text := label.first.text_content() or ""):
+            break
+        page.wait_for_timeout(50)
+    assert f"sensor r = {r}, actuator q = {q}" in text and "F = " in text and "peak force" in text, text
+    with page.expect_download(timeout=30000) as info:
+        plot.locator(".modebar-btn[data-title*='PNG' i]").click()
+    assert info.value.suggested_filename == "beamavc-placement-map.png"
+    info.value.delete()
+    assert page.errors == []

@@ -1,5 +1,5 @@
-"""Offline classroom: the dashboard loads and plays with nothing from the internet, and the server
-writes no file at a client's request (headless Chromium via Playwright, the app in a subprocess)."""
+"""Offline classroom: the dashboard loads, draws its Plotly charts and plays with nothing from the
+internet, and the server writes no file at a client's request (headless Chromium via Playwright, the app in a subprocess)."""
 
 from __future__ import annotations
 
@@ -102,6 +102,16 @@ def test_offline_and_no_files_written(browser, app_in):
     page.get_by_text("N elements").first.wait_for(timeout=30000)
     page.get_by_text("F =").first.wait_for(timeout=30000)
 
+    # the Plotly charts (plotly.min.js comes over the websocket) draw with nothing fetched
+    titles = ("Array.from(document.querySelectorAll('.js-plotly-plot .g-xtitle, .js-plotly-plot .g-ytitle'))"
+              ".map(e => e.textContent)")
+    page.wait_for_function(f"{titles}.some(t => t.includes('Re s (1/s)'))", timeout=60000)
+    open_folder(page, "5 · Explore beyond the paper")
+    page.get_by_role("button", name="Compute placement map").click()
+    page.wait_for_function(f"{titles}.some(t => t.includes('actuator q'))", timeout=60000)
+    charts_shown = page.locator(".js-plotly-plot").count()
+    assert charts_shown >= 3 and page.locator(".js-plotly-plot .colorbar").count() >= 1
+
     before = len(frames)
     page.get_by_role("button", name="▶ Play").click()
     page.wait_for_timeout(2000)
@@ -109,7 +119,6 @@ def test_offline_and_no_files_written(browser, app_in):
     page.get_by_role("button", name="❚❚ Pause").click()
 
     # the export buttons stream a file to the browser: nothing may land in the server's cwd
-    open_folder(page, "5 · Explore beyond the paper")
     open_folder(page, "Export and load")
     downloads = []
     for name in ("Download design (JSON)", "Download modes (CSV)", "Download simulation (CSV)"):
@@ -140,4 +149,4 @@ def test_offline_and_no_files_written(browser, app_in):
     assert errors == [], errors
     time.sleep(0.5)
     assert listing(cwd) == [], f"the server wrote into its working directory (downloads {downloads})"
-    print(f"{len(requests)} requests, {len(sockets)} websocket(s), downloads {downloads}")
+    print(f"{len(requests)} requests, {len(sockets)} websocket(s), {charts_shown} Plotly charts, downloads {downloads}")
