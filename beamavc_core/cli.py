@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 
-from ._validate import BeamAVCError
+from ._validate import BeamAVCError, integer
 from .beam import STIFFNESS_CHOICES, Beam
 from .closed_loop import closed_loop
 from .damping import Rayleigh
@@ -17,6 +17,7 @@ from .modal import euler_bernoulli_frequencies_hz, modal_analysis
 from .model import build_model
 from .numbering import from_paper, to_paper
 from .placement import placement_map
+from .ranking import rank_placements
 from .receptance import loop_margins
 from .report import paper_report
 from .scenario import SCENARIO_KINDS, Scenario
@@ -129,15 +130,28 @@ def _write(path: str, text: str) -> None:
 
 def cmd_sweep(args) -> dict:
     modes = _modes(args)
+    count = integer("--rank", args.rank, 0, 10_000)
+    scenario = Scenario() if count else None  # ranked by peak |u| after releasing 9.81 N at the tip
     pm = placement_map(modes, _damping(args), from_paper(args.mode), args.sigma, args.omega,
-                       args.design_on)
+                       args.design_on, scenario=scenario)
     cells = lambda a: [[float(x) if ok else None for x, ok in zip(row, oks)]
                        for row, oks in zip(a, pm.feasible)]
     numbers = [to_paper(i) for i in range(modes.n)]
     return {"n": modes.n, "mode": args.mode, "sigma": pm.sigma_per_s, "omega": pm.omega_rad_s,
             "designed_on": pm.designed_on, "sensor": numbers, "actuator": numbers,
             "F": cells(pm.F), "T": cells(pm.T), "spectral_abscissa": cells(pm.spectral_abscissa),
-            "feasible": pm.feasible.tolist()}
+            "feasible": pm.feasible.tolist(),
+            **({"ranked": _ranked(pm, modes, _damping(args), count)} if count else {})}
+
+
+def _ranked(pm, modes, damping, count: int) -> list[dict]:
+    """rank_placements' entries with the paper's 1-based numbers."""
+    pair = lambda r, q: {"sensor": to_paper(r), "actuator": to_paper(q)}  # noqa: E731
+    return [{**pair(e.sensor, e.actuator), "F": e.F, "T": e.T, "meets_target": e.meets_target,
+             "peak_control_force_n": e.peak_control_force_n, "mode_decay_per_s": e.mode_decay_per_s,
+             "second_slowest_decay_per_s": e.second_slowest_decay_per_s,
+             "worst_decay_per_s": e.worst_decay_per_s, "ties": [pair(r, q) for r, q in e.ties]}
+            for e in rank_placements(pm, modes, damping, limit=count)]
 
 
 def cmd_export_modes(args) -> dict:
@@ -220,6 +234,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sigma", type=float, required=True, help="target decay rate [1/s]")
     p.add_argument("--omega", type=float, default=None, help="target Omega [rad/s], default omega_d")
     p.add_argument("--design-on", choices=("undamped", "damped"), default="undamped")
+    p.add_argument("--rank", type=int, default=0, help="also list the best K placements (target met, least "
+                   "peak |u| over 0.5 s after releasing 9.81 N at the tip, widest second-slowest decay)")
     p = sub.add_parser("export-modes", help="modal CSV: frequencies, nodes, shapes")
     _common(p, model_only=True)
     p.add_argument("--out", required=True, help="CSV file to write")

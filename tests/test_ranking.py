@@ -93,3 +93,24 @@ def test_bad_input_is_named():
         rank_placements(pm, modal_analysis(build_model(n=5)), Rayleigh())
     with pytest.raises(ParameterError, match="forced"):
         rank_placements(pm, modes, Rayleigh(), scenario=Scenario(kind="step"))
+
+
+@pytest.mark.parametrize("n, first, second", [(5, (4, 5), (5, 5)), (10, (8, 10), (9, 10))])
+def test_cli_sweep_ranks_the_paper_case(n, first, second, capsys):
+    """The README's finding (regression values, 1-based; the order itself is proven by the brute
+    force above): the actuator at the tip with the sensor a little inboard needs the least force."""
+    import json
+
+    from beamavc_core.cli import main
+
+    assert main(["sweep", "--n", str(n), "--sigma", "5", "--rank", "3", "--json"]) == 0
+    ranked = json.loads(capsys.readouterr().out)["ranked"]
+    modes = modal_analysis(build_model(n=n))
+    ref = rank_placements(placement_map(modes, Rayleigh(), mode=0, sigma_per_s=5.0, scenario=Scenario()),
+                          modes, Rayleigh(), limit=3)
+    assert [(e["sensor"], e["actuator"]) for e in ranked] == [(e.sensor + 1, e.actuator + 1) for e in ref]
+    assert (ranked[0]["sensor"], ranked[0]["actuator"]) == first
+    assert (ranked[1]["sensor"], ranked[1]["actuator"]) == second
+    assert all(e["meets_target"] and e["ties"] == [] for e in ranked)
+    assert main(["sweep", "--n", "4", "--sigma", "5", "--rank", "-1"]) == 2
+    assert "--rank = -1" in capsys.readouterr().err
