@@ -80,6 +80,17 @@ def _peak_force(lam, X, kk: np.ndarray, z0: np.ndarray, t: np.ndarray) -> np.nda
     return np.where(np.isnan(peak), np.inf, peak)
 
 
+def free_vibration(modes: ModalResult, scenario, duration_s: float, dt_s: float, what: str):
+    """(t [s], z0): the time grid and the start state of a release or kick, for peak forces."""
+    if not isinstance(scenario, Scenario):
+        raise v.ParameterTypeError(f"scenario must be a Scenario or None, got {type(scenario).__name__}")
+    if scenario.forcing() is not None:
+        raise v.ParameterError(f"scenario kind {scenario.kind!r} is forced; {what} needs free "
+                               "vibration: release or impulse")
+    t = time_grid(duration_s, dt_s, modes.n ** 2)
+    return t, state_from_physical(modes, *scenario.initial_state(modes))
+
+
 def placement_map(modes: ModalResult, damping: Rayleigh | None, mode: int, sigma_per_s: float,
                   omega_rad_s: float | None = None, design_on: str = "undamped",
                   scenario: Scenario | None = None, duration_s: float = 0.5, dt_s: float = 1e-3,
@@ -103,13 +114,7 @@ def placement_map(modes: ModalResult, damping: Rayleigh | None, mode: int, sigma
     if progress is not None and not callable(progress):
         raise v.ParameterTypeError(f"progress must be callable or None, got {progress!r}")
     if scenario is not None:
-        if not isinstance(scenario, Scenario):
-            raise v.ParameterTypeError(f"scenario must be a Scenario or None, got {type(scenario).__name__}")
-        if scenario.forcing() is not None:
-            raise v.ParameterError(f"scenario kind {scenario.kind!r} is forced; the peak-force map "
-                                   "needs free vibration: release or impulse")
-        t = time_grid(duration_s, dt_s, n * n)
-        z0 = state_from_physical(modes, *scenario.initial_state(modes))
+        t, z0 = free_vibration(modes, scenario, duration_s, dt_s, "the peak-force map")
 
     mu = complex(-sigma, omega)
     H = (V / (mu * mu + c * mu + w ** 2)) @ V.T

@@ -17,11 +17,10 @@ from . import _validate as v
 from .closed_loop import modal_poles
 from .damping import Rayleigh
 from .modal import ModalResult
-from .placement import PlacementMap, _peak_force, feedback_rows, loop_stack
+from .placement import PlacementMap, _peak_force, feedback_rows, free_vibration, loop_stack
 from .region import TARGET_RTOL
 from .scenario import Scenario
-from .simulate import time_grid
-from .state import Eigensystem, open_loop_matrix, state_from_physical
+from .state import Eigensystem, open_loop_matrix
 
 RANK_DIGITS = 3
 _CHUNK_SAMPLES = 2_000_000  # loops × 2N poles × time samples in one batch
@@ -79,13 +78,7 @@ def rank_placements(pmap: PlacementMap, modes: ModalResult, damping: Rayleigh | 
     A0 = open_loop_matrix(modes, damping)
     peak_map = pmap.peak_control_force_n
     if peak_map is None and scenario is not None:
-        if not isinstance(scenario, Scenario):
-            raise v.ParameterTypeError(f"scenario must be a Scenario or None, got {type(scenario).__name__}")
-        if scenario.forcing() is not None:
-            raise v.ParameterError(f"scenario kind {scenario.kind!r} is forced; ranking by peak force "
-                                   "needs free vibration: release or impulse")
-        t = time_grid(duration_s, dt_s, n * n)
-        z0 = state_from_physical(modes, *scenario.initial_state(modes))
+        t, z0 = free_vibration(modes, scenario, duration_s, dt_s, "ranking by peak force")
     r, q = np.nonzero(pmap.stable)
     F, T = pmap.F[r, q], pmap.T[r, q]
     decay = np.empty((r.size, n))
