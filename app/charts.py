@@ -151,11 +151,22 @@ def _layout(title: str, x_title: str, y_title: str, **extra) -> dict:
         "xaxis": {**axis, "title": {"text": x_title, "standoff": 6}},
         "yaxis": {**axis, "title": {"text": y_title, "standoff": 6}},
         "legend": {"orientation": "h", "x": 0, "xanchor": "left", "y": 1.0, "yanchor": "bottom",
-                   "font": {"size": TICK_PX}, "entrywidth": 0.42, "entrywidthmode": "fraction",
+                   "font": {"size": TICK_PX}, "entrywidth": 0.5, "entrywidthmode": "fraction",
                    "itemwidth": 30},
     }
     layout.update(extra)
     return layout
+
+
+TITLE_PX, LEGEND_ROW_PX = 32, 21
+
+
+def _figure(traces: list, layout: dict) -> go.Figure:
+    """The figure with its top margin holding the title row and the legend's rows (two a row)."""
+    shown = sum(1 for t in traces if t.showlegend is not False and t.name)
+    rows = math.ceil(shown / 2) if layout.get("showlegend", True) and shown > 1 else 0
+    layout["margin"] = {**layout["margin"], "t": TITLE_PX + LEGEND_ROW_PX * rows + (4 if rows else 0)}
+    return go.Figure(data=traces, layout=layout)
 
 
 def _range(u: np.ndarray, pad: float = 0.06, include=()) -> tuple[float, float]:
@@ -207,7 +218,7 @@ def pole_map(open_loop, closed, undamped, target: complex | None) -> go.Figure:
     layout["annotations"] = [{"text": "unstable", "xref": "x", "yref": "paper", "x": x_hi, "y": 1,
                               "xanchor": "right", "yanchor": "top", "showarrow": False,
                               "font": {"color": "#b2182b", "size": TICK_PX}}]
-    return go.Figure(data=traces, layout=layout)
+    return _figure(traces, layout)
 
 
 # -- per-mode decay ------------------------------------------------------------
@@ -246,7 +257,7 @@ def decay(sigma_open, sigma_closed, sigma_undamped, target_sigma: float | None =
         traces.append(go.Scatter(x=[0.4, n + 0.6], y=[u, u], mode="lines", name=f"target σ = {fmt(target_sigma)}",
                                  line={"color": "#000", "width": 1.5, "dash": "dash"}, hoverinfo="skip"))
     layout["annotations"] = annotations
-    return go.Figure(data=traces, layout=layout)
+    return _figure(traces, layout)
 
 
 # -- colour scales -------------------------------------------------------------
@@ -333,7 +344,7 @@ def placement_map(pmap, field: str, current: tuple[int, int] | None = None,
     layout["yaxis"].update(range=[n + 0.5, 0.5], showgrid=False, scaleanchor="x", constrain="domain", **tick)
     if current is not None and max(current) < n:
         layout["shapes"] = _frame(to_paper(current[1]), to_paper(current[0]), 0.5, 0.5)
-    return go.Figure(data=traces, layout=layout)
+    return _figure(traces, layout)
 
 
 # -- stability region ----------------------------------------------------------
@@ -368,7 +379,7 @@ def stability_region(reg, design: tuple[float, float] | None, pick: tuple[float,
                      "F (N/m)", "T (N s/m)")
     layout["xaxis"].update(range=[float(fv[0]), float(fv[-1])], showgrid=False)
     layout["yaxis"].update(range=[float(tv[0]), float(tv[-1])], showgrid=False)
-    return go.Figure(data=traces, layout=layout)
+    return _figure(traces, layout)
 
 
 # -- model fidelity ------------------------------------------------------------
@@ -399,7 +410,7 @@ def fidelity(curves) -> go.Figure:
     layout["annotations"] = [{"text": text, "xref": "paper", "yref": "y", "x": 1, "y": y, "xanchor": "right",
                               "yanchor": "bottom", "showarrow": False, "font": {"size": TICK_PX}}
                              for text, y in (("1", 1.0), ("√3", math.sqrt(3.0)))]
-    return go.Figure(data=traces, layout=layout)
+    return _figure(traces, layout)
 
 
 def empty(title: str, message: str) -> go.Figure:
