@@ -159,6 +159,7 @@ def _layout(title: str, x_title: str, y_title: str, **extra) -> dict:
 
 
 TITLE_PX, LEGEND_ROW_PX = 32, 21
+FRAME_MAX_N = 20  # beyond, the current cell also gets a ring
 
 
 def _figure(traces: list, layout: dict) -> go.Figure:
@@ -261,14 +262,17 @@ def decay(sigma_open, sigma_closed, sigma_undamped, target_sigma: float | None =
 
 
 # -- colour scales -------------------------------------------------------------
-def _colour(values: np.ndarray, valid: np.ndarray, kind: str) -> tuple[np.ndarray, LogAxis, dict]:
-    """(z in axis units, the axis, heatmap colour arguments with a colour bar in real values)."""
+def _colour(values: np.ndarray, valid: np.ndarray, kind: str,
+            span: np.ndarray | None = None) -> tuple[np.ndarray, LogAxis, dict]:
+    """(z in axis units, the axis, heatmap colour arguments with a colour bar in real values).
+
+    span: the cells the log scale's range is taken from (others saturate at its ends)."""
     v = np.where(valid, np.asarray(values, dtype=float), np.nan)
     finite = v[np.isfinite(v)]
     if kind == "log":
         axis = LogAxis(symmetric=False)
         z = axis.forward(np.abs(v))
-        zs = z[np.isfinite(z)]
+        zs = z[np.isfinite(z) & (True if span is None else span)]
         lo, hi = (float(zs.min()), float(zs.max())) if zs.size else (0.0, 1.0)
         if hi - lo < 1e-9:
             lo, hi = lo - 0.5, hi + 0.5
@@ -292,7 +296,7 @@ def _colour(values: np.ndarray, valid: np.ndarray, kind: str) -> tuple[np.ndarra
 
 def _heatmap(z, axis_info: dict, title: str, **kw) -> go.Heatmap:
     ticks = axis_info.pop("ticks")
-    return go.Heatmap(z=clean(z), **axis_info, hoverongaps=False,
+    return go.Heatmap(z=clean(z, 5), **axis_info, hoverongaps=False,
                       colorbar={"title": {"text": title, "side": "top", "font": {"size": TICK_PX}},
                                 "orientation": "h", "y": -0.3, "yanchor": "top", "x": 0.5, "xanchor": "center",
                                 "tickfont": {"size": TICK_PX}, "thickness": 14, "len": 0.85,
@@ -319,7 +323,9 @@ def placement_map(pmap, field: str, current: tuple[int, int] | None = None,
     n = pmap.F.shape[0]
     valid = np.ones((n, n), bool) if field == "residue" else pmap.feasible.copy()
     shown = -np.asarray(pmap.spectral_abscissa) if field == "spectral_abscissa" else np.asarray(values)
-    z, _, colour = _colour(shown, valid, kind)
+    # a growing loop's peak force over the horizon is astronomical: the scale spans the stable cells
+    span = pmap.stable if field == "peak_control_force_n" and pmap.stable.any() else None
+    z, _, colour = _colour(shown, valid, kind, span)
     peak = pmap.peak_control_force_n
     parts = [pmap.F, pmap.T, -pmap.spectral_abscissa, pmap.residue] + ([] if peak is None else [peak])
     custom = np.stack([np.where(pmap.feasible | (i == 3), p, np.nan) for i, p in enumerate(parts)], axis=-1)
@@ -329,7 +335,7 @@ def placement_map(pmap, field: str, current: tuple[int, int] | None = None,
     if peak is not None:
         hover += "<br>peak force %{customdata[4]:.4g} N"
     numbers = list(range(1, n + 1))
-    traces = [_heatmap(z, colour, title, x=numbers, y=numbers, customdata=clean(custom, 6),
+    traces = [_heatmap(z, colour, title, x=numbers, y=numbers, customdata=clean(custom, 5),
                        hovertemplate=hover + "<extra></extra>", xgap=1 if n <= 30 else 0,
                        ygap=1 if n <= 30 else 0)]
     if best is not None:
@@ -344,6 +350,12 @@ def placement_map(pmap, field: str, current: tuple[int, int] | None = None,
     layout["yaxis"].update(range=[n + 0.5, 0.5], showgrid=False, scaleanchor="x", constrain="domain", **tick)
     if current is not None and max(current) < n:
         layout["shapes"] = _frame(to_paper(current[1]), to_paper(current[0]), 0.5, 0.5)
+        if n > FRAME_MAX_N:  # a cell is a few pixels: a ring of fixed size around it
+            traces += [go.Scatter(x=[to_paper(current[1])], y=[to_paper(current[0])], mode="markers",
+                                  name="current r, q", hoverinfo="skip",
+                                  marker={"symbol": "circle-open", "size": size, "color": colour,
+                                          "line": {"width": width, "color": colour}})
+                       for size, width, colour in ((18, 5, "#000"), (18, 2, "#fff"))]
     return _figure(traces, layout)
 
 
@@ -359,7 +371,7 @@ def stability_region(reg, design: tuple[float, float] | None, pick: tuple[float,
         hover += f"<br>mode {to_paper(reg.mode)} decay " + "%{customdata[1]:.4g} 1/s"
         custom.append(np.asarray(reg.mode_decay_per_s).T)
     traces = [_heatmap(z, colour, "worst decay −max Re s (1/s)", x=clean(fv), y=clean(tv),
-                       customdata=clean(np.stack(custom, axis=-1)), hovertemplate=hover + "<extra></extra>")]
+                       customdata=clean(np.stack(custom, axis=-1), 5), hovertemplate=hover + "<extra></extra>")]
     if reg.meets_target is not None and (reg.meets_target & reg.stable).any():
         met = (reg.meets_target & reg.stable).T.astype(float)
         traces.append(go.Contour(x=clean(fv), y=clean(tv), z=clean(met), showscale=False, name="target met (inside)",

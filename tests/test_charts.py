@@ -140,12 +140,15 @@ def test_heatmap_z_is_the_maps_values(map10, field):
     log = charts.MAP_VIEWS[field][1] == "log"
     ticks = heat["colorbar"]
     if log:
-        np.testing.assert_allclose(10.0 ** z[valid], np.abs(values[valid]), rtol=1e-9)
+        np.testing.assert_allclose(z[valid], np.log10(np.abs(values[valid])), rtol=1e-4)  # z: 5 digits
+        if field == "peak_control_force_n":  # the colours span the stable cells' forces
+            stable = np.log10(values[m.stable])
+            assert heat["zmin"] == pytest.approx(stable.min()) and heat["zmax"] == pytest.approx(stable.max())
         inverse = charts.LogAxis(symmetric=False).inverse
     else:
         c = float(np.median(np.abs(values[valid]))) / 10
         inverse = charts.LogAxis(c).inverse
-        np.testing.assert_allclose(inverse(z[valid]), values[valid], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(inverse(z[valid]), values[valid], rtol=5e-4, atol=1e-12)  # z: 5 digits
         # stable (decaying) cells on the blue side of the colour scale, unstable on the red
         if field == "spectral_abscissa":
             assert heat["colorscale"][0][1] == "#b2182b" and heat["colorscale"][-1][1] == "#2166ac"
@@ -156,9 +159,9 @@ def test_heatmap_z_is_the_maps_values(map10, field):
     for word in ("sensor r = %{y}", "actuator q = %{x}", "F = ", "T = ", "worst decay", "peak force"):
         assert word in hover
     custom = np.array([[[np.nan if v is None else v for v in cell] for cell in row] for row in heat["customdata"]])
-    # hover values carry 6 significant digits (the hover shows 4)
-    np.testing.assert_allclose(custom[..., 0][m.feasible], m.F[m.feasible], rtol=1e-5)
-    np.testing.assert_allclose(custom[..., 4][m.feasible], m.peak_control_force_n[m.feasible], rtol=1e-5)
+    # hover values carry 5 significant digits (the hover shows 4)
+    np.testing.assert_allclose(custom[..., 0][m.feasible], m.F[m.feasible], rtol=1e-4)
+    np.testing.assert_allclose(custom[..., 4][m.feasible], m.peak_control_force_n[m.feasible], rtol=1e-4)
     assert heat["x"] == list(range(1, 11)) and heat["y"] == list(range(1, 11))  # 1-based at the edge
     frame = doc["layout"]["shapes"][0]
     assert (frame["x0"] + frame["x1"]) / 2 == 1 and (frame["y0"] + frame["y1"]) / 2 == 10
@@ -177,7 +180,7 @@ def test_region_shows_design_paper_pick_and_target(paper5):
     heat, contour, *points = doc["data"]
     z = np.array(heat["z"], dtype=float)
     np.testing.assert_allclose(charts.LogAxis(float(np.median(np.abs(reg.spectral_abscissa))) / 10).inverse(z),
-                               -reg.spectral_abscissa.T, rtol=1e-9, atol=1e-12)
+                               -reg.spectral_abscissa.T, rtol=5e-4, atol=1e-12)
     assert heat["colorbar"]["title"]["text"].endswith("(1/s)")
     np.testing.assert_array_equal(np.array(contour["z"]), (reg.meets_target & reg.stable).T.astype(float))
     marks = {p["name"]: (p["x"][0], p["y"][0], p["marker"]["size"]) for p in points}
