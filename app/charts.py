@@ -13,11 +13,12 @@ from dataclasses import dataclass
 import numpy as np
 import plotly.graph_objects as go
 
+from beamavc_core import defaults as D
 from beamavc_core.numbering import to_paper
 
 FONT_PX = 15
 TICK_PX = 14
-PAPER_GAINS = (66.8, 20.7)  # the paper's F [N/m], T [N s/m]
+PAPER_GAINS = (D.PAPER_F_N_M, D.PAPER_T_N_S_M)  # the paper's F [N/m], T [N s/m]
 UNSTABLE_FILL = "rgba(214, 39, 40, 0.10)"
 SERIES = {  # name: (colour, marker symbol, filled)
     "open loop": ("#7f7f7f", "circle-open", False),

@@ -62,13 +62,14 @@ def main():
         row(n, "decay per mode", lambda: charts.decay(cl.sigma_open, cl.sigma_closed, cl.sigma_closed_undamped, 5.0))
         if n <= 60:
             scenario = core.Scenario() if n <= 30 else None
-            pm = placement_map(modes, damping, 0, 5.0, scenario=scenario)
+            pm = placement_map(modes, damping, mode=0, sigma_per_s=5.0, scenario=scenario)
             row(n, "placement map (worst)", lambda: charts.placement_map(pm, "spectral_abscissa", (n - 1, 0)))
             if n <= 30:
                 row(n, "rank_placements", lambda: rank_placements(pm, modes, damping), to_json=False)
             points = 61 if n <= 10 else 41 if n <= 30 else 25
             F_range, T_range = default_ranges(design)
-            reg = stability_region(modes, damping, n - 1, 0, F_range, T_range, points=(points, points), mode=0,
+            reg = stability_region(modes, damping, sensor=n - 1, actuator=0, F_range=F_range, T_range=T_range,
+                                   points=(points, points), mode=0,
                                    sigma_per_s=5.0)
             row(n, f"stability region {points}²", lambda: charts.stability_region(reg, (design.F, design.T),
                                                                                   (0.0, 0.0)))

@@ -74,7 +74,8 @@ def paper5():
 
 @pytest.fixture(scope="module")
 def fig7_loop(paper5):
-    return core.closed_loop(paper5, core.Rayleigh(), sensor=4, actuator=0, F=66.8, T=20.7)
+    return core.closed_loop(paper5, core.Rayleigh(), sensor=4, actuator=0, F=core.defaults.PAPER_F_N_M,
+                            T=core.defaults.PAPER_T_N_S_M)
 
 
 def test_pole_map_puts_each_pole_where_it_is(fig7_loop):
@@ -171,7 +172,8 @@ def test_heatmap_z_is_the_maps_values(map10, field):
 
 def test_region_shows_design_paper_pick_and_target(paper5):
     design = core.design_pd(paper5, sensor=4, actuator=4, mode=0, sigma_per_s=5.0)
-    reg = stability_region(paper5, core.Rayleigh(), 4, 4, (-20.0, 80.0), (-5.0, 25.0), points=(21, 17),
+    reg = stability_region(paper5, core.Rayleigh(), sensor=4, actuator=4, F_range=(-20.0, 80.0),
+                           T_range=(-5.0, 25.0), points=(21, 17),
                            mode=0, sigma_per_s=5.0)
     assert (reg.meets_target & reg.stable).any() and not reg.stable.all()
     doc = document(charts.stability_region(reg, (design.F, design.T), (10.0, 5.0)))
@@ -185,7 +187,7 @@ def test_region_shows_design_paper_pick_and_target(paper5):
     np.testing.assert_array_equal(np.array(contour["z"]), (reg.meets_target & reg.stable).T.astype(float))
     marks = {p["name"]: (p["x"][0], p["y"][0], p["marker"]["size"]) for p in points}
     assert marks["design"][:2] == (design.F, design.T)
-    assert marks["paper's gains"][:2] == (66.8, 20.7)
+    assert marks["paper's gains"][:2] == (core.defaults.PAPER_F_N_M, core.defaults.PAPER_T_N_S_M)
     assert marks["your pick"][:2] == (10.0, 5.0) and marks["your pick"][2] >= 14
     assert "F = %{x" in heat["hovertemplate"] and "mode 1 decay" in heat["hovertemplate"]
 

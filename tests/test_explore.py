@@ -27,25 +27,26 @@ def test_placement_map_matches_the_core_and_one_by_one_designs(lab):
     click(lab.explore.map_button)
     drain(lab)
     m, snap = lab.explore.map, lab.snapshot
-    ref = placement_map(snap.modes, core.Rayleigh(), 0, 5.0, workers=1)
+    ref = placement_map(snap.modes, core.Rayleigh(), mode=0, sigma_per_s=5.0, workers=1)
     np.testing.assert_array_equal(m.feasible, ref.feasible)
     np.testing.assert_allclose(m.spectral_abscissa, ref.spectral_abscissa, rtol=1e-9, atol=1e-12)
     for r, q in [(9, 0), (9, 9), (4, 7), (0, 0)]:  # independent: design_pd and closed_loop one by one
-        d = core.design_pd(snap.modes, r, q, 0, 5.0)
-        cl = core.closed_loop(snap.modes, core.Rayleigh(), r, q, d.F, d.T)
+        d = core.design_pd(snap.modes, sensor=r, actuator=q, mode=0, sigma_per_s=5.0)
+        cl = core.closed_loop(snap.modes, core.Rayleigh(), sensor=r, actuator=q, F=d.F, T=d.T)
         assert m.feasible[r, q] and m.F[r, q] == pytest.approx(d.F, rel=1e-9)
         assert m.spectral_abscissa[r, q] == pytest.approx(cl.spectral_abscissa, rel=1e-7, abs=1e-9)
     heat = lab.explore.map_chart.figure.data[0]
     assert heat.type == "heatmap" and len(heat.z) == 10 and lab.explore.map_chart.visible
     assert f"{int(ref.feasible.sum())} of 100 placements" in lab.explore.map_md.content
     # peak control force (tip release, 0.5 s) for N ≤ 30: the current cell against simulate()
-    d = core.design_pd(snap.modes, 9, 0, 0, 5.0)
-    sim = core.simulate(snap.modes, core.Rayleigh(), core.Scenario(), 9, 0, d.F, d.T, duration_s=0.5,
+    d = core.design_pd(snap.modes, sensor=9, actuator=0, mode=0, sigma_per_s=5.0)
+    sim = core.simulate(snap.modes, core.Rayleigh(), core.Scenario(), sensor=9, actuator=0, F=d.F, T=d.T, duration_s=0.5,
                         dt_s=1e-3, method="exact")
     assert m.peak_control_force_n[9, 0] == pytest.approx(np.abs(sim.control_force_n).max(), rel=1e-7)
     assert "peak force" in lab.explore.map_md.content
     # the ranked first placement (the core's ranking, for the load case's release), applied
-    ranked = rank_placements(placement_map(snap.modes, core.Rayleigh(), 0, 5.0, scenario=core.Scenario(element=9)),
+    ranked = rank_placements(placement_map(snap.modes, core.Rayleigh(), mode=0, sigma_per_s=5.0,
+                                           scenario=core.Scenario(element=9)),
                              snap.modes, core.Rayleigh())
     best = lab.explore.best.value
     first = ranked[0]
@@ -69,7 +70,7 @@ def test_stability_region_pick_and_simulate(lab):
     assert reg.F_values[0] < lab.snapshot.design.F < reg.F_values[-1]
     lab.explore.pick_F.value, lab.explore.pick_T.value = 0.1, 0.05
     F, T = lab.explore._pick()
-    cl = core.closed_loop(lab.snapshot.modes, core.Rayleigh(), 4, 0, F, T)
+    cl = core.closed_loop(lab.snapshot.modes, core.Rayleigh(), sensor=4, actuator=0, F=F, T=T)
     assert ("UNSTABLE" in lab.explore.pick_md.content) == (not cl.stable)
     click(lab.explore.use_pick)
     drain(lab)
