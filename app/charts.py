@@ -144,7 +144,8 @@ def _layout(title: str, x_title: str, y_title: str, **extra) -> dict:
             "gridcolor": "#e5e5e5", "zeroline": False, "tickfont": {"size": TICK_PX},
             "ticks": "outside", "tickangle": 0}
     layout = {
-        "template": "plotly_white", "font": {"size": FONT_PX, "family": "Arial, sans-serif", "color": "#222"},
+        "template": "none", "plot_bgcolor": "#fff", "paper_bgcolor": "#fff", "colorway": list(MODE_COLOURS),
+        "font": {"size": FONT_PX, "family": "Arial, sans-serif", "color": "#222"},
         "title": {"text": title, "font": {"size": FONT_PX + 1}, "x": 0.02, "xanchor": "left", "xref": "container",
                   "y": 0.99, "yanchor": "top", "yref": "container"},
         "margin": {"l": 10, "r": 12, "t": 34, "b": 10, "pad": 0}, "hoverlabel": {"font": {"size": FONT_PX}},
