@@ -376,9 +376,10 @@ def stability_region(reg, design: tuple[float, float] | None, pick: tuple[float,
                        customdata=clean(np.stack(custom, axis=-1), 5), hovertemplate=hover + "<extra></extra>")]
     if reg.meets_target is not None and (reg.meets_target & reg.stable).any():
         met = (reg.meets_target & reg.stable).T.astype(float)
-        traces.append(go.Contour(x=clean(fv), y=clean(tv), z=clean(met), showscale=False, name="target met (inside)",
-                                 showlegend=True, hoverinfo="skip", contours={"start": 0.5, "end": 0.5, "size": 1,
-                                                                              "coloring": "none"},
+        traces.append(go.Contour(x=clean(fv), y=clean(tv), z=clean(met), showscale=False, name="target met",
+                                 showlegend=True, hoverinfo="skip", zmin=0, zmax=1, contours={
+                                     "start": 0.5, "end": 0.5, "size": 1, "coloring": "fill"},
+                                 colorscale=[[0, "rgba(0,0,0,0)"], [1, "rgba(26,152,80,0.35)"]],
                                  line={"color": "#1a9850", "width": 3}))
     points = [("design", design, "square", "#000000", 13), ("paper's gains", PAPER_GAINS, "diamond", "#ff7f0e", 14),
               ("your pick", pick, "x", "#e7298a", 16)]
@@ -438,7 +439,7 @@ def empty(title: str, message: str) -> go.Figure:
 
 
 # -- GUI handles (the only viser calls) ----------------------------------------
-ASPECT = {"pole-map": 1.05, "decay": 0.95, "placement-map": 1.15, "stability-region": 1.05, "fidelity": 1.2}
+ASPECT = {"pole-map": 1.05, "decay": 0.95, "placement-map": 1.15, "stability-region": 1.2, "fidelity": 1.2}
 
 
 def add(gui, name: str, figure: go.Figure | None = None, *, visible: bool = True):

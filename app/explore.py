@@ -54,7 +54,7 @@ class Explore:
             with gui.add_folder("Stability region in (F, T)", expand_by_default=False):
                 gui.add_markdown("Every loop u = −(F y_r + T ẏ_r) for this r, q around the design. "
                                  "Blue: every mode decays (darker: faster); red: a mode grows; green "
-                                 "outline: stable and the target met. Square: the design; diamond: "
+                                 "shade: stable and the target met. Square: the design; diamond: "
                                  f"the paper's F = {core.defaults.PAPER_F_N_M:g}, T = "
                                  f"{core.defaults.PAPER_T_N_S_M:g}; pink ×: your pick.")
                 self.region_button = gui.add_button("Compute stability region")
