@@ -164,12 +164,18 @@ TITLE_PX, LEGEND_ROW_PX = 32, 21
 FRAME_MAX_N = 20  # beyond, the current cell also gets a ring
 
 
-def _figure(traces: list, layout: dict) -> go.Figure:
+def _trace(kind: str, **props) -> dict:
+    """A trace as a plain dict (plotly's per-property validation costs ~50 ms a figure;
+    tests/test_charts.py validates every figure instead)."""
+    return {"type": kind, **props}
+
+
+def _figure(traces: list[dict], layout: dict) -> go.Figure:
     """The figure with its top margin holding the title row and the legend's rows (two a row)."""
-    shown = sum(1 for t in traces if t.showlegend is not False and t.name)
+    shown = sum(1 for t in traces if t.get("showlegend", True) is not False and t.get("name"))
     rows = math.ceil(shown / 2) if layout.get("showlegend", True) and shown > 1 else 0
     layout["margin"] = {**layout["margin"], "t": TITLE_PX + LEGEND_ROW_PX * rows + (4 if rows else 0)}
-    return go.Figure(data=traces, layout=layout)
+    return go.Figure(data=traces, layout=layout, _validate=False)
 
 
 def _range(u: np.ndarray, pad: float = 0.06, include=()) -> tuple[float, float]:
@@ -204,7 +210,7 @@ def pole_map(open_loop, closed, undamped, target: complex | None) -> go.Figure:
         label = [name if name == "target μ" else f"mode {to_paper(k)}" for k in idx]
         text = [f"{label[i]}<br>s = {fmt(s.real)} + {fmt(abs(s.imag))} i (1/s)"
                 f"<br>{fmt(abs(s.imag) / (2 * math.pi))} Hz" for i, s in enumerate(p)]
-        traces.append(go.Scatter(
+        traces.append(_trace("scatter", 
             x=clean(x), y=clean(y), mode="markers", name=name, text=text,
             hovertemplate="%{text}<extra>" + LONG_NAMES.get(name, name) + "</extra>",
             marker={"symbol": symbol, "size": 13 if name == "target μ" else 11, "color": colour,
@@ -237,12 +243,12 @@ def decay(sigma_open, sigma_closed, sigma_undamped, target_sigma: float | None =
         u = axis.forward(s)
         all_u.append(u)
         colour, symbol, _ = SERIES[name]
-        traces.append(go.Scatter(
+        traces.append(_trace("scatter", 
             x=[to_paper(k) for k in range(s.size)], y=clean(u), customdata=clean(s), name=name,
             mode="markers+lines" if s.size <= 40 else "lines", line={"color": colour, "width": 1},
             marker={"symbol": symbol, "size": 10, "color": colour, "line": {"width": 2, "color": colour}},
             hovertemplate="mode %{x}<br>σ = %{customdata:.4g} 1/s<extra>" + LONG_NAMES.get(name, name) + "</extra>"))
-    n = max((len(t.x) for t in traces), default=1)  # before the target line joins
+    n = max((len(t["x"]) for t in traces), default=1)  # before the target line joins
     lo, hi = _range(np.concatenate(all_u) if all_u else np.zeros(1), include=(-0.3, 0.3))
     layout = _layout("Decay rate per mode", "mode number", "σ = −Re s (1/s)")
     layout["yaxis"].update(range=[lo, hi], **axis.ticks(lo, hi, most=8))
@@ -257,7 +263,7 @@ def decay(sigma_open, sigma_closed, sigma_undamped, target_sigma: float | None =
                             "yanchor": "bottom", "showarrow": False, "font": {"color": "#b2182b", "size": TICK_PX}})
     if target_sigma is not None and math.isfinite(target_sigma):
         u = float(axis.forward(target_sigma))
-        traces.append(go.Scatter(x=[0.4, n + 0.6], y=[u, u], mode="lines", name=f"target σ = {fmt(target_sigma)}",
+        traces.append(_trace("scatter", x=[0.4, n + 0.6], y=[u, u], mode="lines", name=f"target σ = {fmt(target_sigma)}",
                                  line={"color": "#000", "width": 1.5, "dash": "dash"}, hoverinfo="skip"))
     layout["annotations"] = annotations
     return _figure(traces, layout)
@@ -296,9 +302,9 @@ def _colour(values: np.ndarray, valid: np.ndarray, kind: str,
     return z, axis, {"colorscale": stops, "zmin": lo, "zmax": hi, "ticks": axis.ticks(lo, hi, most=6, ends=True)}
 
 
-def _heatmap(z, axis_info: dict, title: str, **kw) -> go.Heatmap:
+def _heatmap(z, axis_info: dict, title: str, **kw) -> dict:
     ticks = axis_info.pop("ticks")
-    return go.Heatmap(z=clean(z, 5), **axis_info, hoverongaps=False,
+    return _trace("heatmap", z=clean(z, 5), **axis_info, hoverongaps=False,
                       colorbar={"title": {"text": title, "side": "top", "font": {"size": TICK_PX}},
                                 "orientation": "h", "y": -0.3, "yanchor": "top", "x": 0.5, "xanchor": "center",
                                 "tickfont": {"size": TICK_PX}, "thickness": 14, "len": 0.85,
@@ -341,7 +347,7 @@ def placement_map(pmap, field: str, current: tuple[int, int] | None = None,
                        hovertemplate=hover + "<extra></extra>", xgap=1 if n <= 30 else 0,
                        ygap=1 if n <= 30 else 0)]
     if best is not None:
-        traces.append(go.Scatter(x=[to_paper(best[1])], y=[to_paper(best[0])], mode="markers", name="ranked first",
+        traces.append(_trace("scatter", x=[to_paper(best[1])], y=[to_paper(best[0])], mode="markers", name="ranked first",
                                  marker={"symbol": "star", "size": 16, "color": "#ffd700",
                                          "line": {"color": "#000", "width": 1.5}},
                                  hovertemplate="ranked first: r = %{y}, q = %{x}<extra></extra>"))
@@ -353,7 +359,7 @@ def placement_map(pmap, field: str, current: tuple[int, int] | None = None,
     if current is not None and max(current) < n:
         layout["shapes"] = _frame(to_paper(current[1]), to_paper(current[0]), 0.5, 0.5)
         if n > FRAME_MAX_N:  # a cell is a few pixels: a ring of fixed size around it
-            traces += [go.Scatter(x=[to_paper(current[1])], y=[to_paper(current[0])], mode="markers",
+            traces += [_trace("scatter", x=[to_paper(current[1])], y=[to_paper(current[0])], mode="markers",
                                   name="current r, q", hoverinfo="skip",
                                   marker={"symbol": "circle-open", "size": size, "color": colour,
                                           "line": {"width": width, "color": colour}})
@@ -376,7 +382,7 @@ def stability_region(reg, design: tuple[float, float] | None, pick: tuple[float,
                        customdata=clean(np.stack(custom, axis=-1), 5), hovertemplate=hover + "<extra></extra>")]
     if reg.meets_target is not None and (reg.meets_target & reg.stable).any():
         met = (reg.meets_target & reg.stable).T.astype(float)
-        traces.append(go.Contour(x=clean(fv), y=clean(tv), z=clean(met), showscale=False, name="target met",
+        traces.append(_trace("contour", x=clean(fv), y=clean(tv), z=clean(met), showscale=False, name="target met",
                                  showlegend=True, hoverinfo="skip", zmin=0, zmax=1, contours={
                                      "start": 0.5, "end": 0.5, "size": 1, "coloring": "fill"},
                                  colorscale=[[0, "rgba(0,0,0,0)"], [1, "rgba(26,152,80,0.35)"]],
@@ -386,7 +392,7 @@ def stability_region(reg, design: tuple[float, float] | None, pick: tuple[float,
     for name, at, symbol, colour_, size in points:
         if at is None or not (fv[0] <= at[0] <= fv[-1] and tv[0] <= at[1] <= tv[-1]):
             continue
-        traces.append(go.Scatter(x=[at[0]], y=[at[1]], mode="markers", name=name,
+        traces.append(_trace("scatter", x=[at[0]], y=[at[1]], mode="markers", name=name,
                                  marker={"symbol": symbol, "size": size, "color": colour_,
                                          "line": {"color": "#fff", "width": 2}},
                                  hovertemplate=name + ": F = %{x:.4g} N/m, T = %{y:.4g} N s/m<extra></extra>"))
@@ -408,7 +414,7 @@ def fidelity(curves) -> go.Figure:
     for kind, ratio in curves.ratio.items():
         label, dash = STIFFNESS_LABELS.get(kind, (kind, "dot"))
         for k in range(ratio.shape[1]):
-            traces.append(go.Scatter(
+            traces.append(_trace("scatter", 
                 x=clean(n), y=clean(ratio[:, k]), mode="lines", name=f"mode {to_paper(k)}", legendgroup=f"mode {k}",
                 showlegend=kind == "consistent",
                 line={"color": MODE_COLOURS[k % len(MODE_COLOURS)], "width": 2.5, "dash": dash},
@@ -417,7 +423,7 @@ def fidelity(curves) -> go.Figure:
     ticks = [x for x in (1, 2, 3, 5, 10, 20, 50, 100, 200) if n.min() <= x <= n.max()]
     layout["xaxis"].update(type="log", tickmode="array", tickvals=ticks, ticktext=[str(x) for x in ticks])
     for kind, (label, dash) in STIFFNESS_LABELS.items():  # the line styles' key
-        traces.append(go.Scatter(x=[None], y=[None], mode="lines", name=label, line={"color": "#333", "dash": dash,
+        traces.append(_trace("scatter", x=[None], y=[None], mode="lines", name=label, line={"color": "#333", "dash": dash,
                                                                                      "width": 2.5}))
     layout["legend"].update(traceorder="normal")
     layout["shapes"] = [{"type": "line", "xref": "paper", "yref": "y", "x0": 0, "x1": 1, "y0": y, "y1": y,
@@ -435,7 +441,7 @@ def empty(title: str, message: str) -> go.Figure:
     layout["yaxis"].update(visible=False)
     layout["annotations"] = [{"text": message, "x": 0.5, "y": 0.5, "xref": "paper", "yref": "paper",
                               "showarrow": False, "font": {"size": FONT_PX}}]
-    return go.Figure(layout=layout)
+    return go.Figure(layout=layout, _validate=False)
 
 
 # -- GUI handles (the only viser calls) ----------------------------------------

@@ -41,6 +41,10 @@ def walk(x):
 
 
 def document(fig) -> dict:
+    """The figure's JSON, validated by plotly property by property (charts builds it unvalidated)."""
+    import plotly.graph_objects as go
+
+    go.Figure(fig.to_dict())  # raises on any unknown property or bad value
     text = fig.to_json()
     assert "NaN" not in text and "Infinity" not in text and "bdata" not in text
     doc = json.loads(text)
