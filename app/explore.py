@@ -81,6 +81,10 @@ class Explore:
         """A new snapshot: move the map's frame to the current r, q (maps are not recomputed)."""
         if self.map is not None and self.map.F.shape[0] == snap.params.n:
             self._draw_map()
+        elif self.map is not None and self.best.visible:  # the ranking was for another N
+            self.best.visible = self.use_best.visible = False
+            self.ranking_md.content = (f"The ranking was made for N = {self.map.F.shape[0]}; compute the "
+                                       "placement map again for this N.")
 
     def _wire(self) -> None:
         job = lambda fn: (lambda _: self.lab.run_job(lambda: self._guard(fn)))  # noqa: E731

@@ -294,6 +294,12 @@ def test_loop_charts_render_with_axis_titles(page):
     legend = page.evaluate("Array.from(document.querySelectorAll('.js-plotly-plot .legendtext'))"
                            ".map(e => e.textContent)")
     assert {"open loop", "closed loop", "no damping"} <= set(legend)
+    # hover the closed-loop pole of mode 2 (Plotly's own hover call): mode and s are named
+    pole_map = "Array.from(document.querySelectorAll('.js-plotly-plot')).find(g => g.textContent.includes('Im s'))"
+    page.evaluate(f"Plotly.Fx.hover({pole_map}, [{{curveNumber: 1, pointNumber: 1}}])")
+    page.wait_for_function("Array.from(document.querySelectorAll('.hoverlayer .hovertext'))"
+                           ".some(e => e.textContent.includes('mode 2') && e.textContent.includes('s = '))",
+                           timeout=30000)
     assert page.errors == []
 
 

@@ -126,3 +126,15 @@ def test_placement_map_refuses_large_n_in_words(lab):
     drain(lab)
     assert lab.explore.map is None
     assert "N ≤ 60" in lab.panels.status.content and not lab.explore.map_progress.visible
+
+
+def test_ranking_is_withdrawn_when_n_changes(lab):
+    click(lab.panels.presets["Paper Fig. 7 (N = 5, r = 5, q = 1)"])
+    drain(lab)
+    click(lab.explore.map_button)
+    drain(lab)
+    assert lab.explore.best.visible and "**r = 4, q = 5**" in lab.explore.ranking_md.content
+    lab.panels.n.value = 7
+    drain(lab)
+    assert not lab.explore.best.visible and not lab.explore.use_best.visible
+    assert "made for N = 5" in lab.explore.ranking_md.content
