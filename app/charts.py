@@ -210,7 +210,7 @@ def pole_map(open_loop, closed, undamped, target: complex | None) -> go.Figure:
         label = [name if name == "target μ" else f"mode {to_paper(k)}" for k in idx]
         text = [f"{label[i]}<br>s = {fmt(s.real)} + {fmt(abs(s.imag))} i (1/s)"
                 f"<br>{fmt(abs(s.imag) / (2 * math.pi))} Hz" for i, s in enumerate(p)]
-        traces.append(_trace("scatter", 
+        traces.append(_trace("scatter",
             x=clean(x), y=clean(y), mode="markers", name=name, text=text,
             hovertemplate="%{text}<extra>" + LONG_NAMES.get(name, name) + "</extra>",
             marker={"symbol": symbol, "size": 13 if name == "target μ" else 11, "color": colour,
@@ -243,7 +243,7 @@ def decay(sigma_open, sigma_closed, sigma_undamped, target_sigma: float | None =
         u = axis.forward(s)
         all_u.append(u)
         colour, symbol, _ = SERIES[name]
-        traces.append(_trace("scatter", 
+        traces.append(_trace("scatter",
             x=[to_paper(k) for k in range(s.size)], y=clean(u), customdata=clean(s), name=name,
             mode="markers+lines" if s.size <= 40 else "lines", line={"color": colour, "width": 1},
             marker={"symbol": symbol, "size": 10, "color": colour, "line": {"width": 2, "color": colour}},
@@ -263,8 +263,9 @@ def decay(sigma_open, sigma_closed, sigma_undamped, target_sigma: float | None =
                             "yanchor": "bottom", "showarrow": False, "font": {"color": "#b2182b", "size": TICK_PX}})
     if target_sigma is not None and math.isfinite(target_sigma):
         u = float(axis.forward(target_sigma))
-        traces.append(_trace("scatter", x=[0.4, n + 0.6], y=[u, u], mode="lines", name=f"target σ = {fmt(target_sigma)}",
-                                 line={"color": "#000", "width": 1.5, "dash": "dash"}, hoverinfo="skip"))
+        traces.append(_trace("scatter", x=[0.4, n + 0.6], y=[u, u], mode="lines",
+                             name=f"target σ = {fmt(target_sigma)}",
+                             line={"color": "#000", "width": 1.5, "dash": "dash"}, hoverinfo="skip"))
     layout["annotations"] = annotations
     return _figure(traces, layout)
 
@@ -284,7 +285,8 @@ def _colour(values: np.ndarray, valid: np.ndarray, kind: str,
         lo, hi = (float(zs.min()), float(zs.max())) if zs.size else (0.0, 1.0)
         if hi - lo < 1e-9:
             lo, hi = lo - 0.5, hi + 0.5
-        return z, axis, {"colorscale": "Viridis", "zmin": lo, "zmax": hi, "ticks": axis.ticks(lo, hi, most=5, ends=True)}
+        ticks = axis.ticks(lo, hi, most=5, ends=True)
+        return z, axis, {"colorscale": "Viridis", "zmin": lo, "zmax": hi, "ticks": ticks}
     scale = float(np.median(np.abs(finite))) if finite.size else 1.0
     axis = LogAxis(c=max(scale, 1e-12) / 10.0)
     z = axis.forward(v)
@@ -347,7 +349,8 @@ def placement_map(pmap, field: str, current: tuple[int, int] | None = None,
                        hovertemplate=hover + "<extra></extra>", xgap=1 if n <= 30 else 0,
                        ygap=1 if n <= 30 else 0)]
     if best is not None:
-        traces.append(_trace("scatter", x=[to_paper(best[1])], y=[to_paper(best[0])], mode="markers", name="ranked first",
+        traces.append(_trace("scatter", x=[to_paper(best[1])], y=[to_paper(best[0])], mode="markers",
+                             name="ranked first",
                                  marker={"symbol": "star", "size": 16, "color": "#ffd700",
                                          "line": {"color": "#000", "width": 1.5}},
                                  hovertemplate="ranked first: r = %{y}, q = %{x}<extra></extra>"))
@@ -414,7 +417,7 @@ def fidelity(curves) -> go.Figure:
     for kind, ratio in curves.ratio.items():
         label, dash = STIFFNESS_LABELS.get(kind, (kind, "dot"))
         for k in range(ratio.shape[1]):
-            traces.append(_trace("scatter", 
+            traces.append(_trace("scatter",
                 x=clean(n), y=clean(ratio[:, k]), mode="lines", name=f"mode {to_paper(k)}", legendgroup=f"mode {k}",
                 showlegend=kind == "consistent",
                 line={"color": MODE_COLOURS[k % len(MODE_COLOURS)], "width": 2.5, "dash": dash},
@@ -423,8 +426,8 @@ def fidelity(curves) -> go.Figure:
     ticks = [x for x in (1, 2, 3, 5, 10, 20, 50, 100, 200) if n.min() <= x <= n.max()]
     layout["xaxis"].update(type="log", tickmode="array", tickvals=ticks, ticktext=[str(x) for x in ticks])
     for kind, (label, dash) in STIFFNESS_LABELS.items():  # the line styles' key
-        traces.append(_trace("scatter", x=[None], y=[None], mode="lines", name=label, line={"color": "#333", "dash": dash,
-                                                                                     "width": 2.5}))
+        traces.append(_trace("scatter", x=[None], y=[None], mode="lines", name=label,
+                             line={"color": "#333", "dash": dash, "width": 2.5}))
     layout["legend"].update(traceorder="normal")
     layout["shapes"] = [{"type": "line", "xref": "paper", "yref": "y", "x0": 0, "x1": 1, "y0": y, "y1": y,
                          "line": {"color": "#555", "width": 1, "dash": "dot"}} for y in (1.0, math.sqrt(3.0))]

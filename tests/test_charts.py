@@ -238,57 +238,29 @@ def test_log_ticks_read_back_their_values(lo, hi):
 
 
 # -- in Chromium ---------------------------------------------------------------
-CHROMIUM = "/usr/bin/chromium"
 TITLES = "Array.from(document.querySelectorAll('.js-plotly-plot .g-xtitle, .js-plotly-plot .g-ytitle'))" \
          ".map(e => e.textContent)"
+MAP_FOLDERS = ("Explore", "5 · Explore beyond the paper", "Placement map (every r, q)")  # a tab or folders
 
 
 @pytest.fixture(scope="module")
 def page():
-    """The app in a subprocess and one Chromium page on it at 1600×1000."""
-    import os
-    import subprocess
-    import sys
-    import time
-    from pathlib import Path
+    """The app in a subprocess and one Chromium page on it at 1600×1000 (tests/browser.py)."""
+    from .browser import chromium, new_page, open_lab, running_app
 
-    from playwright.sync_api import sync_playwright
-
-    from .conftest import free_port
-
-    if not os.path.exists(CHROMIUM):
-        pytest.skip(f"{CHROMIUM} is not installed")
-    port = free_port()
-    root = Path(__file__).resolve().parents[1]
-    proc = subprocess.Popen([sys.executable, "-m", "app", "--host", "127.0.0.1", "--port", str(port)], cwd=root,
-                            env=dict(os.environ, OPENBLAS_NUM_THREADS="1"), stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
-    try:
-        deadline = time.monotonic() + 60
-        for line in proc.stdout:
-            if "open http" in line or time.monotonic() > deadline:
-                break
-        assert proc.poll() is None, "the app exited"
-        with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, args=["--headless", "--no-sandbox", "--disable-gpu"])
-            try:
-                pg = browser.new_page(viewport={"width": 1600, "height": 1000}, accept_downloads=True)
-                pg.errors = []
-                pg.on("console", lambda m: pg.errors.append(m.text) if m.type == "error" else None)
-                pg.on("pageerror", lambda e: pg.errors.append(str(e)))
-                pg.goto(f"http://127.0.0.1:{port}")
-                yield pg
-            finally:
-                browser.close()
-    finally:
-        proc.terminate()
-        proc.wait(timeout=10)
-        proc.stdout.close()
+    with running_app() as app, chromium() as browser:
+        pg, errors = new_page(browser, viewport={"width": 1600, "height": 1000}, accept_downloads=True)
+        pg.errors = errors
+        try:
+            open_lab(pg, app.url)
+            yield pg
+        finally:
+            pg.close()
 
 
 def test_loop_charts_render_with_axis_titles(page):
-    page.wait_for_function(f"{TITLES}.some(t => t.includes('Re s (1/s)'))", timeout=60000)
-    page.wait_for_function(f"{TITLES}.some(t => t.includes('mode number'))", timeout=30000)
+    page.wait_for_function(f"{TITLES}.some(t => t.includes('Re s (1/s)'))")
+    page.wait_for_function(f"{TITLES}.some(t => t.includes('mode number'))")
     titles = page.evaluate(TITLES)
     assert "Im s (rad/s)" in titles and "σ = −Re s (1/s)" in titles
     legend = page.evaluate("Array.from(document.querySelectorAll('.js-plotly-plot .legendtext'))"
@@ -298,31 +270,32 @@ def test_loop_charts_render_with_axis_titles(page):
     pole_map = "Array.from(document.querySelectorAll('.js-plotly-plot')).find(g => g.textContent.includes('Im s'))"
     page.evaluate(f"Plotly.Fx.hover({pole_map}, [{{curveNumber: 1, pointNumber: 1}}])")
     page.wait_for_function("Array.from(document.querySelectorAll('.hoverlayer .hovertext'))"
-                           ".some(e => e.textContent.includes('mode 2') && e.textContent.includes('s = '))",
-                           timeout=30000)
+                           ".some(e => e.textContent.includes('mode 2') && e.textContent.includes('s = '))")
+    page.evaluate(f"Plotly.Fx.unhover({pole_map})")
     assert page.errors == []
 
 
 def test_heatmap_hover_names_r_and_q_and_the_png_downloads(page):
-    page.get_by_text("5 · Explore beyond the paper", exact=True).first.click()
-    page.get_by_role("button", name="Compute placement map").click()
-    page.wait_for_function(f"{TITLES}.some(t => t.includes('actuator q'))", timeout=60000)
+    from .browser import poll_value, reveal
+
+    reveal(page, page.get_by_role("button", name="Compute placement map"), *MAP_FOLDERS).first.click()
+    page.wait_for_function(f"{TITLES}.some(t => t.includes('actuator q'))")
     plot = page.locator(".js-plotly-plot", has=page.locator(".colorbar")).first
     assert "worst decay" in plot.locator(".colorbar").first.text_content()
     plot.scroll_into_view_if_needed()
     box = plot.locator(".nsewdrag").first.bounding_box()
     n, r, q = 10, 3, 4  # the default N; cell r = 3 (row 3 from the top), q = 4
     x, y = box["x"] + (q - 0.5) / n * box["width"], box["y"] + (r - 0.5) / n * box["height"]
-    text = ""
-    for _ in range(100):  # poll: move until Plotly shows the hover label (bounded)
+    def hover_label() -> str:
+        """Move onto the cell (again) and read Plotly's hover label, if it is shown yet."""
         page.mouse.move(x + 1, y)
         page.mouse.move(x, y)
-        label = page.locator(".hoverlayer .hovertext")
-        if label.count() and "sensor r" in (text := label.first.text_content() or ""):
-            break
-        page.wait_for_timeout(50)
+        label = plot.locator(".hoverlayer .hovertext")
+        return (label.first.text_content() or "") if label.count() else ""
+
+    text = poll_value(hover_label, lambda t: "sensor r" in t, what="the heatmap's hover label", page=page)
     assert f"sensor r = {r}, actuator q = {q}" in text and "F = " in text and "peak force" in text, text
-    with page.expect_download(timeout=30000) as info:
+    with page.expect_download() as info:
         plot.locator(".modebar-btn[data-title*='PNG' i]").click()
     assert info.value.suggested_filename == "beamavc-placement-map.png"
     info.value.delete()
