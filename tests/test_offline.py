@@ -81,6 +81,10 @@ def test_offline_and_no_files_written(browser, tmp_path):
             page.wait_for_function(f"{CHART_TITLES}.some(t => t.includes('actuator q'))")
             charts_shown = page.locator(".js-plotly-plot").count()
             assert charts_shown >= 3 and page.locator(".js-plotly-plot .colorbar").count() >= 1
+            explore = page.get_by_text(DOWNLOADS_FOLDERS[0], exact=True).filter(visible=True)
+            if explore.count():  # fold the Explore folder again, as download_each expects it
+                explore.first.click()
+                page.get_by_role("button", name="Compute placement map").first.wait_for(state="hidden")
 
             before = len(frames)
             page.get_by_role("button", name="▶ Play").click()
