@@ -218,7 +218,7 @@ def test_play_moves_the_beam_and_force_arrow(lab, frames):
     lab.panels.view.value = "Control"
     settle(lab)
     frames()
-    positions = lambda: np.array(lab.scene.on.mesh.batched_positions)  # noqa: E731
+    positions = lambda: np.array(lab.scene.mesh.batched_positions)  # noqa: E731
     before = positions()
     lab.panels.speed.value = -1.0
     lab.panels.play.value = True
@@ -256,13 +256,13 @@ def test_diverging_simulation_stops_itself(lab):
 
 
 def test_scene_is_one_batched_mesh_resized_with_n(lab):
+    """Control view: 2 beams × 37 elements, the sensor band and 3 arrow boxes."""
     lab.panels.n.value = 37
     settle(lab)
-    mesh = lambda: lab.scene.ghost.mesh  # noqa: E731 (drawn by the frame loop)
-    wait_until(lambda: mesh() is not None and len(mesh().batched_positions) == 37, what="a 37-element ghost mesh")
-    for drawing in (lab.scene.on, lab.scene.off, lab.scene.ghost):
-        assert len(drawing.mesh.batched_positions) == 37
-        assert np.all(np.isfinite(drawing.mesh.batched_wxyzs))
+    ghost = lambda: lab.scene.ghost  # noqa: E731 (drawn by the frame loop)
+    wait_until(lambda: ghost() is not None and len(ghost().batched_positions) == 37, what="a 37-element ghost mesh")
+    assert len(lab.scene.mesh.batched_positions) == 2 * 37 + 1 + 3
+    assert np.all(np.isfinite(lab.scene.mesh.batched_wxyzs))
 
 
 def test_views_switch_orientation(lab, frames):
@@ -270,7 +270,7 @@ def test_views_switch_orientation(lab, frames):
         lab.panels.view.value = view
         settle(lab)
         frames()
-        pos = np.array(lab.scene.on.mesh.batched_positions)
+        pos = np.array(lab.scene.mesh.batched_positions)
         spread = np.ptp(pos, axis=0)
         assert (spread[2] > spread[0]) == vertical, view
         assert "Exaggeration ×" in lab.panels.display_md.content
