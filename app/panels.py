@@ -14,7 +14,7 @@ from viser import uplot
 
 from beamavc_core import defaults as D
 
-from . import plots
+from . import charts, plots
 from .compute import Snapshot
 from .params import LABELS, METHODS, PRESETS, SCENARIOS, TABS, Params, ViewParams
 from .params import element_index, gui_number, number, whole
@@ -31,12 +31,6 @@ _INTRO = {
     "Explore": "beyond the paper: placements, stability region, convergence, files.",
     "Lesson": "the paper's story in seven clicks, and past it; each sets inputs and tab.",
 }
-
-
-def _points(color: str, filled: bool) -> uplot.Series:
-    return uplot.Series(label="", stroke="rgba(0,0,0,0)", width=0,
-                        points={"show": True, "size": 7, "stroke": color, "width": 2,
-                                "fill": color if filled else "#ffffff", "space": 0})
 
 
 def _key(choices: dict[str, str], value: str) -> str:
@@ -112,15 +106,8 @@ class Panels:
                                            hint="Derivative gain T: force per m/s of sensor velocity.")
             self.design_md = gui.add_markdown("")
             self.verdict_md = gui.add_markdown("")
-            self.pole_map = gui.add_image(np.full((2, 2, 3), 255, np.uint8), label="Pole map (upper half-plane)",
-                                          format="png")
-            self.decay_plot = gui.add_uplot(
-                (np.arange(1.0, 3.0), np.zeros(2), np.zeros(2), np.zeros(2)),
-                (uplot.Series(label="mode"), {**_points("#888888", False), "label": "σ open"},
-                 {**_points("#1f6fc0", True), "label": "σ closed"},
-                 {**_points("#d0501e", False), "label": "σ closed, no damping"}),
-                title="Decay rate σ = −Re s per mode (1/s, asinh scale)",
-                scales={**_NUM, "y": {"distr": 4, "asinh": 1}}, aspect=2.8)
+            self.pole_map = charts.add_pole_map(gui)
+            self.decay_plot = charts.add_decay_plot(gui)
             with gui.add_folder("Poles per mode", expand_by_default=False):
                 self.pole_md = gui.add_markdown("")
         with self._tab("Simulate"):
@@ -305,8 +292,7 @@ class Panels:
         self.summary_md.content = plots.summary_md(snap)
         self.force_md.content = force
         self.pole_md.content = plots.pole_table_md(snap)
-        self.pole_map.image = plots.pole_map_image(snap)
-        self.decay_plot.data = plots.decay_data(snap)
+        charts.show_loop(self.pole_map, self.decay_plot, snap)
 
     def show_mode(self, snap: Snapshot, view: ViewParams) -> None:
         self.mode_md.content = plots.mode_md(snap, min(view.shown_mode, snap.params.n - 1))

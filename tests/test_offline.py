@@ -1,5 +1,6 @@
-"""Offline classroom: the dashboard loads and plays with nothing from the internet, and the server
-writes no file at a client's request (headless Chromium via Playwright, the app in a subprocess)."""
+"""Offline classroom: the dashboard loads, draws its Plotly charts and plays with nothing from the
+internet, and the server writes no file at a client's request (headless Chromium via Playwright,
+the app in a subprocess)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,9 @@ from .browser import FIRST_SCREEN, chromium, new_page, open_lab, reveal, running
 LOCAL_HOSTS = {"127.0.0.1", "localhost", "::1", "[::1]"}
 DOWNLOADS = ("Download design (JSON)", "Download modes (CSV)", "Download simulation (CSV)")
 DOWNLOADS_FOLDERS = ("Export and load",)  # the folder in the Explore tab that holds them
+MAP_FOLDERS = ("Placement map (every r, q)",)  # the folder in the Explore tab
+CHART_TITLES = ("Array.from(document.querySelectorAll('.js-plotly-plot .g-xtitle, .js-plotly-plot .g-ytitle'))"
+                ".map(e => e.textContent)")
 
 
 def is_local(url: str) -> bool:
@@ -72,6 +76,15 @@ def test_offline_and_no_files_written(browser, tmp_path):
             page.on("websocket", on_ws)
             open_lab(page, app.url, FIRST_SCREEN, wait_until="networkidle")
 
+            # the Plotly charts (plotly.min.js comes over the websocket) draw with nothing fetched
+            show_tab(page, "Control")
+            page.wait_for_function(f"{CHART_TITLES}.some(t => t.includes('Re s (1/s)'))")
+            show_tab(page, "Explore")
+            reveal(page, page.get_by_role("button", name="Compute placement map"), *MAP_FOLDERS).first.click()
+            page.wait_for_function(f"{CHART_TITLES}.some(t => t.includes('actuator q'))")
+            charts_shown = page.locator(".js-plotly-plot").count()
+            assert charts_shown >= 3 and page.locator(".js-plotly-plot .colorbar").count() >= 1
+
             before = len(frames)
             show_tab(page, "Simulate")
             page.get_by_role("button", name="▶ Play").click()
@@ -95,4 +108,4 @@ def test_offline_and_no_files_written(browser, tmp_path):
     assert outside == [], f"requests leave this machine: {outside}"
     assert failed == [], failed
     assert errors == [], errors
-    print(f"{len(requests)} requests, {len(sockets)} websocket(s), downloads {downloads}")
+    print(f"{len(requests)} requests, {len(sockets)} websocket(s), {charts_shown} Plotly charts, downloads {downloads}")
