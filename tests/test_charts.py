@@ -240,25 +240,28 @@ def test_log_ticks_read_back_their_values(lo, hi):
 # -- in Chromium ---------------------------------------------------------------
 TITLES = "Array.from(document.querySelectorAll('.js-plotly-plot .g-xtitle, .js-plotly-plot .g-ytitle'))" \
          ".map(e => e.textContent)"
-MAP_FOLDERS = ("Explore", "5 · Explore beyond the paper", "Placement map (every r, q)")  # a tab or folders
+MAP_FOLDERS = ("Placement map (every r, q)",)  # the folder in the Explore tab
 
 
 @pytest.fixture(scope="module")
 def page():
     """The app in a subprocess and one Chromium page on it at 1600×1000 (tests/browser.py)."""
-    from .browser import chromium, new_page, open_lab, running_app
+    from .browser import FIRST_SCREEN, chromium, new_page, open_lab, running_app
 
     with running_app() as app, chromium() as browser:
         pg, errors = new_page(browser, viewport={"width": 1600, "height": 1000}, accept_downloads=True)
         pg.errors = errors
         try:
-            open_lab(pg, app.url)
+            open_lab(pg, app.url, FIRST_SCREEN)
             yield pg
         finally:
             pg.close()
 
 
 def test_loop_charts_render_with_axis_titles(page):
+    from .browser import show_tab
+
+    show_tab(page, "Control")  # the pole map and σ per mode
     page.wait_for_function(f"{TITLES}.some(t => t.includes('Re s (1/s)'))")
     page.wait_for_function(f"{TITLES}.some(t => t.includes('mode number'))")
     titles = page.evaluate(TITLES)
@@ -276,8 +279,9 @@ def test_loop_charts_render_with_axis_titles(page):
 
 
 def test_heatmap_hover_names_r_and_q_and_the_png_downloads(page):
-    from .browser import poll_value, reveal
+    from .browser import poll_value, reveal, show_tab
 
+    show_tab(page, "Explore")
     reveal(page, page.get_by_role("button", name="Compute placement map"), *MAP_FOLDERS).first.click()
     page.wait_for_function(f"{TITLES}.some(t => t.includes('actuator q'))")
     plot = page.locator(".js-plotly-plot", has=page.locator(".colorbar")).first
