@@ -85,6 +85,8 @@ def text_problems(client: ViserClient) -> list[str]:
     A "**Not applied:**" status that names the rejected non-finite input is allowed to say nan/inf."""
     out = []
     for m in client.kept:
+        if m.get("type") == "RunJavascriptMessage":  # library code (plotly.min.js), not text a user reads
+            continue
         for s in _strings(m):
             hit = LONG_NUMBER.search(s)
             if hit is None and not s.startswith("**Not applied:**"):

@@ -79,10 +79,11 @@ def test_offline_and_no_files_written(browser, tmp_path):
             # the Plotly charts (plotly.min.js comes over the websocket) draw with nothing fetched
             show_tab(page, "Control")
             page.wait_for_function(f"{CHART_TITLES}.some(t => t.includes('Re s (1/s)'))")
+            loop_charts = page.locator(".js-plotly-plot").count()  # only the shown tab's charts are drawn
             show_tab(page, "Explore")
             reveal(page, page.get_by_role("button", name="Compute placement map"), *MAP_FOLDERS).first.click()
             page.wait_for_function(f"{CHART_TITLES}.some(t => t.includes('actuator q'))")
-            charts_shown = page.locator(".js-plotly-plot").count()
+            charts_shown = loop_charts + page.locator(".js-plotly-plot").count()
             assert charts_shown >= 3 and page.locator(".js-plotly-plot .colorbar").count() >= 1
 
             before = len(frames)
