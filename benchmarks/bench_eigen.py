@@ -87,7 +87,8 @@ def bench_single(sizes, repeat):
             dense = timed(lambda A=A: sla.eig(A, check_finite=False), repeat)
             w = md.omega_rad_s
             *_, why = secular.loop_spectrum(w, modal_decay(w, damping), md.shapes[n - 1], md.shapes[0], des.F, des.T)
-            new = timed(lambda md=md, dmp=damping, n=n, d=des: state.structured_eigensystem(md, dmp, n - 1, 0, d.F, d.T),
+            new = timed(lambda md=md, dmp=damping, n=n, d=des:
+                        state.structured_eigensystem(md, dmp, n - 1, 0, d.F, d.T),
                         repeat)
             rows.append(dict(n=n, damped=damping is not None, dense_ms=1e3 * dense, structured_ms=1e3 * new,
                              route="structured" if why is None else f"LAPACK ({why})"))
@@ -195,7 +196,8 @@ def main():
     print("\n1. All 2N poles and eigenvectors, mode-1 design (tip sensor, root actuator, σ = 5/s) [ms, median]")
     print(f"{'N':>4} {'damping':>8} {'LAPACK eig':>11} {'structured':>11} {'ratio':>6}  route")
     for r in single:
-        print(f"{r['n']:>4} {'Rayleigh' if r['damped'] else 'none':>8} {r['dense_ms']:11.2f} {r['structured_ms']:11.2f} "
+        print(f"{r['n']:>4} {'Rayleigh' if r['damped'] else 'none':>8} {r['dense_ms']:11.2f} "
+              f"{r['structured_ms']:11.2f} "
               f"{r['dense_ms'] / r['structured_ms']:6.2f}  {r['route']}")
     acc = bench_accuracy(designs)
     print(f"\n2. {acc['designs']} random loops: {acc['structured']} structured, {acc['crowded_to_lapack']} "
@@ -203,7 +205,8 @@ def main():
     print(f"   counters: secular.FALLBACKS +{acc['fallbacks_counted']}, secular.CROWDED +{acc['crowded_counted']}")
     for key, label in (("vs_lapack", "structured vs LAPACK"), ("structured_vs_ref", "structured vs extended precision"),
                        ("lapack_vs_ref", "LAPACK vs extended precision")):
-        print(f"   worst relative pole difference, {label:<34} {acc['worst'][key]:.2e}   {acc['worst_case'].get(key, '')}")
+        print(f"   worst relative pole difference, {label:<34} {acc['worst'][key]:.2e}   "
+              f"{acc['worst_case'].get(key, '')}")
     print(f"   aim: structured within {AIM_RTOL:g} of LAPACK: "
           f"{'PASS' if acc['worst']['vs_lapack'] <= AIM_RTOL else 'FAIL (see LAPACK vs extended precision)'}")
     maps = bench_map(args.map_sizes, args.map_dense_up_to) if args.map_sizes else []

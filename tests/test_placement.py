@@ -97,7 +97,8 @@ def test_structured_map_equals_one_by_one_designs(n, damping):
     md = modal_analysis(build_model(n=n))
     pm = placement_map(md, damping, mode=0, sigma_per_s=5.0)
     rng = np.random.default_rng(n)
-    pairs = [(r, q) for r in range(n) for q in range(n)] if n <= 8 else list(zip(rng.integers(0, n, 60), rng.integers(0, n, 60)))
+    pairs = ([(r, q) for r in range(n) for q in range(n)] if n <= 8
+             else list(zip(rng.integers(0, n, 60), rng.integers(0, n, 60))))
     for r, q in pairs:
         des = design_pd(md, sensor=int(r), actuator=int(q), mode=0, sigma_per_s=5.0)
         assert pm.feasible[r, q]

@@ -19,6 +19,7 @@ from app.params import PRESETS, Params, ViewParams
 from app.scene import ARROW_MIN, Frame, LabScene, Layout, control_layouts, frame_poses
 
 from .conftest import loop_matrices, physical_state_matrix
+from .polling import wait_until
 
 FIG7 = PRESETS["Paper Fig. 7 (N = 5, r = 5, q = 1)"]
 BETA_L = (1.8751040687, 4.6940911330, 7.8547574382, 10.9955407349)  # cantilever roots cos·cosh = −1
@@ -32,11 +33,8 @@ def after(text: str, key: str) -> float:
     return numbers(text.split(key, 1)[1])[0]
 
 
-def until(condition, timeout_s: float = 10.0):
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        assert time.monotonic() < deadline, "condition not met in time"
-        time.sleep(0.01)
+def until(condition):
+    wait_until(condition, what="the scene condition", interval_s=0.01)  # 120 s deadline: loaded machines
 
 
 # -- captions: what the core and the independent references say ------------------------------

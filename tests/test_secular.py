@@ -101,7 +101,8 @@ def test_design_pole_is_more_accurate_than_lapack(n):
     for _ in range(4):
         P = s * s + (w.astype(ld)) ** 2
         f = 1 + (ld(des.F) + ld(des.T) * s) * np.sum(res.astype(ld) / P)
-        df = ld(des.T) * np.sum(res.astype(ld) / P) - (ld(des.F) + ld(des.T) * s) * np.sum(res.astype(ld) * 2 * s / P ** 2)
+        df = (ld(des.T) * np.sum(res.astype(ld) / P)
+              - (ld(des.F) + ld(des.T) * s) * np.sum(res.astype(ld) * 2 * s / P ** 2))
         s = s - f / df
     assert abs(got - complex(s)) <= 1e-14 * abs(s)
     assert abs(got - target) <= 1e-9 * abs(target)  # the design put it there
