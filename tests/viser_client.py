@@ -101,21 +101,22 @@ class ClientStats:
 class ViserClient:
     """Connect, keep a GUI table (label -> uuid/value), count frames/bytes, send GUI updates."""
 
-    def __init__(self, url: str, scan: bool = False, keep: bool = False):
-        self.url, self.scan, self.keep = url, scan, keep
+    def __init__(self, url: str, scan: bool = False, keep: bool = False, origin: str | None = None):
+        self.url, self.scan, self.keep, self.origin = url, scan, keep, origin
         self.ws = None
         self.gui: dict[str, Gui] = {}
         self.by_label: dict[str, Gui] = {}
         self.stats = ClientStats()
         self.replay_done = asyncio.Event()
         self.kept: list[dict] = []
+        self.drag_owner: dict[str, str] = {}  # scene node name -> owner to echo in drag messages
         self.closed_reason: str | None = None
         self._task: asyncio.Task | None = None
         self.counting = True
 
     async def connect(self, timeout_s: float = 10.0) -> "ViserClient":
         self.ws = await asyncio.wait_for(
-            websockets.connect(self.url, subprotocols=[SUBPROTOCOL], max_size=64 * 2**20,
+            websockets.connect(self.url, subprotocols=[SUBPROTOCOL], max_size=64 * 2**20, origin=self.origin,
                                compression=None, open_timeout=timeout_s), timeout_s)
         self._task = asyncio.create_task(self._recv_loop())
         await self.send_camera()  # viser registers a client (and runs on_client_connect) on its first camera
@@ -165,6 +166,8 @@ class ViserClient:
                     if "value" in upd:
                         g.value = upd["value"]
                     g.props.update({k: v for k, v in upd.items() if k != "value"})
+            elif kind == "SetSceneNodeDragBindingsMessage":
+                self.drag_owner[m.get("name")] = m.get("owner", "")
             elif kind == "ReplayDoneMessage":
                 self.replay_done.set()
             elif kind.startswith("Gui") and "uuid" in m and "props" in m:
