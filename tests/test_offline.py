@@ -1,5 +1,6 @@
-"""Offline classroom: the dashboard loads and plays with nothing from the internet, and the server
-writes no file at a client's request (headless Chromium via Playwright, the app in a subprocess)."""
+"""Offline classroom: the dashboard loads, draws its Plotly charts and plays with nothing from the
+internet, and the server writes no file at a client's request (headless Chromium via Playwright,
+the app in a subprocess)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,9 @@ from .browser import chromium, new_page, open_lab, reveal, running_app, wait_tex
 LOCAL_HOSTS = {"127.0.0.1", "localhost", "::1", "[::1]"}
 DOWNLOADS = ("Download design (JSON)", "Download modes (CSV)", "Download simulation (CSV)")
 DOWNLOADS_FOLDERS = ("5 · Explore beyond the paper", "Export and load")  # the folders that hold them
+MAP_FOLDERS = ("Explore", "5 · Explore beyond the paper", "Placement map (every r, q)")  # a tab or folders
+CHART_TITLES = ("Array.from(document.querySelectorAll('.js-plotly-plot .g-xtitle, .js-plotly-plot .g-ytitle'))"
+                ".map(e => e.textContent)")
 
 
 def is_local(url: str) -> bool:
@@ -71,6 +75,17 @@ def test_offline_and_no_files_written(browser, tmp_path):
             page.on("websocket", on_ws)
             open_lab(page, app.url, wait_until="networkidle")
 
+            # the Plotly charts (plotly.min.js comes over the websocket) draw with nothing fetched
+            page.wait_for_function(f"{CHART_TITLES}.some(t => t.includes('Re s (1/s)'))")
+            reveal(page, page.get_by_role("button", name="Compute placement map"), *MAP_FOLDERS).first.click()
+            page.wait_for_function(f"{CHART_TITLES}.some(t => t.includes('actuator q'))")
+            charts_shown = page.locator(".js-plotly-plot").count()
+            assert charts_shown >= 3 and page.locator(".js-plotly-plot .colorbar").count() >= 1
+            explore = page.get_by_text(DOWNLOADS_FOLDERS[0], exact=True).filter(visible=True)
+            if explore.count():  # fold the Explore folder again, as download_each expects it
+                explore.first.click()
+                page.get_by_role("button", name="Compute placement map").first.wait_for(state="hidden")
+
             before = len(frames)
             page.get_by_role("button", name="▶ Play").click()
             wait_until(lambda: len(frames) - before > 10, what="more than 10 websocket frames while playing",
@@ -92,4 +107,4 @@ def test_offline_and_no_files_written(browser, tmp_path):
     assert outside == [], f"requests leave this machine: {outside}"
     assert failed == [], failed
     assert errors == [], errors
-    print(f"{len(requests)} requests, {len(sockets)} websocket(s), downloads {downloads}")
+    print(f"{len(requests)} requests, {len(sockets)} websocket(s), {charts_shown} Plotly charts, downloads {downloads}")
