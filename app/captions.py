@@ -57,7 +57,7 @@ def control(snap: Snapshot, view: ViewParams, *, t_s: float, playing: bool, fact
     controlled = has_controller(snap)
     return Captions(
         headline="\n".join((f"t = {t_s:.3f} s of {fmt(end, 3)} s ({state}) · playback ×{fmt(view.speed, 2)}",
-                            gains_line(snap), f"{verdict(snap)} · displacements ×{fmt(factor, 3)}")),
+                            gains_line(snap), verdict(snap), f"displacements ×{fmt(factor, 3)}")),
         on="AVC on" if controlled else NO_CONTROLLER, off="AVC off",
         sensor=f"← sensor r = {to_paper(p.sensor)}",
         actuator=f"← actuator q = {to_paper(p.actuator)}\n    u = {fmt(force_n, 3)} N" if controlled else None)

@@ -69,7 +69,8 @@ def test_control_caption_gives_time_gains_and_the_verdict_of_the_closed_loop():
     c = captions.control(snap, view, t_s=0.25, playing=True, factor=20.0, force_n=-1.5)
     modes = core.modal_analysis(core.build_model(core.Beam(), 5))
     design = core.design_pd(modes, sensor=4, actuator=0, mode=0, sigma_per_s=5.0)
-    line_time, line_gains, line_verdict = c.headline.split("\n")
+    line_time, line_gains, line_verdict, line_scale = c.headline.split("\n")
+    assert after(line_scale, "displacements ×") == 20.0
     assert after(line_time, "t =") == 0.25 and after(line_time, "of") == pytest.approx(snap.motion.end_s)
     assert after(line_time, "playback ×") == 0.1 and "playing" in line_time
     assert after(line_gains, "F =") == pytest.approx(design.F, rel=5e-4)
