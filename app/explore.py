@@ -4,6 +4,8 @@ sized before it runs (`costs`), expensive ones in the heavy lane with a progress
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 import beamavc_core as core
@@ -14,7 +16,7 @@ from beamavc_core.ranking import RANK_DIGITS, rank_placements
 from beamavc_core.region import default_ranges, stability_region
 
 from . import charts, costs, plots
-from .params import gui_number, number
+from .params import element_index, gui_number, number
 from .scheduler import Cancelled
 
 MAP_VIEWS = {"Worst decay rate (spectral abscissa)": "spectral_abscissa", "|F|": "F", "|T|": "T",
@@ -292,9 +294,8 @@ class Explore:
         text = str(self.best.value)
         if " · r = " not in text:
             return
-        r, q = (int(part.split("=")[1]) for part in text.split(" · ")[1].split(","))
-        self.lab.panels.sensor.value, self.lab.panels.actuator.value = r, q
-        self.lab.panels.manual.value = False
+        r, q = (element_index(part.split("=")[1]) for part in text.split(" · ")[1].split(","))
+        self.lab.apply(dataclasses.replace(self.lab.params, sensor=r, actuator=q, gains=None))
 
     # -- stability region ---------------------------------------------------
     def _compute_region(self, job) -> None:

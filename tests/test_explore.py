@@ -140,3 +140,18 @@ def test_ranking_is_withdrawn_when_n_changes(lab):
     drain(lab)
     assert not lab.explore.best.visible and not lab.explore.use_best.visible
     assert "made for N = 5" in lab.explore.ranking_md.content
+
+
+def test_using_the_best_placement_is_one_computation(lab):
+    click(lab.panels.presets["Paper Fig. 7 (N = 5, r = 5, q = 1)"])
+    drain(lab)
+    click(lab.explore.map_button)
+    drain(lab)
+    best = lab.explore.ranked[0]
+    computed = lab.computations
+    click(lab.explore.use_best)
+    drain(lab)
+    assert lab.computations == computed + 1
+    p = lab.snapshot.params
+    assert (p.sensor, p.actuator, p.gains) == (best.sensor, best.actuator, None)
+    assert lab.panels.sensor.value == best.sensor + 1 and lab.panels.actuator.value == best.actuator + 1
