@@ -22,6 +22,13 @@ from .params import element_index, gui_number, number, whole
 _DAMPING = ("Rayleigh α, β", "Fit to ξ₁ at f₁ and ξ₂ at f₂")
 SAVE = ("3D view (PNG)", "Animation (GIF)")
 _NUM = dict(x={"time": False})
+
+
+def _axes(y_label: str) -> tuple[uplot.Axis, uplot.Axis]:
+    """Axis titles of a live trace: time below, the quantity at the left."""
+    return uplot.Axis(label="time t (s)"), uplot.Axis(label=y_label)
+
+
 L = LABELS
 _INTRO = {
     "Beam": "N rigid elements on springs, clamped at element 1, sagging under its own weight.",
@@ -146,11 +153,11 @@ class Panels:
                 (np.zeros(2), np.zeros(2), np.zeros(2)),
                 (uplot.Series(label="t (s)"), uplot.Series(label="tip, AVC on (mm)", stroke="#1f6fc0", width=2),
                  uplot.Series(label="tip, AVC off (mm)", stroke="#999999", width=1.5)),
-                title="Tip displacement", scales=_NUM, aspect=2.8)
+                title="Tip displacement", scales=_NUM, axes=_axes("mm"), aspect=2.8)
             self.force_plot = gui.add_uplot(
                 (np.zeros(2), np.zeros(2)),
                 (uplot.Series(label="t (s)"), uplot.Series(label="control force (N)", stroke="#d0501e", width=2)),
-                title="Control force u(t)", scales=_NUM, aspect=3.6)
+                title="Control force u(t)", scales=_NUM, axes=_axes("N"), aspect=3.6)
         self._tab("Explore")  # filled by Explore
         with self._tab("Lesson"):
             self.lesson_steps = tuple(gui.add_button(title) for title in lesson_titles)
@@ -293,6 +300,9 @@ class Panels:
         self.force_md.content = force
         self.pole_md.content = plots.pole_table_md(snap)
         charts.show_loop(self.pole_map, self.decay_plot, snap)
+        span = {"x": {"time": False, "range": (0.0, float(snap.motion.end_s) or 1.0)}}
+        if self.tip_plot.scales != span:  # the time axis spans the whole run, before Play too
+            self.tip_plot.scales = self.force_plot.scales = span
 
     def show_mode(self, snap: Snapshot, view: ViewParams) -> None:
         self.mode_md.content = plots.mode_md(snap, min(view.shown_mode, snap.params.n - 1))

@@ -526,3 +526,13 @@ def test_unticking_omega_and_ticking_gains_start_from_the_design_in_one_computat
     assert counts(lab)[1] == computed + 2
     assert lab.params.gains == pytest.approx((design.F, design.T), rel=1e-5)
     assert lab.snapshot.loop.F == pytest.approx(design.F, rel=1e-5)
+
+
+def test_live_traces_have_axis_titles_and_span_the_whole_run_before_play(lab):
+    lab.panels.duration.value = 3.0
+    assert lab.wait_idle() and not lab.playing
+    end = lab.snapshot.motion.end_s
+    assert end == pytest.approx(3.0, abs=lab.snapshot.params.newmark_dt_s * 10)
+    for plot, y_label in ((lab.panels.tip_plot, "mm"), (lab.panels.force_plot, "N")):
+        assert plot.scales["x"] == {"time": False, "range": (0.0, end)}
+        assert [axis["label"] for axis in plot.axes] == ["time t (s)", y_label]
