@@ -18,7 +18,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .damping import modal_decay
 
 RTOL, MAX_STEP = 0.25, 0.25  # local error / step length; largest step in k
 STRICT_RTOL, STRICT_MAX_STEP = 0.002, 1.0 / 1024.0  # the re-follow of a suspected clash
@@ -138,11 +137,3 @@ def landing(res, c, w2, F, T, mode: int, mu: complex, omega_rad_s: np.ndarray) -
         ambiguous[sus] = own & hit
         lands[sus] = own & ~hit
     return Landing(end=end, lands=lands, rival=rival, ambiguous=ambiguous)
-
-
-def track_pole(modes, damping, sensor, actuator, F, T, mode) -> complex:
-    """The closed-loop pole at full gain that starts at mode `mode`'s open-loop pole (Im ≥ 0)."""
-    w = modes.omega_rad_s
-    res = modes.residue(sensor, actuator)[None, :]
-    c = 2.0 * modal_decay(w, damping)
-    return complex(track_poles(res, c, w ** 2, np.array([F]), np.array([T]), mode)[0])
