@@ -9,7 +9,7 @@ from beamavc_core.numbering import mode_list, to_paper
 
 from .compute import Snapshot
 from .params import ViewParams
-from .plots import fmt, slow_motion
+from .plots import controller_words, fmt, slow_motion
 
 NO_CONTROLLER = "no controller — AVC off"
 
@@ -37,6 +37,8 @@ def verdict(snap: Snapshot) -> str:
         return "no controller: design impossible (see the panel)"
     if cl.stable:
         return f"STABLE: all modes decay, slowest σ = {fmt(-cl.spectral_abscissa)} 1/s"
+    if not cl.unstable_modes:  # a root of the delay (or PPF's filter) grows, no mode's
+        return "UNSTABLE: a root of the loop grows"
     return f"UNSTABLE: {mode_list(cl.unstable_modes)} grow{'s' if len(cl.unstable_modes) == 1 else ''}"
 
 
@@ -45,8 +47,7 @@ def gains_line(snap: Snapshot) -> str:
     place = f"r = {to_paper(p.sensor)}, q = {to_paper(p.actuator)}"
     if snap.loop is None:
         return place
-    how = " (by hand)" if p.gains is not None else ""
-    return f"F = {fmt(snap.loop.F)} N/m, T = {fmt(snap.loop.T)} N s/m{how} · {place}"
+    return f"{controller_words(snap)} · {place}"
 
 
 def control(snap: Snapshot, view: ViewParams, *, t_s: float, playing: bool, factor: float,
@@ -55,10 +56,11 @@ def control(snap: Snapshot, view: ViewParams, *, t_s: float, playing: bool, fact
     p, end = snap.params, snap.motion.end_s
     state = "held — let go to release" if held else "playing" if playing else "paused"
     controlled = has_controller(snap)
+    where = " · real beam" if p.plant == "beam" else ""
     return Captions(
         headline="\n".join((f"t = {t_s:.3f} s of {fmt(end, 3)} s ({state}) · playback ×{fmt(view.speed, 2)}",
                             gains_line(snap), verdict(snap), f"displacements ×{fmt(factor, 3)}")),
-        on="AVC on" if controlled else NO_CONTROLLER, off="AVC off",
+        on=("AVC on" if controlled else NO_CONTROLLER) + where, off="AVC off" + where,
         sensor=f"← sensor r = {to_paper(p.sensor)}",
         actuator=f"← actuator q = {to_paper(p.actuator)}\n    u = {fmt(force_n, 3)} N" if controlled else None)
 

@@ -8,7 +8,11 @@ import functools
 import numpy as np
 
 import beamavc_core as core
+from beamavc_core.controllers import controller_response, pd
+from beamavc_core.delay import simulate_delayed
+from beamavc_core.plant import plant_for
 
+from .judged import Judged, judge
 from .params import BEAM_FIELDS, Params, gui_words, problems
 
 TRACE_SAMPLES = 1001  # samples of the 1 s traces (the frame loop interpolates)
@@ -48,6 +52,7 @@ class Snapshot:
     design_error: str
     loop: object | None
     motion: Motion
+    judged: Judged | None = None  # the controller and plant behind `loop` (None: no controller)
 
 
 def _damping(p: Params, f_hz: np.ndarray, eb_hz: np.ndarray) -> core.Rayleigh:
@@ -75,23 +80,50 @@ def trace_times(p: Params) -> np.ndarray:
     return p.newmark_dt_s * steps * np.arange(int(p.duration_s / (p.newmark_dt_s * steps) + 1e-9) + 1)
 
 
-def _evaluate(p: Params, modes, damping, F: float, T: float, avc: bool):
-    """The closed-form response at the trace times (Newmark: exactly its steps there).
+def _evaluate(p: Params, modes, damping, F: float, T: float, avc: bool, plant=None):
+    """The closed-form response at the trace times (Newmark: exactly its steps there), on the
+    design model or on `plant` (its coordinates).
 
     With an actuator force limit (AVC on) Newmark is stepped and sampled at the trace times.
     """
     t = trace_times(p)
+    scenario, r, q = _scenario(p), p.sensor, p.actuator
+    if plant is not None:
+        modes, scenario = plant.modes, plant.scenario(scenario)
+        r, q = plant.coordinate(r, "sensor"), plant.coordinate(q, "actuator")
     if avc and p.force_limit_n is not None:
-        res = core.simulate(modes, damping, _scenario(p), sensor=p.sensor, actuator=p.actuator, F=F, T=T,
+        res = core.simulate(modes, damping, scenario, sensor=r, actuator=q, F=F, T=T,
                             avc=True, duration_s=float(t[-1]), dt_s=p.newmark_dt_s, method="newmark",
                             force_limit_n=p.force_limit_n)
-        steps = round(float(t[1] - t[0]) / p.newmark_dt_s) if len(t) > 1 else 1
-        idx = np.arange(0, len(res.t_s), steps)
-        return t, dataclasses.replace(res, t_s=res.t_s[idx], y_m=res.y_m[idx], v_m_s=res.v_m_s[idx],
-                                      control_force_n=res.control_force_n[idx])
-    resp = core.closed_form_response(modes, damping, _scenario(p), sensor=p.sensor, actuator=p.actuator,
+        return t, _sampled(res, t, p.newmark_dt_s)
+    resp = core.closed_form_response(modes, damping, scenario, sensor=r, actuator=q,
                                      F=F, T=T, avc=avc, method=p.method, dt_s=p.newmark_dt_s)
     return t, resp.evaluate(t)
+
+
+def _sampled(res, t: np.ndarray, dt_s: float):
+    """A stepped result (every dt_s) at the trace times t (whole numbers of steps)."""
+    steps = round(float(t[1] - t[0]) / dt_s) if len(t) > 1 else 1
+    idx = np.arange(0, len(res.t_s), steps)
+    return dataclasses.replace(res, t_s=res.t_s[idx], y_m=res.y_m[idx], v_m_s=res.v_m_s[idx],
+                               control_force_n=res.control_force_n[idx])
+
+
+def _evaluate_judged(p: Params, damping, judged: Judged):
+    """AVC on with a PPF controller (exact, e^{A dt} at the trace step) or a delay (Newmark
+    stepped with the delayed force), on the judged plant."""
+    t, plant = trace_times(p), judged.plant
+    scenario = plant.scenario(_scenario(p))
+    r, q = plant.coordinate(p.sensor, "sensor"), plant.coordinate(p.actuator, "actuator")
+    if judged.controller.kind == "ppf":
+        res = controller_response(
+            plant.modes, damping, scenario, controller=judged.controller, sensor=r, actuator=q,
+            duration_s=float(t[-1]), dt_s=float(t[1] - t[0]))
+        return t, res
+    F, T = judged.controller.pd_gains
+    res = simulate_delayed(plant.modes, damping, scenario, sensor=r, actuator=q, F=F, T=T,
+                                      delay_s=p.delay_s, duration_s=float(t[-1]), dt_s=p.newmark_dt_s)
+    return t, _sampled(res, t, p.newmark_dt_s)
 
 
 @functools.lru_cache(maxsize=16)
@@ -106,8 +138,31 @@ def _uncontrolled(p: Params):
     return modes, eb_hz, np.asarray(core.self_weight_deflection(model)), damping, off
 
 
-def _motion(p: Params, modes, damping, off, F: float, T: float) -> Motion:
-    t, on = _evaluate(p, modes, damping, F, T, avc=True)
+@functools.lru_cache(maxsize=16)
+def _uncontrolled_beam(p: Params):
+    """AVC off on the real beam (p neutral as for `_uncontrolled`), at the design coordinates."""
+    modes, _, _, damping, _ = _uncontrolled(p)
+    plant = plant_for(modes, plant="beam")
+    _, off = _evaluate(p, modes, damping, 0.0, 0.0, avc=False, plant=plant)
+    return _at_design(off, plant)
+
+
+def _at_design(res, plant):
+    """A response on the plant's coordinates sampled at the design model's (the 3D view's N)."""
+    if plant.stride == 1:
+        return res
+    return dataclasses.replace(res, y_m=plant.at_design_coordinates(res.y_m),
+                               v_m_s=plant.at_design_coordinates(res.v_m_s))
+
+
+def _motion(p: Params, modes, damping, off, F: float, T: float, judged: Judged | None = None) -> Motion:
+    plant = None if judged is None or judged.plant.kind == "model" else judged.plant
+    if judged is not None and (judged.controller.kind == "ppf" or p.delay_s > 0):
+        t, on = _evaluate_judged(p, damping, judged)
+    else:
+        t, on = _evaluate(p, modes, damping, F, T, avc=True, plant=plant)
+    if plant is not None or judged is not None:
+        on = _at_design(on, judged.plant)
     n = min(len(on.t_s), len(off.t_s))
     keep = max(n, 2)
     message = on.message if on.diverged else off.message if off.diverged else ""
@@ -130,10 +185,22 @@ def compute(p: Params) -> Snapshot:
         raise core.BeamAVCError(gui_words(str(exc))) from exc
 
 
+_LOOP_NEUTRAL = {name: getattr(Params(), name) for name in
+                 ("plant", "controller", "dvf_gain", "ppf_gain", "ppf_damping", "ppf_mode", "delay_s")}
+
+
+def _is_paper_loop(p: Params) -> bool:
+    """PD on the design model without a delay (the paper's loop)."""
+    return (p.plant, p.controller, p.delay_s) == ("model", "pd", 0.0)
+
+
 def _compute(p: Params) -> Snapshot:
     neutral = dataclasses.replace(p, sensor=0, actuator=0, mode=0, sigma_per_s=1.0, omega_rad_s=None,
-                                  design_on=core.defaults.DEFAULT_DESIGN_ON, gains=None, force_limit_n=None)
+                                  design_on=core.defaults.DEFAULT_DESIGN_ON, gains=None, force_limit_n=None,
+                                  **_LOOP_NEUTRAL)
     modes, eb_hz, static_y, damping, off = _uncontrolled(neutral)
+    if not _is_paper_loop(p):
+        return _compute_judged(p, neutral, modes, eb_hz, static_y, damping, off)
     design, error, loop = None, "", None
     try:  # designed on the undamped model as in the paper (or on the damped); judged with damping
         if p.gains is None:
@@ -147,3 +214,28 @@ def _compute(p: Params) -> Snapshot:
     F, T = (loop.F, loop.T) if loop is not None else (0.0, 0.0)
     return Snapshot(p, modes, eb_hz, static_y, damping, design, error, loop,
                     _motion(p, modes, damping, off, F, T))
+
+
+def _compute_judged(p: Params, neutral: Params, modes, eb_hz, static_y, damping, off) -> Snapshot:
+    """Any other loop (`judged`): the real beam, DVF or PPF, a delay; AVC off on the same plant."""
+    plant = plant_for(modes, plant=p.plant)
+    if plant.kind == "beam":
+        off = _uncontrolled_beam(neutral)
+    judged, error = None, ""
+    try:
+        judged = judge(p, modes, damping, plant)
+    except core.BeamAVCError as exc:  # no design, no gain by the rule: the plant still shown, uncontrolled
+        error = gui_words(str(exc))
+    if judged is None:
+        motion = _motion(p, modes, damping, off, 0.0, 0.0, None if plant.kind == "model" else _bare(plant))
+        return Snapshot(p, modes, eb_hz, static_y, damping, None, error, None, motion)
+    F, T = judged.controller.pd_gains if judged.controller.kind != "ppf" else (0.0, 0.0)
+    design = judged.design if p.delay_s == 0.0 else None  # a DelayedPDDesign is judged.design only
+    return Snapshot(p, modes, eb_hz, static_y, damping, design, error, judged.loop,
+                    _motion(p, modes, damping, off, F, T, judged), judged)
+
+
+def _bare(plant) -> Judged:
+    """No controller on the plant: u = 0 (AVC on is AVC off)."""
+    zero = pd(0.0, 0.0)
+    return Judged(plant, zero, False, None, None, None)

@@ -17,6 +17,8 @@ import beamavc_core as core
 from . import captions, lesson, plots
 from .compute import Snapshot, compute
 from .explore import Explore
+from .realbeam import JOB as REAL_BEAM_JOB
+from .realbeam import RealBeam
 from .panels import SAVE, Panels
 from .params import BEAM_FIELDS, PRESETS, Params, ViewParams
 from .params import element_at, gui_number, number, position_of, whole
@@ -54,6 +56,7 @@ class Laboratory:
         self.closed = False
         self.panels = Panels(gui, lesson.TITLES)
         self.explore = Explore(gui, self, send_file, self.panels.tabs["Explore"])
+        self.real_beam = RealBeam(self, self.panels.real)
         self.scene = LabScene(scene, on_drag=self._on_drag)
         self._atomic = atomic
         self._gui_lock = threading.RLock()  # input callbacks, presets and lesson steps, one at a time
@@ -125,6 +128,8 @@ class Laboratory:
             for name in _PLACES:
                 getattr(self.panels, name).value = gui_number(getattr(p, name))
             self.panels.mode.value = gui_number(p.mode)
+            p = dataclasses.replace(p, ppf_mode=min(max(p.ppf_mode, 0), n - 1))
+            self.panels.real.ppf_mode.value = gui_number(p.ppf_mode)
             self.panels.shown_mode.value = min(max(whole(self.panels.shown_mode.value), 1), n)
         self.view = self.panels.read_view(self.view)
         return p
@@ -205,6 +210,7 @@ class Laboratory:
                 return
             self.view = self.panels.read_view(self.view)
             self.panels.show_tab(self.view.tab)
+            self.real_beam.tab_shown(self.view.tab)
             snap = self.snapshot
             if snap is not None:
                 self.panels.show_mode(snap, self.view)
@@ -367,6 +373,8 @@ class Laboratory:
             with self._lock:
                 self._requested = None  # the same values may be computed again
             self.panels.status.content = FAILED.format(what="recomputing")
+        elif key == REAL_BEAM_JOB:
+            self.real_beam.job_failed()
         else:
             self.explore.job_failed(key)
 
@@ -381,6 +389,7 @@ class Laboratory:
             self.t_s = 0.0
         self.snapshot, self._dirty = snap, True
         self.explore.follow(snap)
+        self.real_beam.follow(snap)
         if snap.params == self._play_when:
             self._play_when, self.t_s, self.playing = None, 0.0, True
 

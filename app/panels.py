@@ -18,6 +18,8 @@ from . import charts, plots
 from .compute import Snapshot
 from .params import LABELS, METHODS, PRESETS, SCENARIOS, TABS, Params, ViewParams
 from .params import element_index, gui_number, number, whole
+from .realbeam import TAB as REAL_BEAM
+from .realbeam import RealBeamInputs
 
 _DAMPING = ("Rayleigh α, β", "Fit to ξ₁ at f₁ and ξ₂ at f₂")
 SAVE = ("3D view (PNG)", "Animation (GIF)")
@@ -35,6 +37,7 @@ _INTRO = {
     "Modes": "free vibration, one mode at a time, in slow motion.",
     "Control": "u = −(F y_r + T ẏ_r): sensor r, actuator q, the pole placed.",
     "Simulate": "AVC off (grey) beside on (blue). Drag the blue beam and let go.",
+    "Real beam": "design on the model, judge on the beam: plant, controller (PD, DVF, PPF), loop delay.",
     "Explore": "beyond the paper: placements, stability region, convergence, files.",
     "Lesson": "the paper's story in seven clicks, and past it; each sets inputs and tab.",
 }
@@ -158,6 +161,8 @@ class Panels:
                 (np.zeros(2), np.zeros(2)),
                 (uplot.Series(label="t (s)"), uplot.Series(label="control force (N)", stroke="#d0501e", width=2)),
                 title="Control force u(t)", scales=_NUM, axes=_axes("N"), aspect=3.6)
+        with self._tab(REAL_BEAM):
+            self.real = RealBeamInputs(gui)
         self._tab("Explore")  # filled by Explore
         with self._tab("Lesson"):
             self.lesson_steps = tuple(gui.add_button(title) for title in lesson_titles)
@@ -191,7 +196,7 @@ class Panels:
                               self.omega, self.design_damped, self.manual, self.manual_F, self.manual_T,
                               self.scenario, self.load_element, self.force, self.frequency, self.method,
                               self.newmark_dt, self.duration, self.force_limit, self.length, self.width,
-                              self.height, self.youngs, self.density, self.gravity)
+                              self.height, self.youngs, self.density, self.gravity) + self.real.inputs
         self.view_inputs = (self.tab, self.shown_mode, self.auto_exaggeration, self.exaggeration, self.speed)
         self.shown_tab = ""
         self.on_state = lambda state: None  # set by the Laboratory: apply a loaded lab state
@@ -221,7 +226,7 @@ class Panels:
         beam = (v(self.length), v(self.width), v(self.height), v(self.youngs) * 1e9, v(self.density),
                 v(self.gravity))
         limit = v(self.force_limit)
-        return Params(
+        return self.real.read(Params(
             n=whole(self.n.value), stiffness=str(self.stiffness.value), beam=beam,
             damping_fit=self.damping.value == _DAMPING[1], alpha_per_s=v(self.alpha),
             beta_s=v(self.beta), xi1=v(self.xi1), xi2=v(self.xi2),
@@ -233,7 +238,7 @@ class Panels:
             load_element=element_index(self.load_element.value), frequency_hz=v(self.frequency),
             method=METHODS.get(self.method.value, str(self.method.value)), newmark_dt_s=v(self.newmark_dt),
             design_on="damped" if self.design_damped.value else "undamped", duration_s=v(self.duration),
-            force_limit_n=None if limit == 0 else limit)
+            force_limit_n=None if limit == 0 else limit))
 
     def read_view(self, current: ViewParams) -> ViewParams:
         """The display settings; an unknown tab name (a hostile client) keeps the current tab."""
@@ -249,6 +254,7 @@ class Panels:
         """Every element/mode slider ends at N."""
         for handle in (self.sensor, self.actuator, self.load_element, self.mode, self.shown_mode):
             handle.max = n
+        self.real.set_n(n)
 
     def follow_switches(self) -> None:
         fit = self.damping.value == _DAMPING[1]
@@ -258,6 +264,7 @@ class Panels:
         self.manual_F.visible = self.manual_T.visible = bool(self.manual.value)
         self.frequency.visible = SCENARIOS.get(self.scenario.value) == "harmonic"
         self.newmark_dt.visible = METHODS.get(self.method.value) == "newmark"
+        self.real.follow_switches()
 
     def write(self, p: Params) -> None:
         """Show Params p in the inputs (the caller silences their callbacks)."""
@@ -286,6 +293,7 @@ class Panels:
         for handle, value in ((self.length, length), (self.width, width), (self.height, height),
                               (self.youngs, youngs / 1e9), (self.density, density), (self.gravity, gravity)):
             handle.value = value
+        self.real.write(p)
         self.follow_switches()
 
     def show(self, snap: Snapshot, view: ViewParams) -> None:

@@ -21,7 +21,7 @@ SCENARIOS = {
 }
 METHODS = {"Newmark (as the paper)": "newmark", "Exact (closed form)": "exact"}
 VIEWS = ("Static", "Mode", "Control")
-TABS = ("Beam", "Modes", "Control", "Simulate", "Explore", "Lesson")
+TABS = ("Beam", "Modes", "Control", "Simulate", "Real beam", "Explore", "Lesson")
 VIEW_OF_TAB = {"Beam": "Static", "Modes": "Mode"}  # every other tab shows AVC on beside off
 LOAD_WARN_FACTOR = 5.0  # a peak control force above this many times the applied load is flagged
 
@@ -37,7 +37,12 @@ LABELS = {
     "length_m": "Length L (m)", "width_m": "Width b (m)", "height_m": "Thickness h (m)",
     "youngs_modulus_pa": "Young's modulus E (in Pa)", "density_kg_m3": "Density ρ (kg/m³)",
     "gravity_m_s2": "Gravity g (m/s²)", "element": "Load at element", "f2_hz": "f₂ (Hz)",
+    "plant": "Judge on", "controller": "Controller", "dvf_gain": "DVF gain g (N s/m)",
+    "ppf_gain": "PPF gain g (N/m)", "ppf_damping": "PPF filter damping ζ_f", "ppf_mode": "PPF tuned to mode",
+    "delay_s": "Loop delay τ (ms)",
 }
+PLANT_NAMES = {"model": "the design model", "beam": "the real beam"}
+CONTROLLER_NAMES = {"pd": "PD (pole placement)", "dvf": "DVF (velocity feedback)", "ppf": "PPF (resonant filter)"}
 _CORE_NAMES = sorted((name for name in LABELS if len(name) > 1), key=len, reverse=True)  # F, T stay F, T
 _INTERNAL = re.compile(r"\b(" + "|".join(_CORE_NAMES) + r")\b(?=\s*(=|must|needs))")
 
@@ -113,6 +118,14 @@ class Params:
     design_on: str = D.DEFAULT_DESIGN_ON  # "undamped" (as the paper) or "damped"
     duration_s: float = D.DURATION_S
     force_limit_n: float | None = None  # actuator saturation [N]; None: no limit
+    # the loop shown (issue 10): defaults are the paper's (PD on the design model, no delay)
+    plant: str = "model"  # judged on "model" (the N-element design model) or "beam" (the FE real beam)
+    controller: str = "pd"  # "pd": u = −(F y_r + T ẏ_r); "dvf": u = −g ẏ_r; "ppf": u = g η (filter)
+    dvf_gain: float | None = None  # DVF g [N s/m]; None: by the rule (controllers.tuned, on the model)
+    ppf_gain: float | None = None  # PPF g [N/m]; None: by the rule (controllers.tuned, on the model)
+    ppf_damping: float = D.PPF_DAMPING  # PPF filter damping ζ_f [-]
+    ppf_mode: int = 0  # PPF: the mode (0-based) the filter is tuned to (ω_f = its ω) and the rule damps
+    delay_s: float = 0.0  # loop delay τ [s] (PD and DVF); a placed PD compensates it exactly
 
 
 @dataclasses.dataclass(frozen=True)
@@ -185,4 +198,37 @@ def problems(p: Params) -> list[str]:
         if p.method != "newmark":
             out.append(f"{LABELS['force_limit_n']} needs {LABELS['method']} = Newmark: a saturating actuator "
                        "makes the loop nonlinear, so there is no closed form.")
+    out += loop_problems(p)
     return [gui_words(message) for message in out]
+
+
+def loop_problems(p: Params) -> list[str]:
+    """Messages for the plant, controller and delay inputs (the Real beam tab)."""
+    out = []
+
+    def ask(test) -> None:
+        try:
+            test()
+        except BeamAVCError as exc:
+            out.append(f"{exc}.")
+
+    ask(lambda: check.choice(LABELS["plant"], p.plant, D.PLANTS))
+    ask(lambda: check.choice(LABELS["controller"], p.controller, D.CONTROLLERS))
+    for name in ("dvf_gain", "ppf_gain"):
+        if getattr(p, name) is not None:
+            ask(lambda name=name: check.positive(LABELS[name], getattr(p, name), high=D.GAIN_LIMIT))
+    ask(lambda: check.real(LABELS["ppf_damping"], p.ppf_damping, low=0.0, high=10.0))
+    ask(lambda: check.integer(LABELS["ppf_mode"], gui_number(p.ppf_mode), 1, max(p.n, 1)))
+    low, high = D.DASHBOARD_DELAY_RANGE_S
+    ask(lambda: check.real(LABELS["delay_s"], p.delay_s * 1e3, low=low * 1e3, high=high * 1e3))
+    if p.delay_s > 0 and p.controller == "ppf":
+        out.append(f"{LABELS['delay_s']} works with PD and DVF; the delayed PPF loop is not modelled: set τ = 0.")
+    if p.delay_s > 0 and p.newmark_dt_s > p.delay_s:
+        out.append(f"{LABELS['delay_s']} = {p.delay_s * 1e3:g} ms is shorter than the {LABELS['newmark_dt_s']} "
+                   f"{p.newmark_dt_s:g} s the delayed loop is stepped with: use a step ≤ τ.")
+    if p.controller == "ppf" and p.scenario not in ("release", "impulse"):
+        out.append("The PPF loop is simulated in free vibration only: choose the load case "
+                   "Release or Kick.")
+    if p.force_limit_n is not None and (p.controller == "ppf" or p.delay_s > 0):
+        out.append(f"{LABELS['force_limit_n']} works with PD and DVF without a delay only: set it to 0.")
+    return out

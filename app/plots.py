@@ -58,9 +58,30 @@ def frequency_table_md(snap: Snapshot) -> str:
     return "\n".join(rows)
 
 
+def controller_words(snap: Snapshot) -> str:
+    """The controller's gains, and (when not the paper's loop) which one, on which plant, τ."""
+    p, j = snap.params, snap.judged
+    c = None if j is None else j.controller
+    rule = " (by the rule)" if j is not None and j.by_rule else ""
+    if c is not None and c.kind == "dvf":
+        text = f"DVF g = {fmt(c.gain)} N s/m{rule}"
+    elif c is not None and c.kind == "ppf":
+        text = f"PPF g = {fmt(c.gain)} N/m{rule}, ω_f = {fmt(c.filter_omega_rad_s)} rad/s"
+    else:
+        text = f"F = {fmt(snap.loop.F)} N/m, T = {fmt(snap.loop.T)} N s/m{' (by hand)' if p.gains is not None else ''}"
+    if p.plant == "beam":
+        text += " · on the real beam"
+    if p.delay_s > 0:
+        text += f" · τ = {fmt(p.delay_s * 1e3)} ms"
+    return text
+
+
 def design_md(snap: Snapshot) -> str:
     p, d = snap.params, snap.design
     head = f"r = {gui_number(p.sensor)}, q = {gui_number(p.actuator)}, d = {gui_number(p.mode)}"
+    if snap.loop is not None and (p.controller != "pd" or p.delay_s > 0):
+        return (f"{head}  \n**{controller_words(snap)}** — the controller is chosen in the Real beam tab"
+                + ("" if p.controller != "pd" else " (PD placed with the delay compensated)"))
     if p.gains is not None:
         return (f"{head}  \n**Gains by hand: F = {fmt(p.gains[0])} N/m, T = {fmt(p.gains[1])} N s/m** "
                 "(no pole placed; uncheck *Gains by hand* to design)")
@@ -90,7 +111,7 @@ def summary_md(snap: Snapshot) -> str:
     if cl is None:
         return f"{head}: **no controller** (see the Control tab) — the blue beam is uncontrolled."
     verdict = "stable" if cl.stable else "**UNSTABLE**"
-    return f"{head}, F = {fmt(cl.F)} N/m, T = {fmt(cl.T)} N s/m: closed loop {verdict}."
+    return f"{head}, {controller_words(snap)}: closed loop {verdict}."
 
 
 def force_md(snap: Snapshot) -> str:

@@ -68,4 +68,5 @@ CONTROLLERS = ("pd", "dvf", "ppf")
 PPF_DAMPING = 0.3  # PPF filter damping ratio ζ_f by default
 PPF_STATIC_SHARE = 0.5  # PPF's gain rule stays below this share of 1/|H_rq(0)|
 DELAY_RANGE_S = (0.0, 1.0)  # loop delay τ
+DASHBOARD_DELAY_RANGE_S = (0.0, 0.005)  # the dashboard's τ slider [s]
 MATERIAL_SPREAD = 0.05  # ±5 % in E and ρ for the robustness readout
