@@ -109,6 +109,8 @@ class Laboratory:
                 self._remember(p)
             if target is panels.manual and p.gains is not None:
                 p = self._start_gains(p)
+            elif target in (panels.real.dvf_rule, panels.real.ppf_rule):
+                p = self._start_rule_gain(p)
             elif target is panels.omega_auto and p.omega_rad_s is not None and self.snapshot is not None:
                 with self._silenced():  # start from the mode's own frequency
                     omega = float(self.snapshot.modes.omega_rad_s[min(p.mode, self.snapshot.params.n - 1)])
@@ -151,6 +153,20 @@ class Laboratory:
             self.panels.manual_F.value, self.panels.manual_T.value = gains
         self._shown_gains = gains
         return dataclasses.replace(p, gains=gains)
+
+    def _start_rule_gain(self, p: Params) -> Params:
+        """"By the rule" just unticked: the gain input starts from the rule's value now used."""
+        snap, real = self.snapshot, self.panels.real
+        j = None if snap is None else snap.judged
+        if j is None or not j.by_rule or j.controller.kind != p.controller:
+            return p
+        name, handle = ("dvf_gain", real.dvf_gain) if p.controller == "dvf" else ("ppf_gain", real.ppf_gain)
+        if getattr(p, name) is None:
+            return p
+        gain = float(f"{j.controller.gain:.6g}")
+        with self._silenced():
+            handle.value = gain
+        return dataclasses.replace(p, **{name: gain})
 
     @contextlib.contextmanager
     def _silenced(self):

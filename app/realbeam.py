@@ -49,13 +49,14 @@ class RealBeamInputs:
         self.dvf_rule = gui.add_checkbox(
             "DVF gain by the rule", True,
             hint="The gain g that maximises mode d's decay with the loop stable on the design model "
-                 "(README: The real beam). Untick to set g yourself.")
+                 "(README: The real beam). Untick to set g yourself, starting from the rule's value.")
         self.dvf_gain = gui.add_number(LABELS["dvf_gain"], 10.0, min=0.0, step=0.1, visible=False,
                                        hint="DVF gain g: force per m/s of sensor velocity (N s/m).")
         self.ppf_rule = gui.add_checkbox(
             "PPF gain by the rule", True,
             hint="The gain g that maximises the tuned mode's (and the filter's) decay with the loop stable "
-                 "on the design model, below half the static limit 1/H_rq(0). Untick to set g yourself.")
+                 "on the design model, below half the static limit 1/H_rq(0). Untick to set g yourself "
+                 "(from its value).")
         self.ppf_gain = gui.add_number(LABELS["ppf_gain"], 1000.0, min=0.0, step=1.0, visible=False,
                                        hint="PPF gain g: force per metre of filter output η (N/m).")
         self.ppf_damping = gui.add_number(LABELS["ppf_damping"], D.PPF_DAMPING, min=0.0, max=10.0, step=0.01,

@@ -113,8 +113,11 @@ def test_controller_switch_gives_controller_loop_poles(lab):
     ref = controller_loop(modes, damping, controller=c, sensor=9, actuator=9)
     np.testing.assert_allclose(snap.loop.damped.mode_poles, ref.mode_poles, rtol=1e-9)
     assert f"g = {c.gain:.4g} N s/m** (by the rule)" in lab.panels.real.controller_md.content
-    # a gain by hand: the rule's value stays a readout, the input is the user's
+    # a gain by hand starts from the rule's value (one computation, the same loop) ...
     lab.panels.real.dvf_rule.value = False
+    assert counts(lab)[1] == before[1] + 2
+    assert lab.panels.real.dvf_gain.value == pytest.approx(c.gain, rel=1e-6) == lab.snapshot.judged.controller.gain
+    # ... and then is the user's
     lab.panels.real.dvf_gain.value = 25.0
     settle(lab)
     assert lab.snapshot.judged.controller.gain == 25.0 and not lab.snapshot.judged.by_rule
