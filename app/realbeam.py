@@ -180,10 +180,13 @@ def analysis(snap: Snapshot) -> Analysis:
     plant, design = (j.plant, j.design) if j is not None else (plant_for(modes, plant="model"), snap.design)
     beam = plant_for(modes, plant="beam")
     d = p.mode if c.kind != "ppf" else p.ppf_mode
-    if c.kind == "ppf":
-        loops = [controller_loop(pl.modes, damping, controller=c, sensor=pl.coordinate(p.sensor),
-                                 actuator=pl.coordinate(p.actuator)) for pl in (plant_for(modes, plant="model"), beam)]
-        sig, poles = [lp.sigma for lp in loops], [complex(lp.mode_poles[d]) for lp in loops]
+    if c.kind == "ppf":  # the shown plant's loop is the snapshot's; the other one computed here
+        other = beam if plant.kind == "model" else plant_for(modes, plant="model")
+        lp = controller_loop(other.modes, damping, controller=c, sensor=other.coordinate(p.sensor),
+                             actuator=other.coordinate(p.actuator))
+        pairs = [(snap.loop.sigma_closed, complex(snap.loop.damped.mode_poles[d])),
+                 (lp.sigma, complex(lp.mode_poles[d]))]
+        sig, poles = zip(*(pairs if plant.kind == "model" else pairs[::-1]))
     else:
         cmp = compare_plants(modes, damping, sensor=p.sensor, actuator=p.actuator, F=c.pd_gains[0],
                              T=c.pd_gains[1], mode=d, beam=beam)

@@ -2,6 +2,12 @@
 
     python benchmarks/bench_app.py [--json PATH] [--dense-too] [--baseline REV | --no-baseline] [--frames-only]
 
+The switch rows (N = 50, collocated at the tip): the plant (model ↔ real beam) and the controller
+(PD ↔ DVF, PD ↔ PPF, their gains by the rule once computed) switched in the Real beam tab, each
+after a fresh σ (so no loop is cached), until the published snapshot, the tab's table and
+critical delay, and a redrawn frame; beside them, in the same state and run, a σ slider change
+(the budget) and the first use of a rule (its gain not yet cached).
+
 --dense-too: also every slider change with LAPACK only (beamavc_core.state.DENSE, the switch the
 environment variable BEAMAVC_DENSE_EIG=1 sets), in the same run: old beside new.
 The frame rows are measured for this tree and, in a subprocess in the same run, for the app of
@@ -53,6 +59,48 @@ def slider_change_ms(lab, n: int) -> float:
         lab.draw(lab.snapshot, lab.view, time.monotonic())
         times.append(time.perf_counter() - t0)
     return 1e3 * statistics.median(times)
+
+
+def timed_ms(lab, change) -> float:
+    """Time from change() to the published snapshot, every job it started, and a redrawn frame."""
+    t0 = time.perf_counter()
+    change()
+    lab.wait_idle(120)
+    lab.draw(lab.snapshot, lab.view, time.monotonic())
+    return 1e3 * (time.perf_counter() - t0)
+
+
+def switch_costs(lab, n: int = 50) -> dict:
+    """The Real beam tab's switches beside a σ slider change, in one state (collocated tip)."""
+    from app.judged import rule_gain
+    from app.params import CONTROLLER_NAMES, Params
+
+    real = lab.panels.real
+    lab.apply(Params(n=n, sensor=n - 1, actuator=n - 1, load_element=n - 1), tab="Real beam")
+    lab.wait_idle(120)
+    beam = "The real beam (FE Euler–Bernoulli)"
+    plants, model = (beam, "The design model (N elements)"), "The design model (N elements)"
+    out = {f"switch_sigma_ms_N{n}": [timed_ms(lab, lambda k=k: setattr(lab.panels.sigma, "value", 4.0 + 0.5 * k))
+                                     for k in range(REPEATS)]}
+    for key, handle, values in (("plant", real.plant, plants),
+                                ("controller_dvf", real.controller, (CONTROLLER_NAMES["dvf"], CONTROLLER_NAMES["pd"])),
+                                ("controller_ppf", real.controller, (CONTROLLER_NAMES["ppf"], CONTROLLER_NAMES["pd"]))):
+        timed_ms(lab, lambda: setattr(handle, "value", values[0]))  # warm: plant built, rule gain cached
+        timed_ms(lab, lambda: setattr(handle, "value", values[1]))
+        times = []
+        for k in range(2 * REPEATS):  # a fresh σ first (untimed): the switch meets no cached loop
+            lab.panels.sigma.value = 6.0 + 0.25 * k + (0.1 if key == "plant" else 0.0)
+            lab.wait_idle(120)
+            times.append(timed_ms(lab, lambda v=values[k % 2]: setattr(handle, "value", v)))
+        out[f"switch_{key}_ms_N{n}"] = times
+    real.plant.value = model
+    lab.wait_idle(120)
+    rule_gain.cache_clear()
+    out[f"switch_dvf_rule_first_ms_N{n}"] = [timed_ms(lab, lambda: setattr(real.controller, "value",
+                                                                          CONTROLLER_NAMES["dvf"]))]
+    real.controller.value = CONTROLLER_NAMES["pd"]
+    lab.wait_idle(120)
+    return {k: round(statistics.median(v), 2) for k, v in out.items()}
 
 
 def frame_costs(server, lab, n: int, frames: int = 600) -> dict:
@@ -129,6 +177,7 @@ def main() -> None:
                     state.loop_eigensystem.cache_clear()
                     results[f"slider_change_ms_N{n}{suffix}"] = round(slider_change_ms(lab, n), 2)
             state.DENSE = paths[0][0]
+            results.update(switch_costs(lab))
         for n in (10, 50):
             results.update(frame_costs(server, lab, n))
     finally:

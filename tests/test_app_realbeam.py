@@ -148,6 +148,20 @@ def test_controller_switch_gives_controller_loop_poles(lab):
     A[2 * n + 1, r], A[2 * n + 1, 2 * n], A[2 * n + 1, 2 * n + 1] = wf ** 2, -wf ** 2, -2 * zf * wf
     lam = sla.eigvals(A)
     assert snap.loop.spectral_abscissa == pytest.approx(lam.real.max(), rel=1e-7)
+    # the AVC-on motion: released from the held load (the filter settled on it), e^{At} x0
+    load = beam.coordinate(9)
+    y0 = np.linalg.solve(model.K, snap.params.force_n * np.eye(n)[load])
+    x0 = np.concatenate([y0, np.zeros(n), [y0[r], 0.0]])
+    assert not snap.loop.stable  # the rule (on the model, √3 too stiff) exceeds the softer beam's static limit
+    for k in (0, 60, 120):
+        y = (sla.expm(A * snap.motion.t_s[k]) @ x0)[:n]
+        np.testing.assert_allclose(snap.motion.y_on[k], beam.at_design_coordinates(y), rtol=1e-6,
+                                   atol=1e-9 * np.abs(y0).max())
+    settle(lab)  # the table: the model's column is the PPF loop on the model
+    on_model = controller_loop(modes, damping, controller=ppf(g, modes.omega_rad_s[0]), sensor=9, actuator=9)
+    row = [c.strip() for c in lab.panels.real.table_md.content.splitlines()[3].strip("|").split("|")]
+    assert row[0] == "1" and float(row[3].split()[0]) == pytest.approx(on_model.sigma[0], rel=5e-4)
+    assert float(row[4].split()[0]) == pytest.approx(ref.sigma[0], rel=5e-4)
     assert "PPF g =" in lab.panels.summary_md.content and "real beam" in lab.panels.summary_md.content
 
 
