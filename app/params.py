@@ -155,16 +155,21 @@ PRESETS = {
 }
 
 
-def problems(p: Params) -> list[str]:
-    """Human messages for values the app rejects before calling the core: the core's own
-    checks (beamavc_core._validate) with the sliders' ranges from beamavc_core.defaults."""
-    out = []
-
+def _asker(out: list[str]):
+    """ask(test): run a core check, adding its message (if it raises) to out."""
     def ask(test) -> None:
         try:
             test()
         except BeamAVCError as exc:
             out.append(f"{exc}.")
+    return ask
+
+
+def problems(p: Params) -> list[str]:
+    """Human messages for values the app rejects before calling the core: the core's own
+    checks (beamavc_core._validate) with the sliders' ranges from beamavc_core.defaults."""
+    out: list[str] = []
+    ask = _asker(out)
 
     rate, duration, dt = D.RATE_RANGE_PER_S, D.DASHBOARD_DURATION_RANGE_S, D.DASHBOARD_DT_RANGE_S
     ask(lambda: check.integer("N elements", p.n, D.MIN_ELEMENTS, D.MAX_ELEMENTS))
@@ -204,13 +209,8 @@ def problems(p: Params) -> list[str]:
 
 def loop_problems(p: Params) -> list[str]:
     """Messages for the plant, controller and delay inputs (the Real beam tab)."""
-    out = []
-
-    def ask(test) -> None:
-        try:
-            test()
-        except BeamAVCError as exc:
-            out.append(f"{exc}.")
+    out: list[str] = []
+    ask = _asker(out)
 
     ask(lambda: check.choice(LABELS["plant"], p.plant, D.PLANTS))
     ask(lambda: check.choice(LABELS["controller"], p.controller, D.CONTROLLERS))

@@ -23,6 +23,7 @@ TAB_INPUTS = {  # labels that belong to one tab only
     "Modes": ("Show mode",),
     "Control": ("Sensor r", "Actuator q", "Control mode d", "Target σ (1/s)"),
     "Simulate": ("Load case", "Playback speed (log₁₀)", "Actuator force limit (N)"),
+    "Real beam": ("Judge on", "Loop delay τ (ms)"),
     "Explore": ("Map shows",),
 }
 
@@ -50,7 +51,7 @@ def changed_fraction(a: np.ndarray, b: np.ndarray) -> float:
 
 def test_tabs_switch_and_show_only_their_inputs(browser, url):
     with lab_page(browser, url, FIRST_SCREEN) as (page, errors):
-        for tab in ("Modes", "Control", "Simulate", "Explore", "Lesson", "Beam"):
+        for tab in ("Modes", "Control", "Simulate", "Real beam", "Explore", "Lesson", "Beam"):
             show_tab(page, tab)
             for other, labels in TAB_INPUTS.items():
                 for label in labels:
@@ -173,3 +174,17 @@ def test_dragging_the_beam_bends_it_and_letting_go_plays(browser, url):
         page.mouse.up()
         wait_text(page, "(playing)")
         assert not [e for e in errors if PASSIVE_NOTICE not in e], errors
+
+
+def test_real_beam_tab_shows_the_table_and_the_plant_switch_changes_the_verdict(browser, url):
+    with lab_page(browser, url, FIRST_SCREEN) as (page, errors):
+        show_tab(page, "Real beam")
+        wait_text(page, "PD (pole placement) on the design model")
+        wait_text(page, "Per mode, the same controller on both plants")
+        expect(page.get_by_role("columnheader", name="beam f (Hz)")).to_have_count(1)
+        expect(page.get_by_text("Critical delay", exact=False).filter(visible=True)).not_to_have_count(0)
+        number_box(page, "Judge on").click()
+        page.get_by_role("option", name="The real beam (FE Euler–Bernoulli)").click()
+        wait_text(page, "PD (pole placement) on the real beam")
+        expect(page.get_by_text("on the design model:", exact=False).filter(visible=True)).to_have_count(0)
+        assert errors == []
