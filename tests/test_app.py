@@ -367,12 +367,13 @@ def test_one_user_change_is_one_callback_and_one_computation(lab):
     lab.panels.n.value = 7  # N moves r, q, d and the load with it: still one computation
     assert counts(lab)[1] == after[1] + 1
     real = lab.panels.real  # the Real beam tab: plant, controller, delay, one computation each
-    for handle, value in ((real.plant, "The real beam (FE Euler–Bernoulli)"),
-                          (real.controller, "DVF (velocity feedback)"), (real.delay, 1.0), (real.dvf_rule, False)):
+    for handle, value, caused in ((real.plant, "The real beam (FE Euler–Bernoulli)", 0),
+                                  (real.controller, "DVF (velocity feedback)", 0), (real.delay, 1.0, 0),
+                                  (real.dvf_rule, False, 1)):  # unticked: the Laboratory writes g's start
         before = counts(lab)
         handle.value = value
         now = counts(lab)
-        assert (now[0] - before[0], now[1] - before[1]) == (1, 1), handle.label
+        assert (now[0] - before[0], now[1] - before[1]) == (1 + caused, 1), handle.label
     assert (lab.params.plant, lab.params.controller, lab.params.delay_s) == ("beam", "dvf", 1e-3)
 
 
