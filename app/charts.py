@@ -467,7 +467,8 @@ def add_decay_plot(gui):
 
 def show_loop(pole_handle, decay_handle, snap) -> None:
     """Both loop charts from one laboratory snapshot (app.compute.Snapshot)."""
-    cl, design = snap.loop, snap.design
+    cl, judged = snap.loop, getattr(snap, "judged", None)
+    design = snap.design if snap.design is not None or judged is None else judged.design  # τ > 0: delayed
     target = design.target if design is not None else None
     if cl is None:
         from beamavc_core.closed_loop import open_loop_poles

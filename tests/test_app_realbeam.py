@@ -206,6 +206,18 @@ def test_the_tab_job_runs_only_while_the_tab_is_shown(lab):
     assert "| mode | model f (Hz)" in realbeam_result(lab).table
 
 
+def test_delayed_dvf_on_the_beam_has_exact_roots():
+    snap = compute(Params(n=5, sensor=4, actuator=4, load_element=4, plant="beam", controller="dvf",
+                          dvf_gain=2.0, delay_s=1e-3))
+    beam = snap.judged.plant
+    assert beam.kind == "beam" and snap.motion.y_on.shape[1] == 5
+    tip = beam.coordinate(4)
+    kw = dict(sensor=tip, actuator=tip, F=0.0, T=2.0, delay_s=1e-3)
+    assert np.max(relative_residual(beam.modes, core.Rayleigh(), s=snap.loop.damped.mode_poles, **kw)) <= 1e-8
+    assert np.max(relative_residual(beam.modes, None, s=snap.loop.undamped.mode_poles, **kw)) <= 1e-8
+    assert snap.loop.spectral_abscissa == pytest.approx(snap.judged.delayed.spectral_abscissa, rel=1e-12)
+
+
 def test_model_path_is_unchanged_by_the_new_fields():
     p = Params(n=10, sensor=9, actuator=0)
     a, b = compute(p), compute(dataclasses.replace(p, controller="dvf", dvf_gain=5.0))
