@@ -122,7 +122,7 @@ def _evaluate_judged(p: Params, damping, judged: Judged):
         return t, res
     F, T = judged.controller.pd_gains
     res = simulate_delayed(plant.modes, damping, scenario, sensor=r, actuator=q, F=F, T=T,
-                                      delay_s=p.delay_s, duration_s=float(t[-1]), dt_s=p.newmark_dt_s)
+                           delay_s=p.delay_s, duration_s=float(t[-1]), dt_s=p.newmark_dt_s)
     return t, _sampled(res, t, p.newmark_dt_s)
 
 
@@ -161,7 +161,7 @@ def _motion(p: Params, modes, damping, off, F: float, T: float, judged: Judged |
         t, on = _evaluate_judged(p, damping, judged)
     else:
         t, on = _evaluate(p, modes, damping, F, T, avc=True, plant=plant)
-    if plant is not None or judged is not None:
+    if judged is not None:
         on = _at_design(on, judged.plant)
     n = min(len(on.t_s), len(off.t_s))
     keep = max(n, 2)
