@@ -6,8 +6,9 @@ b = [0; V[q]] and k = −[F V[r]/ω; T V[r]]. The determinant lemma gives
 
     det(sI − A_cl) = Π_n P_n(s) · (1 + (F + T s) Σ_n K_n / P_n(s)),   K_n = v_rn v_qn,
 
-a monic polynomial of degree 2N. Its roots are found by Aberth–Ehrlich iteration started at the
-open-loop roots; each iterate evaluates the factor of its home mode h (the largest 1/|P_m|)
+a real monic polynomial of degree 2N. Its roots are found by Aberth–Ehrlich iteration started at
+the open-loop roots, one iterate per underdamped mode standing for a conjugate pair (`aberth`);
+each iterate evaluates the factor of its home mode h (the smallest |P_m|)
 g_h = P_h + R (K_h + P_h S_h), R = F + T s, S_h = Σ_{m≠h} K_m / P_m, which has no cancellation as
 s → a_h (a mode with K_h = 0 keeps its open-loop root exactly). Iterates whose step is far below
 the distance to their neighbours are frozen (deflated). Right eigenvectors are (λI − A0)⁻¹ b up
@@ -16,9 +17,8 @@ residual is kept.
 
 Checks on every result: relative residual of g_h at each root, ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖)
 evaluated in O(N), distinct roots, conjugate pairs, and the traces Σλ = tr A_cl and Σ 1/λ =
-tr A_cl⁻¹. A failure means the caller uses LAPACK; `FALLBACKS` counts those. With Rayleigh
-damping and N ≳ 25 the slow roots of the overdamped modes crowd towards −1/β and the iteration
-would only crawl: such loops go to LAPACK before any iteration (`CROWDED`).
+tr A_cl⁻¹. A failure means a second try with 2N independent iterates, then the caller uses
+LAPACK; `FALLBACKS` counts those.
 
 `AbscissaPlan` serves the many loops of a placement map or a stability region on one A0: the
 rightmost pole and the stability verdict from one local root per open-loop root.
@@ -31,7 +31,8 @@ import numpy as np
 
 from . import stability
 
-MAX_SWEEPS = 40
+MAX_SWEEPS = 60
+REAL_SHIFT = 0.25      # real starts begin this fraction of the gap to their neighbour off the axis
 FREEZE = 1e-6          # freeze after a step below FREEZE × the distance to the nearest other root
 STEP_TOL = 2e-16       # … or below STEP_TOL × |s|
 RESIDUAL_TOL = 1e-12   # |g_h| relative to its terms' size and to |s g_h'|
@@ -39,36 +40,24 @@ VECTOR_TOL = 1e-11     # ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖)
 DISTINCT_TOL = 1e-11   # two roots closer than this (relative) count as one root found twice
 TRACE_TOL = 1e-10      # Σλ and Σ1/λ against the traces, relative to Σ|λ| and Σ1/|λ|
 REAL_TOL = 1e-13       # |Im λ| / |λ| below which a root is real
-CROWD_RTOL = 1e-3      # open-loop roots this close (relative) make the iteration crawl: LAPACK
+CROWD_RTOL = 1e-3      # open-loop roots this close (relative) count as crowded (AbscissaPlan)
+DENSE_BELOW_N = 40     # state.structured_eigensystem: LAPACK is faster below this many modes
 
 FALLBACKS = 0          # dense LAPACK solves after a failed check (the benchmarks read it)
-CROWDED = 0            # dense solves because the open-loop roots crowd (no iteration tried)
 _lock = threading.Lock()
 
 
-def count_fallback(loops: int = 1, crowded: bool = False) -> None:
-    """`loops` more dense solves (thread-safe); crowded: sent there before any iteration."""
-    global FALLBACKS, CROWDED
+def count_fallback(loops: int = 1) -> None:
+    """`loops` more dense solves after a failed check (thread-safe)."""
+    global FALLBACKS
     with _lock:
-        if crowded:
-            CROWDED += loops
-        else:
-            FALLBACKS += loops
+        FALLBACKS += loops
 
 
 def open_loop_roots(omega: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(a, b): the roots −σ ± √(σ² − ω²) of each P_n (a: Im ≥ 0, or the slower real root)."""
     root = np.sqrt((sigma ** 2 - omega ** 2).astype(complex))
     return -sigma + root, -sigma - root
-
-
-def crowded_roots(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Real open-loop roots closer to another root than CROWD_RTOL × their size: the slow roots
-    of overdamped modes, which with Rayleigh damping accumulate at s = −α... −1/β."""
-    roots = np.concatenate([a, b])
-    gap = np.abs(roots[:, None] - roots[None, :])
-    gap[np.arange(roots.size), np.arange(roots.size)] = np.inf
-    return (roots.imag == 0) & (gap.min(axis=1) < CROWD_RTOL * np.abs(roots))
 
 
 def _factor(z, res, F, T, a, b):
@@ -79,13 +68,15 @@ def _factor(z, res, F, T, a, b):
     zz = z[:, None]
     P = (zz - a) * (zz - b)
     with np.errstate(all="ignore"):
-        inv = 1.0 / P
-        mag = P.real ** 2 + P.imag ** 2
+        mag = P.real * P.real + P.imag * P.imag
+        rmag = 1.0 / mag
+        inv = np.conj(P) * rmag
     mag[np.isnan(mag)] = np.inf
     home = np.argmin(mag, axis=1)
     Ph = P[rows, home]
     dPh = 2.0 * z - (a[home] + b[home])
     inv[rows, home] = 0.0
+    rmag[rows, home] = 0.0
     apb = a + b
     q = res * inv
     qi = q * inv
@@ -98,46 +89,111 @@ def _factor(z, res, F, T, a, b):
     g = Ph + R * base
     dg = dPh + T * base + R * (dPh * S + Ph * dS)
     # the terms' sizes, and the change of g over a rounding-sized move of s
-    size = (np.abs(Ph) + np.abs(R) * (np.abs(kh) + np.abs(Ph) * np.abs(q).sum(axis=1))
+    with np.errstate(invalid="ignore"):
+        absq = np.sqrt(rmag) @ np.abs(res[0]) if res.strides[0] == 0 else (np.abs(res) * np.sqrt(rmag)).sum(axis=1)
+    size = (np.abs(Ph) + np.abs(R) * (np.abs(kh) + np.abs(Ph) * absq)
             + np.abs(z) * np.abs(dg))
     return home, g, dg, L, Ph, S, inv, size
 
 
-def aberth(a, b, res, F, T, max_sweeps: int = MAX_SWEEPS):
-    """Roots of many loops on one A0: res (C, N), F, T (C,) → (C, 2N) roots; a row is NaN where
-    the iteration did not converge within max_sweeps."""
-    c, n = res.shape
-    start = np.concatenate([a, b])
-    near = np.abs(start[:, None] - start[None, :])
-    near[np.arange(2 * n), np.arange(2 * n)] = np.inf
-    # a tiny asymmetric shift lets a conjugate pair split into two real roots
-    shift = 1e-7 * np.minimum(near.min(axis=1), np.abs(start)) * np.exp(1j * np.linspace(0.3, 2.8, 2 * n))
-    z = np.repeat(start[None, :], c, axis=0)
-    z = np.where(np.concatenate([res, res], axis=1) != 0.0, z + shift, z)
-    cell, idx = (x.ravel() for x in np.meshgrid(np.arange(c), np.arange(2 * n), indexing="ij"))
-    F, T = np.asarray(F, dtype=float), np.asarray(T, dtype=float)
+def _newton(z, a, b, res, F, T, work):
+    """Newton corrections p/p' of p = Π_m P_m · (1 + R H) at iterates z (L,), through the factor
+    g_h of each iterate's home mode h (the smallest |P_m(z)|):
+    p/p' = g_h / (g_h' + g_h Σ_{m≠h} P_m'/P_m). work: buffers (P, Q complex, mag, tmp real),
+    at least (L, N) each (fresh temporaries of this size cost more than the arithmetic)."""
+    n = z.size
+    P, Q, mag, tmp = (w[:n] for w in work)
+    rows = np.arange(n)
+    zz = z[:, None]
+    np.subtract(zz, a, out=P)
+    np.subtract(zz, b, out=Q)
+    P *= Q
+    np.multiply(P.real, P.real, out=mag)
+    np.multiply(P.imag, P.imag, out=tmp)
+    mag += tmp
+    home = np.argmin(mag, axis=1)
+    mag[rows, home] = np.inf
+    np.divide(1.0, mag, out=mag)
+    inv = np.conjugate(P, out=Q)
+    inv *= mag  # 1/P_m, 0 for the home mode
+    inv2 = np.multiply(inv, inv, out=P)
+    ah, bh = a[home], b[home]
+    Ph, dPh = (z - ah) * (z - bh), 2.0 * z - (ah + bh)
+    apb = a.real + b.real  # = −2σ
+    S = inv @ res
+    dS = inv2 @ (res * apb) - 2.0 * z * (inv2 @ res)
+    L = 2.0 * z * inv.sum(axis=1) - inv @ apb
+    R = F + T * z
+    base = res[home] + Ph * S
+    g = Ph + R * base
+    dg = dPh + T * base + R * (dPh * S + Ph * dS)
+    return g / (dg + L * g)
+
+
+def _repulsion(zl, live, roots, work):
+    """(Σ_{j≠i} 1/(z_i − ζ_j), 1 / min_j |z_i − ζ_j|²) for the iterates zl = roots[live] against
+    all roots ζ; work: buffers (D complex, d2, tmp real), at least (L, roots.size) each."""
+    n = zl.size
+    D, d2, tmp = (w[:n] for w in work)
+    np.subtract(zl[:, None], roots[None, :], out=D)
+    np.multiply(D.real, D.real, out=d2)
+    np.multiply(D.imag, D.imag, out=tmp)
+    d2 += tmp
+    d2[np.arange(n), live] = np.inf
+    np.divide(1.0, d2, out=d2)
+    pull = np.einsum("ij,ij->i", D.real, d2) - 1j * np.einsum("ij,ij->i", D.imag, d2)
+    return pull, d2.max(axis=1)
+
+
+def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS):
+    """(z (M,), conj (M,)) with all 2N roots z ∪ conj(z[conj]) of one loop res (N,), F, T, or None
+    where the iteration did not converge within max_sweeps.
+
+    symmetric: one iterate per underdamped mode stands for a conjugate pair (half the work);
+    each overdamped mode has two (real roots may pair up into complex ones). A conjugate pair
+    cannot split into two real roots this way: the caller then tries symmetric=False (2N
+    independent iterates). Real starts are moved REAL_SHIFT × the gap to their nearest
+    neighbour off the axis, alternately up and down: where the slow roots of overdamped modes
+    crowd (Rayleigh damping, towards −1/β) neighbouring real poles pair up into complex roots
+    about a gap apart, and starts a tiny distance off the axis took ~90 sweeps to get there."""
+    n = a.size
+    mode = np.arange(n)
+    if symmetric:
+        under = a.imag > 0
+        start = np.concatenate([a[under], a[~under], b[~under]])
+        conj = np.arange(start.size) < np.count_nonzero(under)
+        mode = np.concatenate([mode[under], mode[~under], mode[~under]])
+    else:
+        start, conj, mode = np.concatenate([a, b]), np.zeros(2 * n, dtype=bool), np.concatenate([mode, mode])
+    m = start.size
+    rows = np.arange(m)
+    near = start[:, None] - np.concatenate([start, np.conj(start[conj])])[None, :]
+    near = near.real ** 2 + near.imag ** 2
+    near[rows, rows] = np.inf
+    gap = np.sqrt(near.min(axis=1))
+    # a shift into general position; a mode with v_rn v_qn = 0 keeps its open-loop roots exactly
+    side = np.where(start.imag == 0, (-1.0) ** rows, 1.0)
+    shift = np.where(start.imag == 0, REAL_SHIFT, 1e-7) * np.minimum(gap, np.abs(start))
+    z = np.where(res[mode] != 0.0, start + shift * np.exp(1j * side * np.linspace(0.3, 2.8, m)), start)
+    live = rows
+    newton_work = [np.empty((m, n), dtype=complex) for _ in range(2)] + [np.empty((m, n)) for _ in range(2)]
+    pull_work = [np.empty((m, 2 * n), dtype=complex)] + [np.empty((m, 2 * n)) for _ in range(2)]
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for _ in range(max_sweeps):
-            zi = z[cell, idx]
-            _, g, dg, L, *_ = _factor(zi, res[cell], F[cell], T[cell], a, b)
-            newton = g / (dg + L * g)
-            diff = zi[:, None] - z[cell]
-            diff[np.arange(zi.size), idx] = np.inf
-            w = newton / (1.0 - newton * (1.0 / diff).sum(axis=1))
+            zl = z[live]
+            newton = _newton(zl, a, b, res, F, T, newton_work)
+            pull, close2 = _repulsion(zl, live, np.concatenate([z, np.conj(z[conj])]), pull_work)
+            w = newton / (1.0 - newton * pull)
             w = np.where(np.isfinite(w), w, newton)
-            bad = ~np.isfinite(w)
-            w[bad] = 0.0
-            z[cell, idx] = zi - w
-            dmin = np.sqrt((diff.real ** 2 + diff.imag ** 2).min(axis=1))
-            keep = (np.abs(w) > FREEZE * dmin) & (np.abs(w) > STEP_TOL * np.abs(zi)) | bad
-            if bad.any():
-                z[cell[bad]] = np.nan
-                keep &= ~np.isnan(z[cell, idx])
-            cell, idx = cell[keep], idx[keep]
-            if not cell.size:
-                return z
-    z[np.unique(cell)] = np.nan
-    return z
+            if not np.all(np.isfinite(w)):
+                return None
+            z[live] = zl - w
+            step2 = w.real * w.real + w.imag * w.imag
+            keep = (step2 * close2 > FREEZE ** 2) & (step2 > STEP_TOL ** 2 * (zl.real ** 2 + zl.imag ** 2))
+            live = live[keep]
+            if not live.size:
+                return z, conj
+    return None
 
 
 def pair_conjugates(z: np.ndarray):
@@ -157,18 +213,25 @@ def pair_conjugates(z: np.ndarray):
     return up, re
 
 
+def _rowsq(x: np.ndarray) -> np.ndarray:
+    """Σ_j |x_ij|² per row of a complex array, in one pass."""
+    v = np.ascontiguousarray(x).view(np.float64)
+    return np.einsum("ij,ij->i", v, v)
+
+
 def _unit_vectors(coef, lam, omega, sigma, v_r, v_q, F, T, norm_a):
-    """x = coef·[ω; λ] per mode, normalised, and ‖A_cl x − λx‖ / ‖A_cl‖ (inf for x = 0)."""
+    """x = coef·[ω; λ] per mode, normalised, and ‖A_cl x − λx‖ / ‖A_cl‖ (inf for x = 0).
+    The upper half of A_cl x − λx, ω x_bot − λ x_top, vanishes by construction; the lower half
+    −ω x_top − 2σ x_bot + v_q kᵀx − λ x_bot is evaluated."""
     top, bot = coef * omega, coef * lam[:, None]
-    scale = np.sqrt((np.abs(top) ** 2).sum(axis=1) + (np.abs(bot) ** 2).sum(axis=1))
+    scale = np.sqrt(_rowsq(top) + _rowsq(bot))
     zero = ~(scale > 0)  # a zero vector is no eigenvector
     scale = np.where(zero, 1.0, scale)
-    top, bot = top / scale[:, None], bot / scale[:, None]
     kx = -(top @ (F * v_r / omega) + bot @ (T * v_r))
-    r_top = omega * bot - lam[:, None] * top
-    r_bot = -omega * top - 2.0 * sigma * bot + v_q * kx[:, None] - lam[:, None] * bot
-    err = np.sqrt((np.abs(r_top) ** 2).sum(axis=1) + (np.abs(r_bot) ** 2).sum(axis=1)) / norm_a
-    return np.concatenate([top, bot], axis=1).T, np.where(np.isfinite(err) & ~zero, err, np.inf)
+    r_bot = v_q * kx[:, None] - omega * top - (2.0 * sigma + lam[:, None]) * bot
+    err = np.sqrt(_rowsq(r_bot)) / (scale * norm_a)
+    X = np.concatenate([top, bot], axis=1) / scale[:, None]
+    return X.T, np.where(np.isfinite(err) & ~zero, err, np.inf)
 
 
 def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b):
@@ -217,19 +280,28 @@ def _traces_agree(lam, omega, sigma, res, F, T) -> bool:
 
 def loop_spectrum(omega, sigma, v_r, v_q, F: float, T: float):
     """(λ (2N,), X (2N, 2N), None) of A0 + b kᵀ with exact conjugate pairs, or (None, None, the
-    check that failed)."""
+    check that failed). The symmetric iteration first, all 2N iterates if its result fails."""
     a, b = open_loop_roots(omega, sigma)
-    if crowded_roots(a, b).any():
-        # Aberth converges only linearly in such a crowd (about 90 sweeps at N = 200): LAPACK
-        return None, None, "crowded open-loop roots"
     res = v_r * v_q
-    z = aberth(a, b, res[None, :], np.array([F]), np.array([T]))[0]
-    if np.any(np.isnan(z)):
-        return None, None, "no convergence"
-    pairs = pair_conjugates(z)
+    why = None
+    for symmetric in (True, False):
+        found = aberth(a, b, res, F, T, symmetric=symmetric)
+        if found is None:
+            why = "no convergence"
+            continue
+        lam, X, why = _checked(*found, omega, sigma, v_r, v_q, F, T, a, b)
+        if why is None:
+            return lam, X, None
+    return None, None, why
+
+
+def _checked(z, conj, omega, sigma, v_r, v_q, F, T, a, b):
+    """The checked spectrum (λ, X, None) from the roots z ∪ conj(z[conj]), or (None, None, why)."""
+    pairs = pair_conjugates(z[~conj])
     if pairs is None:
         return None, None, "conjugate pairs"
     up, re = pairs
+    up = np.concatenate([np.where(z[conj].imag < 0, np.conj(z[conj]), z[conj]), up])
     lam = np.concatenate([up, re.astype(complex)])
     with np.errstate(all="ignore"):  # non-finite values fail the checks below
         X, vec_err, sec_err = eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b)
@@ -238,20 +310,21 @@ def loop_spectrum(omega, sigma, v_r, v_q, F: float, T: float):
     if np.any(vec_err > VECTOR_TOL):
         return None, None, f"eigenvector residual {vec_err.max():.2e}"
     X[:, up.size:] = X[:, up.size:].real
-    lam = np.concatenate([lam, np.conj(up)])
-    X = np.concatenate([X, np.conj(X[:, :up.size])], axis=1)
-    if not _distinct(lam):
+    full = np.concatenate([lam, np.conj(up)])
+    if not _distinct(lam, full):
         return None, None, "a root found twice"
-    if not _traces_agree(lam, omega, sigma, res, F, T):
+    if not _traces_agree(full, omega, sigma, v_r * v_q, F, T):
         return None, None, "traces"
-    return lam, X, None
+    return full, np.concatenate([X, np.conj(X[:, :up.size])], axis=1), None
 
 
-def _distinct(lam) -> bool:
-    """No two roots closer than DISTINCT_TOL relative (one root found twice)."""
-    d = np.abs(lam[:, None] - lam[None, :])
+def _distinct(lam, full) -> bool:
+    """No root of full (which holds lam first) closer than DISTINCT_TOL relative to any root of
+    lam (one root found twice; full = lam and the conjugates of lam's upper half)."""
+    d = lam[:, None] - full[None, :]
     d[np.arange(lam.size), np.arange(lam.size)] = np.inf
-    return bool(np.all(d.min(axis=1) > DISTINCT_TOL * np.abs(lam)))
+    d2 = (d.real * d.real + d.imag * d.imag).min(axis=1)
+    return bool(np.all(d2 > DISTINCT_TOL ** 2 * (lam.real ** 2 + lam.imag ** 2)))
 
 
 # ---------------------------------------------------------------- many loops: spectral abscissa

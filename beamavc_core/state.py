@@ -125,15 +125,16 @@ DENSE = os.environ.get("BEAMAVC_DENSE_EIG", "") == "1"  # LAPACK only (benchmark
 
 def structured_eigensystem(modes: ModalResult, damping: Rayleigh | None, sensor: int,
                            actuator: int, F: float, T: float) -> Eigensystem:
-    """A0 + b kᵀ by the checked O(N²) solver (`secular`), LAPACK where a check fails or DENSE."""
+    """A0 + b kᵀ by the checked O(N²) solver (`secular`); LAPACK where a check fails (counted),
+    below secular.DENSE_BELOW_N modes (where it is faster) or with DENSE."""
     r, q = v.index("sensor", sensor, modes.n), v.index("actuator", actuator, modes.n)
     F, T = gains(F, T)
-    if not DENSE:
+    if not DENSE and modes.n >= secular.DENSE_BELOW_N:
         w, V = modes.omega_rad_s, modes.shapes
-        lam, X, why = secular.loop_spectrum(w, modal_decay(w, damping), V[r], V[q], F, T)
+        lam, X, _ = secular.loop_spectrum(w, modal_decay(w, damping), V[r], V[q], F, T)
         if lam is not None:
             return Eigensystem(lam, X)
-        secular.count_fallback(crowded=why.startswith("crowded"))
+        secular.count_fallback()
     return Eigensystem(*sla.eig(closed_loop_matrix(modes, damping, sensor, actuator, F, T),
                                 check_finite=False))
 

@@ -1,14 +1,19 @@
-"""The structured closed-loop eigensolver (`beamavc_core.secular`) beside LAPACK, in one run.
+"""The structured closed-loop eigensolver (`beamavc_core.secular`) beside LAPACK and beside the
+solver of another revision (`--baseline`, default main), in one run.
 
-    python benchmarks/bench_eigen.py [--quick] [--designs 1000] [--map-sizes 50 100] [--json PATH]
+    python benchmarks/bench_eigen.py [--quick] [--designs 1000] [--baseline REV] [--map-sizes 50 100]
+                                     [--json PATH]
 
 1. All 2N poles and eigenvectors of the mode-1 design (tip sensor, root actuator, σ = 5/s) at
-   N = 10, 50, 200, undamped and with Rayleigh damping: scipy.linalg.eig on the dense matrix vs
-   state.structured_eigensystem (which routes crowded damped spectra to LAPACK itself).
-2. Accuracy over random designs (design_pd at random r, q, mode, σ, Ω — some Ω next to another
-   mode's frequency — and non-collocated loops with large random gains): the worst relative pole
-   difference to LAPACK, matched one-to-one, and of both against a Newton refinement of the
-   secular equation in extended precision (np.clongdouble); fallbacks and crowded routings.
+   N = 10, 50, 100, 200, undamped and with Rayleigh damping: scipy.linalg.eig on the dense matrix,
+   the baseline's path (its secular.loop_spectrum, LAPACK where that returns nothing — as its
+   state.structured_eigensystem does), and today's state.structured_eigensystem.
+2. Random designs (design_pd at random r, q, mode, σ, Ω — some Ω next to another mode's
+   frequency — and non-collocated loops with large random gains), N = 5 … 200, half with
+   Rayleigh damping: both revisions' secular.loop_spectrum (no small-N cutover) against LAPACK,
+   matched one-to-one, and against a Newton refinement of the secular equation in extended
+   precision (np.clongdouble); fallbacks (no result: the caller uses LAPACK) and median times per
+   N and damping.
 3. Placement map (mode 1, σ = 5/s, Rayleigh, 2 workers): structured vs dense.
 
 Times are wall-clock medians; the machine may be shared — compare within one run.
@@ -16,15 +21,19 @@ Times are wall-clock medians; the machine may be shared — compare within one r
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import statistics
+import subprocess
 import sys
 import time
+from collections import defaultdict
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+sys.path.insert(0, ROOT)
 
 import numpy as np  # noqa: E402
 import scipy.linalg as sla  # noqa: E402
@@ -39,6 +48,17 @@ AIM_RTOL = 1e-10
 AIM_MAP_S = {50: 0.2, 100: 3.0, 200: 30.0}
 
 
+def load_baseline(rev):
+    """beamavc_core/secular.py as of git revision rev, as a module beside today's."""
+    text = subprocess.run(["git", "show", f"{rev}:beamavc_core/secular.py"], cwd=ROOT, check=True,
+                          capture_output=True, text=True).stdout
+    spec = importlib.util.spec_from_loader("beamavc_core._secular_baseline", loader=None)
+    mod = importlib.util.module_from_spec(spec)
+    mod.__package__ = "beamavc_core"  # its relative imports resolve to today's package
+    exec(compile(text, f"{rev}:beamavc_core/secular.py", "exec"), mod.__dict__)
+    return mod
+
+
 def timed(fn, repeat, budget_s=5.0):
     times = []
     while len(times) < repeat and sum(times) < budget_s:
@@ -46,6 +66,12 @@ def timed(fn, repeat, budget_s=5.0):
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+def once(fn):
+    t0 = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0
 
 
 def refine(z, omega, sigma, res, F, T, steps=3):
@@ -76,8 +102,17 @@ def matched_rel(lam, ref):
     return cost[i, j] / np.abs(ref[j]), lam[i], ref[j]
 
 
+def baseline_path(base, md, damping, r, q, F, T):
+    """The baseline revision's state.structured_eigensystem: its solver, LAPACK if that fails."""
+    w = md.omega_rad_s
+    lam, X, _ = base.loop_spectrum(w, modal_decay(w, damping), md.shapes[r], md.shapes[q], F, T)
+    if lam is None:
+        return sla.eig(state.closed_loop_matrix(md, damping, r, q, F, T), check_finite=False)
+    return lam, X
+
+
 # ---------------------------------------------------------------- 1. one loop, all poles + vectors
-def bench_single(sizes, repeat):
+def bench_single(sizes, repeat, base):
     rows = []
     for n in sizes:
         md = modal_analysis(build_model(n=n))
@@ -85,13 +120,16 @@ def bench_single(sizes, repeat):
         for damping in (None, Rayleigh()):
             A = state.closed_loop_matrix(md, damping, n - 1, 0, des.F, des.T)
             dense = timed(lambda A=A: sla.eig(A, check_finite=False), repeat)
+            old = timed(lambda md=md, dmp=damping, n=n, d=des: baseline_path(base, md, dmp, n - 1, 0, d.F, d.T),
+                        repeat)
             w = md.omega_rad_s
             *_, why = secular.loop_spectrum(w, modal_decay(w, damping), md.shapes[n - 1], md.shapes[0], des.F, des.T)
             new = timed(lambda md=md, dmp=damping, n=n, d=des:
-                        state.structured_eigensystem(md, dmp, n - 1, 0, d.F, d.T),
-                        repeat)
-            rows.append(dict(n=n, damped=damping is not None, dense_ms=1e3 * dense, structured_ms=1e3 * new,
-                             route="structured" if why is None else f"LAPACK ({why})"))
+                        state.structured_eigensystem(md, dmp, n - 1, 0, d.F, d.T), repeat)
+            route = ("LAPACK (N < secular.DENSE_BELOW_N)" if n < secular.DENSE_BELOW_N
+                     else "structured" if why is None else f"LAPACK ({why})")
+            rows.append(dict(n=n, damped=damping is not None, dense_ms=1e3 * dense, baseline_ms=1e3 * old,
+                             structured_ms=1e3 * new, route=route))
     return rows
 
 
@@ -118,14 +156,14 @@ def random_loop(rng, md):
     return r, q, F, T, "large non-collocated"
 
 
-def bench_accuracy(count, seed=1):
+def bench_accuracy(count, base, seed=1):
     rng = np.random.default_rng(seed)
     sizes, weights = [5, 10, 20, 30, 50, 100, 200], [0.2, 0.2, 0.2, 0.15, 0.13, 0.1, 0.02]
     cache = {}
-    f0, c0 = secular.FALLBACKS, secular.CROWDED
-    worst = dict(vs_lapack=0.0, structured_vs_ref=0.0, lapack_vs_ref=0.0)
-    where = {}
-    structured = routed = failed = 0
+    keys = ("vs_lapack", "vs_ref", "baseline_vs_lapack", "lapack_vs_ref")
+    worst, where = dict.fromkeys(keys, 0.0), {}
+    groups = defaultdict(lambda: dict(designs=0, fallbacks=0, baseline_fallbacks=0, why=defaultdict(int),
+                                      lapack_s=[], baseline_s=[], new_s=[], worst=dict.fromkeys(keys, 0.0)))
     for _ in range(count):
         n = int(rng.choice(sizes, p=weights))
         md = cache.setdefault(n, modal_analysis(build_model(n=n)))
@@ -133,25 +171,42 @@ def bench_accuracy(count, seed=1):
         r, q, F, T, kind = random_loop(rng, md)
         w = md.omega_rad_s
         sigma = modal_decay(w, damping)
-        lam, _, why = secular.loop_spectrum(w, sigma, md.shapes[r], md.shapes[q], F, T)
+        g = groups[(n, damping is not None)]
+        g["designs"] += 1
+        (lam, _, why), t_new = once(lambda: secular.loop_spectrum(w, sigma, md.shapes[r], md.shapes[q], F, T))
+        (old, _, _), t_old = once(lambda: base.loop_spectrum(w, sigma, md.shapes[r], md.shapes[q], F, T))
+        (ref, _), t_lapack = once(lambda: sla.eig(state.closed_loop_matrix(md, damping, r, q, F, T),
+                                                  check_finite=False))
+        g["lapack_s"].append(t_lapack)
+        g["new_s"].append(t_new + (t_lapack if lam is None else 0.0))  # a fallback costs both
+        g["baseline_s"].append(t_old + (t_lapack if old is None else 0.0))
+        g["baseline_fallbacks"] += old is None
+        vals = {}
+        if old is not None:
+            vals["baseline_vs_lapack"] = matched_rel(old, ref)[0].max()
         if lam is None:
-            state.structured_eigensystem(md, damping, r, q, F, T)  # counts the fallback
-            routed += why.startswith("crowded")
-            failed += not why.startswith("crowded")
-            continue
-        structured += 1
-        ref = sla.eigvals(state.closed_loop_matrix(md, damping, r, q, F, T))
-        rel, got, lap = matched_rel(lam, ref)
-        best = refine(got, w, sigma, md.shapes[r] * md.shapes[q], F, T)
-        for key, val in (("vs_lapack", rel.max()),
-                         ("structured_vs_ref", np.max(np.abs(got - best) / np.abs(best))),
-                         ("lapack_vs_ref", np.max(np.abs(lap - best) / np.abs(best)))):
+            g["fallbacks"] += 1
+            g["why"][why] += 1
+        else:
+            rel, got, lap = matched_rel(lam, ref)
+            best = refine(got, w, sigma, md.shapes[r] * md.shapes[q], F, T)
+            vals.update(vs_lapack=rel.max(), vs_ref=np.max(np.abs(got - best) / np.abs(best)),
+                        lapack_vs_ref=np.max(np.abs(lap - best) / np.abs(best)))
+        for key, val in vals.items():
+            g["worst"][key] = max(g["worst"][key], float(val))
             if val > worst[key]:
                 worst[key] = float(val)
                 where[key] = dict(n=n, damped=damping is not None, r=r, q=q, F=F, T=T, kind=kind)
-    return dict(designs=count, structured=structured, crowded_to_lapack=routed, failed_checks=failed,
-                fallbacks_counted=secular.FALLBACKS - f0, crowded_counted=secular.CROWDED - c0,
-                worst=worst, worst_case=where)
+    rows = []
+    for (n, damped), g in sorted(groups.items()):
+        rows.append(dict(n=n, damped=damped, designs=g["designs"], fallbacks=g["fallbacks"],
+                         baseline_fallbacks=g["baseline_fallbacks"], why=dict(g["why"]),
+                         lapack_ms=1e3 * statistics.median(g["lapack_s"]),
+                         baseline_ms=1e3 * statistics.median(g["baseline_s"]),
+                         new_ms=1e3 * statistics.median(g["new_s"]), worst=g["worst"]))
+    return dict(designs=count, fallbacks=sum(r["fallbacks"] for r in rows),
+                baseline_fallbacks=sum(r["baseline_fallbacks"] for r in rows), worst=worst, worst_case=where,
+                groups=rows)
 
 
 # ---------------------------------------------------------------- 3. placement map
@@ -184,30 +239,46 @@ def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="fewer designs and repeats")
     p.add_argument("--designs", type=int, default=1000)
+    p.add_argument("--baseline", default="main", help="git revision whose secular.py runs beside today's")
     p.add_argument("--map-sizes", type=int, nargs="*", default=[50, 100])
     p.add_argument("--map-dense-up-to", type=int, default=50, help="largest N for the dense map")
     p.add_argument("--json", metavar="PATH")
     args = p.parse_args()
     designs = min(args.designs, 100) if args.quick else args.designs
+    base = load_baseline(args.baseline)
     load = os.getloadavg()
     print(f"bench_eigen — load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}, {os.cpu_count()} CPUs, "
-          f"BLAS threads {os.environ['OPENBLAS_NUM_THREADS']}")
-    single = bench_single([10, 50, 200], 3 if args.quick else 11)
+          f"BLAS threads {os.environ['OPENBLAS_NUM_THREADS']}; baseline: {args.baseline}")
+    single = bench_single([10, 50, 100, 200], 3 if args.quick else 11, base)
     print("\n1. All 2N poles and eigenvectors, mode-1 design (tip sensor, root actuator, σ = 5/s) [ms, median]")
-    print(f"{'N':>4} {'damping':>8} {'LAPACK eig':>11} {'structured':>11} {'ratio':>6}  route")
+    print(f"{'N':>4} {'damping':>8} {'LAPACK eig':>11} {'baseline':>9} {'today':>8} {'LAPACK/today':>13} "
+          f"{'baseline/today':>15}  today's route")
     for r in single:
-        print(f"{r['n']:>4} {'Rayleigh' if r['damped'] else 'none':>8} {r['dense_ms']:11.2f} "
-              f"{r['structured_ms']:11.2f} "
-              f"{r['dense_ms'] / r['structured_ms']:6.2f}  {r['route']}")
-    acc = bench_accuracy(designs)
-    print(f"\n2. {acc['designs']} random loops: {acc['structured']} structured, {acc['crowded_to_lapack']} "
-          f"crowded (Rayleigh, N ≥ 25) sent to LAPACK, {acc['failed_checks']} failed a check → LAPACK")
-    print(f"   counters: secular.FALLBACKS +{acc['fallbacks_counted']}, secular.CROWDED +{acc['crowded_counted']}")
-    for key, label in (("vs_lapack", "structured vs LAPACK"), ("structured_vs_ref", "structured vs extended precision"),
-                       ("lapack_vs_ref", "LAPACK vs extended precision")):
-        print(f"   worst relative pole difference, {label:<34} {acc['worst'][key]:.2e}   "
+        print(f"{r['n']:>4} {'Rayleigh' if r['damped'] else 'none':>8} {r['dense_ms']:11.2f} {r['baseline_ms']:9.2f} "
+              f"{r['structured_ms']:8.2f} {r['dense_ms'] / r['structured_ms']:13.2f} "
+              f"{r['baseline_ms'] / r['structured_ms']:15.2f}  {r['route']}")
+    n200 = [r["structured_ms"] for r in single if r["n"] == 200]
+    print(f"   aim at N = 200: ≤ {AIM_MS_N200:g} ms: {'PASS' if max(n200) <= AIM_MS_N200 else 'FAIL'}")
+    acc = bench_accuracy(designs, base)
+    print(f"\n2. {acc['designs']} random loops, secular.loop_spectrum of both revisions (no cutover): fallbacks to "
+          f"LAPACK baseline {acc['baseline_fallbacks']}, today {acc['fallbacks']}")
+    print(f"{'N':>4} {'damping':>8} {'loops':>6} {'fallbacks':>10} {'LAPACK eig':>11} {'baseline':>9} {'today':>8} "
+          f"{'worst rel Δ vs LAPACK':>22} {'vs ext. precision':>18} {'LAPACK vs ext.':>15}")
+    print(f"{'':>20} {'base/today':>10} {'median ms':>11} {'ms':>9} {'ms':>8} {'base / today':>22} "
+          f"{'today':>18} {'':>15}")
+    for r in acc["groups"]:
+        wst = r["worst"]
+        print(f"{r['n']:>4} {'Rayleigh' if r['damped'] else 'none':>8} {r['designs']:>6} "
+              f"{r['baseline_fallbacks']:>4}/{r['fallbacks']:<5} {r['lapack_ms']:11.2f} {r['baseline_ms']:9.2f} "
+              f"{r['new_ms']:8.2f} {wst['baseline_vs_lapack']:10.1e} / {wst['vs_lapack']:<9.1e} "
+              f"{wst['vs_ref']:18.1e} {wst['lapack_vs_ref']:15.1e}")
+        if r["why"]:
+            print(f"{'':>20} today's failed checks: {r['why']}")
+    for key, label in (("vs_lapack", "today vs LAPACK"), ("baseline_vs_lapack", "baseline vs LAPACK"),
+                       ("vs_ref", "today vs extended precision"), ("lapack_vs_ref", "LAPACK vs extended precision")):
+        print(f"   worst relative pole difference, {label:<29} {acc['worst'][key]:.2e}   "
               f"{acc['worst_case'].get(key, '')}")
-    print(f"   aim: structured within {AIM_RTOL:g} of LAPACK: "
+    print(f"   aim: today within {AIM_RTOL:g} of LAPACK: "
           f"{'PASS' if acc['worst']['vs_lapack'] <= AIM_RTOL else 'FAIL (see LAPACK vs extended precision)'}")
     maps = bench_map(args.map_sizes, args.map_dense_up_to) if args.map_sizes else []
     if maps:

@@ -78,12 +78,6 @@ def test_random_loops_match_lapack(n, damped):
         q = r if k % 2 == 0 else int(rng.integers(n))  # collocated and non-collocated
         F = float(rng.choice([-1, 1]) * 10 ** rng.uniform(-1, 4))
         T = float(rng.choice([-1, 1]) * 10 ** rng.uniform(-2, 2))
-        *_, why = secular.loop_spectrum(w, sigma, md.shapes[r], md.shapes[q], F, T)
-        if why is not None and damped and n >= 25:
-            # the overdamped modes' slow roots crowd towards s ≈ −1/β (relative gaps < 1e-3):
-            # Aberth would crawl, so LAPACK is used at once (test_crowded_roots_go_to_lapack)
-            assert why == "crowded open-loop roots"
-            continue
         check_against_lapack(w, sigma, md.shapes[r], md.shapes[q], F, T)
 
 
@@ -160,42 +154,67 @@ def test_large_non_collocated_gains(F, T):
 
 
 def test_fallback_is_counted_and_exact(monkeypatch, damping):
-    md = modal_analysis(build_model(n=12))
+    n = secular.DENSE_BELOW_N
+    md = modal_analysis(build_model(n=n))
     before = secular.FALLBACKS
     monkeypatch.setattr(secular, "VECTOR_TOL", 0.0)  # every eigenvector check fails
-    eig = state.structured_eigensystem(md, damping, 11, 0, 66.8, 20.7)
+    eig = state.structured_eigensystem(md, damping, n - 1, 0, 66.8, 20.7)
     assert secular.FALLBACKS == before + 1
-    ref = sla.eig(state.closed_loop_matrix(md, damping, 11, 0, 66.8, 20.7))
+    ref = sla.eig(state.closed_loop_matrix(md, damping, n - 1, 0, 66.8, 20.7))
     np.testing.assert_array_equal(eig.lam, ref[0])
-    monkeypatch.setattr(state, "DENSE", True)  # forced dense: no structured attempt, no count
     monkeypatch.setattr(secular, "VECTOR_TOL", 1.0)
-    state.structured_eigensystem(md, damping, 11, 0, 66.8, 20.7)
+    for dense, small in ((True, False), (False, True)):  # forced dense, or below the cutover: no attempt, no count
+        monkeypatch.setattr(state, "DENSE", dense)
+        monkeypatch.setattr(secular, "DENSE_BELOW_N", n + small)
+        got = state.structured_eigensystem(md, damping, n - 1, 0, 66.8, 20.7)
+        np.testing.assert_array_equal(got.lam, ref[0])
     assert secular.FALLBACKS == before + 1
 
 
 def test_closed_loop_on_the_structured_solver_agrees_with_dense(monkeypatch, damping):
     """Everything downstream (mode labels, decay rates) is unchanged by the solver."""
-    md = modal_analysis(build_model(n=30))
-    des = design_pd(md, sensor=29, actuator=0, mode=0, sigma_per_s=5.0)
+    n = secular.DENSE_BELOW_N + 10
+    md = modal_analysis(build_model(n=n))
+    des = design_pd(md, sensor=n - 1, actuator=0, mode=0, sigma_per_s=5.0)
     state.loop_eigensystem.cache_clear()
-    fast = closed_loop(md, damping, sensor=29, actuator=0, F=des.F, T=des.T)
+    before = secular.FALLBACKS
+    fast = closed_loop(md, damping, sensor=n - 1, actuator=0, F=des.F, T=des.T)
+    assert secular.FALLBACKS == before  # the structured result, not LAPACK's
     state.loop_eigensystem.cache_clear()
     monkeypatch.setattr(state, "DENSE", True)
-    slow = closed_loop(md, damping, sensor=29, actuator=0, F=des.F, T=des.T)
+    slow = closed_loop(md, damping, sensor=n - 1, actuator=0, F=des.F, T=des.T)
     state.loop_eigensystem.cache_clear()
     np.testing.assert_allclose(fast.damped.mode_poles, slow.damped.mode_poles, rtol=1e-10)
     np.testing.assert_allclose(fast.undamped.mode_poles, slow.undamped.mode_poles, rtol=1e-10)
     assert fast.worse_modes == slow.worse_modes and fast.stable == slow.stable
 
 
-def test_crowded_roots_go_to_lapack(damping):
-    """Rayleigh damping at N = 60: 36 slow roots within 1e-3 of a neighbour; counted apart."""
-    md = modal_analysis(build_model(n=60))
-    w = md.omega_rad_s
-    a, b = secular.open_loop_roots(w, modal_decay(w, damping))
-    assert secular.crowded_roots(a, b).sum() > 10
-    before, crowded = secular.FALLBACKS, secular.CROWDED
-    eig = state.structured_eigensystem(md, damping, 59, 0, 66.8, 20.7)
-    assert (secular.FALLBACKS, secular.CROWDED) == (before, crowded + 1)
-    np.testing.assert_array_equal(eig.lam, sla.eig(state.closed_loop_matrix(md, damping, 59, 0, 66.8, 20.7))[0])
-    assert not secular.crowded_roots(*secular.open_loop_roots(w, 0 * w)).any()  # undamped: none
+def crowded(a, b):
+    """Real open-loop roots closer to another root than 1e-5 of their size."""
+    roots = np.concatenate([a, b])
+    gap = np.abs(roots[:, None] - roots[None, :])
+    np.fill_diagonal(gap, np.inf)
+    return (roots.imag == 0) & (gap.min(axis=1) < 1e-5 * np.abs(roots))
+
+
+@pytest.mark.parametrize("n", [100, 150, 200])
+def test_crowded_overdamped_roots_are_solved_without_fallback(n):
+    """Rayleigh damping: the slow roots of the overdamped modes crowd towards s = −1/β (dozens
+    within 1e-5 relative of a neighbour at N = 100–200). Seeded loops — collocated, the tip/root
+    design, and large non-collocated gains that pair neighbouring slow poles into complex roots —
+    agree with LAPACK, and none falls back."""
+    md, w, sigma = beam(n, True)
+    a, b = secular.open_loop_roots(w, sigma)
+    assert crowded(a, b).sum() >= 30
+    assert np.all(np.abs(a[crowded(a, b)[:n]] + 1.0 / Rayleigh().beta_s) < 0.02 / Rayleigh().beta_s)
+    des = design_pd(md, sensor=n - 1, actuator=0, mode=0, sigma_per_s=5.0)
+    rng = np.random.default_rng(n)
+    loops = [(n - 1, 0, des.F, des.T), (n - 1, n - 1, 3e4, 40.0)]
+    loops += [(int(rng.integers(n)), int(rng.integers(n)), float(rng.choice([-1, 1]) * 10 ** rng.uniform(2, 6)),
+               float(rng.choice([-1, 1]) * 10 ** rng.uniform(0, 3))) for _ in range(3)]
+    before = secular.FALLBACKS
+    for r, q, F, T in loops:
+        lam = check_against_lapack(w, sigma, md.shapes[r], md.shapes[q], F, T)
+        eig = state.structured_eigensystem(md, Rayleigh(), r, q, F, T)
+        np.testing.assert_array_equal(eig.lam, lam)
+    assert secular.FALLBACKS == before
