@@ -32,6 +32,7 @@ import numpy as np
 from . import stability
 
 MAX_SWEEPS = 60
+SPLIT_AFTER = 6        # sweeps after which a conjugate pair near the real axis may split
 REAL_SHIFT = 0.25      # real starts begin this fraction of the gap to their neighbour off the axis
 FREEZE = 1e-6          # freeze after a step below FREEZE × the distance to the nearest other root
 STEP_TOL = 2e-16       # … or below STEP_TOL × |s|
@@ -45,6 +46,7 @@ DENSE_BELOW_N = 40     # state.structured_eigensystem: LAPACK is faster below th
 
 FALLBACKS = 0          # dense LAPACK solves after a failed check (the benchmarks read it)
 _lock = threading.Lock()
+_buffers = threading.local()  # `_work`
 
 
 def count_fallback(loops: int = 1) -> None:
@@ -61,22 +63,20 @@ def open_loop_roots(omega: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, n
 
 
 def _factor(z, res, F, T, a, b):
-    """At iterates z (M,) with residue rows res (M, N) and gains F, T (M,) or scalars:
+    """At iterates z (M,) of many loops, residue rows res (M, N) and gains F, T (M,):
     (home, g_h, g_h', Σ_{m≠h} P_m'/P_m, P_h, S_h, 1/P with the home column 0, size of g_h's terms);
     home: the mode with the smallest |P_m(z)|."""
     rows = np.arange(z.size)
     zz = z[:, None]
     P = (zz - a) * (zz - b)
     with np.errstate(all="ignore"):
-        mag = P.real * P.real + P.imag * P.imag
-        rmag = 1.0 / mag
-        inv = np.conj(P) * rmag
+        inv = 1.0 / P
+        mag = P.real ** 2 + P.imag ** 2
     mag[np.isnan(mag)] = np.inf
     home = np.argmin(mag, axis=1)
     Ph = P[rows, home]
     dPh = 2.0 * z - (a[home] + b[home])
     inv[rows, home] = 0.0
-    rmag[rows, home] = 0.0
     apb = a + b
     q = res * inv
     qi = q * inv
@@ -89,18 +89,27 @@ def _factor(z, res, F, T, a, b):
     g = Ph + R * base
     dg = dPh + T * base + R * (dPh * S + Ph * dS)
     # the terms' sizes, and the change of g over a rounding-sized move of s
-    with np.errstate(invalid="ignore"):
-        absq = np.sqrt(rmag) @ np.abs(res[0]) if res.strides[0] == 0 else (np.abs(res) * np.sqrt(rmag)).sum(axis=1)
-    size = (np.abs(Ph) + np.abs(R) * (np.abs(kh) + np.abs(Ph) * absq)
+    size = (np.abs(Ph) + np.abs(R) * (np.abs(kh) + np.abs(Ph) * np.abs(q).sum(axis=1))
             + np.abs(z) * np.abs(dg))
     return home, g, dg, L, Ph, S, inv, size
 
 
-def _newton(z, a, b, res, F, T, work):
-    """Newton corrections p/p' of p = Π_m P_m · (1 + R H) at iterates z (L,), through the factor
-    g_h of each iterate's home mode h (the smallest |P_m(z)|):
-    p/p' = g_h / (g_h' + g_h Σ_{m≠h} P_m'/P_m). work: buffers (P, Q complex, mag, tmp real),
-    at least (L, N) each (fresh temporaries of this size cost more than the arithmetic)."""
+def _work(kind: str, rows: int, cols: int) -> list:
+    """This thread's buffers of one kind ("terms": 2 complex and 2 real arrays for `_terms`,
+    "pull": 1 complex and 2 real for `_repulsion`, "vectors": 2 complex and 2 real for
+    `_unit_vectors`), at least rows × cols. Fresh temporaries of
+    this size cost more than the arithmetic on them (page faults), so they are kept."""
+    kept = _buffers.__dict__.setdefault(kind, [])
+    if not kept or kept[0].shape[0] < rows or kept[0].shape[1] != cols:
+        kept[:] = [np.empty((rows, cols), dtype=complex) for _ in range(1 if kind == "pull" else 2)]
+        kept += [np.empty((rows, cols)) for _ in range(2)]
+    return kept
+
+
+def _terms(z, a, b, res, work):
+    """At points z (L,) of one loop res (N,): (home, P_h, P_h', S_h, S_h', Σ_{m≠h} P_m'/P_m,
+    1/P_m and 1/|P_m|² with the home column 0); home: the mode with the smallest |P_m(z)|.
+    The last two live in `work` (`_work("terms", …)`) until its next use."""
     n = z.size
     P, Q, mag, tmp = (w[:n] for w in work)
     rows = np.arange(n)
@@ -115,14 +124,19 @@ def _newton(z, a, b, res, F, T, work):
     mag[rows, home] = np.inf
     np.divide(1.0, mag, out=mag)
     inv = np.conjugate(P, out=Q)
-    inv *= mag  # 1/P_m, 0 for the home mode
+    inv *= mag
     inv2 = np.multiply(inv, inv, out=P)
     ah, bh = a[home], b[home]
-    Ph, dPh = (z - ah) * (z - bh), 2.0 * z - (ah + bh)
     apb = a.real + b.real  # = −2σ
-    S = inv @ res
     dS = inv2 @ (res * apb) - 2.0 * z * (inv2 @ res)
     L = 2.0 * z * inv.sum(axis=1) - inv @ apb
+    return home, (z - ah) * (z - bh), 2.0 * z - (ah + bh), inv @ res, dS, L, inv, mag
+
+
+def _newton(z, a, b, res, F, T, work):
+    """Newton corrections p/p' of p = Π_m P_m · (1 + R H) at iterates z (L,), through the factor
+    g_h of each iterate's home mode h: p/p' = g_h / (g_h' + g_h Σ_{m≠h} P_m'/P_m)."""
+    home, Ph, dPh, S, dS, L, _, _ = _terms(z, a, b, res, work)
     R = F + T * z
     base = res[home] + Ph * S
     g = Ph + R * base
@@ -150,12 +164,14 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
     where the iteration did not converge within max_sweeps.
 
     symmetric: one iterate per underdamped mode stands for a conjugate pair (half the work);
-    each overdamped mode has two (real roots may pair up into complex ones). A conjugate pair
-    cannot split into two real roots this way: the caller then tries symmetric=False (2N
-    independent iterates). Real starts are moved REAL_SHIFT × the gap to their nearest
-    neighbour off the axis, alternately up and down: where the slow roots of overdamped modes
-    crowd (Rayleigh damping, towards −1/β) neighbouring real poles pair up into complex roots
-    about a gap apart, and starts a tiny distance off the axis took ~90 sweeps to get there."""
+    each overdamped mode has two (real roots may pair up into complex ones). A pair that after
+    SPLIT_AFTER sweeps still moves with its own conjugate as its nearest root becomes two
+    independent iterates (a gain may make two real roots of it); symmetric=False: 2N
+    independent iterates from the start (the caller's second try). Real starts are moved
+    REAL_SHIFT × the gap to their nearest neighbour off the axis, alternately up and down:
+    where the slow roots of overdamped modes crowd (Rayleigh damping, towards −1/β) neighbouring
+    real poles pair up into complex roots about a gap apart, and starts a tiny distance off the
+    axis took ~90 sweeps to get there."""
     n = a.size
     mode = np.arange(n)
     if symmetric:
@@ -167,19 +183,21 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
         start, conj, mode = np.concatenate([a, b]), np.zeros(2 * n, dtype=bool), np.concatenate([mode, mode])
     m = start.size
     rows = np.arange(m)
-    near = start[:, None] - np.concatenate([start, np.conj(start[conj])])[None, :]
-    near = near.real ** 2 + near.imag ** 2
-    near[rows, rows] = np.inf
-    gap = np.sqrt(near.min(axis=1))
+    # the distance to the nearest other start, near enough: neighbours in the order of (Im, Re)
+    order = np.lexsort((start.real, start.imag))
+    step = np.abs(np.diff(start[order]))
+    gap = np.empty(m)
+    gap[order] = np.minimum(np.append(step, np.inf), np.insert(step, 0, np.inf))
+    gap = np.where(conj, np.minimum(gap, 2.0 * start.imag), gap)
+    gap = np.where(gap > 0, gap, 1e-8 * np.abs(start))  # a critically damped mode: a = b
     # a shift into general position; a mode with v_rn v_qn = 0 keeps its open-loop roots exactly
     side = np.where(start.imag == 0, (-1.0) ** rows, 1.0)
     shift = np.where(start.imag == 0, REAL_SHIFT, 1e-7) * np.minimum(gap, np.abs(start))
     z = np.where(res[mode] != 0.0, start + shift * np.exp(1j * side * np.linspace(0.3, 2.8, m)), start)
     live = rows
-    newton_work = [np.empty((m, n), dtype=complex) for _ in range(2)] + [np.empty((m, n)) for _ in range(2)]
-    pull_work = [np.empty((m, 2 * n), dtype=complex)] + [np.empty((m, 2 * n)) for _ in range(2)]
+    newton_work, pull_work = _work("terms", 2 * n, n), _work("pull", 2 * n, 2 * n)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        for _ in range(max_sweeps):
+        for sweep in range(max_sweeps):
             zl = z[live]
             newton = _newton(zl, a, b, res, F, T, newton_work)
             pull, close2 = _repulsion(zl, live, np.concatenate([z, np.conj(z[conj])]), pull_work)
@@ -190,7 +208,19 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
             z[live] = zl - w
             step2 = w.real * w.real + w.imag * w.imag
             keep = (step2 * close2 > FREEZE ** 2) & (step2 > STEP_TOL ** 2 * (zl.real ** 2 + zl.imag ** 2))
+            split = np.zeros(0, dtype=int)
+            if sweep + 1 >= SPLIT_AFTER:
+                # a pair still moving whose nearest root is its own conjugate may be two real roots
+                # (a gain that overdamps a mode): from here on it is two independent iterates
+                split = live[keep & conj[live] & (z[live].imag ** 2 * close2 <= 0.25)]
             live = live[keep]
+            if split.size:
+                nudge = 0.1 * np.abs(z[split].imag)
+                z = np.concatenate([z, np.conj(z[split]) - nudge])
+                z[split] += nudge
+                conj[split] = False
+                live = np.concatenate([live, np.arange(conj.size, z.size)])
+                conj = np.concatenate([conj, np.zeros(split.size, dtype=bool)])
             if not live.size:
                 return z, conj
     return None
@@ -220,18 +250,27 @@ def _rowsq(x: np.ndarray) -> np.ndarray:
 
 
 def _unit_vectors(coef, lam, omega, sigma, v_r, v_q, F, T, norm_a):
-    """x = coef·[ω; λ] per mode, normalised, and ‖A_cl x − λx‖ / ‖A_cl‖ (inf for x = 0).
-    The upper half of A_cl x − λx, ω x_bot − λ x_top, vanishes by construction; the lower half
-    −ω x_top − 2σ x_bot + v_q kᵀx − λ x_bot is evaluated."""
-    top, bot = coef * omega, coef * lam[:, None]
-    scale = np.sqrt(_rowsq(top) + _rowsq(bot))
+    """x = coef·[ω; λ] per mode, normalised, as rows (M, 2N), and ‖A_cl x − λx‖ / ‖A_cl‖ (inf for
+    x = 0). The upper half of A_cl x − λx, ω x_bot − λ x_top, vanishes by construction; the lower
+    half −ω x_top − 2σ x_bot + v_q kᵀx − λ x_bot is evaluated."""
+    m, n = coef.shape
+    X = np.empty((m, 2 * n), dtype=complex)
+    top = np.multiply(coef, omega, out=X[:, :n])
+    bot = np.multiply(coef, lam[:, None], out=X[:, n:])
+    scale = np.sqrt(_rowsq(X))
     zero = ~(scale > 0)  # a zero vector is no eigenvector
     scale = np.where(zero, 1.0, scale)
     kx = -(top @ (F * v_r / omega) + bot @ (T * v_r))
-    r_bot = v_q * kx[:, None] - omega * top - (2.0 * sigma + lam[:, None]) * bot
-    err = np.sqrt(_rowsq(r_bot)) / (scale * norm_a)
-    X = np.concatenate([top, bot], axis=1) / scale[:, None]
-    return X.T, np.where(np.isfinite(err) & ~zero, err, np.inf)
+    r, tmp = _work("vectors", m, n)[:2]
+    r, tmp = r[:m], tmp[:m]
+    np.multiply(v_q, kx[:, None], out=r)
+    r -= np.multiply(top, omega, out=tmp)
+    np.add(2.0 * sigma, lam[:, None], out=tmp)
+    tmp *= bot
+    r -= tmp
+    err = np.sqrt(_rowsq(r)) / (scale * norm_a)
+    X /= scale[:, None]
+    return X, np.where(np.isfinite(err) & ~zero, err, np.inf)
 
 
 def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b):
@@ -243,8 +282,15 @@ def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b):
     res = v_r * v_q
     m = lam.size
     rows = np.arange(m)
-    home, g, _, _, Ph, S, inv, size = _factor(lam, np.broadcast_to(res, (m, res.size)), F, T, a, b)
+    home, Ph, dPh, S, dS, _, inv, rmag = _terms(lam, a, b, res, _work("terms", m, res.size))
     R = F + T * lam
+    kh = res[home]
+    base = kh + Ph * S
+    g = Ph + R * base
+    dg = dPh + T * base + R * (dPh * S + Ph * dS)
+    # the terms' sizes, and the change of g over a rounding-sized move of s
+    size = (np.abs(Ph) + np.abs(R) * (np.abs(kh) + np.abs(Ph) * (np.sqrt(rmag, out=rmag) @ np.abs(res)))
+            + np.abs(lam) * np.abs(dg))
     norm_a = np.sqrt(2.0 * omega ** 2 + 4.0 * sigma ** 2).max()
     norm_a += np.linalg.norm(v_q) * np.hypot(np.linalg.norm(F * v_r / omega), np.linalg.norm(T * v_r))
     coef = -(R * v_r[home])[:, None] * v_q * inv
@@ -256,10 +302,10 @@ def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b):
         coef[np.arange(redo.size), home[redo]] = v_q[home[redo]]
         Xa, err_a = _unit_vectors(coef, lam[redo], omega, sigma, v_r, v_q, F, T, norm_a)
         pick = err_a < err[redo]
-        X[:, redo[pick]], err[redo[pick]] = Xa[:, pick], err_a[pick]
+        X[redo[pick]], err[redo[pick]] = Xa[pick], err_a[pick]
     with np.errstate(invalid="ignore", divide="ignore"):
         secular = np.abs(g) / size
-    return X, err, np.where(np.isfinite(secular), secular, np.inf)
+    return X.T, err, np.where(np.isfinite(secular), secular, np.inf)
 
 
 def _traces_agree(lam, omega, sigma, res, F, T) -> bool:
@@ -309,22 +355,23 @@ def _checked(z, conj, omega, sigma, v_r, v_q, F, T, a, b):
         return None, None, f"secular residual {sec_err.max():.2e}"
     if np.any(vec_err > VECTOR_TOL):
         return None, None, f"eigenvector residual {vec_err.max():.2e}"
-    X[:, up.size:] = X[:, up.size:].real
     full = np.concatenate([lam, np.conj(up)])
     if not _distinct(lam, full):
         return None, None, "a root found twice"
     if not _traces_agree(full, omega, sigma, v_r * v_q, F, T):
         return None, None, "traces"
-    return full, np.concatenate([X, np.conj(X[:, :up.size])], axis=1), None
+    rows = np.empty((full.size, full.size), dtype=complex)  # one eigenvector a row
+    rows[:lam.size] = X.T
+    rows[up.size:lam.size].imag = 0.0
+    np.conjugate(rows[:up.size], out=rows[lam.size:])
+    return full, rows.T, None
 
 
 def _distinct(lam, full) -> bool:
     """No root of full (which holds lam first) closer than DISTINCT_TOL relative to any root of
     lam (one root found twice; full = lam and the conjugates of lam's upper half)."""
-    d = lam[:, None] - full[None, :]
-    d[np.arange(lam.size), np.arange(lam.size)] = np.inf
-    d2 = (d.real * d.real + d.imag * d.imag).min(axis=1)
-    return bool(np.all(d2 > DISTINCT_TOL ** 2 * (lam.real ** 2 + lam.imag ** 2)))
+    _, close2 = _repulsion(lam, np.arange(lam.size), full, _work("pull", lam.size, full.size))
+    return bool(np.all(close2 * DISTINCT_TOL ** 2 * (lam.real ** 2 + lam.imag ** 2) < 1.0))
 
 
 # ---------------------------------------------------------------- many loops: spectral abscissa
