@@ -33,7 +33,8 @@ from . import stability
 
 MAX_SWEEPS = 60
 SPLIT_AFTER = 6        # sweeps after which a conjugate pair near the real axis may split
-REAL_SHIFT = 0.25      # real starts begin this fraction of the gap to their neighbour off the axis
+REAL_SHIFT = 0.25      # real starts that move begin this fraction of the gap to their neighbour off the axis
+MOVE_RATIO = 0.1       # … they move: first-order move above MOVE_RATIO × that gap
 FREEZE = 1e-6          # freeze after a step below FREEZE × the distance to the nearest other root
 STEP_TOL = 2e-16       # … or below STEP_TOL × |s|
 RESIDUAL_TOL = 1e-12   # |g_h| relative to its terms' size and to |s g_h'|
@@ -167,11 +168,11 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
     each overdamped mode has two (real roots may pair up into complex ones). A pair that after
     SPLIT_AFTER sweeps still moves with its own conjugate as its nearest root becomes two
     independent iterates (a gain may make two real roots of it); symmetric=False: 2N
-    independent iterates from the start (the caller's second try). Real starts are moved
-    REAL_SHIFT × the gap to their nearest neighbour off the axis, alternately up and down:
+    independent iterates from the start (the caller's second try). Real starts whose roots move
+    begin REAL_SHIFT × the gap to their nearest neighbour off the axis, alternately up and down:
     where the slow roots of overdamped modes crowd (Rayleigh damping, towards −1/β) neighbouring
     real poles pair up into complex roots about a gap apart, and starts a tiny distance off the
-    axis took ~90 sweeps to get there."""
+    axis took ~90 sweeps to get there (6 from a quarter gap, N = 200)."""
     n = a.size
     mode = np.arange(n)
     if symmetric:
@@ -190,9 +191,14 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
     gap[order] = np.minimum(np.append(step, np.inf), np.insert(step, 0, np.inf))
     gap = np.where(conj, np.minimum(gap, 2.0 * start.imag), gap)
     gap = np.where(gap > 0, gap, 1e-8 * np.abs(start))  # a critically damped mode: a = b
-    # a shift into general position; a mode with v_rn v_qn = 0 keeps its open-loop roots exactly
+    # a shift into general position; a mode with v_rn v_qn = 0 keeps its open-loop roots exactly.
+    # Real starts that move (first-order move |R K_h / P_h'|, other modes neglected, above
+    # MOVE_RATIO × gap) go REAL_SHIFT × gap off the axis, the others a tiny distance
     side = np.where(start.imag == 0, (-1.0) ** rows, 1.0)
-    shift = np.where(start.imag == 0, REAL_SHIFT, 1e-7) * np.minimum(gap, np.abs(start))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        move = np.abs((F + T * start) * res[mode] / (a[mode] - b[mode]))
+    moves = (start.imag == 0) & ~(move <= MOVE_RATIO * gap)
+    shift = np.where(moves, REAL_SHIFT, 1e-7) * np.minimum(gap, np.abs(start))
     z = np.where(res[mode] != 0.0, start + shift * np.exp(1j * side * np.linspace(0.3, 2.8, m)), start)
     live = rows
     newton_work, pull_work = _work("terms", 2 * n, n), _work("pull", 2 * n, 2 * n)
@@ -351,6 +357,15 @@ def _checked(z, conj, omega, sigma, v_r, v_q, F, T, a, b):
     lam = np.concatenate([up, re.astype(complex)])
     with np.errstate(all="ignore"):  # non-finite values fail the checks below
         X, vec_err, sec_err = eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b)
+        polish = np.nonzero(sec_err > RESIDUAL_TOL)[0]
+        if polish.size:  # frozen a little early: one more Aberth step for those, then check again
+            full = np.concatenate([lam, np.conj(up)])
+            newton = _newton(lam[polish], a, b, v_r * v_q, F, T, _work("terms", polish.size, a.size))
+            pull, _ = _repulsion(lam[polish], polish, full, _work("pull", polish.size, full.size))
+            step = newton / (1.0 - newton * pull)
+            lam[polish] -= np.where(polish < up.size, step, step.real)
+            up = lam[:up.size]
+            X, vec_err, sec_err = eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b)
     if np.any(sec_err > RESIDUAL_TOL):
         return None, None, f"secular residual {sec_err.max():.2e}"
     if np.any(vec_err > VECTOR_TOL):

@@ -218,3 +218,10 @@ def test_crowded_overdamped_roots_are_solved_without_fallback(n):
         eig = state.structured_eigensystem(md, Rayleigh(), r, q, F, T)
         np.testing.assert_array_equal(eig.lam, lam)
     assert secular.FALLBACKS == before
+
+
+def test_a_root_frozen_early_is_polished_not_sent_to_lapack():
+    """A random large non-collocated loop (N = 5) whose lightly moving root froze with a secular
+    residual of 3e-12 (above RESIDUAL_TOL): one more Aberth step, no fallback."""
+    md, w, sigma = beam(5, False)
+    check_against_lapack(w, sigma, md.shapes[3], md.shapes[4], -190738.15872449562, -80.51514244999298)
