@@ -121,7 +121,7 @@ def test_zero_residues_keep_their_open_loop_poles():
         assert np.min(np.abs(lam - a[mode])) <= 1e-14 * abs(a[mode])
 
 
-@pytest.mark.parametrize("n,T", [(1, 50.0), (2, 80.0), (5, 400.0)])
+@pytest.mark.parametrize("n,T", [(1, 50.0), (2, 80.0), (5, 400.0), (60, 400.0), (200, 2000.0)])
 def test_gains_that_make_poles_real(n, T):
     """A large collocated velocity gain overdamps the first mode: two real poles from a pair."""
     md, w, sigma = beam(n, False)
