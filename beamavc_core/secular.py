@@ -97,12 +97,12 @@ def _factor(z, res, F, T, a, b):
 
 def _work(kind: str, rows: int, cols: int) -> list:
     """This thread's buffers of one kind ("terms": 2 complex and 2 real arrays for `_terms`,
-    "pull": 1 complex and 2 real for `_repulsion`, "vectors": 2 complex and 2 real for
-    `_unit_vectors`), at least rows × cols. Fresh temporaries of
+    "pull": 1 complex and 2 real for `_repulsion`, "vectors": 3 complex and 2 real for
+    `eigenvectors`), at least rows × cols. Fresh temporaries of
     this size cost more than the arithmetic on them (page faults), so they are kept."""
     kept = _buffers.__dict__.setdefault(kind, [])
     if not kept or kept[0].shape[0] < rows or kept[0].shape[1] != cols:
-        kept[:] = [np.empty((rows, cols), dtype=complex) for _ in range(1 if kind == "pull" else 2)]
+        kept[:] = [np.empty((rows, cols), dtype=complex) for _ in range(dict(pull=1, terms=2, vectors=3)[kind])]
         kept += [np.empty((rows, cols)) for _ in range(2)]
     return kept
 
@@ -255,12 +255,12 @@ def _rowsq(x: np.ndarray) -> np.ndarray:
     return np.einsum("ij,ij->i", v, v)
 
 
-def _unit_vectors(coef, lam, omega, sigma, v_r, v_q, F, T, norm_a):
-    """x = coef·[ω; λ] per mode, normalised, as rows (M, 2N), and ‖A_cl x − λx‖ / ‖A_cl‖ (inf for
-    x = 0). The upper half of A_cl x − λx, ω x_bot − λ x_top, vanishes by construction; the lower
-    half −ω x_top − 2σ x_bot + v_q kᵀx − λ x_bot is evaluated."""
+def _unit_vectors(coef, lam, omega, sigma, v_r, v_q, F, T, norm_a, out=None):
+    """x = coef·[ω; λ] per mode, normalised, as rows (M, 2N) (into out if given), and
+    ‖A_cl x − λx‖ / ‖A_cl‖ (inf for x = 0). The upper half of A_cl x − λx, ω x_bot − λ x_top,
+    vanishes by construction; the lower half −ω x_top − 2σ x_bot + v_q kᵀx − λ x_bot is evaluated."""
     m, n = coef.shape
-    X = np.empty((m, 2 * n), dtype=complex)
+    X = np.empty((m, 2 * n), dtype=complex) if out is None else out
     top = np.multiply(coef, omega, out=X[:, :n])
     bot = np.multiply(coef, lam[:, None], out=X[:, n:])
     scale = np.sqrt(_rowsq(X))
@@ -279,9 +279,10 @@ def _unit_vectors(coef, lam, omega, sigma, v_r, v_q, F, T, norm_a):
     return X, np.where(np.isfinite(err) & ~zero, err, np.inf)
 
 
-def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b):
-    """Unit right eigenvectors (2N, M) of A_cl for roots lam (M,), their relative residuals
-    ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖), and the relative residuals of g_h at lam.
+def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, out=None):
+    """Unit right eigenvectors (2N, M) of A_cl for roots lam (M,) (the transpose of out (M, 2N)
+    if given), their relative residuals ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖), and the relative residuals
+    of g_h at lam.
 
     Scaling B (home component 1 + R S_h, the others −R v_rh v_qm / P_m) is tried first; where
     its residual is above VECTOR_TOL (v_rh ≈ 0), scaling A (v_qh, and v_qm P_h / P_m)."""
@@ -299,9 +300,10 @@ def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b):
             + np.abs(lam) * np.abs(dg))
     norm_a = np.sqrt(2.0 * omega ** 2 + 4.0 * sigma ** 2).max()
     norm_a += np.linalg.norm(v_q) * np.hypot(np.linalg.norm(F * v_r / omega), np.linalg.norm(T * v_r))
-    coef = -(R * v_r[home])[:, None] * v_q * inv
+    coef = np.multiply(inv, -(R * v_r[home])[:, None], out=_work("vectors", m, res.size)[2][:m])
+    coef *= v_q
     coef[rows, home] = 1.0 + R * S
-    X, err = _unit_vectors(coef, lam, omega, sigma, v_r, v_q, F, T, norm_a)
+    X, err = _unit_vectors(coef, lam, omega, sigma, v_r, v_q, F, T, norm_a, out)
     redo = np.nonzero(err > VECTOR_TOL)[0]
     if redo.size:
         coef = v_q * Ph[redo, None] * inv[redo]
@@ -355,8 +357,9 @@ def _checked(z, conj, omega, sigma, v_r, v_q, F, T, a, b):
     up, re = pairs
     up = np.concatenate([np.where(z[conj].imag < 0, np.conj(z[conj]), z[conj]), up])
     lam = np.concatenate([up, re.astype(complex)])
+    rows = np.empty((z.size + np.count_nonzero(conj), 2 * a.size), dtype=complex)  # one eigenvector a row
     with np.errstate(all="ignore"):  # non-finite values fail the checks below
-        X, vec_err, sec_err = eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b)
+        _, vec_err, sec_err = eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, rows[:lam.size])
         polish = np.nonzero(sec_err > RESIDUAL_TOL)[0]
         if polish.size:  # frozen a little early: one more Aberth step for those, then check again
             full = np.concatenate([lam, np.conj(up)])
@@ -365,7 +368,7 @@ def _checked(z, conj, omega, sigma, v_r, v_q, F, T, a, b):
             step = newton / (1.0 - newton * pull)
             lam[polish] -= np.where(polish < up.size, step, step.real)
             up = lam[:up.size]
-            X, vec_err, sec_err = eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b)
+            _, vec_err, sec_err = eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, rows[:lam.size])
     if np.any(sec_err > RESIDUAL_TOL):
         return None, None, f"secular residual {sec_err.max():.2e}"
     if np.any(vec_err > VECTOR_TOL):
@@ -375,8 +378,6 @@ def _checked(z, conj, omega, sigma, v_r, v_q, F, T, a, b):
         return None, None, "a root found twice"
     if not _traces_agree(full, omega, sigma, v_r * v_q, F, T):
         return None, None, "traces"
-    rows = np.empty((full.size, full.size), dtype=complex)  # one eigenvector a row
-    rows[:lam.size] = X.T
     rows[up.size:lam.size].imag = 0.0
     np.conjugate(rows[:up.size], out=rows[lam.size:])
     return full, rows.T, None
