@@ -6,8 +6,9 @@ b = [0; V[q]] and k = −[F V[r]/ω; T V[r]]. The determinant lemma gives
 
     det(sI − A_cl) = Π_n P_n(s) · (1 + (F + T s) Σ_n K_n / P_n(s)),   K_n = v_rn v_qn,
 
-a monic polynomial of degree 2N. Its roots are found by Aberth–Ehrlich iteration started at the
-open-loop roots; each iterate evaluates the factor of its home mode h (the largest 1/|P_m|)
+a real monic polynomial of degree 2N. Its roots are found by Aberth–Ehrlich iteration started at
+the open-loop roots, one iterate per underdamped mode standing for a conjugate pair (`aberth`);
+each iterate evaluates the factor of its home mode h (the smallest |P_m|)
 g_h = P_h + R (K_h + P_h S_h), R = F + T s, S_h = Σ_{m≠h} K_m / P_m, which has no cancellation as
 s → a_h (a mode with K_h = 0 keeps its open-loop root exactly). Iterates whose step is far below
 the distance to their neighbours are frozen (deflated). Right eigenvectors are (λI − A0)⁻¹ b up
@@ -16,9 +17,8 @@ residual is kept.
 
 Checks on every result: relative residual of g_h at each root, ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖)
 evaluated in O(N), distinct roots, conjugate pairs, and the traces Σλ = tr A_cl and Σ 1/λ =
-tr A_cl⁻¹. A failure means the caller uses LAPACK; `FALLBACKS` counts those. With Rayleigh
-damping and N ≳ 25 the slow roots of the overdamped modes crowd towards −1/β and the iteration
-would only crawl: such loops go to LAPACK before any iteration (`CROWDED`).
+tr A_cl⁻¹. A failure means a second try with 2N independent iterates, then the caller uses
+LAPACK; `FALLBACKS` counts those.
 
 `AbscissaPlan` serves the many loops of a placement map or a stability region on one A0: the
 rightmost pole and the stability verdict from one local root per open-loop root.
@@ -31,7 +31,10 @@ import numpy as np
 
 from . import stability
 
-MAX_SWEEPS = 40
+MAX_SWEEPS = 60
+SPLIT_AFTER = 6        # sweeps after which a conjugate pair near the real axis may split
+REAL_SHIFT = 0.25      # real starts that move begin this fraction of the gap to their neighbour off the axis
+MOVE_RATIO = 0.1       # … they move: first-order move above MOVE_RATIO × that gap
 FREEZE = 1e-6          # freeze after a step below FREEZE × the distance to the nearest other root
 STEP_TOL = 2e-16       # … or below STEP_TOL × |s|
 RESIDUAL_TOL = 1e-12   # |g_h| relative to its terms' size and to |s g_h'|
@@ -39,21 +42,19 @@ VECTOR_TOL = 1e-11     # ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖)
 DISTINCT_TOL = 1e-11   # two roots closer than this (relative) count as one root found twice
 TRACE_TOL = 1e-10      # Σλ and Σ1/λ against the traces, relative to Σ|λ| and Σ1/|λ|
 REAL_TOL = 1e-13       # |Im λ| / |λ| below which a root is real
-CROWD_RTOL = 1e-3      # open-loop roots this close (relative) make the iteration crawl: LAPACK
+CROWD_RTOL = 1e-3      # open-loop roots this close (relative) count as crowded (AbscissaPlan)
+DENSE_BELOW_N = 40     # state.structured_eigensystem: LAPACK is faster below this many modes
 
 FALLBACKS = 0          # dense LAPACK solves after a failed check (the benchmarks read it)
-CROWDED = 0            # dense solves because the open-loop roots crowd (no iteration tried)
 _lock = threading.Lock()
+_buffers = threading.local()  # `_work`
 
 
-def count_fallback(loops: int = 1, crowded: bool = False) -> None:
-    """`loops` more dense solves (thread-safe); crowded: sent there before any iteration."""
-    global FALLBACKS, CROWDED
+def count_fallback(loops: int = 1) -> None:
+    """`loops` more dense solves after a failed check (thread-safe)."""
+    global FALLBACKS
     with _lock:
-        if crowded:
-            CROWDED += loops
-        else:
-            FALLBACKS += loops
+        FALLBACKS += loops
 
 
 def open_loop_roots(omega: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -62,17 +63,8 @@ def open_loop_roots(omega: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, n
     return -sigma + root, -sigma - root
 
 
-def crowded_roots(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Real open-loop roots closer to another root than CROWD_RTOL × their size: the slow roots
-    of overdamped modes, which with Rayleigh damping accumulate at s = −α... −1/β."""
-    roots = np.concatenate([a, b])
-    gap = np.abs(roots[:, None] - roots[None, :])
-    gap[np.arange(roots.size), np.arange(roots.size)] = np.inf
-    return (roots.imag == 0) & (gap.min(axis=1) < CROWD_RTOL * np.abs(roots))
-
-
 def _factor(z, res, F, T, a, b):
-    """At iterates z (M,) with residue rows res (M, N) and gains F, T (M,) or scalars:
+    """At iterates z (M,) of many loops, residue rows res (M, N) and gains F, T (M,):
     (home, g_h, g_h', Σ_{m≠h} P_m'/P_m, P_h, S_h, 1/P with the home column 0, size of g_h's terms);
     home: the mode with the smallest |P_m(z)|."""
     rows = np.arange(z.size)
@@ -103,41 +95,141 @@ def _factor(z, res, F, T, a, b):
     return home, g, dg, L, Ph, S, inv, size
 
 
-def aberth(a, b, res, F, T, max_sweeps: int = MAX_SWEEPS):
-    """Roots of many loops on one A0: res (C, N), F, T (C,) → (C, 2N) roots; a row is NaN where
-    the iteration did not converge within max_sweeps."""
-    c, n = res.shape
-    start = np.concatenate([a, b])
-    near = np.abs(start[:, None] - start[None, :])
-    near[np.arange(2 * n), np.arange(2 * n)] = np.inf
-    # a tiny asymmetric shift lets a conjugate pair split into two real roots
-    shift = 1e-7 * np.minimum(near.min(axis=1), np.abs(start)) * np.exp(1j * np.linspace(0.3, 2.8, 2 * n))
-    z = np.repeat(start[None, :], c, axis=0)
-    z = np.where(np.concatenate([res, res], axis=1) != 0.0, z + shift, z)
-    cell, idx = (x.ravel() for x in np.meshgrid(np.arange(c), np.arange(2 * n), indexing="ij"))
-    F, T = np.asarray(F, dtype=float), np.asarray(T, dtype=float)
+def _work(kind: str, rows: int, cols: int) -> list:
+    """This thread's buffers of one kind ("terms": 2 complex and 2 real arrays for `_terms`,
+    "pull": 1 complex and 2 real for `_repulsion`, "vectors": 3 complex and 2 real for
+    `eigenvectors`), at least rows × cols. Fresh temporaries of
+    this size cost more than the arithmetic on them (page faults), so they are kept."""
+    kept = _buffers.__dict__.setdefault(kind, [])
+    if not kept or kept[0].shape[0] < rows or kept[0].shape[1] != cols:
+        kept[:] = [np.empty((rows, cols), dtype=complex) for _ in range(dict(pull=1, terms=2, vectors=3)[kind])]
+        kept += [np.empty((rows, cols)) for _ in range(2)]
+    return kept
+
+
+def _terms(z, a, b, res, work):
+    """At points z (L,) of one loop res (N,): (home, P_h, P_h', S_h, S_h', Σ_{m≠h} P_m'/P_m,
+    1/P_m and 1/|P_m|² with the home column 0); home: the mode with the smallest |P_m(z)|.
+    The last two live in `work` (`_work("terms", …)`) until its next use."""
+    n = z.size
+    P, Q, mag, tmp = (w[:n] for w in work)
+    rows = np.arange(n)
+    zz = z[:, None]
+    np.subtract(zz, a, out=P)
+    np.subtract(zz, b, out=Q)
+    P *= Q
+    np.multiply(P.real, P.real, out=mag)
+    np.multiply(P.imag, P.imag, out=tmp)
+    mag += tmp
+    home = np.argmin(mag, axis=1)
+    mag[rows, home] = np.inf
+    np.divide(1.0, mag, out=mag)
+    inv = np.conjugate(P, out=Q)
+    inv *= mag
+    inv2 = np.multiply(inv, inv, out=P)
+    ah, bh = a[home], b[home]
+    apb = a.real + b.real  # = −2σ
+    dS = inv2 @ (res * apb) - 2.0 * z * (inv2 @ res)
+    L = 2.0 * z * inv.sum(axis=1) - inv @ apb
+    return home, (z - ah) * (z - bh), 2.0 * z - (ah + bh), inv @ res, dS, L, inv, mag
+
+
+def _newton(z, a, b, res, F, T, work):
+    """Newton corrections p/p' of p = Π_m P_m · (1 + R H) at iterates z (L,), through the factor
+    g_h of each iterate's home mode h: p/p' = g_h / (g_h' + g_h Σ_{m≠h} P_m'/P_m)."""
+    home, Ph, dPh, S, dS, L, _, _ = _terms(z, a, b, res, work)
+    R = F + T * z
+    base = res[home] + Ph * S
+    g = Ph + R * base
+    dg = dPh + T * base + R * (dPh * S + Ph * dS)
+    return g / (dg + L * g)
+
+
+def _repulsion(zl, live, roots, work):
+    """(Σ_{j≠i} 1/(z_i − ζ_j), 1 / min_j |z_i − ζ_j|²) for the iterates zl = roots[live] against
+    all roots ζ; work: buffers (D complex, d2, tmp real), at least (L, roots.size) each."""
+    n = zl.size
+    D, d2, tmp = (w[:n] for w in work)
+    np.subtract(zl[:, None], roots[None, :], out=D)
+    np.multiply(D.real, D.real, out=d2)
+    np.multiply(D.imag, D.imag, out=tmp)
+    d2 += tmp
+    d2[np.arange(n), live] = np.inf
+    np.divide(1.0, d2, out=d2)
+    pull = np.einsum("ij,ij->i", D.real, d2) - 1j * np.einsum("ij,ij->i", D.imag, d2)
+    return pull, d2.max(axis=1)
+
+
+def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS):
+    """(z (M,), conj (M,)) with all 2N roots z ∪ conj(z[conj]) of one loop res (N,), F, T, or None
+    where the iteration did not converge within max_sweeps.
+
+    symmetric: one iterate per underdamped mode stands for a conjugate pair (half the work);
+    each overdamped mode has two (real roots may pair up into complex ones). A pair that after
+    SPLIT_AFTER sweeps still moves with its own conjugate as its nearest root becomes two
+    independent iterates (a gain may make two real roots of it); symmetric=False: 2N
+    independent iterates from the start (the caller's second try). Real starts whose roots move
+    begin REAL_SHIFT × the gap to their nearest neighbour off the axis, alternately up and down:
+    where the slow roots of overdamped modes crowd (Rayleigh damping, towards −1/β) neighbouring
+    real poles pair up into complex roots about a gap apart, and starts a tiny distance off the
+    axis took ~90 sweeps to get there (6 from a quarter gap, N = 200)."""
+    n = a.size
+    mode = np.arange(n)
+    if symmetric:
+        under = a.imag > 0
+        start = np.concatenate([a[under], a[~under], b[~under]])
+        conj = np.arange(start.size) < np.count_nonzero(under)
+        mode = np.concatenate([mode[under], mode[~under], mode[~under]])
+    else:
+        start, conj, mode = np.concatenate([a, b]), np.zeros(2 * n, dtype=bool), np.concatenate([mode, mode])
+    m = start.size
+    rows = np.arange(m)
+    # the distance to the nearest other start, near enough: neighbours in the order of (Im, Re)
+    order = np.lexsort((start.real, start.imag))
+    step = np.abs(np.diff(start[order]))
+    gap = np.empty(m)
+    gap[order] = np.minimum(np.append(step, np.inf), np.insert(step, 0, np.inf))
+    gap = np.where(conj, np.minimum(gap, 2.0 * start.imag), gap)
+    gap = np.where(gap > 0, gap, 1e-8 * np.abs(start))  # a critically damped mode: a = b
+    # a shift into general position; a mode with v_rn v_qn = 0 keeps its open-loop roots exactly.
+    # Real starts that move (first-order move |R K_h / P_h'|, other modes neglected, above
+    # MOVE_RATIO × gap) go REAL_SHIFT × gap off the axis, the others a tiny distance
+    side = np.where(start.imag == 0, (-1.0) ** rows, 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        move = np.abs((F + T * start) * res[mode] / (a[mode] - b[mode]))
+    moves = (start.imag == 0) & ~(move <= MOVE_RATIO * gap)
+    shift = np.where(moves, REAL_SHIFT, 1e-7) * np.minimum(gap, np.abs(start))
+    z = np.where(res[mode] != 0.0, start + shift * np.exp(1j * side * np.linspace(0.3, 2.8, m)), start)
+    live = rows
+    newton_work, pull_work = _work("terms", 2 * n, n), _work("pull", 2 * n, 2 * n)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        for _ in range(max_sweeps):
-            zi = z[cell, idx]
-            _, g, dg, L, *_ = _factor(zi, res[cell], F[cell], T[cell], a, b)
-            newton = g / (dg + L * g)
-            diff = zi[:, None] - z[cell]
-            diff[np.arange(zi.size), idx] = np.inf
-            w = newton / (1.0 - newton * (1.0 / diff).sum(axis=1))
+        for sweep in range(max_sweeps):
+            zl = z[live]
+            newton = _newton(zl, a, b, res, F, T, newton_work)
+            pull, close2 = _repulsion(zl, live, np.concatenate([z, np.conj(z[conj])]), pull_work)
+            w = newton / (1.0 - newton * pull)
             w = np.where(np.isfinite(w), w, newton)
-            bad = ~np.isfinite(w)
-            w[bad] = 0.0
-            z[cell, idx] = zi - w
-            dmin = np.sqrt((diff.real ** 2 + diff.imag ** 2).min(axis=1))
-            keep = (np.abs(w) > FREEZE * dmin) & (np.abs(w) > STEP_TOL * np.abs(zi)) | bad
-            if bad.any():
-                z[cell[bad]] = np.nan
-                keep &= ~np.isnan(z[cell, idx])
-            cell, idx = cell[keep], idx[keep]
-            if not cell.size:
-                return z
-    z[np.unique(cell)] = np.nan
-    return z
+            if not np.all(np.isfinite(w)):
+                return None
+            z[live] = zl - w
+            step2 = w.real * w.real + w.imag * w.imag
+            keep = (step2 * close2 > FREEZE ** 2) & (step2 > STEP_TOL ** 2 * (zl.real ** 2 + zl.imag ** 2))
+            split = np.zeros(0, dtype=int)
+            if sweep + 1 >= SPLIT_AFTER:
+                # a pair still moving whose nearest root is its own conjugate may be two real roots
+                # (a gain that overdamps a mode): from here on it is two independent iterates
+                split = live[keep & conj[live] & (z[live].imag ** 2 * close2 <= 0.25)]
+            live = live[keep]
+            if split.size:
+                nudge = 0.1 * np.abs(z[split].imag)
+                z = np.concatenate([z, np.conj(z[split]) - nudge])
+                z[split] += nudge
+                conj[split] = False
+                live = np.concatenate([live, np.arange(conj.size, z.size)])
+                conj = np.concatenate([conj, np.zeros(split.size, dtype=bool)])
+            if not live.size:
+                return z, conj
+    return None
 
 
 def pair_conjugates(z: np.ndarray):
@@ -157,46 +249,71 @@ def pair_conjugates(z: np.ndarray):
     return up, re
 
 
-def _unit_vectors(coef, lam, omega, sigma, v_r, v_q, F, T, norm_a):
-    """x = coef·[ω; λ] per mode, normalised, and ‖A_cl x − λx‖ / ‖A_cl‖ (inf for x = 0)."""
-    top, bot = coef * omega, coef * lam[:, None]
-    scale = np.sqrt((np.abs(top) ** 2).sum(axis=1) + (np.abs(bot) ** 2).sum(axis=1))
+def _rowsq(x: np.ndarray) -> np.ndarray:
+    """Σ_j |x_ij|² per row of a complex array, in one pass."""
+    v = np.ascontiguousarray(x).view(np.float64)
+    return np.einsum("ij,ij->i", v, v)
+
+
+def _unit_vectors(coef, lam, omega, sigma, v_r, v_q, F, T, norm_a, out=None):
+    """x = coef·[ω; λ] per mode, normalised, as rows (M, 2N) (into out if given), and
+    ‖A_cl x − λx‖ / ‖A_cl‖ (inf for x = 0). The upper half of A_cl x − λx, ω x_bot − λ x_top,
+    vanishes by construction; the lower half −ω x_top − 2σ x_bot + v_q kᵀx − λ x_bot is evaluated."""
+    m, n = coef.shape
+    X = np.empty((m, 2 * n), dtype=complex) if out is None else out
+    top = np.multiply(coef, omega, out=X[:, :n])
+    bot = np.multiply(coef, lam[:, None], out=X[:, n:])
+    scale = np.sqrt(_rowsq(X))
     zero = ~(scale > 0)  # a zero vector is no eigenvector
     scale = np.where(zero, 1.0, scale)
-    top, bot = top / scale[:, None], bot / scale[:, None]
     kx = -(top @ (F * v_r / omega) + bot @ (T * v_r))
-    r_top = omega * bot - lam[:, None] * top
-    r_bot = -omega * top - 2.0 * sigma * bot + v_q * kx[:, None] - lam[:, None] * bot
-    err = np.sqrt((np.abs(r_top) ** 2).sum(axis=1) + (np.abs(r_bot) ** 2).sum(axis=1)) / norm_a
-    return np.concatenate([top, bot], axis=1).T, np.where(np.isfinite(err) & ~zero, err, np.inf)
+    r, tmp = _work("vectors", m, n)[:2]
+    r, tmp = r[:m], tmp[:m]
+    np.multiply(v_q, kx[:, None], out=r)
+    r -= np.multiply(top, omega, out=tmp)
+    np.add(2.0 * sigma, lam[:, None], out=tmp)
+    tmp *= bot
+    r -= tmp
+    err = np.sqrt(_rowsq(r)) / (scale * norm_a)
+    X /= scale[:, None]
+    return X, np.where(np.isfinite(err) & ~zero, err, np.inf)
 
 
-def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b):
-    """Unit right eigenvectors (2N, M) of A_cl for roots lam (M,), their relative residuals
-    ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖), and the relative residuals of g_h at lam.
+def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, out=None):
+    """Unit right eigenvectors (2N, M) of A_cl for roots lam (M,) (the transpose of out (M, 2N)
+    if given), their relative residuals ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖), and the relative residuals
+    of g_h at lam.
 
     Scaling B (home component 1 + R S_h, the others −R v_rh v_qm / P_m) is tried first; where
     its residual is above VECTOR_TOL (v_rh ≈ 0), scaling A (v_qh, and v_qm P_h / P_m)."""
     res = v_r * v_q
     m = lam.size
     rows = np.arange(m)
-    home, g, _, _, Ph, S, inv, size = _factor(lam, np.broadcast_to(res, (m, res.size)), F, T, a, b)
+    home, Ph, dPh, S, dS, _, inv, rmag = _terms(lam, a, b, res, _work("terms", m, res.size))
     R = F + T * lam
+    kh = res[home]
+    base = kh + Ph * S
+    g = Ph + R * base
+    dg = dPh + T * base + R * (dPh * S + Ph * dS)
+    # the terms' sizes, and the change of g over a rounding-sized move of s
+    size = (np.abs(Ph) + np.abs(R) * (np.abs(kh) + np.abs(Ph) * (np.sqrt(rmag, out=rmag) @ np.abs(res)))
+            + np.abs(lam) * np.abs(dg))
     norm_a = np.sqrt(2.0 * omega ** 2 + 4.0 * sigma ** 2).max()
     norm_a += np.linalg.norm(v_q) * np.hypot(np.linalg.norm(F * v_r / omega), np.linalg.norm(T * v_r))
-    coef = -(R * v_r[home])[:, None] * v_q * inv
+    coef = np.multiply(inv, -(R * v_r[home])[:, None], out=_work("vectors", m, res.size)[2][:m])
+    coef *= v_q
     coef[rows, home] = 1.0 + R * S
-    X, err = _unit_vectors(coef, lam, omega, sigma, v_r, v_q, F, T, norm_a)
+    X, err = _unit_vectors(coef, lam, omega, sigma, v_r, v_q, F, T, norm_a, out)
     redo = np.nonzero(err > VECTOR_TOL)[0]
     if redo.size:
         coef = v_q * Ph[redo, None] * inv[redo]
         coef[np.arange(redo.size), home[redo]] = v_q[home[redo]]
         Xa, err_a = _unit_vectors(coef, lam[redo], omega, sigma, v_r, v_q, F, T, norm_a)
         pick = err_a < err[redo]
-        X[:, redo[pick]], err[redo[pick]] = Xa[:, pick], err_a[pick]
+        X[redo[pick]], err[redo[pick]] = Xa[pick], err_a[pick]
     with np.errstate(invalid="ignore", divide="ignore"):
         secular = np.abs(g) / size
-    return X, err, np.where(np.isfinite(secular), secular, np.inf)
+    return X.T, err, np.where(np.isfinite(secular), secular, np.inf)
 
 
 def _traces_agree(lam, omega, sigma, res, F, T) -> bool:
@@ -217,41 +334,60 @@ def _traces_agree(lam, omega, sigma, res, F, T) -> bool:
 
 def loop_spectrum(omega, sigma, v_r, v_q, F: float, T: float):
     """(λ (2N,), X (2N, 2N), None) of A0 + b kᵀ with exact conjugate pairs, or (None, None, the
-    check that failed)."""
+    check that failed). The symmetric iteration first, all 2N iterates if its result fails."""
     a, b = open_loop_roots(omega, sigma)
-    if crowded_roots(a, b).any():
-        # Aberth converges only linearly in such a crowd (about 90 sweeps at N = 200): LAPACK
-        return None, None, "crowded open-loop roots"
     res = v_r * v_q
-    z = aberth(a, b, res[None, :], np.array([F]), np.array([T]))[0]
-    if np.any(np.isnan(z)):
-        return None, None, "no convergence"
-    pairs = pair_conjugates(z)
+    why = None
+    for symmetric in (True, False):
+        found = aberth(a, b, res, F, T, symmetric=symmetric)
+        if found is None:
+            why = "no convergence"
+            continue
+        lam, X, why = _checked(*found, omega, sigma, v_r, v_q, F, T, a, b)
+        if why is None:
+            return lam, X, None
+    return None, None, why
+
+
+def _checked(z, conj, omega, sigma, v_r, v_q, F, T, a, b):
+    """The checked spectrum (λ, X, None) from the roots z ∪ conj(z[conj]), or (None, None, why)."""
+    pairs = pair_conjugates(z[~conj])
     if pairs is None:
         return None, None, "conjugate pairs"
     up, re = pairs
+    up = np.concatenate([np.where(z[conj].imag < 0, np.conj(z[conj]), z[conj]), up])
     lam = np.concatenate([up, re.astype(complex)])
+    rows = np.empty((z.size + np.count_nonzero(conj), 2 * a.size), dtype=complex)  # one eigenvector a row
     with np.errstate(all="ignore"):  # non-finite values fail the checks below
-        X, vec_err, sec_err = eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b)
+        _, vec_err, sec_err = eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, rows[:lam.size])
+        polish = np.nonzero(sec_err > RESIDUAL_TOL)[0]
+        if polish.size:  # frozen a little early: one more Aberth step for those, then check again
+            full = np.concatenate([lam, np.conj(up)])
+            newton = _newton(lam[polish], a, b, v_r * v_q, F, T, _work("terms", polish.size, a.size))
+            pull, _ = _repulsion(lam[polish], polish, full, _work("pull", polish.size, full.size))
+            step = newton / (1.0 - newton * pull)
+            lam[polish] -= np.where(polish < up.size, step, step.real)
+            up = lam[:up.size]
+            _, vec_err, sec_err = eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, rows[:lam.size])
     if np.any(sec_err > RESIDUAL_TOL):
         return None, None, f"secular residual {sec_err.max():.2e}"
     if np.any(vec_err > VECTOR_TOL):
         return None, None, f"eigenvector residual {vec_err.max():.2e}"
-    X[:, up.size:] = X[:, up.size:].real
-    lam = np.concatenate([lam, np.conj(up)])
-    X = np.concatenate([X, np.conj(X[:, :up.size])], axis=1)
-    if not _distinct(lam):
+    full = np.concatenate([lam, np.conj(up)])
+    if not _distinct(lam, full):
         return None, None, "a root found twice"
-    if not _traces_agree(lam, omega, sigma, res, F, T):
+    if not _traces_agree(full, omega, sigma, v_r * v_q, F, T):
         return None, None, "traces"
-    return lam, X, None
+    rows[up.size:lam.size].imag = 0.0
+    np.conjugate(rows[:up.size], out=rows[lam.size:])
+    return full, rows.T, None
 
 
-def _distinct(lam) -> bool:
-    """No two roots closer than DISTINCT_TOL relative (one root found twice)."""
-    d = np.abs(lam[:, None] - lam[None, :])
-    d[np.arange(lam.size), np.arange(lam.size)] = np.inf
-    return bool(np.all(d.min(axis=1) > DISTINCT_TOL * np.abs(lam)))
+def _distinct(lam, full) -> bool:
+    """No root of full (which holds lam first) closer than DISTINCT_TOL relative to any root of
+    lam (one root found twice; full = lam and the conjugates of lam's upper half)."""
+    _, close2 = _repulsion(lam, np.arange(lam.size), full, _work("pull", lam.size, full.size))
+    return bool(np.all(close2 * DISTINCT_TOL ** 2 * (lam.real ** 2 + lam.imag ** 2) < 1.0))
 
 
 # ---------------------------------------------------------------- many loops: spectral abscissa
