@@ -16,6 +16,9 @@ UPLOAD_TIMEOUT_S = 60.0  # an upload not finished by then is dropped
 _MAP_S_PER_N5 = 5e-9  # placement map: N(N+1)/2 designs × (2N)³ eigenvalues ≈ N⁵ (1.6 s at N = 50)
 _PEAK_FORCE_FACTOR = 4.0  # with eigenvectors and the 0.5 s peak-force evaluation (N ≤ 30)
 _REGION_S_PER_CELL_N3 = 3e-10  # one (2N)³ eigensystem with eigenvectors per grid cell
+_CONTROLLERS_S_PER_N3 = 2.2e-6  # gain rules, both plants, margins: ~50 eigensystems of (2N)³ (17 s at N = 200)
+_CONTROLLERS_S = 0.5  # the real beam's FE model and its 20 modes, at any N
+BEAM_MAP_S = 2.0  # the N × stiffness map, N = 1…40: 80 designs, each judged on the real beam
 _CSV_BYTES_PER_NUMBER = 16  # repr(float) and a comma: 488 MB for 5·10⁶ rows × 6 columns
 _CSV_S_PER_NUMBER = 5e-6  # formatting dominates: 156 s for 3·10⁷ numbers
 
@@ -28,6 +31,12 @@ def map_s(n: int, peak_force: bool) -> float:
 def region_s(n: int, points: int) -> float:
     """Seconds for a points × points stability region at N elements (eigenvectors included)."""
     return _REGION_S_PER_CELL_N3 * points * points * (2 * n) ** 3
+
+
+def controllers_s(n: int) -> float:
+    """Seconds for the Robust tab's controller comparison and margins at N elements (at most
+    ~18 s at N = 200: within HEAVY_BUDGET_S for every N, so it is never refused)."""
+    return _CONTROLLERS_S + _CONTROLLERS_S_PER_N3 * n ** 3
 
 
 def simulation_csv(n: int, duration_s: float, dt_s: float) -> tuple[int, float]:

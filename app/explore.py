@@ -39,6 +39,18 @@ DOWNLOADS = ("design", "modes", "sim")
 NOT_YET = "**Not yet:** the first result is still being computed; try again in a moment."
 
 
+def load_case(p, what: str) -> tuple[core.Scenario, str]:
+    """The current load case for a peak force (free vibration: a forced one is replaced by the
+    release of the same force, which `what` needs) and its description."""
+    at = f"at element {gui_number(p.load_element)}"
+    if p.scenario == "impulse":
+        return core.Scenario("impulse", p.load_element, p.force_n), f"kick {plots.fmt(p.force_n)} N s {at}"
+    text = f"release of {plots.fmt(p.force_n)} N {at}"
+    if p.scenario != "release":
+        text += f" ({what} needs free vibration: the release of the same force stands in)"
+    return core.Scenario("release", p.load_element, p.force_n), text
+
+
 class Explore:
     """The "5 · Explore" folder of one laboratory."""
 
@@ -208,7 +220,7 @@ class Explore:
         snap = self.lab.snapshot
         p = snap.params
         self.map_md.content = f"Computing {p.n * (p.n + 1) // 2} designs, each with all closed-loop poles…"
-        scenario, self.load_text = self._load_case(p)
+        scenario, self.load_text = load_case(p, "the map")
         self.map = placement_map(snap.modes, snap.damping, mode=p.mode, sigma_per_s=p.sigma_per_s,
                                  omega_rad_s=p.omega_rad_s, design_on=p.design_on,
                                  scenario=scenario if p.n <= PEAK_FORCE_MAX_N else None,
@@ -221,17 +233,6 @@ class Explore:
         self.best.visible = self.use_best.visible = bool(options)
         self.ranking_md.content = self._ranking_text(p)
         self._draw_map()
-
-    @staticmethod
-    def _load_case(p) -> tuple[core.Scenario, str]:
-        """The current load case for the peak force; a forced one is replaced by its release."""
-        at = f"at element {gui_number(p.load_element)}"
-        if p.scenario == "impulse":
-            return core.Scenario("impulse", p.load_element, p.force_n), f"kick {plots.fmt(p.force_n)} N s {at}"
-        text = f"release of {plots.fmt(p.force_n)} N {at}"
-        if p.scenario != "release":
-            text += " (the map needs free vibration: the release of the same force stands in)"
-        return core.Scenario("release", p.load_element, p.force_n), text
 
     def _ranking_text(self, p) -> str:
         """The ranked list with each entry's numbers (markdown)."""

@@ -20,6 +20,7 @@ from .explore import Explore
 from .panels import SAVE, Panels
 from .params import BEAM_FIELDS, PRESETS, Params, ViewParams
 from .params import element_at, gui_number, number, position_of, whole
+from .robust import Robust
 from .scene import Frame, LabScene, Layout, control_layouts
 from .scheduler import HEAVY, QUICK, Job, Scheduler
 
@@ -54,6 +55,7 @@ class Laboratory:
         self.closed = False
         self.panels = Panels(gui, lesson.TITLES)
         self.explore = Explore(gui, self, send_file, self.panels.tabs["Explore"])
+        self.robust = Robust(gui, self, self.panels.tabs["Robust"])
         self.scene = LabScene(scene, on_drag=self._on_drag)
         self._atomic = atomic
         self._gui_lock = threading.RLock()  # input callbacks, presets and lesson steps, one at a time
@@ -367,6 +369,8 @@ class Laboratory:
             with self._lock:
                 self._requested = None  # the same values may be computed again
             self.panels.status.content = FAILED.format(what="recomputing")
+        elif key.startswith("robust:"):
+            self.robust.job_failed(key)
         else:
             self.explore.job_failed(key)
 
@@ -381,6 +385,7 @@ class Laboratory:
             self.t_s = 0.0
         self.snapshot, self._dirty = snap, True
         self.explore.follow(snap)
+        self.robust.follow(snap)
         if snap.params == self._play_when:
             self._play_when, self.t_s, self.playing = None, 0.0, True
 

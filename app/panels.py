@@ -35,6 +35,7 @@ _INTRO = {
     "Modes": "free vibration, one mode at a time, in slow motion.",
     "Control": "u = −(F y_r + T ẏ_r): sensor r, actuator q, the pole placed.",
     "Simulate": "AVC off (grey) beside on (blue). Drag the blue beam and let go.",
+    "Robust": "beyond the paper: other controllers, the real beam, margins, on request.",
     "Explore": "beyond the paper: placements, stability region, convergence, files.",
     "Lesson": "the paper's story in seven clicks, and past it; each sets inputs and tab.",
 }
@@ -158,6 +159,7 @@ class Panels:
                 (np.zeros(2), np.zeros(2)),
                 (uplot.Series(label="t (s)"), uplot.Series(label="control force (N)", stroke="#d0501e", width=2)),
                 title="Control force u(t)", scales=_NUM, axes=_axes("N"), aspect=3.6)
+        self._tab("Robust")  # filled by Robust
         self._tab("Explore")  # filled by Explore
         with self._tab("Lesson"):
             self.lesson_steps = tuple(gui.add_button(title) for title in lesson_titles)

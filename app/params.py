@@ -21,7 +21,7 @@ SCENARIOS = {
 }
 METHODS = {"Newmark (as the paper)": "newmark", "Exact (closed form)": "exact"}
 VIEWS = ("Static", "Mode", "Control")
-TABS = ("Beam", "Modes", "Control", "Simulate", "Explore", "Lesson")
+TABS = ("Beam", "Modes", "Control", "Simulate", "Robust", "Explore", "Lesson")
 VIEW_OF_TAB = {"Beam": "Static", "Modes": "Mode"}  # every other tab shows AVC on beside off
 LOAD_WARN_FACTOR = 5.0  # a peak control force above this many times the applied load is flagged
 

@@ -178,9 +178,10 @@ def best_gain(modes: ModalResult, damping: Rayleigh | None, *, template: Control
         raise v.DesignError(f"no {template.kind.upper()} gain in [{low:g}, {high:g}] keeps the loop stable")
     i = int(np.argmax(vals))
     a, b = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
-    opt = so.minimize_scalar(lambda x: -score(x), bounds=(a, b), method="bounded",
-                             options={"xatol": 1e-4})  # log10 g: 0.02 %
-    x = opt.x if np.isfinite(opt.fun) and -opt.fun >= vals[i] else grid[i]
+    worse = 1.0 - float(np.min(vals[np.isfinite(vals)]))  # an unstable gain: worse than any stable one
+    opt = so.minimize_scalar(lambda x: min(-score(x), worse), bounds=(a, b), method="bounded",
+                             options={"xatol": 1e-4})  # log10 g: 0.02 %; Brent needs finite values
+    x = opt.x if -opt.fun >= vals[i] else grid[i]
     return float(np.clip(10.0 ** x, low, high))
 
 

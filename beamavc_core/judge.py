@@ -1,6 +1,7 @@
 """Design on the model, judge on the beam: per-mode comparison and the N × stiffness map."""
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -106,15 +107,18 @@ def beam_stability_map(beam: Beam | None = None, damping: Rayleigh | None = None
                        n_values=range(1, 41), stiffness=STIFFNESS_CHOICES,
                        sensor_fraction: float = 1.0, actuator_fraction: float = 0.2,
                        mode: int = 0, sigma_per_s: float = PAPER_SIGMA_PER_S,
-                       design_on: str = DEFAULT_DESIGN_ON
-                       ) -> BeamStabilityMap:
+                       design_on: str = DEFAULT_DESIGN_ON,
+                       progress: Callable[[float], None] | None = None) -> BeamStabilityMap:
     """Design on the model of every N (sensor and actuator nearest the given fractions of L,
-    as the paper's r = N, q = 1 at N = 5), judge on the beam (with `damping`)."""
+    as the paper's r = N, q = 1 at N = 5), judge on the beam (with `damping`).
+    `progress(fraction)` after each N; it may raise to cancel."""
     beam = Beam() if beam is None else v.instance("beam", beam, Beam)
     damping = v.rayleigh(damping)
     ns = [v.integer("n_values", n, 1, MAX_ELEMENTS) for n in np.atleast_1d(np.asarray(n_values, dtype=object))]
     stiffs = tuple(v.choice("stiffness", s, STIFFNESS_CHOICES) for s in stiffness)
     mode = v.integer("mode", mode, 0, MAX_ELEMENTS - 1)
+    if progress is not None and not callable(progress):
+        raise v.ParameterTypeError(f"progress must be callable or None, got {progress!r}")
     shape = (len(stiffs), len(ns))
     feasible, st_m, st_b = (np.zeros(shape, dtype=bool) for _ in range(3))
     absc, placed, ratio = (np.full(shape, np.nan) for _ in range(3))
@@ -123,11 +127,10 @@ def beam_stability_map(beam: Beam | None = None, damping: Rayleigh | None = None
         plant = beam_plant(beam, n)
         r, q = (position_index("sensor_fraction", sensor_fraction, n),
                 position_index("actuator_fraction", actuator_fraction, n))
-        if mode >= n:
-            for i in range(len(stiffs)):
-                msgs[i][j] = f"N = {n} has no mode {mode + 1}"
-            continue
         for i, s in enumerate(stiffs):
+            if mode >= n:
+                msgs[i][j] = f"N = {n} has no mode {mode + 1}"
+                continue
             modes = modal_analysis(build_model(beam, n, s))
             try:
                 d = design_pd(modes, damping, sensor=r, actuator=q, mode=mode, sigma_per_s=sigma_per_s,
@@ -142,6 +145,8 @@ def beam_stability_map(beam: Beam | None = None, damping: Rayleigh | None = None
             absc[i, j] = cmp.beam_loop.spectral_abscissa
             placed[i, j] = -cmp.placed_pole_beam.real
             ratio[i, j] = cmp.f1_ratio
+        if progress is not None:
+            progress((j + 1) / len(ns))
     return BeamStabilityMap(n_values=np.array(ns), stiffness=stiffs, feasible=feasible,
                             stable_model=st_m, stable_beam=st_b, beam_abscissa=absc,
                             placed_sigma_beam=placed, f1_ratio=ratio,

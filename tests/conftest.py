@@ -18,6 +18,7 @@ import socket  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+import scipy.linalg as sla  # noqa: E402
 
 from beamavc_core import Beam, Rayleigh, build_model, modal_analysis  # noqa: E402
 
@@ -52,6 +53,20 @@ def loop_matrices(model, damping, r, q, F, T):
     K[q, r] += F
     C[q, r] += T
     return K, C
+
+
+def dense_fe_poles(fe, damping, r_node, q_node, F, T):
+    """Every pole of the PD loop on the full FE beam (M, C, K with F, T at the deflection DOFs of
+    nodes r_node, q_node): the generalised eigenproblem of the physical system."""
+    K, M = np.array(fe.K), np.array(fe.M)
+    C = damping.alpha_per_s * M + damping.beta_s * K
+    r, q = fe.deflection_dof(r_node), fe.deflection_dof(q_node)
+    K[q, r] += F
+    C[q, r] += T
+    n = K.shape[0]
+    eye, zero = np.eye(n), np.zeros((n, n))
+    lam = sla.eigvals(np.block([[zero, eye], [-K, -C]]), np.block([[eye, zero], [zero, M]]))
+    return lam[np.isfinite(lam)]
 
 
 def free_port() -> int:

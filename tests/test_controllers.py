@@ -93,17 +93,18 @@ def test_ppf_response_against_an_ode_solver():
     assert np.max(np.abs(c.gain * sol.y[6] - res.control_force_n)) < 1e-6 * np.max(np.abs(res.control_force_n))
 
 
-@pytest.mark.parametrize("kind", ["dvf", "ppf"])
-def test_gain_rule_is_a_stable_local_maximum(kind):
-    c = tuned(MODES5, Rayleigh(), kind=kind, sensor=4, actuator=4, mode=0)
-    lo, hi = gain_bounds(MODES5, kind=kind, sensor=4, actuator=4, mode=0)
+@pytest.mark.parametrize("kind, r, q", [("dvf", 4, 4), ("ppf", 4, 4), ("dvf", 1, 2)])
+def test_gain_rule_is_a_stable_local_maximum(kind, r, q):
+    """(1, 2): the bounded search meets unstable gains (it once warned on their infinite score)."""
+    c = tuned(MODES5, Rayleigh(), kind=kind, sensor=r, actuator=q, mode=0)
+    lo, hi = gain_bounds(MODES5, kind=kind, sensor=r, actuator=q, mode=0)
     assert lo <= c.gain <= hi
-    at = controller_loop(MODES5, Rayleigh(), controller=c, sensor=4, actuator=4)
+    at = controller_loop(MODES5, Rayleigh(), controller=c, sensor=r, actuator=q)
     assert at.stable
     for f in (0.97, 1.03):
         other = type(c)(c.kind, gain=min(max(c.gain * f, lo), hi), filter_omega_rad_s=c.filter_omega_rad_s,
                         filter_damping=c.filter_damping)
-        near = controller_loop(MODES5, Rayleigh(), controller=other, sensor=4, actuator=4)
+        near = controller_loop(MODES5, Rayleigh(), controller=other, sensor=r, actuator=q)
         assert near.target_sigma(0) <= at.target_sigma(0) * (1 + 1e-6) or not near.stable
 
 

@@ -1,7 +1,6 @@
 """The real beam (FE, Hermite cubics) against Euler–Bernoulli theory and a dense FE solve."""
 import numpy as np
 import pytest
-import scipy.linalg as sla
 
 from beamavc_core import (
     Beam,
@@ -21,6 +20,8 @@ from beamavc_core.plant import BEAM_MIN_ELEMENTS, beam_plant, model_plant, plant
 from beamavc_core.receptance import receptance
 from beamavc_core.simulate import simulate
 from beamavc_core.statics import euler_bernoulli_tip_deflection_m
+
+from .conftest import dense_fe_poles
 
 
 @pytest.mark.parametrize("n", [1, 5, 50, 200])
@@ -73,18 +74,6 @@ def test_release_from_tip_load_matches_euler_bernoulli():
     assert y0[-1] == pytest.approx(euler_bernoulli_tip_deflection_m(Beam(), 9.81), rel=1e-5)
 
 
-def _dense_fe_poles(fe, damping, r_node, q_node, F, T):
-    K, M = np.array(fe.K), np.array(fe.M)
-    C = damping.alpha_per_s * M + damping.beta_s * K
-    r, q = fe.deflection_dof(r_node), fe.deflection_dof(q_node)
-    K[q, r] += F
-    C[q, r] += T
-    n = K.shape[0]
-    eye, zero = np.eye(n), np.zeros((n, n))
-    lam = sla.eigvals(np.block([[zero, eye], [-K, -C]]), np.block([[eye, zero], [zero, M]]))
-    return lam[np.isfinite(lam)]
-
-
 @pytest.mark.parametrize("F, T", [(66.8, 20.7), (0.0, 0.0), (-300.0, 5.0)])
 def test_closed_loop_poles_match_dense_fe_solve(F, T):
     """The reduced plant's PD loop (modes 1–10) against the full 240-DOF FE system."""
@@ -93,7 +82,7 @@ def test_closed_loop_poles_match_dense_fe_solve(F, T):
     per = model.fe_elements // model.n
     r, q = plant.coordinate(4), plant.coordinate(0)
     cl = closed_loop(plant.modes, Rayleigh(), sensor=r, actuator=q, F=F, T=T)
-    ref = _dense_fe_poles(fe_beam(Beam(), model.fe_elements), Rayleigh(), (r + 1) * per, (q + 1) * per, F, T)
+    ref = dense_fe_poles(fe_beam(Beam(), model.fe_elements), Rayleigh(), (r + 1) * per, (q + 1) * per, F, T)
     for pole in cl.damped.mode_poles[:10]:
         assert np.min(np.abs(ref - pole)) < 1e-6 * abs(pole)
 
