@@ -408,7 +408,7 @@ def stability_region(reg, design: tuple[float, float] | None, pick: tuple[float,
 
 # -- design on the model, judge on the real beam --------------------------------
 def beam_map(smap, mode: int, current: tuple[int, str] | None = None) -> go.Figure:
-    """A core BeamStabilityMap: the worst decay on the real beam, −max Re s of the beam loop,
+    """A core BeamStabilityMap: the worst decay on the real beam, −max Re s of its loop,
     over the design model's N (x) and joint stiffness (y); a ring where the design is stable
     on the model too; empty: no design. current: the framed (N, stiffness); mode: 0-based."""
     n = [int(x) for x in smap.n_values]
@@ -419,20 +419,19 @@ def beam_map(smap, mode: int, current: tuple[int, str] | None = None) -> go.Figu
             for cols in zip(smap.feasible, smap.stable_model, smap.stable_beam, smap.message)]
     custom = np.stack([-np.asarray(smap.beam_abscissa), smap.placed_sigma_beam, smap.f1_ratio], axis=-1)
     rows = list(range(len(smap.stiffness)))
-    names = [STIFFNESS_LABELS.get(s, (s, ""))[0] for s in smap.stiffness]
+    names = [STIFFNESS_LABELS.get(s, (s, ""))[0].replace(" ", "<br>") for s in smap.stiffness]
     hover = ("N = %{x}, joint stiffness %{y}<br>%{text}<br>worst decay on the beam %{customdata[0]:.4g} 1/s"
              f"<br>mode {to_paper(mode)} on the beam: σ = " + "%{customdata[1]:.4g} 1/s"
              "<br>f₁ model / beam = %{customdata[2]:.4f}<extra></extra>")
-    heat = _heatmap(z, colour, "worst decay on the real beam, −max Re s (1/s)", x=n, y=[names[i] for i in rows],
+    heat = _heatmap(z, colour, "worst decay on the real beam (1/s)", x=n, y=[names[i] for i in rows],
                     text=text, customdata=clean(custom, 5), hovertemplate=hover, xgap=1, ygap=2)
-    heat["colorbar"].update(y=-0.55)
+    heat["colorbar"].update(y=-0.5)
     ok = smap.feasible & smap.stable_model
     i, j = np.nonzero(ok)
     traces = [heat, _trace("scatter", x=[n[k] for k in j], y=[names[k] for k in i], mode="markers",
                            name="○ stable on the design model", hoverinfo="skip",
                            marker={"symbol": "circle-open", "size": 7, "color": "#000", "line": {"width": 1.5}})]
-    layout = _layout("Designed on the N-element model, judged on the real beam", "design model's N elements",
-                     "joint stiffness")
+    layout = _layout(f"Real beam, mode {to_paper(mode)} placed", "N of the design model", "joint stiffness")
     layout["xaxis"].update(range=[n[0] - 0.5, n[-1] + 0.5], showgrid=False)
     layout["yaxis"].update(type="category", categoryorder="array", categoryarray=names, showgrid=False)
     if current is not None and current[0] in n and current[1] in smap.stiffness:
@@ -483,7 +482,7 @@ def empty(title: str, message: str) -> go.Figure:
 
 # -- GUI handles (the only viser calls) ----------------------------------------
 ASPECT = {"pole-map": 1.05, "decay": 0.95, "placement-map": 1.15, "stability-region": 1.2, "fidelity": 1.2,
-          "beam-map": 0.7}
+          "beam-map": 0.8}
 
 
 def add(gui, name: str, figure: go.Figure | None = None, *, visible: bool = True):

@@ -35,7 +35,7 @@ _INTRO = {
     "Modes": "free vibration, one mode at a time, in slow motion.",
     "Control": "u = −(F y_r + T ẏ_r): sensor r, actuator q, the pole placed.",
     "Simulate": "AVC off (grey) beside on (blue). Drag the blue beam and let go.",
-    "Robust": "beyond the paper: other controllers, the real beam, margins, on request.",
+    "Robust": "other controllers, the real beam, margins (on request).",
     "Explore": "beyond the paper: placements, stability region, convergence, files.",
     "Lesson": "the paper's story in seven clicks, and past it; each sets inputs and tab.",
 }

@@ -18,7 +18,6 @@ from beamavc_core.compare import COMPARE_DURATION_S, compare_controllers
 from beamavc_core.controllers import pd, tuned
 from beamavc_core.defaults import MATERIAL_SPREAD, MAX_ELEMENTS, PLANTS
 from beamavc_core.judge import beam_stability_map
-from beamavc_core.numbering import mode_list
 from beamavc_core.robustness import robustness
 
 from . import charts, costs, plots
@@ -28,7 +27,7 @@ from .scheduler import Cancelled
 
 WHAT = {"compare": "comparing the controllers", "map": "computing the N × stiffness map"}
 BUTTONS = {"compare": "Compare controllers", "map": "Compute N × stiffness map"}
-PLANT_NAMES = {"model": "design model", "beam": "real beam"}
+PLANT_NAMES = {"model": "model", "beam": "real beam"}
 KINDS = {"pd": "PD", "dvf": "DVF", "ppf": "PPF"}
 _LABELS = {**LABELS, "beam": "Geometry and material", "damping_fit": "Damping", "gains": "Gains by hand",
            "design_on": "Design on damped model", "r/N": "Sensor r / N", "q/N": "Actuator q / N"}
@@ -116,7 +115,7 @@ def _gains(c) -> str:
 def _verdict(row) -> str:
     if row.stable:
         return "stable"
-    grows = mode_list(row.unstable_modes) if row.unstable_modes else "the PPF filter"
+    grows = ", ".join(str(gui_number(k)) for k in row.unstable_modes) or "filter"
     return f"**unstable** ({grows})"
 
 
@@ -125,21 +124,25 @@ def compare_md(c: Comparison) -> str:
     decay, the slowest mode's, the peak control force and the verdict."""
     d = gui_number(c.mode)
     names = {"pd": c.pd_label, "dvf": "DVF (gain rule)", "ppf": "PPF (gain rule)"}
-    lines = [f"**r = {gui_number(c.sensor)}, q = {gui_number(c.actuator)}, mode {d}, N = {c.n}** — "
-             f"designed and tuned on the model, judged on both plants; peak |u| over "
-             f"{COMPARE_DURATION_S:g} s after a {c.load_text}."]
+    lines = [f"**r = {gui_number(c.sensor)}, q = {gui_number(c.actuator)}, mode {d}, N = {c.n}:** σ (1/s), "
+             f"(k): mode k; peak |u| (N), {COMPARE_DURATION_S:g} s after a {c.load_text}."]
     shown = {row.controller.kind: row.controller for row in c.rows}
     for kind, name in names.items():
         what = _gains(shown[kind]) if kind in shown else f"none — {c.missing.get(kind, '')}"
         lines.append(f"- {name}: {what}")
-    lines += ["", f"| controller | plant | σ mode {d} (1/s) | slowest σ (1/s) | peak \\|u\\| (N) | verdict |",
-              "| --- | --- | ---: | ---: | ---: | --- |"]
+    lines += ["", _row("controller", (f"σ mode {d}", "slowest σ", "peak \\|u\\|", "verdict")),
+              _row("---", ("---:", "---:", "---:", "---"))]
     for row in c.rows:
         slow = int(np.argmin(row.sigma))
         peak = "grows" if row.diverged else plots.fmt(row.peak_force_n)
-        lines.append(f"| {KINDS[row.controller.kind]} | {PLANT_NAMES[row.plant]} | {plots.fmt(row.sigma[c.mode])} "
-                     f"| {plots.fmt(row.sigma[slow])} (mode {gui_number(slow)}) | {peak} | {_verdict(row)} |")
+        lines.append(_row(f"{KINDS[row.controller.kind]} · {row.plant}",
+                          (plots.fmt(row.sigma[c.mode]), f"{plots.fmt(row.sigma[slow])} ({gui_number(slow)})", peak,
+                           _verdict(row))))
     return "\n".join(lines)
+
+
+def _row(label: str, cells) -> str:
+    return f"| {label} | " + " | ".join(cells) + " |"
 
 
 def _delay_text(dm) -> str:
@@ -158,10 +161,6 @@ def _pole_text(s: complex) -> str:
     return f"{plots.fmt(s.real)} {'+' if s.imag >= 0 else '−'} {plots.fmt(abs(s.imag))}i"
 
 
-def _row(label: str, cells) -> str:
-    return f"| {label} | " + " | ".join(cells) + " |"
-
-
 def _phase_text(pm_deg: float) -> str:
     return f"{plots.fmt(pm_deg, 3)}°" if math.isfinite(pm_deg) else "∞"
 
@@ -172,8 +171,8 @@ def margins_md(c: Comparison) -> str:
         return "No PD controller: no margins (make a design or give the gains by hand)."
     rob = [c.margins[p] for p in PLANTS]
     pct, d = f"{100 * MATERIAL_SPREAD:g} %", gui_number(c.mode)
-    lines = [f"**Margins of the PD loop**: how far mode {d}'s pole moves, |Δs|, when E or ρ is off by ±{pct}; "
-             "the critical delay: the loop delay at which it loses stability.", "",
+    lines = [f"E, ρ ∓{pct}: how far mode {d}'s pole moves (1/s); critical delay: where the loop delay makes "
+             "it unstable.", "",
              _row("", (PLANT_NAMES[p] for p in PLANTS)), _row("---", ("---:" for _ in PLANTS)),
              _row("gain margin", (_margin_text(r.margins.gain_margin) for r in rob)),
              _row("phase margin", (_phase_text(r.margins.phase_margin_deg) for r in rob)),
@@ -185,22 +184,22 @@ def margins_md(c: Comparison) -> str:
             low, high = (s for s in r.shifts if s.parameter == name)
             flag = "" if low.stable and high.stable else " ⚠ unstable"
             cells.append(f"{plots.fmt(low.shift_per_s, 3)} / {plots.fmt(high.shift_per_s, 3)}{flag}")
-        lines.append(_row(f"{label} −{pct} / +{pct}: pole moves (1/s)", cells))
+        lines.append(_row(f"{label} −{pct} / +{pct}", cells))
     return "\n".join(lines)
 
 
 def map_md(smap, inputs: dict, n: int) -> str:
     """The map's summary: where the design holds on the beam."""
-    lines = [f"Sensor and actuator at {plots.fmt(inputs['r/N'], 3)} L and {plots.fmt(inputs['q/N'], 3)} L "
-             f"(the element end nearest), mode {gui_number(inputs['mode'])} to σ = "
-             f"{plots.fmt(inputs['sigma_per_s'])} 1/s at Ω = ω_d of each model, with the current α, β."]
+    counts = []
     for k, s in enumerate(smap.stiffness):
-        feas, on_model, on_beam = smap.feasible[k], smap.stable_model[k], smap.stable_beam[k]
-        lines.append(f"- {s}: a design for {int(feas.sum())} of {feas.size} N; stable on the model for "
-                     f"{int((feas & on_model).sum())}, on the real beam for {int((feas & on_beam).sum())}")
+        feas = smap.feasible[k]
+        counts.append(f"{s} {int((feas & smap.stable_beam[k]).sum())} of {int(feas.sum())} "
+                      f"({int((feas & smap.stable_model[k]).sum())})")
     top = int(smap.n_values[-1])
-    lines.append(f"Framed: the current N = {n}." if n <= top else f"The current N = {n} is beyond the map (1…{top}).")
-    return "\n".join(lines)
+    framed = f"framed: the current N = {n}" if n <= top else f"the current N = {n} is beyond the map"
+    return (f"Mode {gui_number(inputs['mode'])} to σ = {plots.fmt(inputs['sigma_per_s'])} 1/s at Ω = ω_d, r and q "
+            f"nearest {plots.fmt(inputs['r/N'], 3)} L and {plots.fmt(inputs['q/N'], 3)} L, the current α, β. "
+            f"Designs stable on the real beam (○ and on the model): {', '.join(counts)}; {framed}.")
 
 
 class Robust:
@@ -215,15 +214,15 @@ class Robust:
             self.job_progress = gui.add_progress_bar(0.0, visible=False)
             self.cancel = gui.add_button("Cancel", visible=False, hint="Stop the computation of this tab.")
             with gui.add_folder("Controllers on the model and on the real beam"):
-                gui.add_markdown("PD as designed (Control tab) beside direct velocity feedback u = −g ẏ_r and "
-                                 "positive position feedback (a filter at ω_d, ζ_f = 0.3), their gains g by the "
-                                 "rule: the largest decay of mode d with the loop stable on the design model.")
                 self.compare_button = gui.add_button(
-                    BUTTONS["compare"], hint="Tune DVF and PPF for the current r, q and mode d, judge all three "
-                                             "on the design model and on the real (finite-element) beam, and "
+                    BUTTONS["compare"], hint="Tune DVF (u = −g ẏ_r) and PPF (a filter η at ω_d, ζ_f = 0.3, "
+                                             "u = g η) for the current r, q and mode d: the g that maximises "
+                                             "mode d's decay with the loop stable on the design model. Judge "
+                                             "all three on the model and on the real (finite-element) beam; "
                                              "the PD loop's margins.")
                 self.table_md = gui.add_markdown("")
-                self.margins_md = gui.add_markdown("")
+            with gui.add_folder("Margins of the PD design"):
+                self.margins_md = gui.add_markdown("Press Compare controllers.")
             with gui.add_folder("Stable on the real beam? (N × stiffness)", expand_by_default=False):
                 self.map_button = gui.add_button(
                     BUTTONS["map"], hint="Make the current design (r, q at the same place along the beam) on "

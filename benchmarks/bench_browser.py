@@ -16,22 +16,12 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # the browser-test helpers in tests/browser.py
-from tests.browser import number_box  # noqa: E402
+from tests.browser import PANEL_HEIGHT_JS, number_box  # noqa: E402
 CHROMIUM = "/usr/bin/chromium"
-TABS = ("Beam", "Modes", "Control", "Simulate", "Explore", "Lesson")
+TABS = ("Beam", "Modes", "Control", "Simulate", "Robust", "Explore", "Lesson")
 SIZES = ((1600, 1000), (1280, 720))
 N_VALUES = (10, 50, 200)
 REPEATS = 5
-
-# The tallest scrolling element inside the control panel: its content height in pixels.
-PANEL_HEIGHT_JS = """() => {
-  const els = [...document.querySelectorAll('*')].filter(e => {
-    const s = getComputedStyle(e);
-    return (s.overflowY === 'auto' || s.overflowY === 'scroll') && e.clientHeight > 100
-        && e.getBoundingClientRect().left > window.innerWidth / 2;
-  });
-  return Math.max(...els.map(e => e.scrollHeight), 0);
-}"""
 
 
 def free_port() -> int:

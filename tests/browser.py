@@ -42,6 +42,16 @@ PANEL_LEFT_PX = 1090  # the GUI panel's left edge in VIEWPORT: the 3D view is to
 #: (unlike a bare "F =", which also matches hidden Explore text such as "paper's F = 66.8").
 DESIGN_READOUT = re.compile(r"F = -?[\d.]+(e[-+]?\d+)? N/m, T = ")
 
+# The tallest scrolling element inside the control panel: its content height in pixels.
+PANEL_HEIGHT_JS = """() => {
+  const els = [...document.querySelectorAll('*')].filter(e => {
+    const s = getComputedStyle(e);
+    return (s.overflowY === 'auto' || s.overflowY === 'scroll') && e.clientHeight > 100
+        && e.getBoundingClientRect().left > window.innerWidth / 2;
+  });
+  return Math.max(...els.map(e => e.scrollHeight), 0);
+}"""
+
 # ---------------------------------------------------------------- the app in a subprocess
 
 @dataclass

@@ -36,9 +36,9 @@ def compare(lab, params):
 
 def row(table: str, controller: str, plant: str) -> list[str]:
     """The cells of one row of the comparison table (markdown)."""
-    start = f"| {controller} | {plant} |"
+    start = f"| {controller} · {plant} |"
     line = next(x for x in table.splitlines() if x.startswith(start))
-    return [c.strip() for c in line.split("|")[3:-1]]
+    return [c.strip() for c in line.split("|")[2:-1]]
 
 
 def shown(cell: str) -> float:
@@ -86,12 +86,12 @@ def test_section5_pd_row_is_the_dense_solve_on_both_plants(lab):
     beam = beam_poles(5, damping, 4, 0, F, T)
     w1_model = snap.modes.omega_rad_s[0]
     w1_beam = 2 * math.pi * euler_bernoulli_frequencies_hz(core.Beam(), 1)[0]
-    for plant, poles, w1 in (("design model", model, w1_model), ("real beam", beam, w1_beam)):
+    for plant, poles, w1 in (("model", model, w1_model), ("beam", beam, w1_beam)):
         cells = row(table, "PD", plant)
         assert shown(cells[0]) == pytest.approx(-nearest(poles, 1j * w1).real, rel=RTOL_SHOWN)  # mode 1
         assert shown(cells[1]) == pytest.approx(-poles.real.max(), rel=RTOL_SHOWN)  # the slowest
-        assert poles.real.max() > 0 and cells[3] == "**unstable** (mode 2)" and "(mode 2)" in cells[1]
-    assert shown(row(table, "PD", "design model")[2]) == pytest.approx(
+        assert poles.real.max() > 0 and cells[3] == "**unstable** (2)" and cells[1].endswith("(2)")
+    assert shown(row(table, "PD", "model")[2]) == pytest.approx(
         peak_force(snap.modes, damping, 4, 0, F, T, element=4, force_n=9.81), rel=RTOL_SHOWN)
     assert "release of 9.81 N at element 5" in table
 
@@ -121,8 +121,8 @@ def test_collocated_tip_pair_dvf_passive_and_delay_margin_a_direct_scan(lab):
     c, snap, damping = lab.robust.comparison, lab.snapshot, core.Rayleigh()
     dvf = next(r.controller for r in c.rows if r.controller.kind == "dvf")
     assert f"g = {dvf.gain:.4g} N s/m" in table
-    for plant, poles in (("design model", lumped_poles(snap.modes, damping, 4, 4, 0.0, dvf.gain)),
-                         ("real beam", beam_poles(5, damping, 4, 4, 0.0, dvf.gain))):
+    for plant, poles in (("model", lumped_poles(snap.modes, damping, 4, 4, 0.0, dvf.gain)),
+                         ("beam", beam_poles(5, damping, 4, 4, 0.0, dvf.gain))):
         assert poles.real.max() < 0  # velocity feedback, collocated: every mode decays
         cells = row(table, "DVF", plant)
         assert cells[3] == "stable" and shown(cells[1]) == pytest.approx(-poles.real.max(), rel=RTOL_SHOWN)
@@ -130,7 +130,7 @@ def test_collocated_tip_pair_dvf_passive_and_delay_margin_a_direct_scan(lab):
     # PD's mode 1 on the beam, dense FE
     F, T = snap.design.F, snap.design.T
     w1 = 2 * math.pi * euler_bernoulli_frequencies_hz(core.Beam(), 1)[0]
-    assert shown(row(table, "PD", "real beam")[0]) == pytest.approx(
+    assert shown(row(table, "PD", "beam")[0]) == pytest.approx(
         -nearest(beam_poles(5, damping, 4, 4, F, T), 1j * w1).real, rel=RTOL_SHOWN)
     # the critical delay shown: stable just below it, unstable just above (delayed loop's poles)
     text = lab.robust.margins_md.content
@@ -168,7 +168,7 @@ def test_map_is_the_dense_verdict_and_cancel_stops_it(lab):
     click(lab.robust.map_button)
     assert lab.wait_idle(120)
     smap, fig = lab.robust.smap, lab.robust.map_chart.figure
-    assert lab.robust.map_chart.visible and fig.layout.xaxis.title.text == "design model's N elements"
+    assert lab.robust.map_chart.visible and fig.layout.xaxis.title.text == "N of the design model"
     assert "(1/s)" in fig.data[0].colorbar.title.text
     damping = core.Rayleigh()
     for n, k, stiffness in ((3, 0, "paper"), (10, 0, "paper"), (3, 1, "consistent")):
@@ -180,10 +180,9 @@ def test_map_is_the_dense_verdict_and_cancel_stops_it(lab):
         j = int(np.nonzero(smap.n_values == n)[0][0])
         assert smap.stable_model[k, j] == (on_model < 0) and smap.stable_beam[k, j] == (on_beam < 0)
         assert smap.beam_abscissa[k, j] == pytest.approx(on_beam, rel=1e-6)
-    assert "Framed: the current N = 5." in lab.robust.map_md.content
-    stable_beam = int(smap.stable_beam[0].sum())
-    assert f"paper: a design for 40 of 40 N; stable on the model for {int(smap.stable_model[0].sum())}, " \
-           f"on the real beam for {stable_beam}" in lab.robust.map_md.content
+    counts = [f"{s} {int(smap.stable_beam[k].sum())} of 40 ({int(smap.stable_model[k].sum())})"
+              for k, s in enumerate(("paper", "consistent"))]
+    assert f"(○ and on the model): {', '.join(counts)}; framed: the current N = 5." in lab.robust.map_md.content
 
 
 def test_every_input_has_a_hint(lab):
@@ -195,5 +194,5 @@ def test_no_pd_design_still_compares_dvf_and_ppf(lab):
     table = compare(lab, Params(n=3, sensor=0, actuator=0, sigma_per_s=500.0, load_element=2))
     assert lab.snapshot.design is None
     assert f"- PD (current design): none — {lab.snapshot.design_error}" in table
-    assert "| PD |" not in table and row(table, "DVF", "real beam") and row(table, "PPF", "design model")
+    assert "| PD · " not in table and row(table, "DVF", "beam") and row(table, "PPF", "model")
     assert lab.robust.margins_md.content.startswith("No PD controller")
