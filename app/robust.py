@@ -119,25 +119,30 @@ def _verdict(row) -> str:
     return f"**unstable** ({grows})"
 
 
+def _sub(k: int) -> str:
+    return str(k).translate(str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉"))
+
+
 def compare_md(c: Comparison) -> str:
     """The comparison table (markdown): gains, then per controller and plant the target mode's
-    decay, the slowest mode's, the peak control force and the verdict."""
+    decay, the slowest mode's, the peak control force and the verdict (3 digits: it must fit)."""
     d = gui_number(c.mode)
     names = {"pd": c.pd_label, "dvf": "DVF (gain rule)", "ppf": "PPF (gain rule)"}
-    lines = [f"**r = {gui_number(c.sensor)}, q = {gui_number(c.actuator)}, mode {d}, N = {c.n}:** σ (1/s), "
-             f"(k): mode k; peak |u| (N), {COMPARE_DURATION_S:g} s after a {c.load_text}."]
+    lines = [f"**r = {gui_number(c.sensor)}, q = {gui_number(c.actuator)}, mode {d}, N = {c.n}.** σ{_sub(d)}: "
+             f"mode {d}'s decay rate, slowest (k): mode k's (1/s); peak |u| (N) in {COMPARE_DURATION_S:g} s "
+             f"after a {c.load_text}."]
     shown = {row.controller.kind: row.controller for row in c.rows}
     for kind, name in names.items():
         what = _gains(shown[kind]) if kind in shown else f"none — {c.missing.get(kind, '')}"
         lines.append(f"- {name}: {what}")
-    lines += ["", _row("controller", (f"σ mode {d}", "slowest σ", "peak \\|u\\|", "verdict")),
+    lines += ["", _row("", (f"σ{_sub(d)}", "slowest", "peak \\|u\\|", "verdict")),
               _row("---", ("---:", "---:", "---:", "---"))]
     for row in c.rows:
         slow = int(np.argmin(row.sigma))
-        peak = "grows" if row.diverged else plots.fmt(row.peak_force_n)
-        lines.append(_row(f"{KINDS[row.controller.kind]} · {row.plant}",
-                          (plots.fmt(row.sigma[c.mode]), f"{plots.fmt(row.sigma[slow])} ({gui_number(slow)})", peak,
-                           _verdict(row))))
+        peak = "grows" if row.diverged else plots.fmt(row.peak_force_n, 3)
+        lines.append(_row(f"{KINDS[row.controller.kind]} {row.plant}",
+                          (plots.fmt(row.sigma[c.mode], 3), f"{plots.fmt(row.sigma[slow], 3)} ({gui_number(slow)})",
+                           peak, _verdict(row))))
     return "\n".join(lines)
 
 
@@ -171,8 +176,8 @@ def margins_md(c: Comparison) -> str:
         return "No PD controller: no margins (make a design or give the gains by hand)."
     rob = [c.margins[p] for p in PLANTS]
     pct, d = f"{100 * MATERIAL_SPREAD:g} %", gui_number(c.mode)
-    lines = [f"E, ρ ∓{pct}: how far mode {d}'s pole moves (1/s); critical delay: where the loop delay makes "
-             "it unstable.", "",
+    lines = [f"E, ρ ∓{pct}: how far mode {d}'s pole moves (1/s), ⚠: the loop unstable there; critical delay: "
+             "the loop delay that makes it unstable.", "",
              _row("", (PLANT_NAMES[p] for p in PLANTS)), _row("---", ("---:" for _ in PLANTS)),
              _row("gain margin", (_margin_text(r.margins.gain_margin) for r in rob)),
              _row("phase margin", (_phase_text(r.margins.phase_margin_deg) for r in rob)),
@@ -182,7 +187,7 @@ def margins_md(c: Comparison) -> str:
         cells = []
         for r in rob:
             low, high = (s for s in r.shifts if s.parameter == name)
-            flag = "" if low.stable and high.stable else " ⚠ unstable"
+            flag = "" if low.stable and high.stable else " ⚠"
             cells.append(f"{plots.fmt(low.shift_per_s, 3)} / {plots.fmt(high.shift_per_s, 3)}{flag}")
         lines.append(_row(f"{label} −{pct} / +{pct}", cells))
     return "\n".join(lines)

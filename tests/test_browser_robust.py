@@ -30,10 +30,10 @@ def test_robust_tab_shows_the_table_and_the_map(browser, url):
         page.get_by_role("button", name="Close", exact=True).first.dispatch_event("click")  # the lesson box
         show_tab(page, "Robust")
         page.get_by_role("button", name="Compare controllers").dispatch_event("click")
-        wait_text(page, "slowest σ")  # the table's header, rendered as a table
-        table = page.locator("table", has_text="slowest σ").first
+        wait_text(page, "peak |u|")  # the table's header, rendered as a table
+        table = page.locator("table", has_text="peak |u|").first
         assert table.locator("tr").count() == 7  # the header, 3 controllers × 2 plants
-        assert "PD · beam" in table.text_content() and "stable" in table.text_content()
+        assert "PD beam" in table.text_content() and "stable" in table.text_content()
         wait_text(page, "critical delay")
         height = page.evaluate(PANEL_HEIGHT_JS)  # as the tab opens: the map's folder closed
         assert 0 < height <= 1.5 * SMALL["height"], f"the Robust tab is {height} px tall"

@@ -10,6 +10,7 @@ import pytest
 import beamavc_core as core
 from app import charts
 from beamavc_core.fidelity import fidelity_curves
+from beamavc_core.judge import beam_stability_map
 from beamavc_core.placement import placement_map
 from beamavc_core.region import stability_region
 
@@ -194,6 +195,30 @@ def test_region_shows_design_paper_pick_and_target(paper5):
     assert marks["paper's gains"][:2] == (core.defaults.PAPER_F_N_M, core.defaults.PAPER_T_N_S_M)
     assert marks["your pick"][:2] == (10.0, 5.0) and marks["your pick"][2] >= 14
     assert "F = %{x" in heat["hovertemplate"] and "mode 1 decay" in heat["hovertemplate"]
+
+
+def test_beam_map_is_the_core_map():
+    """Section 5's placement (sensor at the tip, actuator nearest 0.2 L) over N = 1…12."""
+    smap = beam_stability_map(n_values=range(1, 13))
+    assert smap.stable_model.any() and not smap.stable_beam[:, 1:].any()  # the README's finding
+    doc = document(charts.beam_map(smap, 0, current=(5, "paper")))
+    assert axis_title(doc, "xaxis") == "N of the design model" and axis_title(doc, "yaxis") == "joint stiffness"
+    assert all(doc["layout"][a]["automargin"] for a in ("xaxis", "yaxis"))
+    heat, rings = doc["data"]
+    assert heat["colorbar"]["title"]["text"] == "worst decay on the real beam (1/s)"
+    z = np.array([[np.nan if v is None else v for v in r] for r in heat["z"]])
+    assert np.array_equal(np.isfinite(z), smap.feasible)
+    c = float(np.median(np.abs(smap.beam_abscissa[smap.feasible]))) / 10
+    np.testing.assert_allclose(charts.LogAxis(c).inverse(z[smap.feasible]), -smap.beam_abscissa[smap.feasible],
+                               rtol=5e-4)
+    assert heat["x"] == list(range(1, 13)) and len(heat["y"]) == 2
+    i, j = np.nonzero(smap.stable_model)
+    assert rings["x"] == [int(n) for n in smap.n_values[j]] and rings["y"] == [heat["y"][k] for k in i]
+    frame = doc["layout"]["shapes"][0]
+    assert (frame["x0"] + frame["x1"]) / 2 == 5 and (frame["y0"] + frame["y1"]) / 2 == 0  # paper's row
+    for word in ("N = %{x}", "worst decay on the beam", "mode 1 on the beam", "f₁ model / beam"):
+        assert word in heat["hovertemplate"]
+    assert heat["text"][0][4] == "on the model UNSTABLE, on the beam UNSTABLE"  # N = 5: the paper's case
 
 
 def test_fidelity_chart_is_the_core_curves():

@@ -18,7 +18,7 @@ from .polling import wait_until
 
 SECTION5 = PRESETS["Paper Fig. 7 (N = 5, r = 5, q = 1)"]
 TIP5 = Params(n=5, sensor=4, actuator=4, load_element=4)  # the collocated tip pair at N = 5
-RTOL_SHOWN = 6e-4  # the tab shows 4 significant digits
+RTOL_SHOWN = 6e-3  # the table shows 3 significant digits
 
 
 def click(button):
@@ -36,7 +36,7 @@ def compare(lab, params):
 
 def row(table: str, controller: str, plant: str) -> list[str]:
     """The cells of one row of the comparison table (markdown)."""
-    start = f"| {controller} · {plant} |"
+    start = f"| {controller} {plant} |"
     line = next(x for x in table.splitlines() if x.startswith(start))
     return [c.strip() for c in line.split("|")[2:-1]]
 
@@ -194,5 +194,5 @@ def test_no_pd_design_still_compares_dvf_and_ppf(lab):
     table = compare(lab, Params(n=3, sensor=0, actuator=0, sigma_per_s=500.0, load_element=2))
     assert lab.snapshot.design is None
     assert f"- PD (current design): none — {lab.snapshot.design_error}" in table
-    assert "| PD · " not in table and row(table, "DVF", "beam") and row(table, "PPF", "model")
+    assert "| PD " not in table and row(table, "DVF", "beam") and row(table, "PPF", "model")
     assert lab.robust.margins_md.content.startswith("No PD controller")
