@@ -183,6 +183,10 @@ def test_map_is_the_dense_verdict_and_cancel_stops_it(lab):
     counts = [f"{s} {int(smap.stable_beam[k].sum())} of 40 ({int(smap.stable_model[k].sum())})"
               for k, s in enumerate(("paper", "consistent"))]
     assert f"(○ and on the model): {', '.join(counts)}; framed: the current N = 5." in lab.robust.map_md.content
+    lab.panels.actuator.value = 2  # q moves along the beam: the map is for the old place
+    assert lab.wait_idle(60)
+    assert lab.robust.map_md.content.startswith("**Stale:** computed before Actuator q / N changed; press "
+                                                "Compute N × stiffness map again.")
 
 
 def test_every_input_has_a_hint(lab):
