@@ -281,7 +281,7 @@ class Robust:
 
     def _compare(self, job, snap) -> None:
         self.comparison = run_comparison(snap, job)
-        self.follow(snap)
+        self.follow(self.lab.snapshot)  # the newest: inputs changed meanwhile make it stale at once
 
     def _map(self, job, snap) -> None:
         p, inputs = snap.params, map_inputs(snap)
@@ -289,7 +289,7 @@ class Robust:
                                        actuator_fraction=inputs["q/N"], mode=p.mode, sigma_per_s=p.sigma_per_s,
                                        design_on=p.design_on, progress=job.progress)
         self.map_for, self._framed = inputs, None
-        self.follow(snap)
+        self.follow(self.lab.snapshot)
 
     def follow(self, snap) -> None:
         """A new snapshot: results made for other inputs are marked stale; the map's frame moves."""

@@ -108,12 +108,20 @@ def test_section5_margins_are_those_of_the_loop(lab):
     assert abs(nearest(poles, 1j * wpc) - 1j * wpc) < 1e-6 * wpc
     assert f"| gain margin | {gm:.4g} (" in text
     assert "| critical delay | 0 (unstable) | 0 (unstable) |" in text  # unstable without any delay
-    # E + 5 %: the same gains on the stiffer model, dense; the pole nearest the nominal one
-    stiff = core.modal_analysis(core.build_model(core.Beam(youngs_modulus_pa=1.05 * 210e9), 5))
+    # E, ρ ∓ 5 %: the same gains on the changed model, dense; the pole nearest the nominal one
     nominal = nearest(lumped_poles(snap.modes, core.Rayleigh(), 4, 0, F, T), 1j * snap.modes.omega_rad_s[0])
-    moved = nearest(lumped_poles(stiff, core.Rayleigh(), 4, 0, F, T), nominal)
-    e_row = next(x for x in text.splitlines() if x.startswith("| E "))
-    assert float(e_row.split("|")[2].split("/")[1].split()[0]) == pytest.approx(abs(moved - nominal), rel=2e-3)
+    for label, name, value in (("E", "youngs_modulus_pa", 210e9), ("ρ", "density_kg_m3", 7800.0)):
+        cells = next(x for x in text.splitlines() if x.startswith(f"| {label} ")).split("|")[2].split("/")
+        for cell, factor in zip(cells, (0.95, 1.05)):
+            changed = core.modal_analysis(core.build_model(core.Beam(**{name: factor * value}), 5))
+            moved = nearest(lumped_poles(changed, core.Rayleigh(), 4, 0, F, T), nominal)
+            assert float(cell.split()[0]) == pytest.approx(abs(moved - nominal), rel=2e-3)
+
+
+def lumped_loop_gain(model, damping, r, q, F, T, w):
+    """L(jω) = (F + jωT) H_rq(jω), H from the dense dynamic stiffness −ω²M + jωC + K."""
+    C = damping.alpha_per_s * model.M + damping.beta_s * model.K
+    return (F + 1j * w * T) * np.linalg.inv(-w ** 2 * model.M + 1j * w * C + model.K)[r, q]
 
 
 def test_collocated_tip_pair_dvf_passive_and_delay_margin_a_direct_scan(lab):
@@ -132,6 +140,17 @@ def test_collocated_tip_pair_dvf_passive_and_delay_margin_a_direct_scan(lab):
     w1 = 2 * math.pi * euler_bernoulli_frequencies_hz(core.Beam(), 1)[0]
     assert shown(row(table, "PD", "beam")[0]) == pytest.approx(
         -nearest(beam_poles(5, damping, 4, 4, F, T), 1j * w1).real, rel=RTOL_SHOWN)
+    # the phase margin at the gain crossover, from the dense dynamic stiffness of the lumped model;
+    # the peak force on the beam from the reduced beam's physical matrices stepped by expm
+    m = c.margins["model"].margins
+    L = lumped_loop_gain(snap.modes.model, damping, 4, 4, F, T, m.gain_crossover_rad_s)
+    assert abs(L) == pytest.approx(1.0, rel=1e-6)
+    pm = (180.0 + np.degrees(np.angle(L))) % 360.0
+    assert m.phase_margin_deg == pytest.approx(pm, rel=1e-6)
+    assert f"| phase margin | {pm:.3g}° |" in lab.robust.margins_md.content
+    plant = beam_plant(core.Beam(), 5)
+    assert shown(row(table, "PD", "beam")[2]) == pytest.approx(
+        peak_force(plant.modes, damping, 19, 19, F, T, element=19, force_n=9.81), rel=RTOL_SHOWN)
     # the critical delay shown: stable just below it, unstable just above (delayed loop's poles)
     text = lab.robust.margins_md.content
     delays = next(x for x in text.splitlines() if x.startswith("| critical delay"))
