@@ -3,7 +3,8 @@ PD (the current design) beside velocity feedback and PPF (gains by the core's ru
 model and on the real beam, the margins of the current design, and the N × stiffness map.
 
 Each request is a heavy-lane job of the laboratory's queue, with its time estimate (`costs`), a
-progress bar and Cancel (checked between its steps); a result stays shown, marked stale, once an input it read changes.
+progress bar and Cancel (checked between its steps); a result stays shown, marked stale, once an
+input it read changes.
 """
 
 from __future__ import annotations
@@ -294,20 +295,26 @@ class Robust:
     def follow(self, snap) -> None:
         """A new snapshot: results made for other inputs are marked stale; the map's frame moves."""
         if self.comparison is not None:
-            self.table_md.content = (self._stale(self.comparison.inputs, compare_inputs(snap), "compare")
-                                     + compare_md(self.comparison))
-            self.margins_md.content = margins_md(self.comparison)
+            stale = self._stale(self.comparison.inputs, compare_inputs(snap), "compare")
+            _show(self.table_md, stale + compare_md(self.comparison))
+            _show(self.margins_md, stale + margins_md(self.comparison))
         if self.smap is not None:
             p = snap.params
             if self._framed != (p.n, p.stiffness):
                 self.map_chart.figure = charts.beam_map(self.smap, self.map_for["mode"], (p.n, p.stiffness))
                 self.map_chart.visible, self._framed = True, (p.n, p.stiffness)
-            self.map_md.content = self._stale(self.map_for, map_inputs(snap), "map") + map_md(self.smap, self.map_for,
-                                                                                               p.n)
+            stale = self._stale(self.map_for, map_inputs(snap), "map")
+            _show(self.map_md, stale + map_md(self.smap, self.map_for, p.n))
 
     @staticmethod
     def _stale(old: dict, new: dict, key: str) -> str:
         names = changed(old, new)
         if not names:
             return ""
-        return (f"**Stale:** computed before {', '.join(names)} changed; press {BUTTONS[key]} again.  \n")
+        return f"**Stale:** computed before {', '.join(names)} changed; press {BUTTONS[key]} again.  \n"
+
+
+def _show(handle, text: str) -> None:
+    """Set a markdown's text only when it changes (every recomputation calls `follow`)."""
+    if handle.content != text:
+        handle.content = text

@@ -11,9 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import sys
-import time
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
@@ -25,15 +23,7 @@ from app.params import Params  # noqa: E402
 from app.robust import map_inputs, run_comparison  # noqa: E402
 from app.scheduler import HEAVY, Job  # noqa: E402
 from beamavc_core.judge import beam_stability_map  # noqa: E402
-
-
-def median_s(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+from bench_realbeam import median_s  # noqa: E402 (this folder is on the path when run as a script)
 
 
 def main() -> int:

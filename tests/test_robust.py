@@ -168,8 +168,9 @@ def test_gains_by_hand_and_stale_marking(lab):
     assert "PD (gains by hand): F = 10 N/m, T = 2 N s/m" in table and "Stale" not in table
     lab.panels.sigma.value = 7.0
     assert lab.wait_idle(60)
-    assert lab.robust.table_md.content.startswith("**Stale:** computed before Target σ (1/s) changed; "
-                                                  "press Compare controllers again.")
+    for md in (lab.robust.table_md, lab.robust.margins_md):
+        assert md.content.startswith("**Stale:** computed before Target σ (1/s) changed; "
+                                     "press Compare controllers again.")
     lab.panels.sigma.value = 5.0
     assert lab.wait_idle(60)
     assert "Stale" not in lab.robust.table_md.content  # the inputs it was made for are back
