@@ -22,6 +22,7 @@ from .realbeam import RealBeam
 from .panels import SAVE, Panels
 from .params import BEAM_FIELDS, PRESETS, Params, ViewParams
 from .params import element_at, gui_number, number, position_of, whole
+from .robust import Robust
 from .scene import Frame, LabScene, Layout, control_layouts
 from .scheduler import HEAVY, QUICK, Job, Scheduler
 
@@ -57,6 +58,7 @@ class Laboratory:
         self.panels = Panels(gui, lesson.TITLES)
         self.explore = Explore(gui, self, send_file, self.panels.tabs["Explore"])
         self.real_beam = RealBeam(self, self.panels.real)
+        self.robust = Robust(gui, self, self.panels.tabs["Robust"])
         self.scene = LabScene(scene, on_drag=self._on_drag)
         self._atomic = atomic
         self._gui_lock = threading.RLock()  # input callbacks, presets and lesson steps, one at a time
@@ -391,6 +393,8 @@ class Laboratory:
             self.panels.status.content = FAILED.format(what="recomputing")
         elif key == REAL_BEAM_JOB:
             self.real_beam.job_failed()
+        elif key.startswith("robust:"):
+            self.robust.job_failed(key)
         else:
             self.explore.job_failed(key)
 
@@ -406,6 +410,7 @@ class Laboratory:
         self.snapshot, self._dirty = snap, True
         self.explore.follow(snap)
         self.real_beam.follow(snap)
+        self.robust.follow(snap)
         if snap.params == self._play_when:
             self._play_when, self.t_s, self.playing = None, 0.0, True
 

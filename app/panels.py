@@ -38,6 +38,7 @@ _INTRO = {
     "Control": "u = −(F y_r + T ẏ_r): sensor r, actuator q, the pole placed.",
     "Simulate": "AVC off (grey) beside on (blue). Drag the blue beam and let go.",
     "Real beam": "design on the model, judge on the beam: plant, controller (PD, DVF, PPF), loop delay.",
+    "Robust": "other controllers, the real beam, margins (on request).",
     "Explore": "beyond the paper: placements, stability region, convergence, files.",
     "Lesson": "the paper's story in seven clicks, and past it; each sets inputs and tab.",
 }
@@ -163,6 +164,7 @@ class Panels:
                 title="Control force u(t)", scales=_NUM, axes=_axes("N"), aspect=3.6)
         with self._tab(REAL_BEAM):
             self.real = RealBeamInputs(gui)
+        self._tab("Robust")  # filled by Robust
         self._tab("Explore")  # filled by Explore
         with self._tab("Lesson"):
             self.lesson_steps = tuple(gui.add_button(title) for title in lesson_titles)
