@@ -7,11 +7,11 @@ numbers are the paper's, 1-based (beamavc_core.numbering).
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 
 import numpy as np
-import plotly.graph_objects as go
 
 from beamavc_core import defaults as D
 from beamavc_core.numbering import to_paper
@@ -170,12 +170,34 @@ def _trace(kind: str, **props) -> dict:
     return {"type": kind, **props}
 
 
-def _figure(traces: list[dict], layout: dict) -> go.Figure:
+@dataclass(frozen=True, eq=False)
+class Figure:
+    """A Plotly figure as plain dicts: what viser's handle needs (`to_json`) without plotly's
+    Figure object, whose deep copies and per-property walk cost ~20 ms a figure at N = 200.
+    plotly.graph_objects.Figure(fig.to_dict()) validates one (tests/test_charts.py does)."""
+
+    data: list
+    layout: dict
+
+    def to_dict(self) -> dict:
+        return {"data": self.data, "layout": self.layout}
+
+    def to_json(self) -> str:
+        """The JSON plotly.js reads; a NaN or inf that escaped `clean` becomes null, as plotly's own."""
+        try:
+            return json.dumps(self.to_dict(), allow_nan=False)
+        except ValueError:
+            import plotly.io as pio  # not on the fast path
+
+            return pio.to_json(self.to_dict(), validate=False)
+
+
+def _figure(traces: list[dict], layout: dict) -> Figure:
     """The figure with its top margin holding the title row and the legend's rows (two a row)."""
     shown = sum(1 for t in traces if t.get("showlegend", True) is not False and t.get("name"))
     rows = math.ceil(shown / 2) if layout.get("showlegend", True) and shown > 1 else 0
     layout["margin"] = {**layout["margin"], "t": TITLE_PX + LEGEND_ROW_PX * rows + (4 if rows else 0)}
-    return go.Figure(data=traces, layout=layout, _validate=False)
+    return Figure(traces, layout)
 
 
 def _range(u: np.ndarray, pad: float = 0.06, include=()) -> tuple[float, float]:
@@ -189,7 +211,7 @@ def _range(u: np.ndarray, pad: float = 0.06, include=()) -> tuple[float, float]:
 
 
 # -- pole map ------------------------------------------------------------------
-def pole_map(open_loop, closed, undamped, target: complex | None) -> go.Figure:
+def pole_map(open_loop, closed, undamped, target: complex | None) -> Figure:
     """The poles of each set (index = mode, 0-based) in the upper half-plane, unstable half shaded.
 
     Re s and Im s on log-like axes (c = 1/s); hover gives the mode, s and the frequency.
@@ -231,7 +253,7 @@ def pole_map(open_loop, closed, undamped, target: complex | None) -> go.Figure:
 
 
 # -- per-mode decay ------------------------------------------------------------
-def decay(sigma_open, sigma_closed, sigma_undamped, target_sigma: float | None = None) -> go.Figure:
+def decay(sigma_open, sigma_closed, sigma_undamped, target_sigma: float | None = None) -> Figure:
     """σ = −Re s per mode (1/s) for each set on a log-like axis; below 0 the mode grows."""
     axis = LogAxis(1.0)
     series = {"open loop": sigma_open, "closed loop": sigma_closed, "no damping": sigma_undamped}
@@ -322,7 +344,7 @@ def _frame(x: float, y: float, half_x: float, half_y: float) -> list[dict]:
 
 # -- placement map -------------------------------------------------------------
 def placement_map(pmap, field: str, current: tuple[int, int] | None = None,
-                  best: tuple[int, int] | None = None) -> go.Figure:
+                  best: tuple[int, int] | None = None) -> Figure:
     """One field of a core PlacementMap over (actuator q → x, sensor r → y, 1 at the top).
 
     Cells without a design are empty (residue is shown everywhere). current: the framed
@@ -371,7 +393,7 @@ def placement_map(pmap, field: str, current: tuple[int, int] | None = None,
 
 
 # -- stability region ----------------------------------------------------------
-def stability_region(reg, design: tuple[float, float] | None, pick: tuple[float, float] | None) -> go.Figure:
+def stability_region(reg, design: tuple[float, float] | None, pick: tuple[float, float] | None) -> Figure:
     """Worst decay −max Re s over (F → x, T → y), the target-met region outlined, the design,
     the paper's gains and the pick as markers."""
     fv, tv = np.asarray(reg.F_values), np.asarray(reg.T_values)
@@ -410,7 +432,7 @@ def stability_region(reg, design: tuple[float, float] | None, pick: tuple[float,
 STIFFNESS_LABELS = {"paper": ("paper 3EI/ΔL", "dash"), "consistent": ("consistent EI/ΔL", "solid")}
 
 
-def fidelity(curves) -> go.Figure:
+def fidelity(curves) -> Figure:
     """f_n(N) / f_EB,n against N (log axis), one line per joint stiffness and mode."""
     n = np.asarray(curves.n_values, dtype=float)
     traces = []
@@ -437,21 +459,21 @@ def fidelity(curves) -> go.Figure:
     return _figure(traces, layout)
 
 
-def empty(title: str, message: str) -> go.Figure:
+def empty(title: str, message: str) -> Figure:
     """A placeholder figure with a message (before anything is computed)."""
     layout = _layout(title, "", "")
     layout["xaxis"].update(visible=False)
     layout["yaxis"].update(visible=False)
     layout["annotations"] = [{"text": message, "x": 0.5, "y": 0.5, "xref": "paper", "yref": "paper",
                               "showarrow": False, "font": {"size": FONT_PX}}]
-    return go.Figure(layout=layout, _validate=False)
+    return Figure([], layout)
 
 
 # -- GUI handles (the only viser calls) ----------------------------------------
 ASPECT = {"pole-map": 1.05, "decay": 0.95, "placement-map": 1.15, "stability-region": 1.2, "fidelity": 1.2}
 
 
-def add(gui, name: str, figure: go.Figure | None = None, *, visible: bool = True):
+def add(gui, name: str, figure: Figure | None = None, *, visible: bool = True):
     """A Plotly chart in the panel; viser's aspect is height / width; the modebar saves name.png."""
     figure = empty("", "computing…") if figure is None else figure
     return gui.add_plotly(figure, config=config(name), aspect=ASPECT.get(name, 1.0), visible=visible)

@@ -69,10 +69,16 @@ def _padded(a, n: int, keep: int, width: int) -> np.ndarray:
     return np.concatenate([a, np.repeat(hold, keep - n, axis=0)]).reshape(keep, width)
 
 
+def _trace_grid(p: Params) -> tuple[float, int]:
+    """(step [s], count) of the trace times: a whole number of Newmark steps apart."""
+    steps = max(1, round(p.duration_s / (TRACE_SAMPLES - 1) / p.newmark_dt_s))
+    return p.newmark_dt_s * steps, int(p.duration_s / (p.newmark_dt_s * steps) + 1e-9) + 1
+
+
 def trace_times(p: Params) -> np.ndarray:
     """About TRACE_SAMPLES times on [0, duration], each a whole number of Newmark steps."""
-    steps = max(1, round(p.duration_s / (TRACE_SAMPLES - 1) / p.newmark_dt_s))
-    return p.newmark_dt_s * steps * np.arange(int(p.duration_s / (p.newmark_dt_s * steps) + 1e-9) + 1)
+    step, count = _trace_grid(p)
+    return step * np.arange(count)
 
 
 def _evaluate(p: Params, modes, damping, F: float, T: float, avc: bool):
@@ -91,7 +97,7 @@ def _evaluate(p: Params, modes, damping, F: float, T: float, avc: bool):
                                       control_force_n=res.control_force_n[idx])
     resp = core.closed_form_response(modes, damping, _scenario(p), sensor=p.sensor, actuator=p.actuator,
                                      F=F, T=T, avc=avc, method=p.method, dt_s=p.newmark_dt_s)
-    return t, resp.evaluate(t)
+    return t, resp.evaluate_grid(*_trace_grid(p), velocities=False)  # at exactly t; the traces need no ẏ
 
 
 @functools.lru_cache(maxsize=16)

@@ -140,11 +140,13 @@ def pole_table_md(snap: Snapshot) -> str:
         return ""
     rows = ["| mode | σ open (s⁻¹) | ξ open | σ closed (s⁻¹) | ξ closed | ω closed (rad/s) | σ closed, no damping |",
             "|---:|---:|---:|---:|---:|---:|---:|"]
-    for k in range(len(cl.sigma_open)):
-        warn = " (unstable)" if k in cl.unstable_modes else ""
-        rows.append(f"| {gui_number(k)}{warn} | {fmt(cl.sigma_open[k])} | {fmt(cl.xi_open[k], 3)} | "
-                    f"{fmt(cl.sigma_closed[k])} | {fmt(cl.xi_closed[k], 3)} | {fmt(cl.omega_closed_rad_s[k])} | "
-                    f"{fmt(cl.sigma_closed_undamped[k])} |")
+    unstable = set(cl.unstable_modes)  # each property computes its array: once, not per row
+    columns = zip(cl.sigma_open, cl.xi_open, cl.sigma_closed, cl.xi_closed, cl.omega_closed_rad_s,
+                  cl.sigma_closed_undamped)
+    for k, (s_open, x_open, s_closed, x_closed, w_closed, s_bare) in enumerate(columns):
+        warn = " (unstable)" if k in unstable else ""
+        rows.append(f"| {gui_number(k)}{warn} | {fmt(s_open)} | {fmt(x_open, 3)} | {fmt(s_closed)} | "
+                    f"{fmt(x_closed, 3)} | {fmt(w_closed)} | {fmt(s_bare)} |")
     return "\n".join(rows)
 
 

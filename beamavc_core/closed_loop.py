@@ -108,8 +108,12 @@ def modal_poles(eig: Eigensystem) -> ModalPoles:
         from scipy.optimize import linear_sum_assignment
 
         r2, c2 = linear_sum_assignment(-np.repeat(weight[free][:, real], 2, axis=0))
-        owner = {real[c]: int(free[r // 2]) for r, c in zip(r2, c2)}
-        split = [tuple(i for i in real if owner[i] == k) for k in free]
+        owner = np.full(len(real), -1)
+        owner[c2] = free[r2 // 2]
+        owned = {int(k): [] for k in free}  # each free mode's real poles, in the order of `real`
+        for i, k in zip(real, owner.tolist()):
+            owned[k].append(i)
+        split = [tuple(owned[int(k)]) for k in free]
         units = pairs + split
         rows = np.concatenate([rows_c, free])
         cols = np.concatenate([cols_c, len(pairs) + np.arange(len(free))])

@@ -7,6 +7,7 @@ actuator force limit the loop is nonlinear and Newmark is stepped (`newmark_step
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,11 +22,14 @@ from .state import (feedback_vectors, force_input, loop_eigensystem, loop_inputs
 
 METHODS, MAX_SAMPLES = D.METHODS, D.MAX_SAMPLES
 _BLOCK = 4096
+NEGLIGIBLE = 1e-200  # e^{λt} and output coefficients below this (relative) are 0: no subnormal numbers
+_NEGLIGIBLE_LOG = math.log(NEGLIGIBLE)
 
 
 @dataclass(frozen=True, eq=False)
 class SimulationResult:
-    """t_s [s] (n_t,), y_m [m] and v_m_s [m/s] (n_t, N), control_force_n [N] (n_t,).
+    """t_s [s] (n_t,), y_m [m] and v_m_s [m/s] (n_t, N), control_force_n [N] (n_t,);
+    v_m_s is None when not asked for (ClosedFormResponse.evaluate_grid(…, velocities=False)).
 
     diverged: the response grew past the beam's length (the linear model's limit) and the
     arrays stop before that; message says why.
@@ -33,7 +37,7 @@ class SimulationResult:
 
     t_s: np.ndarray
     y_m: np.ndarray
-    v_m_s: np.ndarray
+    v_m_s: np.ndarray | None
     control_force_n: np.ndarray
     method: str
     avc: bool
@@ -44,7 +48,9 @@ class SimulationResult:
 def _truncate(t, y, vel, u, limit_m, method, avc, growth) -> SimulationResult:
     with np.errstate(invalid="ignore", over="ignore"):
         peak = np.max(np.abs(y), axis=1, initial=0.0)
-        bad = ~(peak <= limit_m) | ~np.isfinite(u) | ~np.isfinite(vel.sum(axis=1))
+        bad = ~(peak <= limit_m) | ~np.isfinite(u)
+        if vel is not None:
+            bad |= ~np.isfinite(vel.sum(axis=1))
     if not bad.any():
         return SimulationResult(t, y, vel, u, method, avc)
     i = int(np.argmax(bad))
@@ -52,7 +58,20 @@ def _truncate(t, y, vel, u, limit_m, method, avc, growth) -> SimulationResult:
     msg = (f"the response grows without bound{rate} and was stopped at t = {t[i]:.4g} s, "
            f"where a displacement exceeded {limit_m:g} m, the beam length, far beyond the "
            "linear model")
-    return SimulationResult(t[:i], y[:i], vel[:i], u[:i], method, avc, True, msg)
+    return SimulationResult(t[:i], y[:i], None if vel is None else vel[:i], u[:i], method, avc, True, msg)
+
+
+def _outputs(Y: np.ndarray, W: np.ndarray, ku: np.ndarray):
+    """Z ↦ [Y; W; kuᵀ] Z for complex Z (2N, K), using that Y = [V/ω, 0] and W = [0, V]
+    (`state.output_maps`): real products with each half, a quarter of the complex product's work."""
+    n = Y.shape[0]
+
+    def apply(Z: np.ndarray) -> np.ndarray:
+        Z = np.ascontiguousarray(Z, dtype=complex)
+        halves = [(M[:, half] @ Z[half].view(float)).view(complex)
+                  for M, half in ((Y, slice(0, n)), (W, slice(n, 2 * n)))]
+        return np.concatenate(halves + [(ku @ Z)[None]])
+    return apply
 
 
 class ClosedFormResponse:
@@ -106,22 +125,30 @@ class ClosedFormResponse:
         wgt = np.where(lam.imag > 0, 2.0, 1.0)[keep] * xi0[keep]
         Xk = X[:, keep]
         self._rate = self._rate[keep]
-        outputs = np.vstack([Y, W, ku])  # rows: y (N), ẏ (N), u (1)
-        self._coef = (outputs @ Xk) * wgt
-        self._part = outputs @ zp
+        outputs = _outputs(Y, W, ku)  # rows: y (N), ẏ (N), u (1)
+        self._coef = flush_negligible(outputs(Xk) * wgt)
+        self._part = outputs(zp[:, None])[:, 0]
         self._sf = 0j if self._forcing is None else self._forcing[1]
 
-    def _result(self, t: np.ndarray, blocks) -> SimulationResult:
-        """Fill the outputs block by block: blocks yields (slice, coefficients, E, particular)."""
+    def _result(self, t: np.ndarray, blocks, velocities: bool = True) -> SimulationResult:
+        """Fill the outputs block by block: blocks yields (slice, coefficients, E, particular).
+
+        Re(coef E) is one real product; the rows of E.imag that are 0 (real rates) are left out,
+        and the velocity outputs too unless `velocities`."""
         n = self.n
-        out = np.empty((t.size, 2 * n + 1))
+        rows = np.arange(2 * n + 1) if velocities else np.r_[0:n, 2 * n]
+        osc = self._rate.imag != 0
+        part_out = self._part[rows]
+        out = np.empty((t.size, rows.size))
         with np.errstate(over="ignore", invalid="ignore"):
             for sl, coef, E, part in blocks:
-                out[sl] = (coef.real @ E.real - coef.imag @ E.imag).T
+                coef = coef[rows]
+                out[sl] = (np.concatenate([E.real, E.imag[osc]]).T
+                           @ np.concatenate([coef.real, -coef.imag[:, osc]], axis=1).T)
                 if self._forcing is not None:
-                    out[sl] += np.outer(part.real, self._part.real) - np.outer(part.imag, self._part.imag)
-        return _truncate(t, out[:, :n], out[:, n:2 * n], out[:, 2 * n], self.limit_m, self.method,
-                         self.avc, self.growth_rate)
+                    out[sl] += np.outer(part.real, part_out.real) - np.outer(part.imag, part_out.imag)
+        vel = out[:, n:2 * n] if velocities else None
+        return _truncate(t, out[:, :n], vel, out[:, -1], self.limit_m, self.method, self.avc, self.growth_rate)
 
     @property
     def n(self) -> int:
@@ -139,13 +166,14 @@ class ClosedFormResponse:
                 yield slice(i, i + tb.size), self._coef, E, f
         return self._result(t, blocks())
 
-    def evaluate_grid(self, dt_s: float, count: int) -> SimulationResult:
-        """The response at 0, dt, …, (count − 1)·dt: one block of exponentials, then scaling."""
+    def evaluate_grid(self, dt_s: float, count: int, velocities: bool = True) -> SimulationResult:
+        """The response at 0, dt, …, (count − 1)·dt: one block of exponentials, then scaling;
+        without `velocities` v_m_s is None (half the work)."""
         dt = v.positive("dt_s", dt_s, high=1e5)
         t = dt * np.arange(count)
         size = min(_BLOCK, count)
         with np.errstate(over="ignore", invalid="ignore"):  # a diverging loop: _truncate stops it
-            E0 = np.exp(np.outer(self._rate, t[:size]))
+            E0 = grid_exponentials(self._rate, dt, size)
             f0 = np.exp(self._sf * t[:size])
             jump = np.exp(self._rate * t[1] * size if count > 1 else 0)
             fjump = np.exp(self._sf * dt * size)
@@ -158,7 +186,26 @@ class ClosedFormResponse:
                     block = slice(i, i + nb), self._coef * scale, E0[:, :nb], f0[:nb] * fscale
                     scale, fscale = scale * jump, fscale * fjump
                 yield block
-        return self._result(t, blocks())
+        return self._result(t, blocks(), v.flag("velocities", velocities))
+
+
+def grid_exponentials(rate: np.ndarray, dt: float, count: int) -> np.ndarray:
+    """e^{rate·k·dt} for k = 0 … count − 1, (K, count): e^{rate·i·B·dt} · e^{rate·j·dt} (k = i B + j)
+    from two tables of about √count columns, a product instead of an exponential per entry
+    (about 15× faster; the same accuracy as the exponentials, whose arguments carry |rate·t|·ε)."""
+    width = max(1, math.isqrt(max(count - 1, 0)) + 1)
+    fine = np.exp(np.outer(rate, dt * np.arange(width)))
+    coarse = np.exp(np.outer(rate, dt * width * np.arange(-(-count // width))))
+    E = (coarse[:, :, None] * fine[:, None, :]).reshape(rate.size, -1)[:, :count]
+    E[np.outer(rate.real, dt * np.arange(count)) < _NEGLIGIBLE_LOG] = 0.0
+    return E
+
+
+def flush_negligible(a: np.ndarray) -> np.ndarray:
+    """a with entries below NEGLIGIBLE of its largest set to 0 (subnormal products would slow every
+    product with it tenfold)."""
+    size = np.abs(a)
+    return np.where(size < NEGLIGIBLE * size.max(initial=0.0), 0.0, a)
 
 
 def closed_form_response(modes, damping, scenario, *, sensor, actuator, F, T, avc=True,

@@ -6,6 +6,7 @@ import math
 import threading
 
 import numpy as np
+import plotly.graph_objects as go
 import pytest
 
 import beamavc_core as core
@@ -96,7 +97,7 @@ def test_pole_table_matches_closed_loop(lab):
         assert float(cells[3].replace("−", "-")) == pytest.approx(cl.sigma_closed[k], rel=1e-3, abs=1e-9)
         bare = core.closed_loop(modes, None, sensor=9, actuator=0, F=design.F, T=design.T).sigma_closed
         assert float(cells[6].replace("−", "-")) == pytest.approx(bare[k], rel=1e-3, abs=1e-9)
-    series = {t.name: t for t in lab.panels.decay_plot.figure.data}
+    series = {t.name: t for t in go.Figure(lab.panels.decay_plot.figure.to_dict()).data}
     np.testing.assert_allclose(series["closed loop"].customdata, cl.sigma_closed)
     np.testing.assert_allclose(series["no damping"].customdata,
                                core.closed_loop(modes, None, sensor=9, actuator=0, F=design.F, T=design.T).sigma_closed)

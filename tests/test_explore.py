@@ -3,6 +3,7 @@ import json
 from types import SimpleNamespace
 
 import numpy as np
+import plotly.graph_objects as go
 import pytest
 
 import beamavc_core as core
@@ -35,7 +36,7 @@ def test_placement_map_matches_the_core_and_one_by_one_designs(lab):
         cl = core.closed_loop(snap.modes, core.Rayleigh(), sensor=r, actuator=q, F=d.F, T=d.T)
         assert m.feasible[r, q] and m.F[r, q] == pytest.approx(d.F, rel=1e-9)
         assert m.spectral_abscissa[r, q] == pytest.approx(cl.spectral_abscissa, rel=1e-7, abs=1e-9)
-    heat = lab.explore.map_chart.figure.data[0]
+    heat = go.Figure(lab.explore.map_chart.figure.to_dict()).data[0]
     assert heat.type == "heatmap" and len(heat.z) == 10 and lab.explore.map_chart.visible
     assert f"{int(ref.feasible.sum())} of 100 placements" in lab.explore.map_md.content
     # peak control force (tip release, 0.5 s) for N ≤ 30: the current cell against simulate()
@@ -84,7 +85,7 @@ def test_stability_region_pick_and_simulate(lab):
 def test_fidelity_plot_is_the_core_curves(lab):
     click(lab.explore.fidelity_button)
     drain(lab)
-    lines = [t for t in lab.explore.fidelity_chart.figure.data if t.x != (None,)]
+    lines = [t for t in go.Figure(lab.explore.fidelity_chart.figure.to_dict()).data if t.x != (None,)]
     n = np.array(lines[0].x)
     ref = fidelity_curves(core.Beam(), [int(x) for x in n], modes=3)
     np.testing.assert_allclose(lines[0].y, ref.ratio["paper"][:, 0])
