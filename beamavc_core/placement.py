@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _validate as v
-from . import secular, stability, state
+from . import secular, stability, state, warmstart
 from .damping import Rayleigh, modal_decay
 from .defaults import DEFAULT_DESIGN_ON
 from .design import design_target, gains_allowed, is_zero_of_h, solve_gains
@@ -27,6 +27,9 @@ from .tracking import landing
 
 BATCH_ENTRIES = 200_000  # loops per batch × (2N)²: bounds the memory of one batch
 _CHUNK_SAMPLES = 2_000_000  # pairs per batch × 2N poles × time samples, with a scenario
+WARM_CHAINS = 8  # chains of unsettled loops solved in lockstep (each chain's first loop by LAPACK)
+WARM_MIN_N = 64  # below, LAPACK is quicker than warm starts for the unsettled loops (1.5 ms a loop at N = 50)
+WARM_SHARE = 0.6  # of the progress bar for the batches; the rest for the unsettled loops
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,6 +93,33 @@ def free_vibration(modes: ModalResult, scenario, duration_s: float, dt_s: float,
     return t, state_from_physical(modes, *scenario.initial_state(modes))
 
 
+def warm(modes: ModalResult, damping, A0: np.ndarray, pairs, F_all, T_all, progress, done: float):
+    """(spectral abscissa, stable) of the loops `pairs` = (r, q) with the gains F_all, T_all [r, q]:
+    all their poles by `warmstart.chain_poles`, chained along the rows in a snake (row r ascending
+    in q, row r + 1 descending: each cell beside the last) cut into WARM_CHAINS chains; for
+    N < WARM_MIN_N by LAPACK (counted). progress(fraction) from `done` to 1 after each lockstep."""
+    r, q = pairs
+    order = np.lexsort((np.where(r % 2 == 0, q, -q), r))
+    r, q = r[order], q[order]
+    chain = np.minimum(np.arange(r.size) * WARM_CHAINS // r.size, WARM_CHAINS - 1)
+    V, w = modes.shapes, modes.omega_rad_s
+    F, T = F_all[r, q], T_all[r, q]
+
+    def dense(idx):
+        return np.linalg.eigvals(loop_stack(A0, V, q[idx], feedback_rows(V, w, r[idx], F[idx], T[idx])))
+
+    step = None if progress is None else (lambda f: progress(done + (1.0 - done) * f))
+    if modes.n < WARM_MIN_N:
+        secular.count_fallback(r.size)
+        size = max(1, BATCH_ENTRIES // (4 * modes.n ** 2))
+        lam = np.concatenate([dense(np.arange(i, min(i + size, r.size))) for i in range(0, r.size, size)])
+    else:
+        lam = warmstart.chain_poles(w, modal_decay(w, damping), V[r] * V[q], F, T, chain, dense, step)
+    back = np.empty_like(order)
+    back[order] = np.arange(order.size)
+    return lam.real.max(axis=1)[back], stability.stable(lam)[back]
+
+
 def placement_map(modes: ModalResult, damping: Rayleigh | None, *, mode: int, sigma_per_s: float,
                   omega_rad_s: float | None = None, design_on: str = DEFAULT_DESIGN_ON,
                   scenario: Scenario | None = None, duration_s: float = 0.5, dt_s: float = 1e-3,
@@ -145,14 +175,9 @@ def placement_map(modes: ModalResult, damping: Rayleigh | None, *, mode: int, si
             kk = feedback_rows(V, w, rc, Fc, Tc)
             lam = np.linalg.eigvals(loop_stack(A0, V, qc, kk))
             return rc, qc, lam.real.max(axis=1), stability.stable(lam), None
-        if scenario is None:
+        if scenario is None:  # where the local roots do not settle: `warm`, after every batch
             sa, st, ok = plan.abscissa(V[rc] * V[qc], Fc, Tc)
-            if not ok.all():  # the local roots did not settle: LAPACK for those loops
-                secular.count_fallback(int(np.count_nonzero(~ok)))
-                kk = feedback_rows(V, w, rc[~ok], Fc[~ok], Tc[~ok])
-                lam = np.linalg.eigvals(loop_stack(A0, V, qc[~ok], kk))
-                sa[~ok], st[~ok] = lam.real.max(axis=1), stability.stable(lam)
-            return rc, qc, sa, st, None
+            return rc, qc, sa, st, ~ok
         # u = kᵀ z is not symmetric in (r, q): both orders
         r2, q2, F2, T2 = (np.concatenate([x, y]) for x, y in ((rc, qc), (qc, rc), (Fc, Fc), (Tc, Tc)))
         kk = feedback_rows(V, w, r2, F2, T2)
@@ -165,18 +190,29 @@ def placement_map(modes: ModalResult, damping: Rayleigh | None, *, mode: int, si
     abscissa = np.zeros((n, n))
     peak = None if scenario is None else np.zeros((n, n))
     starts = range(0, r.size, chunk)
+    unsettled = np.zeros((n, n), dtype=bool)
+    share = WARM_SHARE if structured else 1.0  # of the progress bar: the rest is `warm`'s
     pool = ThreadPoolExecutor(workers)  # BLAS and LAPACK release the GIL
     try:
         for i, (rc, qc, sa, st, pk) in enumerate(pool.map(batch, starts)):
             feasible[rc, qc] = feasible[qc, rc] = True
             stable[rc, qc] = stable[qc, rc] = st
             abscissa[rc, qc] = abscissa[qc, rc] = sa
-            if pk is not None:
+            if structured:
+                unsettled[rc[pk], qc[pk]] = True
+            elif pk is not None:
                 peak[np.concatenate([rc, qc]), np.concatenate([qc, rc])] = pk
             if progress is not None:
-                progress((i + 1) / len(starts))  # may raise to cancel: the queue is dropped
+                progress(share * (i + 1) / len(starts))  # may raise to cancel: the queue is dropped
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+    if unsettled.any():
+        ru, qu = np.nonzero(unsettled)
+        sa, st = warm(modes, damping, A0, (ru, qu), F_all, T_all, progress, share)
+        abscissa[ru, qu] = abscissa[qu, ru] = sa
+        stable[ru, qu] = stable[qu, ru] = st
+    if structured and progress is not None:
+        progress(1.0)
     F_map, T_map = np.zeros((n, n)), np.zeros((n, n))
     for full, tri in ((F_map, F_all[r, q]), (T_map, T_all[r, q])):  # exactly symmetric
         full[r, q] = full[q, r] = np.where(feasible[r, q], tri, 0.0)

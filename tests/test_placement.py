@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from beamavc_core import (DesignError, ParameterError, Rayleigh, build_model, closed_loop, design_pd,
-                          modal_analysis, placement_map, state)
+                          modal_analysis, placement, placement_map, secular, state)
 from beamavc_core.scenario import Scenario
 from beamavc_core.simulate import simulate
 
@@ -127,3 +127,30 @@ def test_progress_may_cancel_a_map_promptly():
     assert len(calls) == 1
     left = [t for t in threading.enumerate() if t.ident not in before and t.is_alive()]
     assert not left, left
+
+
+@pytest.mark.parametrize("n", [20, 30])
+def test_warm_started_map_equals_one_by_one_designs(n, damping, monkeypatch):
+    """The loops AbscissaPlan leaves unsettled (large gains near the clamp) by warm-started chains,
+    forced at small N: the map equals the LAPACK path's, and cells near the clamp equal design_pd
+    + closed_loop one pair at a time and a dense solve of the physical-size matrix."""
+    md = modal_analysis(build_model(n=n))
+    before = secular.FALLBACKS
+    ref = placement_map(md, damping, mode=0, sigma_per_s=5.0)
+    dense_ref = secular.FALLBACKS - before
+    monkeypatch.setattr(placement, "WARM_MIN_N", 0)
+    before = secular.FALLBACKS
+    pm = placement_map(md, damping, mode=0, sigma_per_s=5.0)
+    dense_warm = secular.FALLBACKS - before
+    assert dense_ref > placement.WARM_CHAINS and dense_warm < dense_ref  # the chains did the work
+    np.testing.assert_array_equal(pm.feasible, ref.feasible)
+    np.testing.assert_array_equal(pm.stable, ref.stable)
+    np.testing.assert_allclose(pm.spectral_abscissa, ref.spectral_abscissa, rtol=1e-9, atol=1e-9)
+    for r, q in [(0, q) for q in range(n)] + [(1, n - 1), (n - 1, 1)]:
+        des = design_pd(md, sensor=r, actuator=q, mode=0, sigma_per_s=5.0)
+        cl = closed_loop(md, damping, sensor=r, actuator=q, F=des.F, T=des.T)
+        assert pm.spectral_abscissa[r, q] == pytest.approx(cl.spectral_abscissa, rel=1e-9, abs=1e-9)
+        assert pm.stable[r, q] == cl.stable
+        lam = np.linalg.eigvals(state.closed_loop_matrix(md, damping, r, q, des.F, des.T))
+        scale = np.finfo(float).eps * np.abs(lam).max()
+        assert abs(pm.spectral_abscissa[r, q] - lam.real.max()) <= 1e-9 * abs(lam.real.max()) + 1e3 * scale
