@@ -23,9 +23,8 @@ MAP_VIEWS = {"Worst decay rate (spectral abscissa)": "spectral_abscissa", "|F|":
              "Residue v_rd·v_qd": "residue", "Peak control force (load case)": "peak_control_force_n"}
 PEAK_FORCE_MAX_N = 30  # the peak-force map and the ranking need every loop's eigenvectors: ~2 s at N = 30
 PEAK_HORIZON_S, PEAK_DT_S = 0.5, 1e-3
-MAP_MAX_N = 60  # the map's cost grows like N⁵: 0.9 s at N = 50, ~20 s at N = 100 (one worker for everyone)
 def region_points(n: int) -> int:
-    """Grid points per axis: every point needs all 2N eigenvectors (N = 60: 25² loops, ~3 s)."""
+    """Grid points per axis: every point needs all 2N eigenvectors (N = 100: 25² loops, ~10 s)."""
     return 61 if n <= 10 else 41 if n <= 30 else 25
 BEST = 8
 FIDELITY_N = tuple(range(3, 41)) + tuple(range(45, core.defaults.MAX_ELEMENTS + 1, 5))
@@ -148,10 +147,6 @@ class Explore:
         if snap is None:
             return ""
         p = snap.params
-        if key in ("map", "region") and p.n > MAP_MAX_N:
-            what = "placement maps" if key == "map" else "stability regions"
-            return (f"{what} are made for N ≤ {MAP_MAX_N} (N = {p.n} would take minutes and hold up "
-                    "every other laboratory); reduce N")
         cost_s = (costs.map_s(p.n, p.n <= PEAK_FORCE_MAX_N) if key == "map" else
                   costs.region_s(p.n, region_points(p.n)) if key == "region" else 0.0)
         if key == "sim":

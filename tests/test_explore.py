@@ -7,6 +7,7 @@ import plotly.graph_objects as go
 import pytest
 
 import beamavc_core as core
+from app import costs
 from beamavc_core.fidelity import fidelity_curves
 from beamavc_core.placement import placement_map
 from beamavc_core.ranking import rank_placements
@@ -123,12 +124,18 @@ def test_export_and_load_round_trip(lab):
 
 
 def test_placement_map_refuses_large_n_in_words(lab):
-    lab.panels.n.value = 80
+    """N = 200 is allowed, but its estimated time is above the heavy budget: refused in words."""
+    lab.panels.n.value = 200
     drain(lab)
     click(lab.explore.map_button)
     drain(lab)
     assert lab.explore.map is None
-    assert "N ≤ 60" in lab.panels.status.content and not lab.explore.job_progress.visible
+    status = lab.panels.status.content
+    assert f"would take about {costs.map_s(200, False):.0f} s" in status and "reduce N" in status
+    assert not lab.explore.job_progress.visible
+    lab.panels.n.value = 100  # was refused by a cap at N = 60; now the estimate decides (~7 s)
+    drain(lab)
+    assert lab.explore._refusal("map", lab.snapshot) == "" == lab.explore._refusal("region", lab.snapshot)
 
 
 def test_ranking_is_withdrawn_when_n_changes(lab):
