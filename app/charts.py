@@ -185,7 +185,7 @@ class Figure:
     def to_json(self) -> str:
         """The JSON plotly.js reads; a NaN or inf that escaped `clean` becomes null, as plotly's own."""
         try:
-            return json.dumps(self.to_dict(), allow_nan=False)
+            return json.dumps(self.to_dict(), allow_nan=False, separators=(",", ":"))
         except ValueError:
             import plotly.io as pio  # not on the fast path
 

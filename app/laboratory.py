@@ -375,8 +375,9 @@ class Laboratory:
             self.panels.status.content = f"**Not applied:** {error} Showing the last valid result."
             return
         self.computations += 1
-        self.panels.status.content = ""
-        self.panels.show(snap, self.view)
+        with self._atomic():  # one wake-up of viser's sender for all readouts and charts (was one each)
+            self.panels.status.content = ""
+            self.panels.show(snap, self.view)
         if snap.motion.end_s < self.t_s:
             self.t_s = 0.0
         self.snapshot, self._dirty = snap, True

@@ -4,8 +4,9 @@
 
 --dense-too: also every slider change with LAPACK only (beamavc_core.state.DENSE, the switch the
 environment variable BEAMAVC_DENSE_EIG=1 sets), in the same run: old beside new.
-The frame rows are measured for this tree and, in a subprocess in the same run, for the app of
-git revision REV (default: the merge base with main), so old and new share the machine's load.
+Every row is measured for this tree and, in a subprocess in the same run, for the app of git
+revision REV (default: the merge base with main), so old and new share the machine's load; the
+last column is old / new for the slider rows.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 SIZES = (10, 50, 200)
 TRACE_EVERY = 8  # frames per trace/caption update: 30 fps / 4 Hz
-REPEATS = 5
+REPEATS = 9
 
 
 def free_port() -> int:
@@ -93,15 +94,16 @@ def frame_costs(server, lab, n: int, frames: int = 600) -> dict:
             f"frame_bytes_N{n}": round(size / frames)}
 
 
-def baseline(rev: str) -> dict:
-    """The frame rows for the app and core of git revision `rev` (exported to a temporary tree)."""
+def baseline(rev: str, frames_only: bool) -> dict:
+    """The rows for the app and core of git revision `rev` (exported to a temporary tree)."""
     with tempfile.TemporaryDirectory(prefix="beamavc-baseline-") as tmp:
         archive = subprocess.run(["git", "archive", rev, "app", "beamavc_core"], cwd=ROOT, check=True,
                                  capture_output=True).stdout
         subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
         out = Path(tmp) / "rows.json"
         env = dict(os.environ, PYTHONPATH=tmp)
-        subprocess.run([sys.executable, __file__, "--frames-only", "--no-baseline", "--json", str(out)],
+        only = ["--frames-only"] if frames_only else []
+        subprocess.run([sys.executable, __file__, *only, "--no-baseline", "--json", str(out)],
                        cwd=tmp, env=env, check=True, stdout=subprocess.DEVNULL)
         return json.loads(out.read_text())
 
@@ -138,13 +140,15 @@ def main() -> None:
     if not args.no_baseline:
         rev = args.baseline or subprocess.run(["git", "merge-base", "HEAD", "main"], cwd=ROOT, check=True,
                                               capture_output=True, text=True).stdout.strip()
-        old = baseline(rev)
+        old = baseline(rev, args.frames_only)
         results["baseline_rev"] = rev[:12]
         results.update({f"baseline_{k}": v for k, v in old.items()})
-    print(f"{'measurement':<28}{'value':>10}{'baseline':>10}")
+    print(f"load {os.getloadavg()[0]:.2f}")
+    print(f"{'measurement':<28}{'value':>10}{'baseline':>10}{'old/new':>9}")
     for key, value in results.items():
         if not key.startswith("baseline_"):
-            print(f"{key:<28}{value:>10}{old.get(key, ''):>10}")
+            ratio = f"{old[key] / value:.2f}" if key.startswith("slider") and key in old and value else ""
+            print(f"{key:<28}{value:>10}{old.get(key, ''):>10}{ratio:>9}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=2)

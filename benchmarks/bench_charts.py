@@ -4,7 +4,7 @@
 
 Paper beam, mode 1, σ = 5/s, Rayleigh damping, r = N, q = 1; one BLAS thread. The JSON is
 what viser sends to every browser on each update. Wall-clock median of up to 5 repeats.
-Placement maps and regions only for N ≤ 60 (the dashboard's limit), the ranking for N ≤ 30.
+Placement maps and regions only for N ≤ 60, the ranking for N ≤ 30.
 """
 from __future__ import annotations
 

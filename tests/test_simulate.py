@@ -136,3 +136,41 @@ def test_harmonic_at_an_undamped_resonance_is_refused(paper5):
 def test_bad_scenarios(bad):
     with pytest.raises(ParameterError):
         Scenario(**bad)
+
+
+@pytest.mark.parametrize("scenario", [Scenario(), Scenario("harmonic", 20, 1.0, 40.0)])
+def test_grid_without_velocities_equals_matrix_exponential_at_n_50(damping, scenario):
+    """The dashboard's traces (evaluate_grid from two exponential tables, no ẏ, tiny terms
+    flushed) at N = 50 with overdamped modes: equal to evaluate()'s exponential per entry, and
+    to expm of the physical state within its conditioning (both differ from it by 4e-8 of the
+    peak at N = 50); the force against the full grid's −(F y_r + T ẏ_r)."""
+    from beamavc_core import design_pd
+
+    md = modal_analysis(build_model(n=50))
+    des = design_pd(md, sensor=49, actuator=0, mode=0, sigma_per_s=5.0)
+    resp = closed_form_response(md, damping, scenario, sensor=49, actuator=0, F=des.F, T=des.T, method="exact")
+    fast = resp.evaluate_grid(1e-3, 1001, velocities=False)
+    full = resp.evaluate_grid(1e-3, 1001)
+    assert fast.v_m_s is None and full.v_m_s.shape == (1001, 50)
+    idx = np.array([0, 1, 7, 137, 500, 1000])
+    ref = augmented_expm_reference(md, damping, scenario, 49, 0, des.F, des.T, True, 1e-3 * idx)
+    np.testing.assert_allclose(fast.y_m[idx], ref, atol=2e-7 * np.abs(ref).max())
+    one_by_one = resp.evaluate(1e-3 * idx)
+    np.testing.assert_allclose(fast.y_m[idx], one_by_one.y_m, atol=1e-12 * np.abs(ref).max())
+    np.testing.assert_allclose(fast.control_force_n[idx], one_by_one.control_force_n,
+                               atol=1e-12 * np.abs(one_by_one.control_force_n).max())
+    np.testing.assert_allclose(fast.y_m, full.y_m, rtol=0, atol=1e-12 * np.abs(full.y_m).max())
+    force = -(des.F * full.y_m[:, 49] + des.T * full.v_m_s[:, 49])
+    np.testing.assert_allclose(fast.control_force_n, force, atol=1e-9 * np.abs(force).max())
+
+
+def test_newmark_grid_at_n_50_equals_stepped_newmark(damping):
+    """Newmark's rates of the overdamped modes (ρ < 0: Im = π/h) through the fast grid."""
+    md = modal_analysis(build_model(n=50))
+    kw = dict(sensor=49, actuator=0, F=40.0, T=15.0)
+    fast = closed_form_response(md, damping, Scenario(), **kw, method="newmark", dt_s=1e-4).evaluate_grid(
+        1e-3, 101, velocities=False)
+    ref = newmark_stepping(md, damping, Scenario(), **kw, duration_s=0.1, dt_s=1e-4)
+    np.testing.assert_allclose(fast.y_m, ref.y_m[::10], atol=1e-9 * np.abs(ref.y_m).max())
+    np.testing.assert_allclose(fast.control_force_n, ref.control_force_n[::10],
+                               atol=1e-9 * np.abs(ref.control_force_n).max())
