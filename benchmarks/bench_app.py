@@ -42,18 +42,20 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def slider_change_ms(lab, n: int) -> float:
-    """Median time from a σ slider change to the published snapshot and a redrawn frame."""
+def slider_change_ms(lab, n: int) -> tuple[float, float]:
+    """Medians of the wall time from a σ slider change to the published snapshot and a redrawn
+    frame, and of the process's CPU time (all threads) meanwhile: steadier on a loaded machine."""
     lab.panels.n.value = n
     lab.wait_idle(120)
-    times = []
+    times, cpu = [], []
     for k in range(REPEATS):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         lab.panels.sigma.value = 4.0 + 0.5 * k
         lab.wait_idle(120)
         lab.draw(lab.snapshot, lab.view, time.monotonic())
         times.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(times)
+        cpu.append(time.process_time() - c0)
+    return 1e3 * statistics.median(times), 1e3 * statistics.median(cpu)
 
 
 def frame_costs(server, lab, n: int, frames: int = 600) -> dict:
@@ -129,7 +131,9 @@ def main() -> None:
                 for dense, suffix in paths:
                     state.DENSE = dense
                     state.loop_eigensystem.cache_clear()
-                    results[f"slider_change_ms_N{n}{suffix}"] = round(slider_change_ms(lab, n), 2)
+                    wall, cpu = slider_change_ms(lab, n)
+                    results[f"slider_change_ms_N{n}{suffix}"] = round(wall, 2)
+                    results[f"slider_change_cpu_ms_N{n}{suffix}"] = round(cpu, 2)
             state.DENSE = paths[0][0]
         for n in (10, 50):
             results.update(frame_costs(server, lab, n))

@@ -3,8 +3,9 @@
     python benchmarks/bench_sweep.py [--sizes 10 20 50 100] [--json PATH] [--threads K]
                                      [--baseline REV | --no-baseline]
 
-Mode 1, σ = 5/s, Rayleigh damping; workers = 1 and 2. Wall-clock median of the repeats, and the
-dense LAPACK solves (`secular.FALLBACKS`) per map. --threads K sets the BLAS threads before numpy
+Mode 1, σ = 5/s, Rayleigh damping; workers = 1 and 2. Wall-clock and CPU (all threads) medians
+of the repeats, and the dense LAPACK solves (`secular.FALLBACKS`) per map. On a loaded machine
+compare the CPU columns. --threads K sets the BLAS threads before numpy
 is imported (default 1: faster here). Each size is also measured, right after, for the core of
 git revision REV (default: the merge base with main) in a subprocess, so old and new share the
 machine's load; the last columns are old / new.
@@ -40,13 +41,15 @@ def measure(n: int) -> list[dict]:
     modes = modal_analysis(build_model(n=n))
     rows = []
     for workers in (1, 2):
-        times, before = [], secular.FALLBACKS
+        times, cpu, before = [], [], secular.FALLBACKS
         while len(times) < 3 and sum(times) < 20.0:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             pm = placement_map(modes, Rayleigh(), mode=0, sigma_per_s=5.0, workers=workers)
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
         rows.append(dict(n=n, pairs=n * n, workers=workers, seconds=statistics.median(times), runs=len(times),
-                         feasible=int(pm.feasible.sum()), dense_per_map=(secular.FALLBACKS - before) / len(times)))
+                         cpu_seconds=statistics.median(cpu), feasible=int(pm.feasible.sum()),
+                         dense_per_map=(secular.FALLBACKS - before) / len(times)))
     return rows
 
 
@@ -71,18 +74,19 @@ def main():
     rows, old_rows = [], []
     print(f"placement map, mode 1, sigma = 5/s, BLAS threads = {ARGS.threads}, load {os.getloadavg()[0]:.2f}"
           + (f", baseline {rev[:12]}" if rev else ""))
-    print(f"{'N':>4} {'pairs':>6} {'workers':>7} {'seconds':>9} {'ms/pair':>8} {'feasible':>8} {'dense':>6}"
-          + (f" {'old s':>9} {'old dense':>9} {'old/new':>8}" if rev else ""))
+    print(f"{'N':>4} {'pairs':>6} {'workers':>7} {'seconds':>9} {'cpu s':>8} {'feasible':>8} {'dense':>6}"
+          + (f" {'old s':>9} {'old cpu':>8} {'old dense':>9} {'old/new':>8} {'cpu old/new':>11}" if rev else ""))
     for n in ARGS.sizes:
         new = measure(n)
         old = baseline(rev, n) if rev else [None] * len(new)
         for row, before in zip(new, old):
             line = (f"{n:>4} {n * n:>6} {row['workers']:>7} {row['seconds']:>9.3f} "
-                    f"{1e3 * row['seconds'] / (n * n):>8.3f} {row['feasible']:>8} {row['dense_per_map']:>6.0f}")
+                    f"{row['cpu_seconds']:>8.3f} {row['feasible']:>8} {row['dense_per_map']:>6.0f}")
             if before is not None:
-                row["baseline_seconds"] = before["seconds"]
-                line += (f" {before['seconds']:>9.3f} {before.get('dense_per_map', float('nan')):>9.0f}"
-                         f" {before['seconds'] / row['seconds']:>8.2f}")
+                row["baseline_seconds"], row["baseline_cpu_seconds"] = before["seconds"], before["cpu_seconds"]
+                line += (f" {before['seconds']:>9.3f} {before['cpu_seconds']:>8.3f} {before['dense_per_map']:>9.0f}"
+                         f" {before['seconds'] / row['seconds']:>8.2f}"
+                         f" {before['cpu_seconds'] / row['cpu_seconds']:>11.2f}")
                 old_rows.append(before)
             rows.append(row)
             print(line, flush=True)
