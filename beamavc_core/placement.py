@@ -93,11 +93,14 @@ def free_vibration(modes: ModalResult, scenario, duration_s: float, dt_s: float,
     return t, state_from_physical(modes, *scenario.initial_state(modes))
 
 
-def warm(modes: ModalResult, damping, A0: np.ndarray, pairs, F_all, T_all, progress, done: float):
+def warm(modes: ModalResult, damping, A0: np.ndarray, pairs, F_all, T_all, progress, done: float,
+         workers: int = 1):
     """(spectral abscissa, stable) of the loops `pairs` = (r, q) with the gains F_all, T_all [r, q]:
     all their poles by `warmstart.chain_poles`, chained along the rows in a snake (row r ascending
     in q, row r + 1 descending: each cell beside the last) cut into WARM_CHAINS chains; for
-    N < WARM_MIN_N by LAPACK (counted). progress(fraction) from `done` to 1 after each lockstep."""
+    N < WARM_MIN_N by LAPACK (counted). One worker: progress(fraction) from `done` to 1 after each
+    lockstep; more: the chains are shared out, progress after each worker's share (an exception
+    from it propagates once the running shares end)."""
     r, q = pairs
     order = np.lexsort((np.where(r % 2 == 0, q, -q), r))
     r, q = r[order], q[order]
@@ -113,8 +116,21 @@ def warm(modes: ModalResult, damping, A0: np.ndarray, pairs, F_all, T_all, progr
         secular.count_fallback(r.size)
         size = max(1, BATCH_ENTRIES // (4 * modes.n ** 2))
         lam = np.concatenate([dense(np.arange(i, min(i + size, r.size))) for i in range(0, r.size, size)])
-    else:
+    elif workers == 1:
         lam = warmstart.chain_poles(w, modal_decay(w, damping), V[r] * V[q], F, T, chain, dense, step)
+    else:
+        lam = np.empty((r.size, 2 * modes.n), dtype=complex)
+        shares = [np.nonzero(chain % workers == k)[0] for k in range(min(workers, WARM_CHAINS))]
+
+        def share(idx):
+            return idx, warmstart.chain_poles(w, modal_decay(w, damping), V[r[idx]] * V[q[idx]], F[idx], T[idx],
+                                              chain[idx], lambda i: dense(idx[i]))
+
+        with ThreadPoolExecutor(len(shares)) as pool:
+            for k, (idx, part) in enumerate(pool.map(share, shares)):
+                lam[idx] = part
+                if step is not None:
+                    step((k + 1) / len(shares))
     back = np.empty_like(order)
     back[order] = np.arange(order.size)
     return lam.real.max(axis=1)[back], stability.stable(lam)[back]
@@ -208,7 +224,7 @@ def placement_map(modes: ModalResult, damping: Rayleigh | None, *, mode: int, si
         pool.shutdown(wait=True, cancel_futures=True)
     if unsettled.any():
         ru, qu = np.nonzero(unsettled)
-        sa, st = warm(modes, damping, A0, (ru, qu), F_all, T_all, progress, share)
+        sa, st = warm(modes, damping, A0, (ru, qu), F_all, T_all, progress, share, workers)
         abscissa[ru, qu] = abscissa[qu, ru] = sa
         stable[ru, qu] = stable[qu, ru] = st
     if structured and progress is not None:

@@ -146,6 +146,8 @@ def test_warm_started_map_equals_one_by_one_designs(n, damping, monkeypatch):
     np.testing.assert_array_equal(pm.feasible, ref.feasible)
     np.testing.assert_array_equal(pm.stable, ref.stable)
     np.testing.assert_allclose(pm.spectral_abscissa, ref.spectral_abscissa, rtol=1e-9, atol=1e-9)
+    shared = placement_map(md, damping, mode=0, sigma_per_s=5.0, workers=3)  # chains shared out
+    np.testing.assert_array_equal(shared.spectral_abscissa, pm.spectral_abscissa)
     for r, q in [(0, q) for q in range(n)] + [(1, n - 1), (n - 1, 1)]:
         des = design_pd(md, sensor=r, actuator=q, mode=0, sigma_per_s=5.0)
         cl = closed_loop(md, damping, sensor=r, actuator=q, F=des.F, T=des.T)
