@@ -3,12 +3,12 @@
 The loops of a placement map that `secular.AbscissaPlan` cannot settle have large gains (r or q
 near the clamp, a small residue): their poles leave the open-loop discs, and LAPACK costs
 O(N³) a loop. Neighbouring cells of one sensor row differ little, so Aberth–Ehrlich iteration
-on the secular factor (`secular._factor`) started at the previous cell's poles converges in a
-few sweeps, O(N²) each, where the open-loop start crawls through the crowd of slow overdamped
-roots. Every result passes the structured solver's checks (a small residual of each root,
-conjugate pairs, distinct roots, Σλ and Σ1/λ against the traces); a loop that fails is solved by
-LAPACK (counted by `secular.count_fallback`) and starts its chain again. The first loop of a
-chain is solved by LAPACK too (counted).
+on the secular factor (`secular._factor`) started near the previous cells' poles (on the line
+through the two before) converges in a few dozen sweeps of O(N²), most with only the crowd of
+slow overdamped roots still moving. Every result passes the structured solver's checks (a small
+residual of each root, conjugate pairs, distinct roots, Σλ and Σ1/λ against the traces); a
+loop that fails is solved by LAPACK (counted by `secular.count_fallback`) and its chain goes
+on from there. The first loop of a chain is solved by LAPACK too (counted).
 """
 from __future__ import annotations
 
@@ -63,7 +63,7 @@ def chain_poles(omega: np.ndarray, sigma: np.ndarray, res: np.ndarray, F: np.nda
     """All 2N poles (C, 2N) of loops res (C, N), F, T (C,) on the open loop ω_n, σ_n [1/s].
 
     chain (C,): loops with the same label form a chain in their given order, each started from
-    the one before it (chains advance in lockstep); dense(indices) returns LAPACK's poles of
+    the ones before it (chains advance in lockstep); dense(indices) returns LAPACK's poles of
     those loops (C', 2N), used for the first loop of each chain and wherever a check fails.
     progress(fraction) after each lockstep; it may raise to cancel.
     """
@@ -82,13 +82,21 @@ def chain_poles(omega: np.ndarray, sigma: np.ndarray, res: np.ndarray, F: np.nda
     for j in range(1, int(lengths.max())):
         live = lengths > j
         now, before = order[starts[live] + j], order[starts[live] + j - 1]
-        z = _aberth(poles[before], a, b, res[now], F[now], T[now])
-        ok = np.array([_checked(z[i], a, b, omega, sigma, res[k], F[k], T[k]) for i, k in enumerate(now)],
-                      dtype=bool)
-        poles[now[ok]] = z[ok]
-        if not ok.all():
-            poles[now[~ok]] = dense(now[~ok])
-            secular.count_fallback(int(np.count_nonzero(~ok)))
+        # from the line through the two cells before (a quarter fewer sweeps), else from the last one
+        tries = [poles[before]] if j == 1 else [2 * poles[before] - poles[order[starts[live] + j - 2]], poles[before]]
+        todo = np.arange(now.size)
+        for start in tries:
+            k = now[todo]
+            z = _aberth(start[todo], a, b, res[k], F[k], T[k])
+            ok = np.array([_checked(z[i], a, b, omega, sigma, res[m], F[m], T[m]) for i, m in enumerate(k)],
+                          dtype=bool)
+            poles[k[ok]] = z[ok]
+            todo = todo[~ok]
+            if not todo.size:
+                break
+        if todo.size:
+            poles[now[todo]] = dense(now[todo])
+            secular.count_fallback(todo.size)
         if progress is not None:
             progress(j / (lengths.max() - 1))
     return poles
