@@ -15,6 +15,7 @@ UPLOAD_TIMEOUT_S = 60.0  # an upload not finished by then is dropped
 
 _MAP_S_PER_N3 = 5.3e-6  # placement map, structured: N(N+1)/2 designs, each O(N) continuation and
 _MAP_S_PER_N4 = 2.2e-8  # O(N) local roots; a sixth by warm-started chains, O(N²) (0.8 s at N = 50, 7.5 s at 100)
+_MAP_S_PER_N5 = 7e-10  # … and what grows faster beyond: N = 200 took over 300 s of CPU (one loaded run)
 _PEAK_MAP_S_PER_N5 = 2e-8  # with the peak force (N ≤ 30): every loop's eigenvectors by LAPACK, ≈ N⁵
 _REGION_S_PER_POINT = 4e-3  # one grid point: all 2N poles and eigenvectors, mode labels (N = 30: 4.6 ms)
 _REGION_S_PER_POINT_N3 = 1.1e-8  # … and its O(N³) part (N = 100: 15 ms a point)
@@ -24,7 +25,9 @@ _CSV_S_PER_NUMBER = 5e-6  # formatting dominates: 156 s for 3·10⁷ numbers
 
 def map_s(n: int, peak_force: bool) -> float:
     """Seconds for a placement map at N elements (with the peak-force map: LAPACK for every loop)."""
-    return _PEAK_MAP_S_PER_N5 * n ** 5 if peak_force else _MAP_S_PER_N3 * n ** 3 + _MAP_S_PER_N4 * n ** 4
+    if peak_force:
+        return _PEAK_MAP_S_PER_N5 * n ** 5
+    return _MAP_S_PER_N3 * n ** 3 + _MAP_S_PER_N4 * n ** 4 + _MAP_S_PER_N5 * n ** 5
 
 
 def region_s(n: int, points: int) -> float:

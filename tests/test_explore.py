@@ -133,7 +133,7 @@ def test_placement_map_refuses_large_n_in_words(lab):
     status = lab.panels.status.content
     assert f"would take about {costs.map_s(200, False):.0f} s" in status and "reduce N" in status
     assert not lab.explore.job_progress.visible
-    lab.panels.n.value = 100  # was refused by a cap at N = 60; now the estimate decides (~7 s)
+    lab.panels.n.value = 100  # was refused by a cap at N = 60; now the estimate decides (below 20 s)
     drain(lab)
     assert lab.explore._refusal("map", lab.snapshot) == "" == lab.explore._refusal("region", lab.snapshot)
 
