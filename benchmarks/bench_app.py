@@ -10,8 +10,9 @@ critical delay, and a redrawn frame; beside them, in the same state and run, a �
 
 --dense-too: also every slider change with LAPACK only (beamavc_core.state.DENSE, the switch the
 environment variable BEAMAVC_DENSE_EIG=1 sets), in the same run: old beside new.
-The frame rows are measured for this tree and, in a subprocess in the same run, for the app of
-git revision REV (default: the merge base with main), so old and new share the machine's load.
+Every row is measured for this tree and, in a subprocess in the same run, for the app of git
+revision REV (default: the merge base with main), so old and new share the machine's load; the
+last column is old / new for the slider rows.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 SIZES = (10, 50, 200)
 TRACE_EVERY = 8  # frames per trace/caption update: 30 fps / 4 Hz
-REPEATS = 5
+REPEATS = 9
 
 
 def free_port() -> int:
@@ -47,18 +48,20 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def slider_change_ms(lab, n: int) -> float:
-    """Median time from a σ slider change to the published snapshot and a redrawn frame."""
+def slider_change_ms(lab, n: int) -> tuple[float, float]:
+    """Medians of the wall time from a σ slider change to the published snapshot and a redrawn
+    frame, and of the process's CPU time (all threads) meanwhile: steadier on a loaded machine."""
     lab.panels.n.value = n
     lab.wait_idle(120)
-    times = []
+    times, cpu = [], []
     for k in range(REPEATS):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         lab.panels.sigma.value = 4.0 + 0.5 * k
         lab.wait_idle(120)
         lab.draw(lab.snapshot, lab.view, time.monotonic())
         times.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(times)
+        cpu.append(time.process_time() - c0)
+    return 1e3 * statistics.median(times), 1e3 * statistics.median(cpu)
 
 
 def timed_ms(lab, change) -> float:
@@ -141,15 +144,16 @@ def frame_costs(server, lab, n: int, frames: int = 600) -> dict:
             f"frame_bytes_N{n}": round(size / frames)}
 
 
-def baseline(rev: str) -> dict:
-    """The frame rows for the app and core of git revision `rev` (exported to a temporary tree)."""
+def baseline(rev: str, frames_only: bool) -> dict:
+    """The rows for the app and core of git revision `rev` (exported to a temporary tree)."""
     with tempfile.TemporaryDirectory(prefix="beamavc-baseline-") as tmp:
         archive = subprocess.run(["git", "archive", rev, "app", "beamavc_core"], cwd=ROOT, check=True,
                                  capture_output=True).stdout
         subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
         out = Path(tmp) / "rows.json"
         env = dict(os.environ, PYTHONPATH=tmp)
-        subprocess.run([sys.executable, __file__, "--frames-only", "--no-baseline", "--json", str(out)],
+        only = ["--frames-only"] if frames_only else []
+        subprocess.run([sys.executable, __file__, *only, "--no-baseline", "--json", str(out)],
                        cwd=tmp, env=env, check=True, stdout=subprocess.DEVNULL)
         return json.loads(out.read_text())
 
@@ -175,7 +179,9 @@ def main() -> None:
                 for dense, suffix in paths:
                     state.DENSE = dense
                     state.loop_eigensystem.cache_clear()
-                    results[f"slider_change_ms_N{n}{suffix}"] = round(slider_change_ms(lab, n), 2)
+                    wall, cpu = slider_change_ms(lab, n)
+                    results[f"slider_change_ms_N{n}{suffix}"] = round(wall, 2)
+                    results[f"slider_change_cpu_ms_N{n}{suffix}"] = round(cpu, 2)
             state.DENSE = paths[0][0]
             results.update(switch_costs(lab))
         for n in (10, 50):
@@ -187,13 +193,15 @@ def main() -> None:
     if not args.no_baseline:
         rev = args.baseline or subprocess.run(["git", "merge-base", "HEAD", "main"], cwd=ROOT, check=True,
                                               capture_output=True, text=True).stdout.strip()
-        old = baseline(rev)
+        old = baseline(rev, args.frames_only)
         results["baseline_rev"] = rev[:12]
         results.update({f"baseline_{k}": v for k, v in old.items()})
-    print(f"{'measurement':<28}{'value':>10}{'baseline':>10}")
+    print(f"load {os.getloadavg()[0]:.2f}")
+    print(f"{'measurement':<28}{'value':>10}{'baseline':>10}{'old/new':>9}")
     for key, value in results.items():
         if not key.startswith("baseline_"):
-            print(f"{key:<28}{value:>10}{old.get(key, ''):>10}")
+            ratio = f"{old[key] / value:.2f}" if key.startswith("slider") and key in old and value else ""
+            print(f"{key:<28}{value:>10}{old.get(key, ''):>10}{ratio:>9}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=2)

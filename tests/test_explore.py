@@ -3,9 +3,11 @@ import json
 from types import SimpleNamespace
 
 import numpy as np
+import plotly.graph_objects as go
 import pytest
 
 import beamavc_core as core
+from app import costs
 from beamavc_core.fidelity import fidelity_curves
 from beamavc_core.placement import placement_map
 from beamavc_core.ranking import rank_placements
@@ -35,7 +37,7 @@ def test_placement_map_matches_the_core_and_one_by_one_designs(lab):
         cl = core.closed_loop(snap.modes, core.Rayleigh(), sensor=r, actuator=q, F=d.F, T=d.T)
         assert m.feasible[r, q] and m.F[r, q] == pytest.approx(d.F, rel=1e-9)
         assert m.spectral_abscissa[r, q] == pytest.approx(cl.spectral_abscissa, rel=1e-7, abs=1e-9)
-    heat = lab.explore.map_chart.figure.data[0]
+    heat = go.Figure(lab.explore.map_chart.figure.to_dict()).data[0]
     assert heat.type == "heatmap" and len(heat.z) == 10 and lab.explore.map_chart.visible
     assert f"{int(ref.feasible.sum())} of 100 placements" in lab.explore.map_md.content
     # peak control force (tip release, 0.5 s) for N ≤ 30: the current cell against simulate()
@@ -84,7 +86,7 @@ def test_stability_region_pick_and_simulate(lab):
 def test_fidelity_plot_is_the_core_curves(lab):
     click(lab.explore.fidelity_button)
     drain(lab)
-    lines = [t for t in lab.explore.fidelity_chart.figure.data if t.x != (None,)]
+    lines = [t for t in go.Figure(lab.explore.fidelity_chart.figure.to_dict()).data if t.x != (None,)]
     n = np.array(lines[0].x)
     ref = fidelity_curves(core.Beam(), [int(x) for x in n], modes=3)
     np.testing.assert_allclose(lines[0].y, ref.ratio["paper"][:, 0])
@@ -122,12 +124,18 @@ def test_export_and_load_round_trip(lab):
 
 
 def test_placement_map_refuses_large_n_in_words(lab):
-    lab.panels.n.value = 80
+    """N = 200 is allowed, but its estimated time is above the heavy budget: refused in words."""
+    lab.panels.n.value = 200
     drain(lab)
     click(lab.explore.map_button)
     drain(lab)
     assert lab.explore.map is None
-    assert "N ≤ 60" in lab.panels.status.content and not lab.explore.job_progress.visible
+    status = lab.panels.status.content
+    assert f"would take about {costs.map_s(200, False):.0f} s" in status and "reduce N" in status
+    assert not lab.explore.job_progress.visible
+    lab.panels.n.value = 100  # was refused by a cap at N = 60; now the estimate decides (below 20 s)
+    drain(lab)
+    assert lab.explore._refusal("map", lab.snapshot) == "" == lab.explore._refusal("region", lab.snapshot)
 
 
 def test_ranking_is_withdrawn_when_n_changes(lab):
