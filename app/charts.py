@@ -429,7 +429,7 @@ def stability_region(reg, design: tuple[float, float] | None, pick: tuple[float,
 
 
 # -- design on the model, judge on the real beam --------------------------------
-def beam_map(smap, mode: int, current: tuple[int, str] | None = None) -> go.Figure:
+def beam_map(smap, mode: int, current: tuple[int, str] | None = None) -> Figure:
     """A core BeamStabilityMap: the worst decay on the real beam, −max Re s of its loop,
     over the design model's N (x) and joint stiffness (y); a ring where the design is stable
     on the model too; empty: no design. current: the framed (N, stiffness); mode: 0-based."""

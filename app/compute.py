@@ -157,8 +157,8 @@ def _at_design(res, plant):
     """A response on the plant's coordinates sampled at the design model's (the 3D view's N)."""
     if plant.stride == 1:
         return res
-    return dataclasses.replace(res, y_m=plant.at_design_coordinates(res.y_m),
-                               v_m_s=plant.at_design_coordinates(res.v_m_s))
+    v = None if res.v_m_s is None else plant.at_design_coordinates(res.v_m_s)  # the traces need no ẏ
+    return dataclasses.replace(res, y_m=plant.at_design_coordinates(res.y_m), v_m_s=v)
 
 
 def _motion(p: Params, modes, damping, off, F: float, T: float, judged: Judged | None = None) -> Motion:

@@ -49,7 +49,7 @@ def _aberth(z, a, b, res, F, T, sweeps: int = SWEEPS):
 
 def _checked(z, a, b, omega, sigma, res, F, T) -> bool:
     """The structured solver's checks on all 2N roots z of one loop."""
-    if not np.all(np.isfinite(z)) or secular.pair_conjugates(z) is None or not secular._distinct(z):
+    if not np.all(np.isfinite(z)) or secular.pair_conjugates(z) is None or not secular._distinct(z, z):
         return False
     with np.errstate(all="ignore"):
         _, g, _, _, _, _, _, size = secular._factor(z, np.broadcast_to(res, (z.size, res.size)), F, T, a, b)
