@@ -3,6 +3,7 @@ a direct delay scan and stepped exact responses; stale marking, Cancel, the map.
 import math
 
 import numpy as np
+import plotly.graph_objects as go
 import pytest
 import scipy.linalg as sla
 
@@ -187,7 +188,7 @@ def test_map_is_the_dense_verdict_and_cancel_stops_it(lab):
     assert not lab.robust.job_progress.visible and not lab.robust.cancel.visible
     click(lab.robust.map_button)
     assert lab.wait_idle(120)
-    smap, fig = lab.robust.smap, lab.robust.map_chart.figure
+    smap, fig = lab.robust.smap, go.Figure(lab.robust.map_chart.figure.to_dict())  # validates it
     assert lab.robust.map_chart.visible and fig.layout.xaxis.title.text == "N of the design model"
     assert "(1/s)" in fig.data[0].colorbar.title.text
     damping = core.Rayleigh()
