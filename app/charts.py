@@ -8,6 +8,8 @@ numbers are the paper's, 1-based (beamavc_core.numbering).
 from __future__ import annotations
 
 import math
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,6 +17,8 @@ import plotly.graph_objects as go
 
 from beamavc_core import defaults as D
 from beamavc_core.numbering import to_paper
+
+from . import viserfix
 
 FONT_PX = 15
 TICK_PX = 14
@@ -465,17 +469,37 @@ def add_decay_plot(gui):
     return add(gui, "decay")
 
 
-def show_loop(pole_handle, decay_handle, snap) -> None:
-    """Both loop charts from one laboratory snapshot (app.compute.Snapshot)."""
+_LOOP_KEPT = 8  # snapshots whose loop charts are remembered (laboratories showing one result share them)
+_loop_figures: OrderedDict = OrderedDict()  # Params -> (snapshot, pole map, decay chart)
+_loop_lock = threading.Lock()
+
+
+def loop_figures(snap) -> tuple[go.Figure, go.Figure]:
+    """The pole map and decay chart of one snapshot (app.compute.Snapshot), built once per snapshot."""
+    with _loop_lock:
+        hit = _loop_figures.get(snap.params)
+    if hit is not None and hit[0] is snap:
+        return hit[1], hit[2]
     cl, design = snap.loop, snap.design
     target = design.target if design is not None else None
     if cl is None:
         from beamavc_core.closed_loop import open_loop_poles
 
         p = open_loop_poles(snap.modes, snap.damping)
-        pole_handle.figure = pole_map(p, [], [], None)
-        decay_handle.figure = decay(-p.real, None, None)
-        return
-    pole_handle.figure = pole_map(cl.open_loop_mode_poles, cl.damped.mode_poles, cl.undamped.mode_poles, target)
-    decay_handle.figure = decay(cl.sigma_open, cl.sigma_closed, cl.sigma_closed_undamped,
-                                None if design is None else design.sigma_per_s)
+        figures = pole_map(p, [], [], None), decay(-p.real, None, None)
+    else:
+        figures = (pole_map(cl.open_loop_mode_poles, cl.damped.mode_poles, cl.undamped.mode_poles, target),
+                   decay(cl.sigma_open, cl.sigma_closed, cl.sigma_closed_undamped,
+                         None if design is None else design.sigma_per_s))
+    with _loop_lock:
+        _loop_figures[snap.params] = (snap, *figures)
+        while len(_loop_figures) > _LOOP_KEPT:
+            _loop_figures.popitem(last=False)
+    return figures
+
+
+def show_loop(pole_handle, decay_handle, snap) -> None:
+    """Both loop charts from one laboratory snapshot (app.compute.Snapshot)."""
+    pole, decay_chart = loop_figures(snap)
+    viserfix.set_figure(pole_handle, pole)
+    viserfix.set_figure(decay_handle, decay_chart)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import threading
+from collections import OrderedDict
 
 import numpy as np
 
@@ -12,6 +14,7 @@ import beamavc_core as core
 from .params import BEAM_FIELDS, Params, gui_words, problems
 
 TRACE_SAMPLES = 1001  # samples of the 1 s traces (the frame loop interpolates)
+MEMO_SIZE = 8  # recent results shared by every laboratory (a class opening the first screen computes it once)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,8 +122,52 @@ def _motion(p: Params, modes, damping, off, F: float, T: float) -> Motion:
                   peak_force_n=float(np.abs(force).max()))
 
 
+class _Memo:
+    """The last MEMO_SIZE results by their frozen Params; a request equal to one being computed
+    waits for it instead of computing it again. Errors are not kept (the next request retries)."""
+
+    def __init__(self, size: int):
+        self.size = size
+        self._lock = threading.Lock()
+        self._done: OrderedDict[Params, Snapshot] = OrderedDict()
+        self._running: dict[Params, threading.Event] = {}
+
+    def get(self, p: Params, fresh) -> Snapshot:
+        while True:
+            with self._lock:
+                snap = self._done.get(p)
+                if snap is not None:
+                    self._done.move_to_end(p)
+                    return snap
+                running = self._running.get(p)
+                if running is None:
+                    running = self._running[p] = threading.Event()
+                    break
+            running.wait()  # computed (then found above) or failed (then computed here)
+        try:
+            snap = fresh(p)
+            with self._lock:
+                self._done[p] = snap
+                while len(self._done) > self.size:
+                    self._done.popitem(last=False)
+            return snap
+        finally:
+            with self._lock:
+                del self._running[p]
+            running.set()
+
+
+_MEMO = _Memo(MEMO_SIZE)
+
+
 def compute(p: Params) -> Snapshot:
-    """Everything the panels and the scene show. Raises BeamAVCError, in the GUI's words, on bad input."""
+    """Everything the panels and the scene show (shared, immutable: equal Params give the same
+    Snapshot). Raises BeamAVCError, in the GUI's words, on bad input."""
+    return _MEMO.get(p, compute_fresh)
+
+
+def compute_fresh(p: Params) -> Snapshot:
+    """`compute` without the memo."""
     bad = problems(p)
     if bad:
         raise core.BeamAVCError(" ".join(bad))

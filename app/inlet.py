@@ -6,7 +6,9 @@ such as "gui_api" silently breaks the laboratory), casts values with the current
 (an exception on its event loop for "abc"), and buffers upload parts up to any declared size.
 An `Inlet` wraps one connection's `recv` (see `listen._Connection`) and returns only messages
 that are safe, at a bounded rate per browser: excess GUI updates, drags and camera moves are
-coalesced (the newest per control wins), so nothing is queued without bound.
+coalesced (the newest per control wins), so nothing is queued without bound. A browser sending
+far more than that (READS_PER_TURN per released message) is simply not read for a while: its
+socket fills and its sends wait, costing this server nothing.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from . import costs
 
 RATE_PER_S = 30.0  # GUI updates, drag updates and camera moves of one browser, each
 BURST = 30
+READS_PER_TURN = 32  # messages read (and coalesced) per released one while some wait: a flood is left unread
 HELD_MAX = 64  # coalesced messages waiting per browser (distinct controls); the oldest is dropped
 TEXT_MAX = 1000  # characters of a text value
 UPLOADS_OPEN_MAX = 4
@@ -97,6 +100,7 @@ class Inlet:
         self._buckets = {kind: Bucket(RATE_PER_S, BURST) for kind in ("gui", "drag", "camera")}
         self._held: dict[tuple, tuple[str, bytes]] = {}
         self._cameras = 0
+        self._reads_held = 0  # messages read since the last release while some were held
         self._uploads: dict[str, list] = {}  # transfer uuid -> [bytes declared, received, started, parts left]
         self.declared_bytes = 0
         self.dropped = 0
@@ -112,6 +116,10 @@ class Inlet:
                 return ready
             now = time.monotonic()
             waits = [self._buckets[k].wait_s() for k, _ in self._held.values()]
+            if waits and self._reads_held >= READS_PER_TURN:  # flooding: its socket waits, not this loop
+                await asyncio.sleep(max(0.0, min(waits)))
+                continue
+            self._reads_held = self._reads_held + 1 if waits else 0
             waits += [s[2] + costs.UPLOAD_TIMEOUT_S - now for s in self._uploads.values()]
             wait = max(0.0, min(waits)) if waits else None
             try:
@@ -126,6 +134,7 @@ class Inlet:
         for key, (kind, raw) in self._held.items():
             if self._buckets[kind].take():
                 del self._held[key]
+                self._reads_held = 0
                 return raw
         return None
 

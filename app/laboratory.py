@@ -14,7 +14,7 @@ import numpy as np
 
 import beamavc_core as core
 
-from . import captions, lesson, plots
+from . import captions, lesson, plots, viserfix
 from .compute import Snapshot, compute
 from .explore import Explore
 from .panels import SAVE, Panels
@@ -35,6 +35,7 @@ GIF_FRAMES = 30  # an animated GIF: this many browser renders ...
 GIF_WIDTH_PX = 640  # ... at most this wide after cropping ...
 GIF_CROP = (0.2, 0.12, 0.8, 0.8)  # ... to this part of the canvas (left, top, right, bottom): the two beams
 GIF_SECONDS = 6.0  # playing this long
+viserfix.install()
 
 
 class Laboratory:
@@ -52,10 +53,14 @@ class Laboratory:
         self._generation = 0  # counts requests: a result of an older one is not shown
         self._requested: Params | None = None
         self.closed = False
+        self._atomic = atomic
+        with atomic():  # the browser gets the whole first screen as one window (one wake of viser's loop)
+            self._build(gui, scene, send_file)
+
+    def _build(self, gui, scene, send_file) -> None:
         self.panels = Panels(gui, lesson.TITLES)
         self.explore = Explore(gui, self, send_file, self.panels.tabs["Explore"])
         self.scene = LabScene(scene, on_drag=self._on_drag)
-        self._atomic = atomic
         self._gui_lock = threading.RLock()  # input callbacks, presets and lesson steps, one at a time
         self.params = Params()  # the truth: the GUI's inputs only mirror it
         self.view = ViewParams()
@@ -65,6 +70,8 @@ class Laboratory:
         self.lesson_step: int | None = None
         self.t_s, self.playing, self._dirty = 0.0, False, True
         self._held: np.ndarray | None = None  # static shape while the beam is dragged [m]
+        self._drag: tuple | None = None  # the newest drag not yet drawn: (phase, element, position)
+        self._unit: tuple | None = None  # (model, element, deflection under 1 N there) of the last grab
         self._play_when: Params | None = None  # start playing once this is computed
         self._factor = 1.0  # the exaggeration last drawn
         self._display_text = ""
@@ -204,6 +211,8 @@ class Laboratory:
             if self._quiet:
                 return
             self.view = self.panels.read_view(self.view)
+            if self.view.tab in self.panels.tabs:
+                viserfix.before_showing(self.panels.gui, self.panels.tabs[self.view.tab])
             self.panels.show_tab(self.view.tab)
             snap = self.snapshot
             if snap is not None:
@@ -232,26 +241,42 @@ class Laboratory:
             lesson.apply_step(self, step)
 
     async def _on_drag(self, event) -> None:
-        """Bend the controlled beam by dragging one element; let go to release it.
+        """Record the newest drag of one element (viser's event loop does nothing more); the
+        frame loop bends the beam (`_bend`). An update never replaces a pending "end".
 
         async: viser awaits these in order, so "end" always comes after the last "update".
         """
-        snap, e = self.snapshot, event.instance_index
-        if snap is None or e is None or e >= snap.params.n or self.view.view != "Control":
+        e = event.instance_index
+        if e is None:
+            return
+        drag = (event.phase, int(e), tuple(float(x) for x in event.end_position))
+        with self._lock:
+            if not (drag[0] == "update" and self._drag is not None and self._drag[0] == "end"):
+                self._drag = drag
+
+    def _bend(self, snap: Snapshot) -> None:
+        """The newest recorded drag: hold the static shape of a point force there, or release it."""
+        with self._lock:
+            drag, self._drag = self._drag, None
+        if drag is None:
+            return
+        phase, e, position = drag
+        if e >= snap.params.n or self.view.view != "Control":
             return
         model, lay = snap.modes.model, control_layouts(snap.modes.model.beam.length_m)[0]
-        w = (np.dot(event.end_position, lay.lateral) - np.dot(lay.origin, lay.lateral)) / self._factor
+        w = (np.dot(position, lay.lateral) - np.dot(lay.origin, lay.lateral)) / self._factor
         w = float(np.clip(np.nan_to_num(w), -0.2 * model.beam.length_m, 0.2 * model.beam.length_m))
-        unit = core.tip_force_deflection(model, 1.0, element=int(e))
+        if self._unit is None or self._unit[0] is not model or self._unit[1] != e:  # once per grab
+            self._unit = (model, e, core.tip_force_deflection(model, 1.0, element=e))
+        unit = self._unit[2]
         force = round(w / unit[e], 6)
-        if event.phase != "end":
+        if phase != "end":
             self.playing, self._held, self._dirty = False, unit * (w / unit[e]), True
             self.panels.force_md.content = (f"Held by the pointer: {plots.fmt(force)} N at element "
-                                            f"{gui_number(int(e))} — let go to release.")
+                                            f"{gui_number(e)} — let go to release.")
             return
         self._held = None
-        self.apply(dataclasses.replace(snap.params, scenario="release", load_element=int(e), force_n=force),
-                   play=True)
+        self.apply(dataclasses.replace(snap.params, scenario="release", load_element=e, force_n=force), play=True)
 
     def request(self) -> None:
         """Record the newest Params; one pending recomputation reads it (older ones coalesce)."""
@@ -385,12 +410,18 @@ class Laboratory:
             self._play_when, self.t_s, self.playing = None, 0.0, True
 
     # -- frames -------------------------------------------------------------
+    @property
+    def moving(self) -> bool:
+        """Drawn every frame: the simulation plays, a mode swings or the beam is dragged."""
+        return self.playing or self.view.view == "Mode" or self._held is not None or self._drag is not None
+
     def tick(self, now: float) -> None:
         """One frame: advance the simulation clock and redraw what changed."""
         last, self._last_tick = self._last_tick, now
         snap, view = self.snapshot, self.view
         if snap is None or self.closed:
             return
+        self._bend(snap)
         if self.playing:
             self._advance(snap, (now - last) * view.speed)
         if not (self._dirty or self.playing or view.view == "Mode"):

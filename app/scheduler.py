@@ -3,7 +3,11 @@
 Each laboratory gets a `Queue`. A queue holds at most one *pending* job per key (a newer
 submission with the same key replaces it: coalescing) and runs at most one job per lane at a
 time. Workers serve the queue that was served least recently (round-robin in effect), so one
-busy laboratory cannot starve the others. Expensive jobs (maps, regions, long downloads) run
+busy laboratory cannot starve the others; and a laboratory that used more than its fair share
+of the workers lately for quick jobs (workers / laboratories active in the last ACTIVE_S, measured as worker
+seconds per second with a memory of TAU_S) waits while others are active, so a browser sending
+30 changes a second gets no more compute than a browser sending two (alone, it gets all).
+Expensive jobs (maps, regions, long downloads) run
 in the "heavy" lane, which may use only `heavy_workers` of the workers: the rest always stay
 free for the quick lane (slider recomputations of every browser).
 
@@ -16,6 +20,7 @@ per laboratory and cause on stderr (one line, never per frame) and handed to the
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
@@ -24,6 +29,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 QUICK, HEAVY = "quick", "heavy"
+TAU_S = 2.0  # memory of a laboratory's recent compute use
+ACTIVE_S = 2.0  # a laboratory served this recently (or waiting) counts as active for the fair share
 
 
 class Cancelled(Exception):
@@ -73,7 +80,8 @@ class Queue:
         self._sched, self.name, self._on_error = scheduler, name, on_error
         self._pending: dict[str, Job] = {}
         self._running: dict[str, Job] = {}  # by lane
-        self.served_at = 0.0
+        self.served_at = -math.inf
+        self._usage, self._usage_at = 0.0, 0.0  # worker seconds per second (decaying), as of _usage_at
         self.closed = False
         self._logged: set[str] = set()
         self.failures = 0
@@ -144,6 +152,14 @@ class Queue:
                 return job
         return None
 
+    def usage(self, now: float) -> float:
+        """Recent compute use: worker seconds per second, decaying with TAU_S."""
+        return self._usage * math.exp(-max(now - self._usage_at, 0.0) / TAU_S)
+
+    def spent(self, now: float, seconds: float) -> None:
+        """Count a job's wall time into the usage."""
+        self._usage, self._usage_at = self.usage(now) + seconds / TAU_S, now
+
     def note(self, what: str, exc: BaseException) -> None:
         """Log a failure on stderr, once per laboratory and cause (one line, no traceback)."""
         why = cause(exc)
@@ -172,7 +188,7 @@ class Scheduler:
         self._cond = threading.Condition()
         self._queues: set[Queue] = set()
         self._heavy_running = 0
-        self._heavy_workers = heavy_workers
+        self._heavy_workers, self._workers = heavy_workers, workers
         self.closed = False
         self._threads = [threading.Thread(target=self._worker, daemon=True, name=f"beamavc-compute-{i}")
                          for i in range(workers)]
@@ -185,27 +201,39 @@ class Scheduler:
             self._queues.add(q)
         return q
 
-    def _next(self) -> tuple[Queue, Job] | None:
-        """The least recently served queue with a runnable job (called with the lock held)."""
+    def _next(self, now: float) -> tuple[tuple[Queue, Job] | None, float | None]:
+        """The least recently served queue with a runnable job within its fair share, and else
+        how long until a queue over its share may run again (called with the lock held)."""
         heavy_free = self._heavy_running < self._heavy_workers
-        best = None
+        active = sum(1 for q in self._queues if q._pending or q._running or now - q.served_at < ACTIVE_S)
+        share = self._workers / max(active, 1)
+        best, wait = None, None
         for q in self._queues:
             job = q._ready(heavy_free)
-            if job is not None and (best is None or q.served_at < best[0].served_at):
+            if job is None:
+                continue
+            used = q.usage(now) if job.lane == QUICK else 0.0  # the heavy lane has its own limit
+            if active > 1 and used > share:
+                later = TAU_S * math.log(used / share)
+                wait = later if wait is None else min(wait, later)
+            elif best is None or q.served_at < best[0].served_at:
                 best = (q, job)
-        return best
+        return best, wait
 
     def _worker(self) -> None:
         while True:
             with self._cond:
-                while not self.closed and (pick := self._next()) is None:
-                    self._cond.wait()
+                while not self.closed:
+                    pick, wait = self._next(time.monotonic())
+                    if pick is not None:
+                        break
+                    self._cond.wait(wait)
                 if self.closed:
                     return
                 q, job = pick
                 del q._pending[job.key]
                 q._running[job.lane] = job
-                q.served_at = time.monotonic()
+                q.served_at = started = time.monotonic()
                 self._heavy_running += job.lane == HEAVY
             try:
                 job.check()
@@ -217,6 +245,9 @@ class Scheduler:
                     q._fail(job, exc)
             finally:
                 with self._cond:
+                    now = time.monotonic()
+                    if job.lane == QUICK:
+                        q.spent(now, now - started)
                     q._running.pop(job.lane, None)
                     self._heavy_running -= job.lane == HEAVY
                     self._cond.notify_all()

@@ -10,6 +10,7 @@ import time
 
 import viser
 
+from . import viserfix
 from .laboratory import Laboratory
 from .scheduler import Scheduler
 
@@ -17,6 +18,7 @@ FRAME_S = 1 / 30
 WORKERS = 2  # recomputations of different laboratories run side by side (LAPACK releases the GIL)
 HEAVY_WORKERS = 1  # expensive jobs (maps, regions, long downloads) never take the other worker
 BUILDING_MAX = 2  # laboratories built at once; further joins wait at the door (the GIL is shared)
+STILL_BUDGET_S = FRAME_S / 4  # per frame, for laboratories that are not moving (see _frame_loop)
 TRIM_S = 5.0  # at most this often, after a browser left: collect its laboratory, return the heap to the OS
 
 
@@ -108,17 +110,29 @@ class Labs:
         self._left = True
 
     def _frame_loop(self) -> None:
-        """Tick every laboratory on a fixed schedule (re-anchored if more than a frame late)."""
+        """Tick every laboratory on a fixed schedule (re-anchored if more than a frame late).
+
+        Moving laboratories (playing, or a mode shown) are drawn every frame; the others (a first
+        result, a changed view) in turn while the frame's STILL_BUDGET_S lasts, at least one per
+        frame: a class joining at once does not stop the animations.
+        """
         due = trimmed = time.monotonic()
+        turn = 0  # where the still laboratories' turn goes on next frame
         while not self._stop.is_set():
             now = time.monotonic()
             with self._lock:
                 labs = list(self.by_client.values())
-            for lab in labs:
-                try:
-                    lab.tick(now)
-                except Exception as exc:  # one laboratory's failure must not stop the others
-                    lab.jobs.note("a frame", exc)
+            still = [lab for lab in labs if not lab.moving]
+            with viserfix.one_wakeup():  # one wake of viser's event loop per frame, not one per laboratory
+                for lab in labs:
+                    if lab.moving:
+                        self._tick(lab, now)
+                turn %= max(len(still), 1)
+                for k, lab in enumerate(still[turn:] + still[:turn]):
+                    if k and time.monotonic() - now > STILL_BUDGET_S:
+                        break
+                    self._tick(lab, now)
+                    turn += 1
             if self._left and now - trimmed > TRIM_S:  # closed laboratories are reference cycles
                 self._left, trimmed = False, now
                 gc.collect()
@@ -129,6 +143,13 @@ class Labs:
             if late > FRAME_S:
                 due = time.monotonic()
             self._stop.wait(max(0.0, due - time.monotonic()))
+
+    @staticmethod
+    def _tick(lab: Laboratory, now: float) -> None:
+        try:
+            lab.tick(now)
+        except Exception as exc:  # one laboratory's failure must not stop the others
+            lab.jobs.note("a frame", exc)
 
     def close(self, timeout_s: float = 1.0) -> None:
         """Stop the frame loop and every laboratory; running jobs are cancelled, not awaited long."""

@@ -9,7 +9,8 @@
 
 Adversary: 10 watching browsers (N = 50, playing, a σ change every ~0.5 s whose recomputation
 latency is timed until their design readout shows it) beside one browser doing one row of
-issue 14's table; --compare runs the same against another source tree first (old vs new).
+issue 14's table, in a process of its own; --compare runs the same against another source tree
+first (old vs new). server_cores: the server's CPU during the measurement.
 
 Load: each client gets its own laboratory, sets N = 50, Duration = 5 s and playback speed 10^-2
 (one play lasts 500 s of wall time, longer than any measurement), presses Play, and counts the
@@ -376,6 +377,14 @@ async def adversary(kind: str, url: str, stop: asyncio.Event, seconds: float) ->
     return {"sent": sent, "attacker_alive": alive, "attacker_messages": status[:3]}
 
 
+async def attacker(kind: str, url: str, seconds: float) -> None:
+    """`--attacker`: the misbehaving browser in a process of its own (as a real one is, so its
+    busy loop never delays the watchers' clients); stops at EOF on stdin, prints its result."""
+    loop, stop = asyncio.get_running_loop(), asyncio.Event()
+    threading.Thread(target=lambda: (sys.stdin.read(), loop.call_soon_threadsafe(stop.set)), daemon=True).start()
+    print(json.dumps(await adversary(kind, url, stop, seconds), ensure_ascii=False), flush=True)
+
+
 async def adversary_case(server: Server, kind: str, seconds: float) -> dict:
     watchers = [await open_lab(server.url) for _ in range(WATCHERS)]
     await wait_computed(watchers, 50, 90)
@@ -385,14 +394,20 @@ async def adversary_case(server: Server, kind: str, seconds: float) -> dict:
     stop, lat = asyncio.Event(), [[] for _ in watchers]
     probes = [asyncio.create_task(latency_probe(c, stop, out)) for c, out in zip(watchers, lat)]
     f0, rss0, t0 = [c.stats.beam_frames for c in watchers], server.status()["rss_mb"], time.monotonic()
-    bad = asyncio.create_task(adversary(kind, server.url, stop, seconds))
+    cpu0 = server.cpu_s()
+    bad = await asyncio.create_subprocess_exec(
+        sys.executable, __file__, "--attacker", kind, "--url", server.url, "--seconds", str(seconds),
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE)
     await asyncio.sleep(seconds)
     dt = time.monotonic() - t0
     fps = [(c.stats.beam_frames - f) / dt for c, f in zip(watchers, f0)]
-    rss_peak = server.status()["rss_mb"]
+    rss_peak, cores = server.status()["rss_mb"], (server.cpu_s() - cpu0) / dt
     stop.set()
     await asyncio.gather(*probes)
-    extra = await bad
+    bad.stdin.close()
+    out, _ = await asyncio.wait_for(bad.communicate(), 180)
+    lines = out.decode().strip().splitlines()
+    extra = json.loads(lines[-1]) if lines else {"attacker_exit": bad.returncode}
     for c in watchers:
         await c.close()
     await asyncio.sleep(3.0)
@@ -402,6 +417,7 @@ async def adversary_case(server: Server, kind: str, seconds: float) -> dict:
             "fps_min": round(min(fps), 1), "fraction_of_30fps_min": round(min(fps) / TARGET_FPS, 3),
             "latency_median_s": round(statistics.median(done), 3) if done else None,
             "latency_max_s": round(max(done), 3) if done else None, "unanswered": len(flat) - len(done),
+            "server_cores": round(cores, 2),
             "rss_before_mb": rss0, "rss_peak_mb": rss_peak, "rss_after_mb": server.status()["rss_mb"], **extra}
 
 
@@ -545,7 +561,11 @@ def main() -> None:
     parser.add_argument("--profile-frame", action="store_true",
                         help="in-process server: CPU per delivered frame by thread and section (one K)")
     parser.add_argument("--json", help="also write the results to this file")
+    parser.add_argument("--attacker", help=argparse.SUPPRESS)  # one adversary's process (see adversary_case)
+    parser.add_argument("--url", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.attacker:
+        return asyncio.run(attacker(args.attacker, args.url, args.seconds))
     if args.profile_frame:
         return profile_frame(args)
     result = asyncio.run(asyncio.wait_for(run(args), args.timeout))
@@ -555,7 +575,7 @@ def main() -> None:
     if "adversary" in result:
         print()
         cols = ["server", "adversary", "fps_median", "fps_min", "latency_median_s", "latency_max_s", "unanswered",
-                "rss_before_mb", "rss_peak_mb", "rss_after_mb"]
+                "all_guis_s", "server_cores", "rss_before_mb", "rss_peak_mb", "rss_after_mb"]
         print(" | ".join(cols))
         for r in result["adversary"]:
             print(" | ".join(str(r.get(c)) for c in cols))

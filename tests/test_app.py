@@ -333,11 +333,13 @@ def test_drag_bends_the_beam_and_release_simulates_from_there(lab, frames):
     pos = tuple(lay.origin + lay.lateral * w_shown + lay.axis * 0.3)
     drag = lambda phase: asyncio.run(lab._on_drag(SimpleNamespace(phase=phase, instance_index=6, end_position=pos)))  # noqa: E731
     drag("update")
+    frames()  # the frame loop bends the beam (the drag callback only records it)
     K = snap.modes.model.K
     unit = np.linalg.solve(K, np.eye(10)[6])
     np.testing.assert_allclose(lab._held, unit * (w_shown / factor) / unit[6], rtol=1e-9)
     assert not lab.playing
     drag("end")
+    frames()
     settle(lab)
     p = lab.snapshot.params
     assert p.scenario == "release" and p.load_element == 6
@@ -492,7 +494,7 @@ def test_errors_use_the_gui_labels(lab):
     assert "Density ρ (kg/m³)" in lab.panels.status.content and "density_kg_m3" not in lab.panels.status.content
 
 
-def test_a_dragged_load_shows_its_force(lab):
+def test_a_dragged_load_shows_its_force(lab, frames):
     import asyncio
     from types import SimpleNamespace
 
@@ -504,6 +506,7 @@ def test_a_dragged_load_shows_its_force(lab):
     pos = tuple(lay.origin + lay.lateral * 0.05 + lay.axis * 0.3)
     for phase in ("update", "end"):
         asyncio.run(lab._on_drag(SimpleNamespace(phase=phase, instance_index=6, end_position=pos)))
+        frames()
         if phase == "update":
             assert "Held by the pointer" in lab.panels.force_md.content
     assert counts(lab)

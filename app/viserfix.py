@@ -1,0 +1,136 @@
+"""Two measured costs of building a laboratory in viser 1.1.1, paid once per process instead.
+
+- `AssignablePropsBase._prop_hints` is a `functools.cached_property`: `typing.get_type_hints`
+  runs once per handle *instance* (it compiles every annotation string), about half of the time
+  it takes to build a laboratory's ~120 controls. Here it is one lookup per props *class* (the
+  hints of a class never change; viser only reads the dict).
+- `GuiApi.add_plotly` sends plotly.min.js (3.5 MB, read from disk each time) with a browser's
+  first chart: zstd alone takes ~70 ms per browser on viser's event loop, so a class joining at
+  once stalls every animation. Here it is read once, and sent to a browser only when a container
+  holding charts is first shown (`send_plotly_js`): viser's client mounts no child of a hidden
+  folder, so a chart in a hidden tab needs no Plotly yet.
+
+- Every `atomic()` block a thread ends wakes viser's event loop through its self-pipe: a system
+  call that lets go of the GIL, and getting it back waits behind any busy thread (up to the 5 ms
+  switch interval each time). Inside `one_wakeup` (the frame loop: one block per laboratory)
+  the buffers are woken together by one call at the end.
+
+And `set_figure`: a Plotly figure shown in many browsers (the same shared result) is turned
+into JSON once, not once per browser.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import json
+import threading
+import typing
+from collections import OrderedDict
+from pathlib import Path
+
+from viser import _assignable_props_api as _props
+from viser import _gui_api, _messages
+from viser._gui_handles import GuiPlotlyHandle
+from viser.infra._async_message_buffer import AsyncMessageBuffer
+
+_hints = functools.cache(typing.get_type_hints)
+FIGURES_KEPT = 16  # serialized figures remembered (with their figure, so an id is never reused)
+_figures: OrderedDict[tuple, tuple[object, str]] = OrderedDict()
+_figures_lock = threading.Lock()
+_batch = threading.local()  # .buffers: the message buffers to wake at the end of one_wakeup
+_atomic_end = AsyncMessageBuffer.atomic_end
+
+
+def _prop_hints(self) -> dict:
+    return _hints(type(self._impl.props))
+
+
+@functools.cache
+def _plotly_js() -> str:
+    import plotly
+
+    return (Path(plotly.__file__).parent / "package_data" / "plotly.min.js").read_text(encoding="utf-8")
+
+
+def _deferred_plotly_js(add_plotly):
+    @functools.wraps(add_plotly)
+    def add(self, *args, **kwargs):
+        if not self._setup_plotly_js:  # viser would send plotly.min.js now: send_plotly_js does
+            self._setup_plotly_js, self._plotly_js_due = True, True
+        return add_plotly(self, *args, **kwargs)
+    add.installed = True
+    return add
+
+
+def has_chart(container) -> bool:
+    """A Plotly chart anywhere inside this GUI container."""
+    return any(isinstance(h, GuiPlotlyHandle) or has_chart(h) for h in getattr(container, "_children", {}).values())
+
+
+def before_showing(gui, container) -> None:
+    """Call before `container` of gui is shown: plotly.min.js goes first if it holds the first
+    chart this browser will see (once per GUI)."""
+    if getattr(gui, "_plotly_js_due", False) and has_chart(container):
+        gui._plotly_js_due = False
+        gui._websock_interface.queue_message(_messages.RunJavascriptMessage(source=_plotly_js()))
+
+
+def _batched_atomic_end(self) -> None:
+    """viser's atomic_end, the wake-up left to the enclosing one_wakeup (if this thread is in one)."""
+    buffers = getattr(_batch, "buffers", None)
+    if buffers is None:
+        return _atomic_end(self)
+    with self.buffer_lock:
+        self.atomic_counter -= 1
+        flush = self.atomic_counter == 0
+    if flush:
+        buffers.append(self)
+
+
+def _wake(buffers) -> None:
+    for buffer in buffers:
+        buffer.message_event.set()
+
+
+@contextlib.contextmanager
+def one_wakeup():
+    """Atomic blocks ended inside wake viser's event loop once, at the end (not nestable)."""
+    _batch.buffers = []
+    try:
+        yield
+    finally:
+        buffers, _batch.buffers = _batch.buffers, None
+        loops: dict = {}
+        for buffer in buffers:
+            loops.setdefault(buffer.event_loop, []).append(buffer)
+        for loop, woken in loops.items():
+            with contextlib.suppress(RuntimeError):  # the loop closed (server stopping): nothing to wake
+                loop.call_soon_threadsafe(_wake, woken)
+
+
+def install() -> None:
+    """Idempotent: per-class hints, plotly.min.js deferred, batched wake-ups."""
+    _props.AssignablePropsBase._prop_hints = property(_prop_hints)
+    AsyncMessageBuffer.atomic_end = _batched_atomic_end
+    if not getattr(_gui_api.GuiApi.add_plotly, "installed", False):
+        _gui_api.GuiApi.add_plotly = _deferred_plotly_js(_gui_api.GuiApi.add_plotly)
+
+
+def set_figure(handle, figure) -> None:
+    """`handle.figure = figure`, reusing the JSON viser made for this very figure object and
+    config (the figure is shared and never changed after it was built)."""
+    key = (id(figure), json.dumps(handle._config, sort_keys=True))
+    with _figures_lock:
+        hit = _figures.get(key)
+        if hit is not None:
+            _figures.move_to_end(key)
+    if hit is None or hit[0] is not figure:
+        handle.figure = figure
+        with _figures_lock:
+            _figures[key] = (figure, handle._plotly_json_str)
+            while len(_figures) > FIGURES_KEPT:
+                _figures.popitem(last=False)
+        return
+    handle._figure = figure  # what viser's setter does, with its JSON
+    handle._plotly_json_str = hit[1]
