@@ -35,7 +35,6 @@ GIF_FRAMES = 30  # an animated GIF: this many browser renders ...
 GIF_WIDTH_PX = 640  # ... at most this wide after cropping ...
 GIF_CROP = (0.2, 0.12, 0.8, 0.8)  # ... to this part of the canvas (left, top, right, bottom): the two beams
 GIF_SECONDS = 6.0  # playing this long
-viserfix.install()
 
 
 class Laboratory:

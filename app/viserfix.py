@@ -134,3 +134,6 @@ def set_figure(handle, figure) -> None:
         return
     handle._figure = figure  # what viser's setter does, with its JSON
     handle._plotly_json_str = hit[1]
+
+
+install()  # importing this module is enough: charts and laboratories import it before building anything

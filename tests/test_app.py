@@ -348,6 +348,39 @@ def test_drag_bends_the_beam_and_release_simulates_from_there(lab, frames):
     assert lab.playing and lab._held is None
 
 
+def test_drag_updates_only_record_and_the_frame_loop_bends_once_per_grab(lab, frames, monkeypatch):
+    """A flood of drag updates costs viser's event loop nothing: the frame loop bends the beam
+    from the newest one, solving K u = e_i once per grab; the shape is the newest position's."""
+    import asyncio
+    from types import SimpleNamespace
+
+    from app.scene import control_layouts
+
+    lab.panels.tab.value = "Simulate"
+    settle(lab)
+    frames()
+    solves, real = [], core.tip_force_deflection
+    monkeypatch.setattr(core, "tip_force_deflection", lambda *a, **k: solves.append(a) or real(*a, **k))
+    lay = control_layouts(lab.snapshot.modes.model.beam.length_m)[0]
+    factor = lab._factor
+
+    async def drags():
+        for k in range(1, 41):
+            pos = tuple(lay.origin + lay.lateral * (0.001 * k) + lay.axis * 0.3)
+            await lab._on_drag(SimpleNamespace(phase="update", instance_index=4, end_position=pos))
+    asyncio.run(drags())
+    frames()
+    unit = np.linalg.solve(lab.snapshot.modes.model.K, np.eye(10)[4])
+    np.testing.assert_allclose(lab._held, unit * (0.04 / factor) / unit[4], rtol=1e-9)  # the 40th, newest
+    assert len(solves) == 1
+    pos = tuple(lay.origin + lay.lateral * 0.02 + lay.axis * 0.3)
+    asyncio.run(lab._on_drag(SimpleNamespace(phase="end", instance_index=4, end_position=pos)))
+    frames()
+    settle(lab)
+    assert lab._held is None and lab.snapshot.params.load_element == 4
+    assert lab.snapshot.params.force_n == pytest.approx((0.02 / factor) / unit[4], rel=1e-5)
+
+
 # -- one source of state, tabs, lesson, honest states (issue 9) -------------------------------
 
 def counts(lab):

@@ -204,3 +204,46 @@ def test_explore_before_the_first_result_says_so(lab):
     for key in ("map", "region", "fidelity", "design", "modes", "sim"):
         assert not lab.explore.submit(key)
         assert "first result is still being computed" in lab.panels.status.content
+
+
+def test_a_laboratory_over_its_fair_share_waits_while_others_are_active(sched):
+    """A flooding laboratory (recent compute use above workers / active laboratories) is passed
+    over while another laboratory has work, gets a finite wait, and runs as soon as it is alone."""
+    blocks = [gate() for _ in range(2)]
+    busy = [sched.queue(f"busy{k}", lambda key, exc: None) for k in range(2)]
+    for q, (job, started, _) in zip(busy, blocks):  # both workers taken: nothing below runs yet
+        q.submit("recompute", job)
+        assert until(started.is_set)
+    flood, calm = sched.queue("flood", lambda key, exc: None), sched.queue("calm", lambda key, exc: None)
+    ran = []
+    with sched._cond:
+        flood.spent(time.monotonic(), 10.0)  # ten worker-seconds just now: far above 2 / 4 active
+        calm.served_at = flood.served_at = time.monotonic()  # calm was served after flood last time
+    flood.submit("recompute", lambda _: ran.append("flood"))
+    calm.submit("recompute", lambda _: ran.append("calm"))
+    with sched._cond:
+        pick, _ = sched._next(time.monotonic())
+        assert pick is not None and pick[0] is calm  # though served more recently than flood
+        del calm._pending["recompute"]
+        pick, wait = sched._next(time.monotonic())
+        assert pick is None and wait is not None and 0 < wait < float("inf")
+    for q in (*busy, calm):
+        q.close()
+    for _, _, release in blocks:
+        release.set()
+    assert flood.wait_idle(20) and ran == ["flood"]  # alone: its fair share is every worker
+
+
+def test_heavy_jobs_do_not_count_against_recomputations(sched):
+    """Hours of maps in the heavy lane (it has its own limit) never delay the same laboratory's sliders."""
+    q, other = sched.queue("mapper", lambda key, exc: None), sched.queue("other", lambda key, exc: None)
+    job, started, release = gate()
+    other.submit("recompute", job)  # another active laboratory
+    assert until(started.is_set)
+    done = threading.Event()
+    q.submit("map", lambda _: time.sleep(0.05), lane=HEAVY)
+    assert q.wait_idle(20)
+    assert q.usage(time.monotonic()) == 0.0
+    q.submit("recompute", lambda _: done.set())
+    assert until(done.is_set)
+    release.set()

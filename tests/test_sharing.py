@@ -1,0 +1,165 @@
+"""What laboratories share so a class joining at once costs little: one computed result per
+Params (app.compute's memo), loop charts and their JSON per result, viser's per-class type hints,
+plotly.min.js only when a chart is first shown, and one wake of viser's event loop per frame."""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import typing
+
+import numpy as np
+import pytest
+
+import beamavc_core as core
+from app import charts, viserfix
+from app.compute import _Memo, compute, compute_fresh
+from app.params import Params
+
+from .conftest import free_port
+from .polling import wait_until
+
+
+def test_equal_params_share_one_result_equal_to_a_fresh_one():
+    p = Params(n=12, sensor=11, actuator=11, sigma_per_s=6.0)
+    shared = compute(p)
+    assert compute(dataclasses.replace(p)) is shared  # an equal, separately built Params
+    fresh = compute_fresh(p)
+    np.testing.assert_array_equal(shared.motion.y_on, fresh.motion.y_on)
+    np.testing.assert_array_equal(shared.modes.f_hz, fresh.modes.f_hz)
+    ref = core.design_pd(core.modal_analysis(core.build_model(core.Beam(), 12)), sensor=11, actuator=11,
+                         mode=0, sigma_per_s=6.0)  # the independent reference
+    assert shared.design.F == pytest.approx(ref.F, rel=1e-9) and shared.design.T == pytest.approx(ref.T, rel=1e-9)
+
+
+def test_different_params_never_share():
+    p = Params(n=12, sensor=11, actuator=11, sigma_per_s=6.0)
+    q = dataclasses.replace(p, sigma_per_s=7.0)
+    a, b = compute(p), compute(q)
+    assert a is not b and a.params == p and b.params == q
+    assert a.design.target.real == pytest.approx(-6.0) and b.design.target.real == pytest.approx(-7.0)
+
+
+def test_requests_for_one_params_at_once_compute_it_once():
+    memo, calls, gate = _Memo(4), [], threading.Event()
+
+    def fresh(p):
+        calls.append(p)
+        assert gate.wait(20)
+        return object()
+    out = []
+    threads = [threading.Thread(target=lambda: out.append(memo.get("same", fresh))) for _ in range(8)]
+    for t in threads:
+        t.start()
+    wait_until(lambda: calls, what="the first computation")
+    gate.set()
+    for t in threads:
+        t.join(20)
+    assert len(calls) == 1 and len(out) == 8 and all(o is out[0] for o in out)
+
+
+def test_a_failed_computation_is_not_remembered_and_the_memo_is_bounded():
+    memo, calls = _Memo(2), []
+
+    def fresh(p):
+        calls.append(p)
+        if len(calls) == 1:
+            raise core.BeamAVCError("injected")
+        return [p]
+    with pytest.raises(core.BeamAVCError):
+        memo.get("a", fresh)
+    first = memo.get("a", fresh)  # computed again, then kept
+    assert memo.get("a", fresh) is first and calls == ["a", "a"]
+    memo.get("b", fresh)
+    memo.get("c", fresh)  # two kept: "a" (least recently used) is dropped
+    assert memo.get("a", fresh) is not first and calls == ["a", "a", "b", "c", "a"]
+
+
+def test_loop_charts_are_built_once_per_result():
+    snap = compute(Params(n=8, sensor=7, actuator=7, load_element=7))
+    pole, decay = charts.loop_figures(snap)
+    assert charts.loop_figures(snap) == (pole, decay) and charts.loop_figures(snap)[0] is pole
+    other = compute(Params(n=8, sensor=7, actuator=7, load_element=7, sigma_per_s=7.5))
+    assert charts.loop_figures(other)[0] is not pole
+
+
+@pytest.fixture(scope="module")
+def fresh_server():
+    """A viser server of this module only (its GUI has sent no chart yet)."""
+    import viser
+
+    srv = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        yield srv
+    finally:
+        srv.stop()
+
+
+def messages(server, kind: str) -> list:
+    buffer = server._websock_server.get_message_buffer()
+    with buffer.buffer_lock:
+        return [m for m in buffer.message_from_id.values() if type(m).__name__ == kind]
+
+
+def test_shared_figure_json_is_what_viser_makes(fresh_server):
+    gui = fresh_server.gui
+    fig = charts.loop_figures(compute(Params(n=6, sensor=5, actuator=5, load_element=5)))[0]
+    own, shared, again = (charts.add(gui, "pole-map") for _ in range(3))
+    own.figure = fig  # viser's own setter
+    viserfix.set_figure(shared, fig)
+    viserfix.set_figure(again, fig)  # from the remembered JSON
+    assert shared._plotly_json_str == own._plotly_json_str == again._plotly_json_str
+    assert again.figure is fig
+
+
+def test_type_hints_are_looked_up_once_per_props_class(fresh_server):
+    viserfix.install()
+    a, b = fresh_server.gui.add_markdown("a"), fresh_server.gui.add_markdown("b")
+    assert a._prop_hints is b._prop_hints
+    assert a._prop_hints == typing.get_type_hints(type(a._impl.props))
+    a.content = "changed"  # viser's setters still work through the hints
+    assert a.content == "changed" and a._impl.props._markdown == "changed"
+
+
+def test_plotly_js_is_sent_when_a_chart_is_first_shown(fresh_server):
+    from app.laboratory import Laboratory
+    from app.scheduler import Scheduler
+
+    scheduler = Scheduler(2, 1)
+    try:
+        before = len(messages(fresh_server, "RunJavascriptMessage"))
+        lab = Laboratory(fresh_server.gui, fresh_server.scene, fresh_server.atomic, scheduler)
+        assert lab.wait_idle(90)
+        assert lab.view.tab == "Beam" and not viserfix.has_chart(lab.panels.tabs["Beam"])
+        assert len(messages(fresh_server, "RunJavascriptMessage")) == before  # a chart-free first screen
+        lab.set_tab("Control")
+        sent = messages(fresh_server, "RunJavascriptMessage")[before:]
+        assert len(sent) == 1 and "Plotly" in sent[0].source[:5000]
+        lab.set_tab("Explore")
+        lab.set_tab("Control")
+        assert len(messages(fresh_server, "RunJavascriptMessage")) == before + 1  # once per browser
+        lab.close()
+    finally:
+        scheduler.close()
+
+
+def test_atomic_blocks_in_one_wakeup_wake_the_event_loop_once(fresh_server, monkeypatch):
+    viserfix.install()
+    buffer = fresh_server._websock_server.get_message_buffer()
+    real_loop, calls = buffer.event_loop, []
+
+    class Counting:
+        def call_soon_threadsafe(self, *args):
+            calls.append(args)
+            return real_loop.call_soon_threadsafe(*args)
+    monkeypatch.setattr(buffer, "event_loop", Counting())
+    handles = [fresh_server.gui.add_markdown("") for _ in range(5)]
+    calls.clear()
+    with viserfix.one_wakeup():
+        for k, handle in enumerate(handles):
+            with fresh_server.atomic():
+                handle.content = f"frame {k}"
+        assert calls == []  # nothing woken inside
+    assert len(calls) == 1
+    assert wait_until(lambda: buffer.message_event.is_set(), what="the woken buffer")
+    assert [h.content for h in handles] == [f"frame {k}" for k in range(5)]
