@@ -3,13 +3,13 @@
 Each laboratory gets a `Queue`. A queue holds at most one *pending* job per key (a newer
 submission with the same key replaces it: coalescing) and runs at most one job per lane at a
 time. Workers serve the queue that was served least recently (round-robin in effect), so one
-busy laboratory cannot starve the others; and a laboratory that used more than its fair share
-of the workers lately for quick jobs (workers / laboratories active in the last ACTIVE_S, measured as worker
-seconds per second with a memory of TAU_S) waits while others are active, so a browser sending
-30 changes a second gets no more compute than a browser sending two (alone, it gets all).
-Expensive jobs (maps, regions, long downloads) run
-in the "heavy" lane, which may use only `heavy_workers` of the workers: the rest always stay
-free for the quick lane (slider recomputations of every browser).
+busy laboratory cannot starve the others. A laboratory that used more than its fair share of
+the workers lately for quick jobs (workers / laboratories active in the last ACTIVE_S, in worker
+seconds per second with a memory of TAU_S) waits while others within their share are active:
+a browser sending 30 changes a second gets no more compute than one sending two (alone, or when
+every laboratory is over its share, it gets what is free). Expensive jobs (maps, regions, long
+downloads) run in the "heavy" lane, which may use only `heavy_workers` of the workers: the rest
+always stay free for the quick lane (slider recomputations of every browser).
 
 A job is `fn(job)`; a heavy job reports `job.progress(fraction)`, which raises `Cancelled`
 once the job was cancelled (Cancel button, browser gone, server stopping), so the core's
@@ -205,15 +205,16 @@ class Scheduler:
         """The least recently served queue with a runnable job within its fair share, and else
         how long until a queue over its share may run again (called with the lock held)."""
         heavy_free = self._heavy_running < self._heavy_workers
-        active = sum(1 for q in self._queues if q._pending or q._running or now - q.served_at < ACTIVE_S)
-        share = self._workers / max(active, 1)
+        active = [q for q in self._queues if q._pending or q._running or now - q.served_at < ACTIVE_S]
+        share = self._workers / max(len(active), 1)
+        modest = any(q.usage(now) <= share for q in active)  # else nobody is held back (no idle workers)
         best, wait = None, None
         for q in self._queues:
             job = q._ready(heavy_free)
             if job is None:
                 continue
             used = q.usage(now) if job.lane == QUICK else 0.0  # the heavy lane has its own limit
-            if active > 1 and used > share:
+            if modest and used > share:
                 later = TAU_S * math.log(used / share)
                 wait = later if wait is None else min(wait, later)
             elif best is None or q.served_at < best[0].served_at:

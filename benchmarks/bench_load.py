@@ -295,6 +295,10 @@ def design_uuid(c: ViserClient) -> str:
 
 async def latency_probe(c: ViserClient, stop: asyncio.Event, out: list, timeout_s: float = 30.0) -> None:
     """σ changes every ~0.5 s; the time until this browser's design readout shows the new σ."""
+    deadline = time.monotonic() + timeout_s
+    while not any(g.kind == "GuiMarkdownMessage" and "target pole" in str(g.props.get("_markdown", ""))
+                  for g in c.gui.values()) and time.monotonic() < deadline:
+        await asyncio.sleep(0.05)  # the design readout is shown with the first result
     uuid, k = design_uuid(c), 0
     while not stop.is_set():
         k += 1
