@@ -133,6 +133,10 @@ class _Memo:
         self._running: dict[Params, threading.Event] = {}
 
     def get(self, p: Params, fresh) -> Snapshot:
+        try:
+            hash(p)
+        except TypeError:  # not a well-formed Params: nothing to share
+            return fresh(p)
         while True:
             with self._lock:
                 snap = self._done.get(p)

@@ -411,8 +411,8 @@ class Laboratory:
     # -- frames -------------------------------------------------------------
     @property
     def moving(self) -> bool:
-        """Drawn every frame: the simulation plays, a mode swings or the beam is dragged."""
-        return self.playing or self.view.view == "Mode" or self._held is not None or self._drag is not None
+        """Ticked every frame: the simulation plays, a mode swings or a drag waits to be drawn."""
+        return self.playing or self.view.view == "Mode" or self._drag is not None
 
     def tick(self, now: float) -> None:
         """One frame: advance the simulation clock and redraw what changed."""

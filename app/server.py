@@ -112,7 +112,7 @@ class Labs:
     def _frame_loop(self) -> None:
         """Tick every laboratory on a fixed schedule (re-anchored if more than a frame late).
 
-        Moving laboratories (playing, or a mode shown) are drawn every frame; the others (a first
+        Moving laboratories (playing, a mode shown, a drag to draw) are ticked every frame; the others (a first
         result, a changed view) in turn while the frame's STILL_BUDGET_S lasts, at least one per
         frame: a class joining at once does not stop the animations.
         """
@@ -122,10 +122,11 @@ class Labs:
             now = time.monotonic()
             with self._lock:
                 labs = list(self.by_client.values())
-            still = [lab for lab in labs if not lab.moving]
+            moving = [lab.moving for lab in labs]
+            still = [lab for lab, m in zip(labs, moving) if not m]
             with viserfix.one_wakeup():  # one wake of viser's event loop per frame, not one per laboratory
-                for lab in labs:
-                    if lab.moving:
+                for lab, m in zip(labs, moving):
+                    if m:
                         self._tick(lab, now)
                 turn %= max(len(still), 1)
                 for k, lab in enumerate(still[turn:] + still[:turn]):
