@@ -16,7 +16,6 @@ from app import charts, viserfix
 from app.compute import _Memo, compute, compute_fresh
 from app.params import Params
 
-from .conftest import free_port
 from .polling import wait_until
 
 
@@ -83,26 +82,15 @@ def test_loop_charts_are_built_once_per_result():
     assert charts.loop_figures(other)[0] is not pole
 
 
-@pytest.fixture(scope="module")
-def fresh_server():
-    """A viser server of this module only (its GUI has sent no chart yet)."""
-    import viser
-
-    srv = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
-    try:
-        yield srv
-    finally:
-        srv.stop()
-
-
 def messages(server, kind: str) -> list:
+    """The messages of one kind waiting in the module's server's buffer (conftest: one server per module)."""
     buffer = server._websock_server.get_message_buffer()
     with buffer.buffer_lock:
         return [m for m in buffer.message_from_id.values() if type(m).__name__ == kind]
 
 
-def test_shared_figure_json_is_what_viser_makes(fresh_server):
-    gui = fresh_server.gui
+def test_shared_figure_json_is_what_viser_makes(server):
+    gui = server.gui
     fig = charts.loop_figures(compute(Params(n=6, sensor=5, actuator=5, load_element=5)))[0]
     own, shared, again = (charts.add(gui, "pole-map") for _ in range(3))
     own.figure = fig  # viser's own setter
@@ -112,40 +100,40 @@ def test_shared_figure_json_is_what_viser_makes(fresh_server):
     assert again.figure is fig
 
 
-def test_type_hints_are_looked_up_once_per_props_class(fresh_server):
+def test_type_hints_are_looked_up_once_per_props_class(server):
     viserfix.install()
-    a, b = fresh_server.gui.add_markdown("a"), fresh_server.gui.add_markdown("b")
+    a, b = server.gui.add_markdown("a"), server.gui.add_markdown("b")
     assert a._prop_hints is b._prop_hints
     assert a._prop_hints == typing.get_type_hints(type(a._impl.props))
     a.content = "changed"  # viser's setters still work through the hints
     assert a.content == "changed" and a._impl.props._markdown == "changed"
 
 
-def test_plotly_js_is_sent_when_a_chart_is_first_shown(fresh_server):
+def test_plotly_js_is_sent_when_a_chart_is_first_shown(server):
     from app.laboratory import Laboratory
     from app.scheduler import Scheduler
 
     scheduler = Scheduler(2, 1)
     try:
-        before = len(messages(fresh_server, "RunJavascriptMessage"))
-        lab = Laboratory(fresh_server.gui, fresh_server.scene, fresh_server.atomic, scheduler)
+        before = len(messages(server, "RunJavascriptMessage"))
+        lab = Laboratory(server.gui, server.scene, server.atomic, scheduler)
         assert lab.wait_idle(90)
         assert lab.view.tab == "Beam" and not viserfix.has_chart(lab.panels.tabs["Beam"])
-        assert len(messages(fresh_server, "RunJavascriptMessage")) == before  # a chart-free first screen
+        assert len(messages(server, "RunJavascriptMessage")) == before  # a chart-free first screen
         lab.set_tab("Control")
-        sent = messages(fresh_server, "RunJavascriptMessage")[before:]
+        sent = messages(server, "RunJavascriptMessage")[before:]
         assert len(sent) == 1 and "Plotly" in sent[0].source[:5000]
         lab.set_tab("Explore")
         lab.set_tab("Control")
-        assert len(messages(fresh_server, "RunJavascriptMessage")) == before + 1  # once per browser
+        assert len(messages(server, "RunJavascriptMessage")) == before + 1  # once per browser
         lab.close()
     finally:
         scheduler.close()
 
 
-def test_atomic_blocks_in_one_wakeup_wake_the_event_loop_once(fresh_server, monkeypatch):
+def test_atomic_blocks_in_one_wakeup_wake_the_event_loop_once(server, monkeypatch):
     viserfix.install()
-    buffer = fresh_server._websock_server.get_message_buffer()
+    buffer = server._websock_server.get_message_buffer()
     real_loop, calls = buffer.event_loop, []
 
     class Counting:
@@ -153,11 +141,11 @@ def test_atomic_blocks_in_one_wakeup_wake_the_event_loop_once(fresh_server, monk
             calls.append(args)
             return real_loop.call_soon_threadsafe(*args)
     monkeypatch.setattr(buffer, "event_loop", Counting())
-    handles = [fresh_server.gui.add_markdown("") for _ in range(5)]
+    handles = [server.gui.add_markdown("") for _ in range(5)]
     calls.clear()
     with viserfix.one_wakeup():
         for k, handle in enumerate(handles):
-            with fresh_server.atomic():
+            with server.atomic():
                 handle.content = f"frame {k}"
         assert calls == []  # nothing woken inside
     assert len(calls) == 1
