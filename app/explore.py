@@ -15,7 +15,7 @@ from beamavc_core.placement import placement_map
 from beamavc_core.ranking import RANK_DIGITS, rank_placements
 from beamavc_core.region import default_ranges, stability_region
 
-from . import charts, costs, plots
+from . import charts, costs, download, plots
 from .params import element_index, gui_number, number
 from .scheduler import Cancelled
 
@@ -132,14 +132,13 @@ class Explore:
             self.say(f"**Not done:** {refusal}")
             return False
         client = getattr(event, "client", None)
-        send = self._send_file if client is None else client.send_file_download
         heavy = key in HEAVY
         fn = getattr(self, {"map": "_compute_map", "region": "_compute_region", "fidelity": "_compute_fidelity",
                             "design": "_export_design", "modes": "_export_modes", "sim": "_export_sim",
                             "load": "_load", "draw-map": "_draw_map", "draw-region": "_draw_region",
                             "best": "_apply_best", "pick": "_apply_pick"}[key])
         job_key = f"download:{getattr(client, 'client_id', '-')}:{key}" if key in DOWNLOADS else f"explore:{key}"
-        return self.lab.run_job(job_key, lambda job: self._guard(job, key, fn, send), heavy=heavy,
+        return self.lab.run_job(job_key, lambda job: self._guard(job, key, fn, client), heavy=heavy,
                                 token=(key, snap.params) if heavy else None,
                                 on_progress=self._progress if heavy else None)
 
@@ -169,7 +168,7 @@ class Explore:
     def _progress(self, fraction: float) -> None:
         self.job_progress.value = 100.0 * fraction
 
-    def _guard(self, job, key: str, fn, send) -> None:
+    def _guard(self, job, key: str, fn, client) -> None:
         """Run one request: expected refusals become a message, Cancel says so, progress is shown."""
         heavy = key in HEAVY
         if heavy:
@@ -177,7 +176,7 @@ class Explore:
             self.job_progress.value, self.job_progress.visible, self.cancel.visible = 0.0, True, True
         try:
             if key in DOWNLOADS:
-                fn(job, send)
+                fn(job, client)
             elif heavy:
                 fn(job)
             else:
@@ -359,7 +358,7 @@ class Explore:
         self.fidelity_chart.visible = True
 
     # -- export / load ------------------------------------------------------
-    def _export_design(self, job, send) -> None:
+    def _export_design(self, job, client) -> None:
         snap = self.lab.snapshot
         if snap.design is None:
             raise core.BeamAVCError("there is no design to export (gains by hand or no feasible design)")
@@ -367,12 +366,13 @@ class Explore:
         scenario = core.Scenario(p.scenario, p.load_element, p.force_n,
                                  p.frequency_hz if p.scenario == "harmonic" else None)
         text = export.design_to_json(snap.modes, snap.damping, snap.design, scenario)
-        self._send(job, send, "beamavc-design.json", text)
+        self._send(job, client, "beamavc-design.json", lambda: (text,))
 
-    def _export_modes(self, job, send) -> None:
-        self._send(job, send, "beamavc-modes.csv", export.modal_csv(self.lab.snapshot.modes))
+    def _export_modes(self, job, client) -> None:
+        text = export.modal_csv(self.lab.snapshot.modes)
+        self._send(job, client, "beamavc-modes.csv", lambda: (text,))
 
-    def _export_sim(self, job, send) -> None:
+    def _export_sim(self, job, client) -> None:
         snap = self.lab.snapshot
         p = snap.params
         F, T = (snap.loop.F, snap.loop.T) if snap.loop is not None else (0.0, 0.0)
@@ -382,15 +382,19 @@ class Explore:
                             avc=snap.loop is not None, duration_s=p.duration_s, dt_s=p.newmark_dt_s,
                             method=p.method)
         job.check()  # the browser may have left while it was simulated
-        self._send(job, send, "beamavc-simulation.csv", export.simulation_csv(res))
+        self._send(job, client, "beamavc-simulation.csv", lambda: export.simulation_csv_pieces(res))
 
-    def _send(self, job, send, name: str, text: str) -> None:
-        """Encode and hand the file to the one browser that asked (unless it has gone meanwhile)."""
-        data = text.encode()
-        del text
-        job.check()
-        send(name, data)
-        self.io_md.content = f"Sent {name} ({len(data) / 1024:.1f} kB) to this browser."
+    def _send(self, job, client, name: str, make) -> None:
+        """Stream the file `make()` produces to the one browser that asked (`download.stream`);
+        with no browser behind the request (in-process use) it is handed whole to `send_file`."""
+        if client is None:
+            data = b"".join(download.parts(make()))
+            job.check()
+            self._send_file(name, data)
+            size = len(data)
+        else:
+            size = download.stream(client, name, make, job.check)
+        self.io_md.content = f"Sent {name} ({size / 1024:.1f} kB) to this browser."
 
     def _load(self) -> None:
         state = export.load_lab_state(self.upload.value.content)

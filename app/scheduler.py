@@ -220,6 +220,7 @@ class Scheduler:
                     q._running.pop(job.lane, None)
                     self._heavy_running -= job.lane == HEAVY
                     self._cond.notify_all()
+            del q, job, pick  # an idle worker must keep no closed laboratory alive
 
     def close(self, timeout_s: float = 1.0) -> None:
         """Cancel everything and stop the workers (waits at most timeout_s: they are daemons)."""

@@ -107,18 +107,22 @@ class Labs:
             lab.jobs.cancel(key=f"download:{client.client_id}")
         self._left = True
 
+    def _tick(self, now: float) -> None:
+        """One frame of every laboratory (a method: its locals must not keep a closed one alive)."""
+        with self._lock:
+            labs = list(self.by_client.values())
+        for lab in labs:
+            try:
+                lab.tick(now)
+            except Exception as exc:  # one laboratory's failure must not stop the others
+                lab.jobs.note("a frame", exc)
+
     def _frame_loop(self) -> None:
         """Tick every laboratory on a fixed schedule (re-anchored if more than a frame late)."""
         due = trimmed = time.monotonic()
         while not self._stop.is_set():
             now = time.monotonic()
-            with self._lock:
-                labs = list(self.by_client.values())
-            for lab in labs:
-                try:
-                    lab.tick(now)
-                except Exception as exc:  # one laboratory's failure must not stop the others
-                    lab.jobs.note("a frame", exc)
+            self._tick(now)
             if self._left and now - trimmed > TRIM_S:  # closed laboratories are reference cycles
                 self._left, trimmed = False, now
                 gc.collect()

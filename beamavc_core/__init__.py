@@ -10,7 +10,7 @@ from .beam import Beam
 from .closed_loop import ClosedLoop, closed_loop
 from .damping import Rayleigh
 from .design import PDDesign, design_pd
-from .export import design_to_json, lab_state, load_lab_state, modal_csv, simulation_csv
+from .export import design_to_json, lab_state, load_lab_state, modal_csv, simulation_csv, simulation_csv_pieces
 from .fidelity import FidelityCurves, fidelity_curves
 from .modal import ModalResult, euler_bernoulli_frequencies_hz, modal_analysis
 from .model import LumpedModel, build_model
@@ -32,5 +32,5 @@ __all__ = [
     "ClosedFormResponse",
     "SimulationResult", "closed_form_response", "simulate", "PlacementMap", "placement_map",
     "StabilityRegion", "default_ranges", "stability_region", "FidelityCurves", "fidelity_curves",
-    "design_to_json", "lab_state", "load_lab_state", "modal_csv", "simulation_csv",
+    "design_to_json", "lab_state", "load_lab_state", "modal_csv", "simulation_csv", "simulation_csv_pieces",
 ]

@@ -5,10 +5,9 @@ back into 0-based indices and validates everything, refusing anything malformed.
 """
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
 import json
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -31,14 +30,17 @@ MAX_TEXT = 1_000_000  # characters of a lab-state file
 BEAM_FIELDS = tuple(f.name for f in dataclasses.fields(Beam))
 
 
-def _csv(header: list[str], rows) -> str:
-    """CSV text: integers as such, floats as repr (they read back exactly)."""
-    out = io.StringIO()
-    w = csv.writer(out)
-    w.writerow(header)
-    for row in rows:
-        w.writerow([str(x) if isinstance(x, (int, np.integer)) else repr(float(x)) for x in row])
-    return out.getvalue()
+CSV_ROWS = 512  # rows per piece of a CSV made in pieces (`simulation_csv_pieces`)
+
+
+def _line(cells) -> str:
+    """One CSV record as Python's csv.writer writes it: commas, CRLF (numbers and names need no quotes)."""
+    return ",".join(cells) + "\r\n"
+
+
+def _number(x) -> str:
+    """Integers as such, floats as repr (they read back exactly)."""
+    return str(x) if isinstance(x, (int, np.integer)) else repr(float(x))
 
 
 def modal_csv(modes: ModalResult) -> str:
@@ -51,15 +53,29 @@ def modal_csv(modes: ModalResult) -> str:
     eb = euler_bernoulli_frequencies_hz(modes.model.beam, n)
     rows = ([to_paper(k), modes.f_hz[k], modes.omega_rad_s[k], eb[k], modes.node_counts[k], *modes.shapes[:, k]]
             for k in range(n))
-    return _csv(header, rows)
+    return "".join([_line(header), *(_line(map(_number, row)) for row in rows)])
+
+
+def simulation_csv_pieces(result: SimulationResult, rows: int | None = None) -> Iterator[str]:
+    """`simulation_csv(result)` in pieces, made as they are taken: the header, then `rows` rows
+    at a time (default CSV_ROWS; so a long file is never held whole). Joined, they are that text exactly."""
+    if not isinstance(result, SimulationResult):
+        raise v.ParameterTypeError(f"result must be a SimulationResult, got {type(result).__name__}")
+    rows = CSV_ROWS if rows is None else v.integer("rows", rows, 1, len(result.t_s))
+    return _simulation_pieces(result, rows)
+
+
+def _simulation_pieces(result: SimulationResult, rows: int) -> Iterator[str]:
+    yield _line(["t_s"] + [f"y{to_paper(i)}_m" for i in range(result.y_m.shape[1])] + ["control_force_newton"])
+    for start in range(0, len(result.t_s), rows):
+        part = slice(start, start + rows)
+        block = np.column_stack([result.t_s[part], result.y_m[part], result.control_force_n[part]])
+        yield "".join(_line(map(repr, row)) for row in block.tolist())
 
 
 def simulation_csv(result: SimulationResult) -> str:
     """t_s, y1_m … yN_m, control_force_newton: one row per time sample."""
-    if not isinstance(result, SimulationResult):
-        raise v.ParameterTypeError(f"result must be a SimulationResult, got {type(result).__name__}")
-    header = ["t_s"] + [f"y{to_paper(i)}_m" for i in range(result.y_m.shape[1])] + ["control_force_newton"]
-    return _csv(header, np.column_stack([result.t_s, result.y_m, result.control_force_n]))
+    return "".join(simulation_csv_pieces(result))
 
 
 def complex_pairs(z) -> list[list[float]]:

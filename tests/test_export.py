@@ -1,13 +1,14 @@
 """Export and load: CSV and lab-state JSON read back exactly; hostile files are refused."""
 import csv
+import io
 import json
 
 import numpy as np
 import pytest
 
-from beamavc_core import (Beam, ParameterError, Rayleigh, build_model, closed_loop, design_pd,
+from beamavc_core import (Beam, BeamAVCError, ParameterError, Rayleigh, build_model, closed_loop, design_pd,
                           design_to_json, lab_state, load_lab_state, modal_analysis, modal_csv,
-                          simulate, simulation_csv)
+                          simulate, simulation_csv, simulation_csv_pieces)
 from beamavc_core.cli import main
 from beamavc_core.scenario import Scenario
 
@@ -116,6 +117,38 @@ def test_simulation_csv_round_trip_and_cli_uses_it(paper5, damping, tmp_path, ca
                  "--duration", "0.05", "--dt", "1e-3", "--csv", str(path)]) == 0
     capsys.readouterr()
     assert path.read_bytes() == text.encode()  # the same bytes the CLI writes
+
+
+def written_by_csv_module(rows) -> str:
+    """The reference: Python's csv.writer with names and integers as str, floats as repr."""
+    out = io.StringIO()
+    w = csv.writer(out)
+    for row in rows:
+        w.writerow([str(x) if isinstance(x, (str, int, np.integer)) else repr(float(x)) for x in row])
+    return out.getvalue()
+
+
+def test_csv_files_are_the_csv_modules_text_and_pieces_join_to_it(paper5, damping):
+    res = simulate(paper5, damping, Scenario(), sensor=4, actuator=0, F=66.8, T=20.7, duration_s=0.05, dt_s=1e-3)
+    header = ["t_s", "y1_m", "y2_m", "y3_m", "y4_m", "y5_m", "control_force_newton"]
+    want = written_by_csv_module([header, *np.column_stack([res.t_s, res.y_m, res.control_force_n])])
+    assert simulation_csv(res) == want  # byte for byte
+    samples = len(res.t_s)
+    for rows in (1, 7, samples - 1, samples):
+        pieces = list(simulation_csv_pieces(res, rows))
+        assert "".join(pieces) == want
+        assert len(pieces) == 1 + -(-samples // rows) and pieces[0] == want.split("\r\n")[0] + "\r\n"
+        assert all(p.endswith("\r\n") and p.count("\r\n") <= rows for p in pieces)  # whole rows only
+    for bad in (0, samples + 1, 2.0):
+        with pytest.raises(BeamAVCError, match="rows"):
+            simulation_csv_pieces(res, bad)
+    from beamavc_core import euler_bernoulli_frequencies_hz
+    eb = euler_bernoulli_frequencies_hz(paper5.model.beam, 5)
+    modal_rows = [["mode", "f_hz", "omega_rad_s", "euler_bernoulli_hz", "nodes"]
+                  + [f"v{i}_per_sqrt_kg" for i in range(1, 6)]]
+    modal_rows += [[k + 1, paper5.f_hz[k], paper5.omega_rad_s[k], eb[k], paper5.node_counts[k], *paper5.shapes[:, k]]
+                   for k in range(5)]
+    assert modal_csv(paper5) == written_by_csv_module(modal_rows)
 
 
 def test_cli_export_and_load(tmp_path, capsys):

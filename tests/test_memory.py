@@ -1,0 +1,132 @@
+"""Memory after browsers leave (issue 13): a closed laboratory is freed, not kept by a worker or
+the frame loop; downloads are streamed part by part and stop when their browser leaves.
+
+A real viser server runs in this process (weakrefs and gc can see its laboratories); the
+browsers are tests/viser_client.py speaking viser's protocol."""
+
+from __future__ import annotations
+
+import csv
+import gc
+import weakref
+
+import numpy as np
+import pytest
+from viser import _messages
+from viser.infra._infra import WebsockClientConnection
+
+import beamavc_core as core
+from app import download
+from app.server import Labs
+from tests.test_hostile import first_drawn, run, until
+from tests.viser_client import LAST, ViserClient
+
+SIM = "Download simulation (CSV)"
+
+
+@pytest.fixture(scope="module")
+def labs(server):
+    labs = Labs(server, shared=False)
+    yield labs
+    labs.close()
+
+
+def url(server) -> str:
+    return f"ws://127.0.0.1:{server.get_port()}"
+
+
+async def open_client(server) -> ViserClient:
+    c = ViserClient(url(server), keep=True)
+    await c.connect(timeout_s=30)
+    await c.wait_for_gui(LAST, timeout_s=60)
+    await c.wait_for_gui(SIM, timeout_s=60)  # the Explore folder is built last
+    assert await until(lambda: first_drawn(c), 60), "the first result was never drawn"
+    return c
+
+
+async def only_lab(labs):
+    """The one laboratory on the server (registered once it is built)."""
+    assert await until(lambda: len(labs.by_client) == 1, 60)
+    return next(iter(labs.by_client.values()))
+
+
+def alive(refs) -> list:
+    gc.collect()  # closed laboratories are reference cycles
+    return [r() for r in refs if r() is not None]
+
+
+def test_closed_laboratories_are_freed(server, labs):
+    refs = []
+
+    async def body(clients):
+        cs = [await open_client(server) for _ in range(4)]
+        assert await until(lambda: len(labs.by_client) == 4, 60)
+        refs.extend(weakref.ref(lab) for lab in labs.by_client.values())
+        await cs[0].click("Show convergence with N")  # a job each worker ran last keeps nothing
+        await cs[1].click("Download modes (CSV)")
+        assert await until(lambda: cs[1].stats.by_type.get("FileTransferStartDownload") == 1, 60)
+        for c in cs:
+            await c.close()
+        assert await until(lambda: not labs.by_client and not alive(refs), 60), \
+            f"{len(alive(refs))} closed laboratories are still referenced"
+
+    run(body, 240)
+    assert len(refs) == 4
+
+
+def received(c: ViserClient) -> tuple[dict, list[dict]]:
+    start = next(m for m in c.kept if m["type"] == "FileTransferStartDownload")
+    parts = [m for m in c.kept if m["type"] == "FileTransferPart" and m["transfer_uuid"] == start["transfer_uuid"]]
+    return start, parts
+
+
+def test_a_streamed_download_is_the_whole_file_in_parts(server, labs):
+    async def body(clients):
+        c = await open_client(server)
+        lab = await only_lab(labs)
+        await c.click(SIM)
+        done = lambda: c.stats.by_type.get("FileTransferPart", 0) and (  # noqa: E731
+            sum(len(m["content"]) for m in received(c)[1]) == received(c)[0]["size_bytes"])
+        assert await until(done, 120), f"the file did not arrive whole: {lab.explore.io_md.content!r}"
+        start, parts = received(c)
+        data = b"".join(m["content"] for m in parts)
+        assert start["filename"] == "beamavc-simulation.csv" and start["mime_type"] == "text/csv"
+        assert [m["part_index"] for m in parts] == list(range(start["part_count"])) and len(parts) > 2
+        assert all(len(m["content"]) == download.PART_BYTES for m in parts[:-1])
+        p, snap = lab.params, lab.snapshot
+        assert p.scenario == "release" and snap.loop is not None  # the first screen: a release, AVC on
+        res = core.simulate(snap.modes, snap.damping, core.Scenario("release", p.load_element, p.force_n),
+                            sensor=p.sensor, actuator=p.actuator, F=snap.loop.F, T=snap.loop.T,
+                            duration_s=p.duration_s, dt_s=p.newmark_dt_s, method=p.method)
+        assert data == core.simulation_csv(res).encode()  # byte for byte
+        rows = list(csv.reader(data.decode().splitlines()))
+        np.testing.assert_array_equal(np.array(rows[1:], dtype=float)[:, 0], res.t_s)
+        await c.close()
+        assert await until(lambda: not labs.by_client, 60)
+
+    run(body, 240)
+
+
+def test_a_browser_that_leaves_mid_download_stops_its_stream(server, labs, monkeypatch):
+    queued = []
+    original = WebsockClientConnection.queue_message
+
+    def spy(self, message):  # counts the parts the server queued for any browser
+        if isinstance(message, _messages.FileTransferPart):
+            queued.append(message.part_index)
+        original(self, message)
+
+    monkeypatch.setattr(WebsockClientConnection, "queue_message", spy)
+
+    async def body(clients):
+        c = await open_client(server)
+        ref = weakref.ref(await only_lab(labs))
+        await c.click(SIM)
+        assert await until(lambda: c.stats.by_type.get("FileTransferPart", 0) >= 1, 120, step_s=0.005)
+        c.ws.transport.abort()  # the browser is gone, abruptly
+        part_count = received(c)[0]["part_count"]
+        await c.close()
+        assert await until(lambda: not labs.by_client and not alive([ref]), 60), "the download kept its laboratory"
+        assert 1 <= len(queued) < part_count, f"{len(queued)} of {part_count} parts were queued"
+
+    run(body, 240)
