@@ -55,7 +55,9 @@ def main(argv: list[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
 
-    from .server import Labs
+    from .server import Labs, tune_malloc
+
+    tune_malloc()  # before viser's threads start
 
     # A browser that leaves while its laboratory is still being built makes viser warn once per
     # message it can no longer deliver; that is expected, not an error.

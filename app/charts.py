@@ -7,11 +7,15 @@ numbers are the paper's, 1-based (beamavc_core.numbering).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
+import plotly
 import plotly.graph_objects as go
+from viser import _messages
 
 from beamavc_core import defaults as D
 from beamavc_core.numbering import to_paper
@@ -451,8 +455,17 @@ def empty(title: str, message: str) -> go.Figure:
 ASPECT = {"pole-map": 1.05, "decay": 0.95, "placement-map": 1.15, "stability-region": 1.2, "fidelity": 1.2}
 
 
+@functools.cache
+def _plotly_js() -> str:
+    """plotly.min.js (4.8 MB), read once per server."""
+    return (Path(plotly.__file__).parent / "package_data" / "plotly.min.js").read_text(encoding="utf-8")
+
+
 def add(gui, name: str, figure: go.Figure | None = None, *, visible: bool = True):
     """A Plotly chart in the panel; viser's aspect is height / width; the modebar saves name.png."""
+    if not gui._setup_plotly_js:  # what viser's add_plotly sends first, but one copy for every browser
+        gui._websock_interface.queue_message(_messages.RunJavascriptMessage(source=_plotly_js()))  # (viser reads
+        gui._setup_plotly_js = True  # a new one per browser: 300 joins held 1.4 GB of it)
     figure = empty("", "computing…") if figure is None else figure
     return gui.add_plotly(figure, config=config(name), aspect=ASPECT.get(name, 1.0), visible=visible)
 

@@ -20,15 +20,30 @@ BUILDING_MAX = 2  # laboratories built at once; further joins wait at the door (
 TRIM_S = 5.0  # at most this often, after a browser left: collect its laboratory, return the heap to the OS
 
 
-def _malloc_trim():
-    """glibc's malloc_trim(0), or None elsewhere: without it RSS stays at its peak for good."""
+M_MMAP_THRESHOLD, M_ARENA_MAX = -3, -8  # glibc's mallopt parameters (malloc.h)
+ARENA_MAX = 2  # glibc heaps for all threads (its default, 8 per core, let viser's 32 callback threads fragment 16)
+MMAP_THRESHOLD_BYTES = 256 * 1024  # larger blocks are mapped, and unmapped when freed. Fixed: glibc's own
+# threshold rises to the largest block freed, after which every browser's 5 MB plotly.js message and its
+# serialized frames came from the heaps and stayed there (300 joins: RSS 2 GB, 330 MB after they left)
+
+
+def _libc():
     try:
-        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
-    except (OSError, AttributeError):
+        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+    except OSError:
         return None
 
 
-_TRIM = _malloc_trim()
+_LIBC = _libc()
+_TRIM = getattr(_LIBC, "malloc_trim", None)  # glibc's: without it RSS stays at its peak for good
+
+
+def tune_malloc() -> bool:
+    """Set ARENA_MAX and MMAP_THRESHOLD_BYTES (glibc; call before any thread starts); False elsewhere."""
+    mallopt = getattr(_LIBC, "mallopt", None)
+    if mallopt is None:
+        return False
+    return bool(mallopt(M_ARENA_MAX, ARENA_MAX)) and bool(mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES))
 
 
 class Labs:

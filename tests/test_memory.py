@@ -10,7 +10,10 @@ import csv
 import gc
 import weakref
 
+from pathlib import Path
+
 import numpy as np
+import plotly
 import pytest
 from viser import _messages
 from viser.infra._infra import WebsockClientConnection
@@ -22,6 +25,7 @@ from tests.test_hostile import first_drawn, run, until
 from tests.viser_client import LAST, ViserClient
 
 SIM = "Download simulation (CSV)"
+PLOTLY_JS = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"  # what viser itself would send
 
 
 @pytest.fixture(scope="module")
@@ -107,16 +111,39 @@ def test_a_streamed_download_is_the_whole_file_in_parts(server, labs):
     run(body, 240)
 
 
-def test_a_browser_that_leaves_mid_download_stops_its_stream(server, labs, monkeypatch):
+def spy_on_queued(monkeypatch, kind) -> list:
+    """Every message of this kind the server queues for any browser, in order."""
     queued = []
     original = WebsockClientConnection.queue_message
 
-    def spy(self, message):  # counts the parts the server queued for any browser
-        if isinstance(message, _messages.FileTransferPart):
-            queued.append(message.part_index)
+    def spy(self, message):
+        if isinstance(message, kind):
+            queued.append(message)
         original(self, message)
 
     monkeypatch.setattr(WebsockClientConnection, "queue_message", spy)
+    return queued
+
+
+def test_every_browser_gets_plotly_js_from_one_shared_copy(server, labs, monkeypatch):
+    sent = spy_on_queued(monkeypatch, _messages.RunJavascriptMessage)
+
+    async def body(clients):
+        cs = [await open_client(server) for _ in range(2)]
+        for c in cs:
+            kinds = [m["type"] for m in c.kept]
+            scripts = [m for m in c.kept if m["type"] == "RunJavascriptMessage"]
+            assert len(scripts) == 1 and kinds.index("RunJavascriptMessage") < kinds.index("GuiPlotlyMessage")
+            assert scripts[0]["source"] == PLOTLY_JS.read_text(encoding="utf-8")
+            await c.close()
+        assert await until(lambda: not labs.by_client, 60)
+
+    run(body, 240)
+    assert len(sent) == 2 and sent[0].source is sent[1].source  # one string in memory, not one per browser
+
+
+def test_a_browser_that_leaves_mid_download_stops_its_stream(server, labs, monkeypatch):
+    queued = spy_on_queued(monkeypatch, _messages.FileTransferPart)
 
     async def body(clients):
         c = await open_client(server)
