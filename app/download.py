@@ -1,7 +1,8 @@
 """Files to one browser, streamed: sized exactly first, then sent part by part as they are made.
 
-viser's `send_file_download` takes the file whole and queues every part at once (a 16 MB CSV
-was held several times over: text, bytes, parts, the serialized window). Its browser side
+viser's `send_file_download` takes the file whole and queues every part at once (the 22 MB CSV
+of N = 50 over 2 s raised the server's RSS by 67 MB: text, bytes, parts, the serialized window;
+streamed, by 39 MB, most of it the simulation itself: benchmarks/bench_download.py). Its browser side
 finishes a download when the bytes received equal the start message's `size_bytes`, so the
 size must be exact before the first part: `stream` makes the file twice from `make` (a first
 pass that only counts bytes and parts, then the pass that sends) and never holds more than
