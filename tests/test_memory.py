@@ -6,8 +6,11 @@ browsers are tests/viser_client.py speaking viser's protocol."""
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import csv
 import gc
+import socket
 import weakref
 
 from pathlib import Path
@@ -22,7 +25,7 @@ import beamavc_core as core
 from app import download
 from app.server import Labs
 from tests.test_hostile import first_drawn, run, until
-from tests.viser_client import LAST, ViserClient
+from tests.viser_client import DURATION, LAST, N_LABEL, ViserClient
 
 SIM = "Download simulation (CSV)"
 PLOTLY_JS = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"  # what viser itself would send
@@ -157,3 +160,29 @@ def test_a_browser_that_leaves_mid_download_stops_its_stream(server, labs, monke
         assert 1 <= len(queued) < part_count, f"{len(queued)} of {part_count} parts were queued"
 
     run(body, 240)
+
+
+def test_a_browser_that_stops_reading_has_its_download_stopped(server, labs, monkeypatch):
+    monkeypatch.setattr(download, "STALL_S", 2.0)
+
+    async def body(clients):
+        c = await open_client(server)
+        c.ws.transport.get_extra_info("socket").setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 65536)
+        lab = await only_lab(labs)
+        await c.set(DURATION, 2.0)
+        await c.set(N_LABEL, 50)  # a 22 MB file: more than the socket buffers between us hold
+        assert await until(lambda: lab.snapshot.params.n == 50 and lab.snapshot.params.duration_s == 2.0, 120)
+        await c.click(SIM)
+        assert await until(lambda: c.stats.by_type.get("FileTransferStartDownload"), 120, step_s=0.005)
+        c._task.cancel()  # nothing reads any more: the socket fills up
+        with contextlib.suppress(asyncio.CancelledError):
+            await c._task
+        c._task = None
+        c.ws.transport.pause_reading()
+        assert await until(lambda: "took no part" in lab.explore.io_md.content, 120), lab.explore.io_md.content
+        assert await until(lambda: not lab.jobs.busy("heavy"), 60)  # the worker is free again
+        c.ws.transport.abort()
+        await c.close()
+        assert await until(lambda: not labs.by_client, 60)
+
+    run(body, 300)
