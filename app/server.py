@@ -22,15 +22,30 @@ STILL_BUDGET_S = FRAME_S / 4  # per frame, for laboratories that are not moving 
 TRIM_S = 5.0  # at most this often, after a browser left: collect its laboratory, return the heap to the OS
 
 
-def _malloc_trim():
-    """glibc's malloc_trim(0), or None elsewhere: without it RSS stays at its peak for good."""
+M_MMAP_THRESHOLD, M_ARENA_MAX = -3, -8  # glibc's mallopt parameters (malloc.h)
+ARENA_MAX = 2  # glibc heaps for all threads (its default, 8 per core, let viser's 32 callback threads fragment 16)
+MMAP_THRESHOLD_BYTES = 256 * 1024  # larger blocks are mapped, and unmapped when freed. Fixed: glibc's own
+# threshold rises to the largest block freed, after which every browser's 5 MB plotly.js message and its
+# serialized frames came from the heaps and stayed there (300 joins: RSS 2 GB, 330 MB after they left)
+
+
+def _libc():
     try:
-        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
-    except (OSError, AttributeError):
+        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+    except OSError:
         return None
 
 
-_TRIM = _malloc_trim()
+_LIBC = _libc()
+_TRIM = getattr(_LIBC, "malloc_trim", None)  # glibc's: without it RSS stays at its peak for good
+
+
+def tune_malloc() -> bool:
+    """Set ARENA_MAX and MMAP_THRESHOLD_BYTES (glibc; call before any thread starts); False elsewhere."""
+    mallopt = getattr(_LIBC, "mallopt", None)
+    if mallopt is None:
+        return False
+    return bool(mallopt(M_ARENA_MAX, ARENA_MAX)) and bool(mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES))
 
 
 class Labs:
@@ -120,20 +135,7 @@ class Labs:
         turn = 0  # where the still laboratories' turn goes on next frame
         while not self._stop.is_set():
             now = time.monotonic()
-            with self._lock:
-                labs = list(self.by_client.values())
-            moving = [lab.moving for lab in labs]
-            still = [lab for lab, m in zip(labs, moving) if not m]
-            with viserfix.one_wakeup():  # one wake of viser's event loop per frame, not one per laboratory
-                for lab, m in zip(labs, moving):
-                    if m:
-                        self._tick(lab, now)
-                turn %= max(len(still), 1)
-                for k, lab in enumerate(still[turn:] + still[:turn]):
-                    if k and time.monotonic() - now > STILL_BUDGET_S:
-                        break
-                    self._tick(lab, now)
-                    turn += 1
+            turn = self._frame(now, turn)
             if self._left and now - trimmed > TRIM_S:  # closed laboratories are reference cycles
                 self._left, trimmed = False, now
                 gc.collect()
@@ -144,6 +146,24 @@ class Labs:
             if late > FRAME_S:
                 due = time.monotonic()
             self._stop.wait(max(0.0, due - time.monotonic()))
+
+    def _frame(self, now: float, turn: int) -> int:
+        """One frame (a method: its locals must not keep a closed laboratory alive); the next turn."""
+        with self._lock:
+            labs = list(self.by_client.values())
+        moving = [lab.moving for lab in labs]
+        still = [lab for lab, m in zip(labs, moving) if not m]
+        with viserfix.one_wakeup():  # one wake of viser's event loop per frame, not one per laboratory
+            for lab, m in zip(labs, moving):
+                if m:
+                    self._tick(lab, now)
+            turn %= max(len(still), 1)
+            for k, lab in enumerate(still[turn:] + still[:turn]):
+                if k and time.monotonic() - now > STILL_BUDGET_S:
+                    break
+                self._tick(lab, now)
+                turn += 1
+        return turn
 
     @staticmethod
     def _tick(lab: Laboratory, now: float) -> None:

@@ -1,0 +1,189 @@
+"""Memory after browsers leave (issue 13): a closed laboratory is freed, not kept by a worker or
+the frame loop; downloads are streamed part by part and stop when their browser leaves.
+
+A real viser server runs in this process (weakrefs and gc can see its laboratories); the
+browsers are tests/viser_client.py speaking viser's protocol."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import csv
+import gc
+import socket
+import weakref
+
+from pathlib import Path
+
+import numpy as np
+import plotly
+import pytest
+from viser import _messages
+from viser.infra._infra import WebsockClientConnection
+
+import beamavc_core as core
+from app import download
+from app.server import Labs
+from tests.test_hostile import first_drawn, run, until
+from tests.viser_client import DURATION, LAST, N_LABEL, ViserClient
+
+SIM = "Download simulation (CSV)"
+PLOTLY_JS = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"  # what viser itself would send
+
+
+@pytest.fixture(scope="module")
+def labs(server):
+    labs = Labs(server, shared=False)
+    yield labs
+    labs.close()
+
+
+def url(server) -> str:
+    return f"ws://127.0.0.1:{server.get_port()}"
+
+
+async def open_client(server) -> ViserClient:
+    c = ViserClient(url(server), keep=True)
+    await c.connect(timeout_s=30)
+    await c.wait_for_gui(LAST, timeout_s=60)
+    await c.wait_for_gui(SIM, timeout_s=60)  # the Explore folder is built last
+    assert await until(lambda: first_drawn(c), 60), "the first result was never drawn"
+    return c
+
+
+async def only_lab(labs):
+    """The one laboratory on the server (registered once it is built)."""
+    assert await until(lambda: len(labs.by_client) == 1, 60)
+    return next(iter(labs.by_client.values()))
+
+
+def alive(refs) -> list:
+    gc.collect()  # closed laboratories are reference cycles
+    return [r() for r in refs if r() is not None]
+
+
+def test_closed_laboratories_are_freed(server, labs):
+    refs = []
+
+    async def body(clients):
+        cs = [await open_client(server) for _ in range(4)]
+        assert await until(lambda: len(labs.by_client) == 4, 60)
+        refs.extend(weakref.ref(lab) for lab in labs.by_client.values())
+        await cs[0].click("Show convergence with N")  # a job each worker ran last keeps nothing
+        await cs[1].click("Download modes (CSV)")
+        assert await until(lambda: cs[1].stats.by_type.get("FileTransferStartDownload") == 1, 60)
+        for c in cs:
+            await c.close()
+        assert await until(lambda: not labs.by_client and not alive(refs), 60), \
+            f"{len(alive(refs))} closed laboratories are still referenced"
+
+    run(body, 240)
+    assert len(refs) == 4
+
+
+def received(c: ViserClient) -> tuple[dict, list[dict]]:
+    start = next(m for m in c.kept if m["type"] == "FileTransferStartDownload")
+    parts = [m for m in c.kept if m["type"] == "FileTransferPart" and m["transfer_uuid"] == start["transfer_uuid"]]
+    return start, parts
+
+
+def test_a_streamed_download_is_the_whole_file_in_parts(server, labs):
+    async def body(clients):
+        c = await open_client(server)
+        lab = await only_lab(labs)
+        await c.click(SIM)
+        done = lambda: c.stats.by_type.get("FileTransferPart", 0) and (  # noqa: E731
+            sum(len(m["content"]) for m in received(c)[1]) == received(c)[0]["size_bytes"])
+        assert await until(done, 120), f"the file did not arrive whole: {lab.explore.io_md.content!r}"
+        start, parts = received(c)
+        data = b"".join(m["content"] for m in parts)
+        assert start["filename"] == "beamavc-simulation.csv" and start["mime_type"] == "text/csv"
+        assert [m["part_index"] for m in parts] == list(range(start["part_count"])) and len(parts) > 2
+        assert all(len(m["content"]) == download.PART_BYTES for m in parts[:-1])
+        p, snap = lab.params, lab.snapshot
+        assert p.scenario == "release" and snap.loop is not None  # the first screen: a release, AVC on
+        res = core.simulate(snap.modes, snap.damping, core.Scenario("release", p.load_element, p.force_n),
+                            sensor=p.sensor, actuator=p.actuator, F=snap.loop.F, T=snap.loop.T,
+                            duration_s=p.duration_s, dt_s=p.newmark_dt_s, method=p.method)
+        assert data == core.simulation_csv(res).encode()  # byte for byte
+        rows = list(csv.reader(data.decode().splitlines()))
+        np.testing.assert_array_equal(np.array(rows[1:], dtype=float)[:, 0], res.t_s)
+        await c.close()
+        assert await until(lambda: not labs.by_client, 60)
+
+    run(body, 240)
+
+
+def spy_on_queued(monkeypatch, kind) -> list:
+    """Every message of this kind the server queues for any browser, in order."""
+    queued = []
+    original = WebsockClientConnection.queue_message
+
+    def spy(self, message):
+        if isinstance(message, kind):
+            queued.append(message)
+        original(self, message)
+
+    monkeypatch.setattr(WebsockClientConnection, "queue_message", spy)
+    return queued
+
+
+def test_every_browser_gets_plotly_js_from_one_shared_copy(server, labs, monkeypatch):
+    sent = spy_on_queued(monkeypatch, _messages.RunJavascriptMessage)
+
+    async def body(clients):
+        cs = [await open_client(server) for _ in range(2)]
+        for lab in list(labs.by_client.values()):
+            lab.set_tab("Control")  # the first tab with charts: plotly.min.js goes before them
+        for c in cs:
+            assert await until(lambda c=c: any(m["type"] == "RunJavascriptMessage" for m in c.kept), 60)
+            scripts = [m for m in c.kept if m["type"] == "RunJavascriptMessage"]
+            assert len(scripts) == 1 and scripts[0]["source"] == PLOTLY_JS.read_text(encoding="utf-8")
+            await c.close()
+        assert await until(lambda: not labs.by_client, 60)
+
+    run(body, 240)
+    assert len(sent) == 2 and sent[0].source is sent[1].source  # one string in memory, not one per browser
+
+
+def test_a_browser_that_leaves_mid_download_stops_its_stream(server, labs, monkeypatch):
+    queued = spy_on_queued(monkeypatch, _messages.FileTransferPart)
+
+    async def body(clients):
+        c = await open_client(server)
+        ref = weakref.ref(await only_lab(labs))
+        await c.click(SIM)
+        assert await until(lambda: c.stats.by_type.get("FileTransferPart", 0) >= 1, 120, step_s=0.005)
+        c.ws.transport.abort()  # the browser is gone, abruptly
+        part_count = received(c)[0]["part_count"]
+        await c.close()
+        assert await until(lambda: not labs.by_client and not alive([ref]), 60), "the download kept its laboratory"
+        assert 1 <= len(queued) < part_count, f"{len(queued)} of {part_count} parts were queued"
+
+    run(body, 240)
+
+
+def test_a_browser_that_stops_reading_has_its_download_stopped(server, labs, monkeypatch):
+    monkeypatch.setattr(download, "STALL_S", 2.0)
+
+    async def body(clients):
+        c = await open_client(server)
+        c.ws.transport.get_extra_info("socket").setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 65536)
+        lab = await only_lab(labs)
+        await c.set(DURATION, 2.0)
+        await c.set(N_LABEL, 50)  # a 22 MB file: more than the socket buffers between us hold
+        assert await until(lambda: lab.snapshot.params.n == 50 and lab.snapshot.params.duration_s == 2.0, 120)
+        await c.click(SIM)
+        assert await until(lambda: c.stats.by_type.get("FileTransferStartDownload"), 120, step_s=0.005)
+        c._task.cancel()  # nothing reads any more: the socket fills up
+        with contextlib.suppress(asyncio.CancelledError):
+            await c._task
+        c._task = None
+        c.ws.transport.pause_reading()
+        assert await until(lambda: "took no part" in lab.explore.io_md.content, 120), lab.explore.io_md.content
+        assert await until(lambda: not lab.jobs.busy("heavy"), 60)  # the worker is free again
+        c.ws.transport.abort()
+        await c.close()
+        assert await until(lambda: not labs.by_client, 60)
+
+    run(body, 300)
