@@ -448,7 +448,7 @@ def empty(title: str, message: str) -> go.Figure:
 
 
 # -- GUI handles (the only viser calls) ----------------------------------------
-ASPECT = {"pole-map": 1.05, "decay": 0.95, "placement-map": 1.15, "stability-region": 1.2, "fidelity": 1.2}
+ASPECT = {"pole-map": 0.8, "decay": 0.8, "placement-map": 1.15, "stability-region": 1.2, "fidelity": 1.2}
 
 
 def add(gui, name: str, figure: go.Figure | None = None, *, visible: bool = True):

@@ -17,7 +17,7 @@ import beamavc_core as core
 from . import captions, lesson, plots
 from .compute import Snapshot, compute
 from .explore import Explore
-from .panels import SAVE, Panels
+from .panels import PLAYBACK, SAVE, Panels
 from .params import BEAM_FIELDS, PRESETS, Params, ViewParams
 from .params import element_at, gui_number, number, position_of, whole
 from .scene import Frame, LabScene, Layout, control_layouts
@@ -87,9 +87,7 @@ class Laboratory:
             button.on_click(lambda _, k=k: lesson.apply_step(self, k))
         p.lesson_nav.on_click(lambda event: self._on_lesson_nav(event.target.value))
         p.on_state = self.load_state
-        p.play.on_click(lambda _: self.start())
-        p.pause.on_click(lambda _: self._set_playing(False))
-        p.reset.on_click(lambda _: self.rewind())
+        p.playback.on_click(lambda event: self._on_playback(event.target.value))
         p.save.on_click(lambda event: self._export(
             event.client, self._send_gif if event.target.value == SAVE[1] else self._send_png))
 
@@ -270,6 +268,15 @@ class Laboratory:
         if self.view.view != "Control":
             self.set_tab("Simulate")
         self._set_playing(True)
+
+    def _on_playback(self, choice: str) -> None:
+        """▶ Play, ❚❚ Pause or ↺ Reset (anything else, from a hostile client, is ignored)."""
+        if choice == PLAYBACK[0]:
+            self.start()
+        elif choice == PLAYBACK[1]:
+            self._set_playing(False)
+        elif choice == PLAYBACK[2]:
+            self.rewind()
 
     def rewind(self) -> None:
         self.t_s, self.playing, self._dirty = 0.0, False, True
@@ -468,9 +475,9 @@ class Laboratory:
         self.panels.tip_plot.data = tip
         self.panels.force_plot.data = force
         state = "playing" if self.playing else "paused"
-        self.panels.time_md.content = (f"t = {self.t_s:.3f} s of {snap.motion.end_s:.3f} s ({state}); "
-                                       f"playback ×{plots.fmt(view.speed, 2)}: one simulated second takes "
-                                       f"{plots.fmt(1 / view.speed, 3)} s")
+        self.panels.time_md.content = (f"#### t = {self.t_s:.3f} s of {snap.motion.end_s:.3f} s ({state})\n"
+                                       f"Playback ×{plots.fmt(view.speed, 2)}: one simulated second takes "
+                                       f"{plots.fmt(1 / view.speed, 3)} s.")
 
     def close(self) -> None:
         """Stop drawing and computing (browser closed): pending jobs dropped, running ones cancelled."""

@@ -55,7 +55,7 @@ def _beam() -> list[str]:
             f"(Euler–Bernoulli beam theory, q L⁴ / 8EI: {fmt(-eb * 1e3)} mm).",
             f"The paper's joints make the chain {fmt(eb / tip, 3)}× stiffer than beam theory: step 2 says why.",
             "The grey ghost is the straight beam; the sag is drawn exaggerated (the factor is printed "
-            "at the foot of the panel)."]
+            "above the beam)."]
 
 
 def _modes_lines() -> list[str]:

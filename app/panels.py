@@ -21,6 +21,9 @@ from .params import element_index, gui_number, number, whole
 
 _DAMPING = ("Rayleigh α, β", "Fit to ξ₁ at f₁ and ξ₂ at f₂")
 SAVE = ("3D view (PNG)", "Animation (GIF)")
+PLAYBACK = ("▶ Play", "❚❚ Pause", "↺ Reset")
+TIP_ASPECT, FORCE_ASPECT = 3.4, 4.4  # uPlot's aspect is width / height
+SHOWN, HIDDEN = "● ", "○ "  # the tab bar marks the shown tab (a button group has no selected state)
 _NUM = dict(x={"time": False})
 
 
@@ -33,11 +36,21 @@ L = LABELS
 _INTRO = {
     "Beam": "N rigid elements on springs, clamped at element 1, sagging under its own weight.",
     "Modes": "free vibration, one mode at a time, in slow motion.",
-    "Control": "u = −(F y_r + T ẏ_r): sensor r, actuator q, the pole placed.",
-    "Simulate": "AVC off (grey) beside on (blue). Drag the blue beam and let go.",
+    "Control": "u = −(F y_r + T ẏ_r), sensor r, actuator q.",
+    "Simulate": "grey: AVC off, blue: AVC on (drag it).",
     "Explore": "beyond the paper: placements, stability region, convergence, files.",
     "Lesson": "the paper's story in seven clicks, and past it; each sets inputs and tab.",
 }
+
+
+def tab_labels(shown: str) -> tuple[str, ...]:
+    """The tab bar's buttons: every tab with a mark of equal width, filled for the shown one."""
+    return tuple((SHOWN if tab == shown else HIDDEN) + tab for tab in TABS)
+
+
+def tab_of(label: str) -> str:
+    """The tab a tab-bar value names: a button's label (marked) or a bare tab name."""
+    return label.removeprefix(SHOWN).removeprefix(HIDDEN)
 
 
 def _key(choices: dict[str, str], value: str) -> str:
@@ -52,10 +65,29 @@ class Panels:
         self.gui = gui
         gui.add_markdown("**beamavc** — active vibration control of a cantilever beam")
         self.status = gui.add_markdown("")
-        self.tab = gui.add_button_group("Show", TABS)  # no hint: its tooltip would cover the buttons
+        # no hint: its tooltip would cover the buttons; the options carry the ○/● marks (tab_labels)
+        self.tab = gui.add_button_group("Show", tab_labels(""))
         self.lesson_md = gui.add_markdown("", visible=False)
         self.lesson_nav = gui.add_button_group("Lesson", ("◀ Back", "Next ▶", "Close"), visible=False)
         self.tabs: dict[str, object] = {}
+        self._beam_tab(gui)
+        self._modes_tab(gui)
+        self._control_tab(gui)
+        self._simulate_tab(gui)
+        self._tab("Explore")  # filled by Explore
+        self._lesson_tab(gui, lesson_titles)
+        self._common(gui)
+        self.params_inputs = (self.n, self.stiffness, self.damping, self.alpha, self.beta, self.xi1,
+                              self.xi2, self.sensor, self.actuator, self.mode, self.sigma, self.omega_auto,
+                              self.omega, self.design_damped, self.manual, self.manual_F, self.manual_T,
+                              self.scenario, self.load_element, self.force, self.frequency, self.method,
+                              self.newmark_dt, self.duration, self.force_limit, self.length, self.width,
+                              self.height, self.youngs, self.density, self.gravity)
+        self.view_inputs = (self.tab, self.shown_mode, self.auto_exaggeration, self.exaggeration, self.speed)
+        self.shown_tab = ""
+        self.on_state = lambda state: None  # set by the Laboratory: apply a loaded lab state
+
+    def _beam_tab(self, gui) -> None:
         with self._tab("Beam"):
             self.n = gui.add_slider(L["n"], D.MIN_ELEMENTS, D.MAX_ELEMENTS, 1, D.DEFAULT_ELEMENTS,
                                     hint="How many rigid elements the beam is cut into (1…200). Element 1 "
@@ -76,12 +108,28 @@ class Panels:
             self.xi2 = gui.add_number(L["xi2"], 0.01, min=0.0, step=0.001, visible=False,
                                       hint="Damping ratio of mode 2 (0.01 = 1 % of critical).")
             self.static_md = gui.add_markdown("")
+            with gui.add_folder("Geometry and material", expand_by_default=False):
+                self.length = gui.add_number(L["length_m"], 0.5, min=0.01, step=0.01, hint="Beam length.")
+                self.width = gui.add_number(L["width_m"], 0.04, min=0.001, step=0.001, hint="Beam width.")
+                self.height = gui.add_number(L["height_m"], 0.005, min=0.0001, step=0.0001,
+                                             hint="Beam thickness (in the direction it bends).")
+                self.youngs = gui.add_number("Young's modulus E (GPa)", 210.0, min=0.001, step=1.0,
+                                             hint="Steel: 210 GPa (the paper gives no material).")
+                self.density = gui.add_number(L["density_kg_m3"], 7800.0, min=1.0, step=10.0,
+                                              hint="Steel: 7800 kg/m³.")
+                self.gravity = gui.add_number(L["gravity_m_s2"], 9.81, min=0.0, step=0.01,
+                                              hint="Gravity for the self-weight sag (Beam tab only).")
+
+    def _modes_tab(self, gui) -> None:
         with self._tab("Modes"):
             self.shown_mode = gui.add_slider("Show mode", 1, 10, 1, 1,
                                              hint="Which mode the 3D view animates (1 = the slowest).")
             self.mode_md = gui.add_markdown("")
             with gui.add_folder("All frequencies", expand_by_default=False):
                 self.freq_md = gui.add_markdown("")
+
+    def _control_tab(self, gui) -> None:
+        """Placement and target, the verdict and gains in large type, the pole map; details folded."""
         with self._tab("Control"):
             self.sensor = gui.add_slider(L["sensor"], 1, 10, 1, 10,
                                          hint="Element r whose displacement y_r is measured (1 = at the clamp, "
@@ -95,28 +143,35 @@ class Panels:
                 L["sigma_per_s"], 0.1, 50.0, 0.1, 5.0,
                 hint="Target decay rate σ of mode d: its vibration should die away like e^(−σt). The "
                      "beam's own damping gives mode 1 about 0.55 1/s.")
-            self.omega_auto = gui.add_checkbox(
-                "Ω = ω_d", True, hint="Place the pole at the mode's own frequency ω_d (as the paper). "
-                                      "Untick to choose Ω yourself.")
-            self.omega = gui.add_number(L["omega_rad_s"], 100.0, min=0.0, step=0.1, visible=False,
-                                        hint="Target damped frequency Ω of mode d: the pole goes to s = −σ ± iΩ.")
-            self.design_damped = gui.add_checkbox(
-                "Design on damped model", False,
-                hint="Off: against the undamped receptance, as the paper (the pole lands exactly "
-                     "only without damping). On: the pole lands exactly in the damped loop.")
-            self.manual = gui.add_checkbox("Gains by hand", False,
-                                           hint="Use F and T below instead of the pole-placement design "
-                                                "(they start from the current design).")
-            self.manual_F = gui.add_number(L["F"], D.PAPER_F_N_M, step=0.01, visible=False,
-                                           hint="Proportional gain F: force per metre of sensor displacement.")
-            self.manual_T = gui.add_number(L["T"], D.PAPER_T_N_S_M, step=0.01, visible=False,
-                                           hint="Derivative gain T: force per m/s of sensor velocity.")
-            self.design_md = gui.add_markdown("")
             self.verdict_md = gui.add_markdown("")
+            self.design_md = gui.add_markdown("")
             self.pole_map = charts.add_pole_map(gui)
-            self.decay_plot = charts.add_decay_plot(gui)
-            with gui.add_folder("Poles per mode", expand_by_default=False):
+            with gui.add_folder("Design options", expand_by_default=False):
+                self.omega_auto = gui.add_checkbox(
+                    "Ω = ω_d", True, hint="Place the pole at the mode's own frequency ω_d (as the paper). "
+                                          "Untick to choose Ω yourself.")
+                self.omega = gui.add_number(L["omega_rad_s"], 100.0, min=0.0, step=0.1, visible=False,
+                                            hint="Target damped frequency Ω of mode d: the pole goes to "
+                                                 "s = −σ ± iΩ.")
+                self.design_damped = gui.add_checkbox(
+                    "Damped design", False,
+                    hint="Off: designed on the undamped receptance, as the paper (the pole lands exactly "
+                         "only without damping). On: on the damped model, the pole lands exactly in the "
+                         "damped loop.")
+                self.manual = gui.add_checkbox("Gains by hand", False,
+                                               hint="Use F and T below instead of the pole-placement design "
+                                                    "(they start from the current design).")
+                self.manual_F = gui.add_number(L["F"], D.PAPER_F_N_M, step=0.01, visible=False,
+                                               hint="Proportional gain F: force per metre of sensor displacement.")
+                self.manual_T = gui.add_number(L["T"], D.PAPER_T_N_S_M, step=0.01, visible=False,
+                                               hint="Derivative gain T: force per m/s of sensor velocity.")
+            with gui.add_folder("Decay per mode", expand_by_default=False):
+                self.decay_plot = charts.add_decay_plot(gui)
                 self.pole_md = gui.add_markdown("")
+                self.estimate_md = gui.add_markdown("")
+
+    def _simulate_tab(self, gui) -> None:
+        """The load case, Play, the clock in large type and the two traces; the integrator folded."""
         with self._tab("Simulate"):
             self.summary_md = gui.add_markdown("")
             self.scenario = gui.add_dropdown(L["scenario"], tuple(SCENARIOS),
@@ -142,59 +197,42 @@ class Panels:
                 self.newmark_dt = gui.add_number(L["newmark_dt_s"], D.DT_S, min=D.DASHBOARD_DT_RANGE_S[0],
                                                  max=D.DASHBOARD_DT_RANGE_S[1], step=1e-5,
                                                  hint="Newmark time step (1e-6…1e-3 s); the paper's 1e-4 s.")
-            self.play = gui.add_button("▶ Play", hint="Play the simulation (AVC off beside on).")
-            self.pause = gui.add_button("❚❚ Pause", hint="Hold the beams where they are.")
-            self.reset = gui.add_button("↺ Reset", hint="Back to t = 0.")
+            self.playback = gui.add_button_group(
+                "Playback", PLAYBACK, hint="Play the simulation (AVC off beside on), hold the beams where "
+                                           "they are, or go back to t = 0.")
             self.speed = gui.add_slider("Playback speed (log₁₀)", -3.0, 0.0, 0.1, -1.3,
                                         hint="Slow motion: −1.3 plays one simulated second in 20 s.")
             self.time_md = gui.add_markdown("")
-            self.force_md = gui.add_markdown("")
             self.tip_plot = gui.add_uplot(
                 (np.zeros(2), np.zeros(2), np.zeros(2)),
                 (uplot.Series(label="t (s)"), uplot.Series(label="tip, AVC on (mm)", stroke="#1f6fc0", width=2),
                  uplot.Series(label="tip, AVC off (mm)", stroke="#999999", width=1.5)),
-                title="Tip displacement", scales=_NUM, axes=_axes("mm"), aspect=2.8)
+                title="Tip displacement", scales=_NUM, axes=_axes("mm"), aspect=TIP_ASPECT)
+            self.force_md = gui.add_markdown("")
             self.force_plot = gui.add_uplot(
                 (np.zeros(2), np.zeros(2)),
                 (uplot.Series(label="t (s)"), uplot.Series(label="control force (N)", stroke="#d0501e", width=2)),
-                title="Control force u(t)", scales=_NUM, axes=_axes("N"), aspect=3.6)
-        self._tab("Explore")  # filled by Explore
+                title="Control force u(t)", scales=_NUM, axes=_axes("N"), aspect=FORCE_ASPECT)
+
+    def _lesson_tab(self, gui, lesson_titles: tuple[str, ...]) -> None:
         with self._tab("Lesson"):
             self.lesson_steps = tuple(gui.add_button(title) for title in lesson_titles)
             with gui.add_folder("Presets", expand_by_default=False):
                 self.presets = {name: gui.add_button(name, hint="Set every input to this case.")
                                 for name in PRESETS}
+
+    def _common(self, gui) -> None:
+        """Below every tab: export for slides, and the 3D view's settings (folded)."""
         self.save = gui.add_button_group(
             "Save for slides", SAVE, hint="The 3D view (PNG), or the current simulation, AVC off beside on, as "
                                           "an animated GIF (a few seconds): rendered by this browser, sent to it only.")
         self.export_md = gui.add_markdown("")
-        self.display_md = gui.add_markdown("")
         with gui.add_folder("3D view", expand_by_default=False):
+            self.display_md = gui.add_markdown("")
             self.auto_exaggeration = gui.add_checkbox("Automatic exaggeration", True,
                                                       hint="Scale displacements so the largest is 15 % of L.")
             self.exaggeration = gui.add_slider("Exaggeration (log₁₀)", 0.0, 6.0, 0.1, 2.0,
                                                hint="Displacements drawn 10^x times larger (when not automatic).")
-        with self.tabs["Beam"]:
-            with gui.add_folder("Geometry and material", expand_by_default=False):
-                self.length = gui.add_number(L["length_m"], 0.5, min=0.01, step=0.01, hint="Beam length.")
-                self.width = gui.add_number(L["width_m"], 0.04, min=0.001, step=0.001, hint="Beam width.")
-                self.height = gui.add_number(L["height_m"], 0.005, min=0.0001, step=0.0001,
-                                             hint="Beam thickness (in the direction it bends).")
-                self.youngs = gui.add_number("Young's modulus E (GPa)", 210.0, min=0.001, step=1.0,
-                                             hint="Steel: 210 GPa (the paper gives no material).")
-                self.density = gui.add_number(L["density_kg_m3"], 7800.0, min=1.0, step=10.0,
-                                              hint="Steel: 7800 kg/m³.")
-                self.gravity = gui.add_number(L["gravity_m_s2"], 9.81, min=0.0, step=0.01,
-                                              hint="Gravity for the self-weight sag (Beam tab only).")
-        self.params_inputs = (self.n, self.stiffness, self.damping, self.alpha, self.beta, self.xi1,
-                              self.xi2, self.sensor, self.actuator, self.mode, self.sigma, self.omega_auto,
-                              self.omega, self.design_damped, self.manual, self.manual_F, self.manual_T,
-                              self.scenario, self.load_element, self.force, self.frequency, self.method,
-                              self.newmark_dt, self.duration, self.force_limit, self.length, self.width,
-                              self.height, self.youngs, self.density, self.gravity)
-        self.view_inputs = (self.tab, self.shown_mode, self.auto_exaggeration, self.exaggeration, self.speed)
-        self.shown_tab = ""
-        self.on_state = lambda state: None  # set by the Laboratory: apply a loaded lab state
 
     def apply_state(self, state: dict) -> None:
         """Apply a loaded lab state (beamavc_core.export.load_lab_state) as one change."""
@@ -214,6 +252,7 @@ class Panels:
             return
         for tab, container in self.tabs.items():
             container.visible = tab == name
+        self.tab.options = tab_labels(name)
         self.shown_tab = name
 
     def read_params(self) -> Params:
@@ -237,7 +276,7 @@ class Panels:
 
     def read_view(self, current: ViewParams) -> ViewParams:
         """The display settings; an unknown tab name (a hostile client) keeps the current tab."""
-        tab = self.tab.value if self.tab.value in TABS else current.tab
+        tab = tab_of(self.tab.value) if tab_of(self.tab.value) in TABS else current.tab
         speed = number(self.speed.value)
         exaggeration = number(self.exaggeration.value)
         return ViewParams(tab=tab, shown_mode=element_index(self.shown_mode.value),
@@ -299,6 +338,7 @@ class Panels:
         self.summary_md.content = plots.summary_md(snap)
         self.force_md.content = force
         self.pole_md.content = plots.pole_table_md(snap)
+        self.estimate_md.content = plots.estimate_md(snap)
         charts.show_loop(self.pole_map, self.decay_plot, snap)
         span = {"x": {"time": False, "range": (0.0, float(snap.motion.end_s) or 1.0)}}
         if self.tip_plot.scales != span:  # the time axis spans the whole run, before Play too

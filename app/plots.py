@@ -59,21 +59,29 @@ def frequency_table_md(snap: Snapshot) -> str:
 
 
 def design_md(snap: Snapshot) -> str:
+    """The gains in large type (a heading), then the target pole and how it was designed."""
     p, d = snap.params, snap.design
-    head = f"r = {gui_number(p.sensor)}, q = {gui_number(p.actuator)}, d = {gui_number(p.mode)}"
     if p.gains is not None:
-        return (f"{head}  \n**Gains by hand: F = {fmt(p.gains[0])} N/m, T = {fmt(p.gains[1])} N s/m** "
-                "(no pole placed; uncheck *Gains by hand* to design)")
+        return (f"#### Gains by hand: F = {fmt(p.gains[0])} N/m, T = {fmt(p.gains[1])} N s/m\n"
+                "No pole placed; untick *Gains by hand* (Design options) to design.")
     if d is None:
-        return f"{head}  \n**No controller:** {snap.design_error}"
-    text = (f"{head}  \n**F = {fmt(d.F)} N/m, T = {fmt(d.T)} N s/m**  \n"
+        return f"#### No controller\n{snap.design_error}"
+    model = "damped design" if p.design_on == "damped" else "undamped design (as the paper)"
+    text = (f"#### F = {fmt(d.F)} N/m, T = {fmt(d.T)} N s/m\n"
             f"target pole s = −{fmt(d.sigma_per_s)} ± {fmt(d.omega_rad_s)} i s⁻¹ "
-            f"(Ω = {fmt(d.omega_rad_s)} rad/s{' = ω_d' if p.omega_rad_s is None else ''})  \n"
-            f"(single-mode estimate: F = {fmt(d.single_mode_F)}, T = {fmt(d.single_mode_T)})")
+            f"(Ω = {fmt(d.omega_rad_s)} rad/s{' = ω_d' if p.omega_rad_s is None else ''}), {model}.")
     if _is_paper_case(p):
         text += (f"  \nThe paper printed F = {PAPER_SECTION5['F']}, T = {PAPER_SECTION5['T']}: its F matches "
                  "the design on the damped model, its T the undamped one (Lesson step 3).")
     return text
+
+
+def estimate_md(snap: Snapshot) -> str:
+    """The one-mode approximation of the design (empty without a pole-placement design)."""
+    d = snap.design
+    if d is None or snap.params.gains is not None:
+        return ""
+    return f"Single-mode estimate of the gains: F = {fmt(d.single_mode_F)} N/m, T = {fmt(d.single_mode_T)} N s/m."
 
 
 def _is_paper_case(p) -> bool:
@@ -90,7 +98,7 @@ def summary_md(snap: Snapshot) -> str:
     if cl is None:
         return f"{head}: **no controller** (see the Control tab) — the blue beam is uncontrolled."
     verdict = "stable" if cl.stable else "**UNSTABLE**"
-    return f"{head}, F = {fmt(cl.F)} N/m, T = {fmt(cl.T)} N s/m: closed loop {verdict}."
+    return f"{head}, F = {fmt(cl.F)} N/m, T = {fmt(cl.T)} N s/m: {verdict}."
 
 
 def force_md(snap: Snapshot) -> str:
@@ -101,12 +109,11 @@ def force_md(snap: Snapshot) -> str:
     peak = m.peak_force_n
     load = abs(p.force_n) if p.scenario != "impulse" else 0.0
     unit = "N s" if p.scenario == "impulse" else "N"
-    text = (f"Load: {p.scenario} of {fmt(p.force_n)} {unit} at element {gui_number(p.load_element)}.  \n"
-            f"Peak control force {fmt(peak)} N")
     limit = p.force_limit_n
+    text = (f"**Peak control force {fmt(peak)} N**" + ("" if limit is None else f" (actuator limit {fmt(limit)} N)")
+            + f" — load: {p.scenario} of {fmt(p.force_n)} {unit} at element {gui_number(p.load_element)}.")
     if limit is not None:
         saturated = float(np.mean(np.abs(m.force_on[: max(len(m.t_s), 1)]) >= limit * (1 - 1e-9)))
-        text += f" (actuator limit {fmt(limit)} N)"
         if saturated > 0:
             text += (f"  \n⚠ The controller asks for more than the actuator's {fmt(limit)} N: it is "
                      f"saturated {fmt(100 * saturated, 3)} % of the time.")
@@ -119,17 +126,17 @@ def force_md(snap: Snapshot) -> str:
 def verdict_md(snap: Snapshot) -> str:
     cl = snap.loop
     if cl is None:
-        return "No closed loop (design impossible): the beam is shown without control."
+        return "### No closed loop\nThe design is impossible: the beam is shown without control."
     names = lambda ks: ", ".join(str(gui_number(k)) for k in ks)  # noqa: E731
     if cl.stable:
-        text = f"### Closed loop STABLE\nspectral abscissa {fmt(cl.spectral_abscissa)} s⁻¹"
+        text = f"### Closed loop STABLE\nSpectral abscissa {fmt(cl.spectral_abscissa)} s⁻¹."
     else:
         spill = f" — spillover destabilises mode(s) {names(cl.unstable_modes)}" if cl.unstable_modes else ""
-        text = f"### Closed loop UNSTABLE{spill}\nspectral abscissa {fmt(cl.spectral_abscissa)} s⁻¹"
+        text = f"### Closed loop UNSTABLE\nSpectral abscissa {fmt(cl.spectral_abscissa)} s⁻¹{spill}."
     if cl.worse_modes:
-        text += f"  \nDecay got worse in mode(s) {names(cl.worse_modes)}."
+        text += f" Decay got worse in mode(s) {names(cl.worse_modes)}."
     bare = cl.unstable_modes_undamped
-    text += ("  \nWithout the Rayleigh damping: " +
+    text += (" Without the Rayleigh damping: " +
              (f"mode(s) {names(bare)} would grow." if bare else "no mode would grow."))
     return text
 

@@ -17,6 +17,7 @@ FRAME_S = 1 / 30
 WORKERS = 2  # recomputations of different laboratories run side by side (LAPACK releases the GIL)
 HEAVY_WORKERS = 1  # expensive jobs (maps, regions, long downloads) never take the other worker
 BUILDING_MAX = 2  # laboratories built at once; further joins wait at the door (the GIL is shared)
+CAMERA_SHIFT_M = (0.2, 0.06)  # (right, up) of the view's centre from the beams' midpoint
 TRIM_S = 5.0  # at most this often, after a browser left: collect its laboratory, return the heap to the OS
 
 
@@ -44,8 +45,10 @@ class Labs:
         self._stop = threading.Event()
         self._left = False  # a laboratory closed since the last trim
         self._building = 0  # laboratories under construction (joins wait while BUILDING_MAX are)
-        server.initial_camera.position = (0.0, -0.75, 0.3)
-        server.initial_camera.look_at = (0.0, 0.0, 0.26)
+        # the camera looks right of and above the beams: they and their captions sit in the part of
+        # the canvas the panel leaves free, the headline inside the top edge (also at 1280×720)
+        server.initial_camera.position = (CAMERA_SHIFT_M[0], -0.75, 0.3 + CAMERA_SHIFT_M[1])
+        server.initial_camera.look_at = (CAMERA_SHIFT_M[0], 0.0, 0.26 + CAMERA_SHIFT_M[1])
         server.gui.configure_theme(control_width="large", show_share_button=False)
         if shared:
             self.by_client[0] = Laboratory(server.gui, server.scene, server.atomic, self.scheduler,

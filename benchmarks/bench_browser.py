@@ -1,7 +1,7 @@
 """Measured in a real browser (headless Chromium, page clock): the panel's height per tab, and the
 time from a σ change to the updated readout at N = 10, 50, 200. Optionally refreshes assets/.
 
-    python benchmarks/bench_browser.py [--json PATH] [--screenshots]
+    python benchmarks/bench_browser.py [--json PATH] [--screenshots] [--heights-only]
 """
 
 from __future__ import annotations
@@ -16,22 +16,13 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # the browser-test helpers in tests/browser.py
-from tests.browser import number_box  # noqa: E402
+from tests.browser import PANEL_HEIGHT_JS, number_box, tab_button  # noqa: E402  (before numpy: pins BLAS)
+from app.params import TABS  # noqa: E402
+
 CHROMIUM = "/usr/bin/chromium"
-TABS = ("Beam", "Modes", "Control", "Simulate", "Explore", "Lesson")
 SIZES = ((1600, 1000), (1280, 720))
 N_VALUES = (10, 50, 200)
 REPEATS = 5
-
-# The tallest scrolling element inside the control panel: its content height in pixels.
-PANEL_HEIGHT_JS = """() => {
-  const els = [...document.querySelectorAll('*')].filter(e => {
-    const s = getComputedStyle(e);
-    return (s.overflowY === 'auto' || s.overflowY === 'scroll') && e.clientHeight > 100
-        && e.getBoundingClientRect().left > window.innerWidth / 2;
-  });
-  return Math.max(...els.map(e => e.scrollHeight), 0);
-}"""
 
 
 def free_port() -> int:
@@ -41,8 +32,8 @@ def free_port() -> int:
 
 
 def show_tab(page, tab: str) -> None:
-    page.get_by_role("button", name=tab, exact=True).first.dispatch_event("click")
-    page.get_by_text(f"{tab} —").first.wait_for(timeout=15000)
+    tab_button(page, tab).dispatch_event("click")
+    page.get_by_role("button", name=f"● {tab}", exact=True).wait_for(timeout=15000)
     page.wait_for_timeout(300)  # the plots lay out after their container appears
 
 
@@ -62,6 +53,7 @@ def main() -> int:
     parser = argparse.ArgumentParser()
     parser.add_argument("--json", type=Path)
     parser.add_argument("--screenshots", action="store_true", help="refresh assets/screenshot.png and assets/tab-*.png")
+    parser.add_argument("--heights-only", action="store_true", help="measure the panel heights only")
     args = parser.parse_args()
     from playwright.sync_api import sync_playwright
 
@@ -102,7 +94,7 @@ def main() -> int:
                     page.get_by_text("(playing)").first.wait_for(timeout=60000)
                     page.wait_for_timeout(8000)
                     page.screenshot(path=str(ROOT / "assets" / "tab-lesson.png"))
-                if width == 1600:
+                if width == 1600 and not args.heights_only:
                     show_tab(page, "Lesson")  # back to the first screen's design (collocated, N = 10)
                     page.get_by_role("button", name="1 · The beam and its weight").dispatch_event("click")
                     page.get_by_text("Lesson 1 of").first.wait_for(timeout=60000)

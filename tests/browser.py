@@ -194,10 +194,28 @@ def reveal(page, target, *headers: str, timeout_s: float = DEADLINE_S):
 FIRST_SCREEN = "Tip deflection (self-weight)"
 
 
+def tab_button(page, tab: str):
+    """The tab bar's button of `tab`, shown or not (its label carries a ○ or ● mark)."""
+    return page.get_by_role("button", name=re.compile(f"^[○●] {re.escape(tab)}$")).first
+
+
 def show_tab(page, tab: str) -> None:
-    """Click a tab of the tab bar (a DOM click: notifications can cover the bar) and wait for it."""
-    page.get_by_role("button", name=tab, exact=True).first.dispatch_event("click")
+    """Click a tab of the tab bar (a DOM click: notifications can cover the bar) and wait for it:
+    its intro is shown and its button is marked."""
+    tab_button(page, tab).dispatch_event("click")
     wait_text(page, f"{tab} —")
+    page.get_by_role("button", name=f"● {tab}", exact=True).wait_for(state="visible")
+
+
+#: The tallest scrolling element inside the control panel: its content height in pixels.
+PANEL_HEIGHT_JS = """() => {
+  const els = [...document.querySelectorAll('*')].filter(e => {
+    const s = getComputedStyle(e);
+    return (s.overflowY === 'auto' || s.overflowY === 'scroll') && e.clientHeight > 100
+        && e.getBoundingClientRect().left > window.innerWidth / 2;
+  });
+  return Math.max(...els.map(e => e.scrollHeight), 0);
+}"""
 
 
 def number_box(page, label: str):

@@ -10,6 +10,7 @@ import pytest
 
 import beamavc_core as core
 from app import plots
+from app.panels import PLAYBACK
 from app.compute import compute
 from app.params import PRESETS, Params, element_index, remap_element
 
@@ -221,7 +222,7 @@ def test_play_moves_the_beam_and_force_arrow(lab, frames):
     positions = lambda: np.array(lab.scene.mesh.batched_positions)  # noqa: E731
     before = positions()
     lab.panels.speed.value = -1.0
-    lab.panels.play.value = True
+    lab.panels.playback.value = PLAYBACK[0]
     after = poll_value(positions, lambda p: lab.t_s > 0 and not np.allclose(before, p),
                        what="the beam to move while playing", describe=lambda _: f"t = {lab.t_s} s")
     assert lab.t_s > 0 and lab.playing
@@ -230,12 +231,12 @@ def test_play_moves_the_beam_and_force_arrow(lab, frames):
     y_on, y_off, _ = lab.snapshot.motion.at(float(tip_t[-1]))
     assert tip_on[-1] == pytest.approx(y_on[-1] * 1e3, rel=1e-6, abs=1e-9)
     assert tip_off[-1] == pytest.approx(y_off[-1] * 1e3, rel=1e-6, abs=1e-9)
-    lab.panels.pause.value = True
+    lab.panels.playback.value = PLAYBACK[1]
     frames(1)  # a frame that was already advancing the clock has finished
     t = lab.t_s
     frames(3)
     assert lab.t_s == t
-    lab.panels.reset.value = True
+    lab.panels.playback.value = PLAYBACK[2]
     assert lab.t_s == 0.0
 
 
@@ -248,7 +249,7 @@ def test_diverging_simulation_stops_itself(lab):
     motion = lab.snapshot.motion
     assert motion.end_s < 2.0 and "grows" in motion.message
     p.speed.value = 0.0
-    p.play.value = True
+    p.playback.value = PLAYBACK[0]
     wait_until(lambda: not lab.playing, what="the diverging simulation to stop playing")
     assert not lab.playing and lab.t_s == pytest.approx(motion.end_s)
     assert "stopped itself" in p.status.content
@@ -442,7 +443,7 @@ def test_first_screen_is_stable_and_the_modes_tab_has_no_verdict(lab):
 
 def test_every_input_has_a_hint(lab):
     p = lab.panels
-    inputs = p.params_inputs + p.view_inputs[1:] + (p.play, p.pause, p.reset, p.save)  # not the tab bar
+    inputs = p.params_inputs + p.view_inputs[1:] + (p.playback, p.save)  # not the tab bar
     missing = [h.label for h in inputs if not h.hint]
     assert missing == []
     for word in ("σ", "Ω", "clamp"):
