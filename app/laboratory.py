@@ -31,8 +31,9 @@ TRACE_S = 0.25
 _PHASES = itertools.count()
 MAX_N = 200
 _PLACES = ("sensor", "actuator", "load_element")  # Params fields, and Panels inputs of the same name
-GIF_FRAMES = 30  # an animated GIF: this many browser renders ...
-GIF_WIDTH_PX = 640  # ... at most this wide after cropping ...
+GIF_FRAMES = 20  # an animated GIF: this many browser renders, one after the other (each shows its own
+# scene state: viser's client holds later messages until a render is taken) ...
+GIF_WIDTH_PX = 480  # ... at most this wide after cropping ...
 GIF_CROP = (0.2, 0.12, 0.8, 0.8)  # ... to this part of the canvas (left, top, right, bottom): the two beams
 GIF_SECONDS = 6.0  # playing this long
 
@@ -291,13 +292,15 @@ class Laboratory:
             self.run_job("export", lambda job: self._guard_export(client, make), heavy=True)
 
     def _guard_export(self, client, make) -> None:
+        start = time.monotonic()
         try:
             name, data = make(client)
         except Exception as exc:  # a browser that leaves or never answers
             self.panels.export_md.content = f"**Not saved:** the browser did not render ({type(exc).__name__})."
             return
         client.send_file_download(name, data, save_immediately=True)
-        self.panels.export_md.content = f"Sent {name} ({len(data) / 1024:.0f} kB) to this browser."
+        self.panels.export_md.content = (f"Sent {name} ({len(data) / 1024:.0f} kB, rendered in "
+                                         f"{time.monotonic() - start:.1f} s) to this browser.")
 
     @staticmethod
     def _render_size(client, width_px: int | None = None) -> tuple[int, int]:
@@ -333,6 +336,7 @@ class Laboratory:
         font = ImageFont.load_default(size=max((box[3] - box[1]) // 16, 12))
         frames = []
         for k in range(GIF_FRAMES):
+            self.panels.export_md.content = f"Rendering frame {k + 1} of {GIF_FRAMES} in this browser…"
             self.t_s = snap.motion.end_s * k / (GIF_FRAMES - 1)
             self.draw(snap, self.view, time.monotonic())
             img = Image.fromarray(client.get_render(*size, transport_format="jpeg", timeout=30)).crop(box)

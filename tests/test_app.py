@@ -10,9 +10,9 @@ import pytest
 
 import beamavc_core as core
 from app import plots
-from app.panels import PLAYBACK
+from app.panels import PLAYBACK, tab_of
 from app.compute import compute
-from app.params import PRESETS, Params, element_index, remap_element
+from app.params import PRESETS, TABS, Params, element_index, remap_element
 
 from .polling import DEADLINE_S, poll_value, wait_until
 from .reference import (PAPER_SECTION5_F, PAPER_SECTION5_T, REGRESSION_SECTION5_UNDAMPED_F, SECTION5_F_ABS,
@@ -431,6 +431,21 @@ def test_lesson_numbers_come_from_the_core_and_the_paper(lab):
     cl = core.closed_loop(modes, core.Rayleigh(), sensor=4, actuator=0, F=66.8, T=20.7)
     assert cl.unstable_modes == [1] or list(cl.unstable_modes) == [1]
     assert f"σ = {plots.fmt(cl.sigma_closed[1], 3)} 1/s" in spill
+
+
+def test_the_tab_bar_holds_every_tab_and_marks_the_shown_one(lab):
+    """The bar's buttons are params.TABS in order, the shown one marked ●; a marked label (what a
+    browser sends) selects its tab; an unknown one keeps the tab."""
+    p = lab.panels
+    assert [tab_of(label) for label in p.tab.options] == list(TABS)
+    assert [label for label in p.tab.options if label.startswith("● ")] == ["● Beam"]  # the first screen
+    lab.set_tab("Simulate")
+    assert [label for label in p.tab.options if label.startswith("● ")] == ["● Simulate"]
+    p.tab.value = "○ Modes"  # a click on the button as the browser shows it
+    assert lab.view.tab == "Modes" and "● Modes" in p.tab.options and "○ Modes" not in p.tab.options
+    assert p.tabs["Modes"].visible and not p.tabs["Simulate"].visible
+    p.tab.value = "● Nowhere"
+    assert lab.view.tab == "Modes"
 
 
 def test_first_screen_is_stable_and_the_modes_tab_has_no_verdict(lab):

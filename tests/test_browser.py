@@ -5,6 +5,7 @@ Every wait polls a condition with a deadline (tests/browser.py); nothing sleeps 
 
 from __future__ import annotations
 
+import re
 from io import BytesIO
 from pathlib import Path
 
@@ -12,8 +13,11 @@ import numpy as np
 import pytest
 from playwright.sync_api import expect
 
-from .browser import (FIRST_SCREEN, PANEL_LEFT_PX, blue_beam_mask, chromium, lab_page, number_box, poll_value,
-                      running_app, screenshot_rgb, set_number, show_tab, wait_for_blue_beam, wait_text)
+from app.laboratory import GIF_FRAMES, GIF_WIDTH_PX
+from app.params import TABS
+
+from .browser import (FIRST_SCREEN, PANEL_HEIGHT_JS, PANEL_LEFT_PX, blue_beam_mask, chromium, lab_page, number_box,
+                      poll_value, running_app, screenshot_rgb, set_number, show_tab, wait_for_blue_beam, wait_text)
 
 BEAM_REGION = (slice(150, 700), slice(150, PANEL_LEFT_PX))  # rows, columns: the 3D view beside the panel
 # viser 1.1.1's own drag handler logs this Chromium notice on pointer drags; nothing else may
@@ -67,6 +71,44 @@ def test_tabs_switch_and_show_only_their_inputs(browser, url):
         assert errors == []
 
 
+SMALL_SCREEN = {"width": 1280, "height": 720}  # a classroom projector
+MAX_SCREENS = 1.5  # the panel of every tab scrolls at most this many viewport heights
+
+
+def test_every_tab_fits_in_one_and_a_half_screens_at_1280x720(browser, url):
+    """The panel's scroll height per tab (as benchmarks/bench_browser.py measures it), lesson box closed."""
+    limit = MAX_SCREENS * SMALL_SCREEN["height"]
+    with lab_page(browser, url, FIRST_SCREEN, viewport=SMALL_SCREEN) as (page, errors):
+        page.get_by_role("button", name="Close", exact=True).dispatch_event("click")
+        page.get_by_text("Lesson 1 of").first.wait_for(state="hidden")
+        for tab in TABS:
+            show_tab(page, tab)
+            poll_value(lambda: page.evaluate(PANEL_HEIGHT_JS), lambda px: 0 < px <= limit,
+                       what=f"the {tab} tab's panel to fit in {limit:g} px", page=page, interval_s=0.25,
+                       describe=lambda px: f"{px} px")
+        assert errors == []
+
+
+def test_the_tab_bar_marks_the_shown_tab(browser, url):
+    """One button is marked ●: the tab shown, after a click and after a lesson step switches tabs."""
+    def marked(page) -> list[str]:
+        buttons = page.get_by_role("button", name=re.compile("^● "))
+        return [name.removeprefix("● ") for name in buttons.all_inner_texts()]
+
+    with lab_page(browser, url, FIRST_SCREEN) as (page, errors):
+        bar = page.get_by_role("button", name=re.compile("^[○●] "))
+        assert [name[2:] for name in bar.all_inner_texts()] == list(TABS)
+        assert marked(page) == ["Beam"]  # the first screen
+        for tab in ("Simulate", "Modes", "Lesson"):
+            show_tab(page, tab)
+            assert marked(page) == [tab]
+        page.get_by_role("button", name="3 · The paper's design").dispatch_event("click")
+        wait_text(page, "Control —")
+        expect(page.get_by_role("button", name="● Control", exact=True)).to_be_visible()
+        assert marked(page) == ["Control"]
+        assert errors == []
+
+
 def test_lesson_steps_set_the_inputs_and_the_tab(browser, url):
     with lab_page(browser, url, FIRST_SCREEN) as (page, errors):
         show_tab(page, "Lesson")
@@ -102,7 +144,7 @@ def test_png_and_gif_downloads(browser, url):
         with page.expect_download() as gif:
             page.get_by_role("button", name="Animation (GIF)").dispatch_event("click")
         with Image.open(BytesIO(Path(gif.value.path()).read_bytes())) as anim:
-            assert anim.format == "GIF" and anim.n_frames >= 10 and anim.size[0] <= 640
+            assert anim.format == "GIF" and anim.n_frames == GIF_FRAMES and anim.size[0] <= GIF_WIDTH_PX
             frames = []
             for k in (0, anim.n_frames // 3):
                 anim.seek(k)
@@ -117,9 +159,11 @@ def test_moving_n_and_r_changes_readouts(browser, url):
         set_number(page, "N elements", "5")
         wait_text(page, "N = 5, joint stiffness")
         show_tab(page, "Control")  # r and q stayed at the tip (the first screen is collocated)
-        wait_text(page, "r = 5, q = 5, d = 1")
+        expect(number_box(page, "Sensor r")).to_have_value("5")
+        expect(number_box(page, "Actuator q")).to_have_value("5")
         set_number(page, "Sensor r", "2")
-        wait_text(page, "r = 2, q = 5, d = 1")
+        show_tab(page, "Simulate")
+        wait_text(page, re.compile(r"r = 2, q = 5, F = [\d.]+ N/m"))
         assert errors == []
 
 

@@ -243,7 +243,7 @@ def test_server_sends_no_nonfinite_in_normal_use(server):
         for label, value in ((N_LABEL, 200), (SIGMA, 50.0), (SIGMA, 0.1), ("Show", "Beam"),
                              ("Show", "Modes"), ("Show mode", 200), ("Show", "Control"), (N_LABEL, 1),
                              ("Gravity g (m/s²)", 0.0), ("Force (N) / impulse (N s)", 0.0)):
-            await c.set(label, value)
+            await (c.show(value) if label == "Show" else c.set(label, value))
             await asyncio.sleep(0.3)
         await c.click(PLAY)
         await asyncio.sleep(1.0)
@@ -302,13 +302,13 @@ def test_gui_fuzz_leaves_no_traceback_and_at_most_one_line_per_cause(server):
         for g in inputs:
             for v in rng.sample(values, len(values)):
                 await c.send({"type": "GuiUpdateMessage", "uuid": g.uuid, "updates": {"value": v}})
-        await c.set("Show", "Modes")
+        await c.show("Modes")
         await c.send({"type": "GuiUpdateMessage", "uuid": c.uuid("Show mode"), "updates": {"value": -1e308}})
         frames = c.stats.by_type.get("SceneNodeUpdateMessage", 0)
         assert await until(lambda: c.stats.by_type.get("SceneNodeUpdateMessage", 0) > frames + 30, 20), \
             "the Mode view does not animate after the fuzz"
         await c.click("Reset")  # the fuzz left values the core refuses (said in the status); start over
-        await c.set("Show", "Control")
+        await c.show("Control")
         for sigma in (7.3, 6.1, 7.3):  # the Reset runs on viser's thread pool and may land after a σ
             await c.set(SIGMA, sigma)
             if await until(lambda s=sigma: any(f"−{s} ±" in md for md in markdown(c)), 10):

@@ -177,6 +177,9 @@ class ViserClient:
                 self.gui[g.uuid] = g
                 if label:
                     self.by_label[label] = g
+                if kind == "GuiButtonGroupMessage":  # each option clicks its group (e.g. PLAY)
+                    for option in props.get("options", ()):
+                        self.by_label.setdefault(option, g)
         if frame and self.counting:
             st.beam_frames += 1
             st.frame_times.append(now)
@@ -211,7 +214,14 @@ class ViserClient:
         await self.send({"type": "GuiUpdateMessage", "uuid": self.uuid(label), "updates": {"value": value}})
 
     async def click(self, label: str) -> None:
-        await self.set(label, True)
+        """Click a button, or the option `label` of a button group."""
+        group = self.by_label[label].kind == "GuiButtonGroupMessage"
+        await self.set(label, label if group else True)
+
+    async def show(self, tab: str) -> None:
+        """Click the tab bar's button of `tab`: its label with the ○/● mark the server last sent."""
+        options = self.by_label["Show"].props.get("options", ())
+        await self.set("Show", next((o for o in options if o[2:] == tab), tab))
 
     async def close(self) -> None:
         if self.ws is not None:
