@@ -130,7 +130,7 @@ def _collocated() -> list[str]:
             f"Closed loop {'stable' if cl.stable else 'UNSTABLE'}; spectral abscissa "
             f"{fmt(cl.spectral_abscissa, 3)} 1/s; every mode decays at least as fast as uncontrolled: "
             f"{'yes' if faster else 'no'}.",
-            "Compare the two tip traces over 3 s; the Control tab lists every mode's σ before and after."]
+            "Compare the two tip traces over 3 s; the Control tab's *Decay per mode* lists every mode's σ."]
 
 
 def _placement() -> list[str]:

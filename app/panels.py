@@ -22,7 +22,7 @@ from .params import element_index, gui_number, number, whole
 _DAMPING = ("Rayleigh α, β", "Fit to ξ₁ at f₁ and ξ₂ at f₂")
 SAVE = ("3D view (PNG)", "Animation (GIF)")
 PLAYBACK = ("▶ Play", "❚❚ Pause", "↺ Reset")
-TIP_ASPECT, FORCE_ASPECT = 3.4, 4.4  # uPlot's aspect is width / height
+TIP_ASPECT, FORCE_ASPECT = 2.6, 3.4  # uPlot's aspect is width / height (title, axes and legend included)
 SHOWN, HIDDEN = "● ", "○ "  # the tab bar marks the shown tab (a button group has no selected state)
 _NUM = dict(x={"time": False})
 

@@ -33,8 +33,17 @@ def free_port() -> int:
 
 def show_tab(page, tab: str) -> None:
     tab_button(page, tab).dispatch_event("click")
-    page.get_by_role("button", name=f"● {tab}", exact=True).wait_for(timeout=15000)
-    page.wait_for_timeout(300)  # the plots lay out after their container appears
+    page.get_by_role("button", name=f"● {tab}", exact=True).wait_for(timeout=60000)
+
+
+def settled_height(page, reads: int = 3) -> int:
+    """The panel's height once it is the same in `reads` reads 250 ms apart: the charts lay out after
+    their container appears (a Plotly chart is first drawn 450 px high, then at its aspect)."""
+    heights = [page.evaluate(PANEL_HEIGHT_JS)]
+    while len(heights) < reads or len(set(heights[-reads:])) > 1:
+        page.wait_for_timeout(250)
+        heights.append(page.evaluate(PANEL_HEIGHT_JS))
+    return heights[-1]
 
 
 def change_ms(page, label: str, value: str, expect: str) -> float:
@@ -84,7 +93,7 @@ def main() -> int:
                     for tab in TABS:
                         show_tab(page, tab)
                         key = f"{tab}, {width}×{height}, lesson box {lesson_box}"
-                        out["panel_px"][key] = (page.evaluate(PANEL_HEIGHT_JS), height)
+                        out["panel_px"][key] = (settled_height(page), height)
                         if shots and lesson_box == "closed":
                             page.wait_for_timeout(1200)
                             page.screenshot(path=str(ROOT / "assets" / f"tab-{tab.lower()}.png"))
