@@ -78,6 +78,7 @@ def main() -> int:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=["--headless", "--no-sandbox", "--disable-gpu"])
             for width, height in SIZES:
                 page = browser.new_page(viewport={"width": width, "height": height})
+                page.set_default_timeout(120000)  # a loaded machine: screenshots wait for fonts
                 page.goto(f"http://127.0.0.1:{port}")
                 page.get_by_text("Lesson 1 of").first.wait_for(timeout=60000)
                 page.wait_for_timeout(1500)
