@@ -507,7 +507,7 @@ def empty(title: str, message: str) -> Figure:
 
 
 # -- GUI handles (the only viser calls) ----------------------------------------
-ASPECT = {"pole-map": 1.05, "decay": 0.95, "placement-map": 1.15, "stability-region": 1.2, "fidelity": 1.2,
+ASPECT = {"pole-map": 0.8, "decay": 0.8, "placement-map": 1.15, "stability-region": 1.2, "fidelity": 1.2,
           "beam-map": 0.8}
 
 

@@ -17,11 +17,11 @@ import beamavc_core as core
 from . import captions, lesson, plots, viserfix
 from .compute import Snapshot, compute
 from .explore import Explore
-from .realbeam import JOB as REAL_BEAM_JOB
-from .realbeam import RealBeam
-from .panels import SAVE, Panels
+from .panels import PLAYBACK, SAVE, Panels
 from .params import BEAM_FIELDS, PRESETS, Params, ViewParams
 from .params import element_at, gui_number, number, position_of, whole
+from .realbeam import JOB as REAL_BEAM_JOB
+from .realbeam import RealBeam
 from .robust import Robust
 from .scene import Frame, LabScene, Layout, control_layouts
 from .scheduler import HEAVY, QUICK, Job, Scheduler
@@ -34,8 +34,9 @@ TRACE_S = 0.25
 _PHASES = itertools.count()
 MAX_N = 200
 _PLACES = ("sensor", "actuator", "load_element")  # Params fields, and Panels inputs of the same name
-GIF_FRAMES = 30  # an animated GIF: this many browser renders ...
-GIF_WIDTH_PX = 640  # ... at most this wide after cropping ...
+GIF_FRAMES = 20  # an animated GIF: this many browser renders, one after the other (each shows its own
+# scene state: viser's client holds later messages until a render is taken) ...
+GIF_WIDTH_PX = 480  # ... at most this wide after cropping ...
 GIF_CROP = (0.2, 0.12, 0.8, 0.8)  # ... to this part of the canvas (left, top, right, bottom): the two beams
 GIF_SECONDS = 6.0  # playing this long
 
@@ -98,9 +99,7 @@ class Laboratory:
             button.on_click(lambda _, k=k: lesson.apply_step(self, k))
         p.lesson_nav.on_click(lambda event: self._on_lesson_nav(event.target.value))
         p.on_state = self.load_state
-        p.play.on_click(lambda _: self.start())
-        p.pause.on_click(lambda _: self._set_playing(False))
-        p.reset.on_click(lambda _: self.rewind())
+        p.playback.on_click(lambda event: self._on_playback(event.target.value))
         p.save.on_click(lambda event: self._export(
             event.client, self._send_gif if event.target.value == SAVE[1] else self._send_png))
 
@@ -319,6 +318,15 @@ class Laboratory:
             self.set_tab("Simulate")
         self._set_playing(True)
 
+    def _on_playback(self, choice: str) -> None:
+        """▶ Play, ❚❚ Pause or ↺ Reset (anything else, from a hostile client, is ignored)."""
+        if choice == PLAYBACK[0]:
+            self.start()
+        elif choice == PLAYBACK[1]:
+            self._set_playing(False)
+        elif choice == PLAYBACK[2]:
+            self.rewind()
+
     def rewind(self) -> None:
         self.t_s, self.playing, self._dirty = 0.0, False, True
 
@@ -332,13 +340,15 @@ class Laboratory:
             self.run_job("export", lambda job: self._guard_export(client, make), heavy=True)
 
     def _guard_export(self, client, make) -> None:
+        start = time.monotonic()
         try:
             name, data = make(client)
         except Exception as exc:  # a browser that leaves or never answers
             self.panels.export_md.content = f"**Not saved:** the browser did not render ({type(exc).__name__})."
             return
         client.send_file_download(name, data, save_immediately=True)
-        self.panels.export_md.content = f"Sent {name} ({len(data) / 1024:.0f} kB) to this browser."
+        self.panels.export_md.content = (f"Sent {name} ({len(data) / 1024:.0f} kB, rendered in "
+                                         f"{time.monotonic() - start:.1f} s) to this browser.")
 
     @staticmethod
     def _render_size(client, width_px: int | None = None) -> tuple[int, int]:
@@ -374,6 +384,7 @@ class Laboratory:
         font = ImageFont.load_default(size=max((box[3] - box[1]) // 16, 12))
         frames = []
         for k in range(GIF_FRAMES):
+            self.panels.export_md.content = f"Rendering frame {k + 1} of {GIF_FRAMES} in this browser…"
             self.t_s = snap.motion.end_s * k / (GIF_FRAMES - 1)
             self.draw(snap, self.view, time.monotonic())
             img = Image.fromarray(client.get_render(*size, transport_format="jpeg", timeout=30)).crop(box)
@@ -529,9 +540,9 @@ class Laboratory:
         self.panels.tip_plot.data = tip
         self.panels.force_plot.data = force
         state = "playing" if self.playing else "paused"
-        self.panels.time_md.content = (f"t = {self.t_s:.3f} s of {snap.motion.end_s:.3f} s ({state}); "
-                                       f"playback ×{plots.fmt(view.speed, 2)}: one simulated second takes "
-                                       f"{plots.fmt(1 / view.speed, 3)} s")
+        self.panels.time_md.content = (f"#### t = {self.t_s:.3f} s of {snap.motion.end_s:.3f} s ({state})\n"
+                                       f"Playback ×{plots.fmt(view.speed, 2)}: one simulated second takes "
+                                       f"{plots.fmt(1 / view.speed, 3)} s.")
 
     def close(self) -> None:
         """Stop drawing and computing (browser closed): pending jobs dropped, running ones cancelled."""

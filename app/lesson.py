@@ -55,7 +55,7 @@ def _beam() -> list[str]:
             f"(Euler–Bernoulli beam theory, q L⁴ / 8EI: {fmt(-eb * 1e3)} mm).",
             f"The paper's joints make the chain {fmt(eb / tip, 3)}× stiffer than beam theory: step 2 says why.",
             "The grey ghost is the straight beam; the sag is drawn exaggerated (the factor is printed "
-            "at the foot of the panel)."]
+            "above the beam)."]
 
 
 def _modes_lines() -> list[str]:
@@ -130,7 +130,7 @@ def _collocated() -> list[str]:
             f"Closed loop {'stable' if cl.stable else 'UNSTABLE'}; spectral abscissa "
             f"{fmt(cl.spectral_abscissa, 3)} 1/s; every mode decays at least as fast as uncontrolled: "
             f"{'yes' if faster else 'no'}.",
-            "Compare the two tip traces over 3 s; the Control tab lists every mode's σ before and after."]
+            "Compare the two tip traces over 3 s; the Control tab's *Decay per mode* lists every mode's σ."]
 
 
 def _placement() -> list[str]:

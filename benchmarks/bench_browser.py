@@ -1,7 +1,7 @@
 """Measured in a real browser (headless Chromium, page clock): the panel's height per tab, and the
 time from a σ change to the updated readout at N = 10, 50, 200. Optionally refreshes assets/.
 
-    python benchmarks/bench_browser.py [--json PATH] [--screenshots]
+    python benchmarks/bench_browser.py [--json PATH] [--screenshots] [--heights-only]
 """
 
 from __future__ import annotations
@@ -16,9 +16,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # the browser-test helpers in tests/browser.py
-from tests.browser import PANEL_HEIGHT_JS, number_box  # noqa: E402
+from tests.browser import PANEL_HEIGHT_JS, number_box, tab_button  # noqa: E402  (before numpy: pins BLAS)
+from app.params import TABS  # noqa: E402
+
 CHROMIUM = "/usr/bin/chromium"
-TABS = ("Beam", "Modes", "Control", "Simulate", "Robust", "Explore", "Lesson")
 SIZES = ((1600, 1000), (1280, 720))
 N_VALUES = (10, 50, 200)
 REPEATS = 5
@@ -31,9 +32,18 @@ def free_port() -> int:
 
 
 def show_tab(page, tab: str) -> None:
-    page.get_by_role("button", name=tab, exact=True).first.dispatch_event("click")
-    page.get_by_text(f"{tab} —").first.wait_for(timeout=15000)
-    page.wait_for_timeout(300)  # the plots lay out after their container appears
+    tab_button(page, tab).dispatch_event("click")
+    page.get_by_role("button", name=f"● {tab}", exact=True).wait_for(timeout=60000)
+
+
+def settled_height(page, reads: int = 3) -> int:
+    """The panel's height once it is the same in `reads` reads 250 ms apart: the charts lay out after
+    their container appears (a Plotly chart is first drawn 450 px high, then at its aspect)."""
+    heights = [page.evaluate(PANEL_HEIGHT_JS)]
+    while len(heights) < reads or len(set(heights[-reads:])) > 1:
+        page.wait_for_timeout(250)
+        heights.append(page.evaluate(PANEL_HEIGHT_JS))
+    return heights[-1]
 
 
 def change_ms(page, label: str, value: str, expect: str) -> float:
@@ -52,6 +62,7 @@ def main() -> int:
     parser = argparse.ArgumentParser()
     parser.add_argument("--json", type=Path)
     parser.add_argument("--screenshots", action="store_true", help="refresh assets/screenshot.png and assets/tab-*.png")
+    parser.add_argument("--heights-only", action="store_true", help="measure the panel heights only")
     args = parser.parse_args()
     from playwright.sync_api import sync_playwright
 
@@ -67,6 +78,7 @@ def main() -> int:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=["--headless", "--no-sandbox", "--disable-gpu"])
             for width, height in SIZES:
                 page = browser.new_page(viewport={"width": width, "height": height})
+                page.set_default_timeout(120000)  # a loaded machine: screenshots wait for fonts
                 page.goto(f"http://127.0.0.1:{port}")
                 page.get_by_text("Lesson 1 of").first.wait_for(timeout=60000)
                 page.wait_for_timeout(1500)
@@ -82,7 +94,7 @@ def main() -> int:
                     for tab in TABS:
                         show_tab(page, tab)
                         key = f"{tab}, {width}×{height}, lesson box {lesson_box}"
-                        out["panel_px"][key] = (page.evaluate(PANEL_HEIGHT_JS), height)
+                        out["panel_px"][key] = (settled_height(page), height)
                         if shots and lesson_box == "closed":
                             page.wait_for_timeout(1200)
                             page.screenshot(path=str(ROOT / "assets" / f"tab-{tab.lower()}.png"))
@@ -92,7 +104,7 @@ def main() -> int:
                     page.get_by_text("(playing)").first.wait_for(timeout=60000)
                     page.wait_for_timeout(8000)
                     page.screenshot(path=str(ROOT / "assets" / "tab-lesson.png"))
-                if width == 1600:
+                if width == 1600 and not args.heights_only:
                     show_tab(page, "Lesson")  # back to the first screen's design (collocated, N = 10)
                     page.get_by_role("button", name="1 · The beam and its weight").dispatch_event("click")
                     page.get_by_text("Lesson 1 of").first.wait_for(timeout=60000)

@@ -11,8 +11,9 @@ import pytest
 
 import beamavc_core as core
 from app import plots
+from app.panels import PLAYBACK, tab_of
 from app.compute import compute
-from app.params import PRESETS, Params, element_index, remap_element
+from app.params import PRESETS, TABS, Params, element_index, remap_element
 
 from .polling import DEADLINE_S, poll_value, wait_until
 from .reference import (PAPER_SECTION5_F, PAPER_SECTION5_T, REGRESSION_SECTION5_UNDAMPED_F, SECTION5_F_ABS,
@@ -222,7 +223,7 @@ def test_play_moves_the_beam_and_force_arrow(lab, frames):
     positions = lambda: np.array(lab.scene.mesh.batched_positions)  # noqa: E731
     before = positions()
     lab.panels.speed.value = -1.0
-    lab.panels.play.value = True
+    lab.panels.playback.value = PLAYBACK[0]
     after = poll_value(positions, lambda p: lab.t_s > 0 and not np.allclose(before, p),
                        what="the beam to move while playing", describe=lambda _: f"t = {lab.t_s} s")
     assert lab.t_s > 0 and lab.playing
@@ -231,12 +232,12 @@ def test_play_moves_the_beam_and_force_arrow(lab, frames):
     y_on, y_off, _ = lab.snapshot.motion.at(float(tip_t[-1]))
     assert tip_on[-1] == pytest.approx(y_on[-1] * 1e3, rel=1e-6, abs=1e-9)
     assert tip_off[-1] == pytest.approx(y_off[-1] * 1e3, rel=1e-6, abs=1e-9)
-    lab.panels.pause.value = True
+    lab.panels.playback.value = PLAYBACK[1]
     frames(1)  # a frame that was already advancing the clock has finished
     t = lab.t_s
     frames(3)
     assert lab.t_s == t
-    lab.panels.reset.value = True
+    lab.panels.playback.value = PLAYBACK[2]
     assert lab.t_s == 0.0
 
 
@@ -249,7 +250,7 @@ def test_diverging_simulation_stops_itself(lab):
     motion = lab.snapshot.motion
     assert motion.end_s < 2.0 and "grows" in motion.message
     p.speed.value = 0.0
-    p.play.value = True
+    p.playback.value = PLAYBACK[0]
     wait_until(lambda: not lab.playing, what="the diverging simulation to stop playing")
     assert not lab.playing and lab.t_s == pytest.approx(motion.end_s)
     assert "stopped itself" in p.status.content
@@ -477,6 +478,21 @@ def test_lesson_numbers_come_from_the_core_and_the_paper(lab):
     assert f"σ = {plots.fmt(cl.sigma_closed[1], 3)} 1/s" in spill
 
 
+def test_the_tab_bar_holds_every_tab_and_marks_the_shown_one(lab):
+    """The bar's buttons are params.TABS in order, the shown one marked ●; a marked label (what a
+    browser sends) selects its tab; an unknown one keeps the tab."""
+    p = lab.panels
+    assert [tab_of(label) for label in p.tab.options] == list(TABS)
+    assert [label for label in p.tab.options if label.startswith("● ")] == ["● Beam"]  # the first screen
+    lab.set_tab("Simulate")
+    assert [label for label in p.tab.options if label.startswith("● ")] == ["● Simulate"]
+    p.tab.value = "○ Modes"  # a click on the button as the browser shows it
+    assert lab.view.tab == "Modes" and "● Modes" in p.tab.options and "○ Modes" not in p.tab.options
+    assert p.tabs["Modes"].visible and not p.tabs["Simulate"].visible
+    p.tab.value = "● Nowhere"
+    assert lab.view.tab == "Modes"
+
+
 def test_first_screen_is_stable_and_the_modes_tab_has_no_verdict(lab):
     assert lab.lesson_step == 0 and lab.view.tab == "Beam"
     assert lab.snapshot.loop.stable
@@ -487,7 +503,7 @@ def test_first_screen_is_stable_and_the_modes_tab_has_no_verdict(lab):
 
 def test_every_input_has_a_hint(lab):
     p = lab.panels
-    inputs = p.params_inputs + p.view_inputs[1:] + (p.play, p.pause, p.reset, p.save)  # not the tab bar
+    inputs = p.params_inputs + p.view_inputs[1:] + (p.playback, p.save)  # not the tab bar
     missing = [h.label for h in inputs if not h.hint]
     assert missing == []
     for word in ("σ", "Ω", "clamp"):
