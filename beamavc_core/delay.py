@@ -197,7 +197,7 @@ def delayed_poles(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, 
     A delay adds infinitely many roots, 2π/τ apart along chains that bend left; Padé order k
     resolves those with |s|τ ≲ k, so Newton is also started at the gain crossovers (where
     roots cross the jω axis) and ±1, 2 delay periods from them. `converged` is False when
-    the rightmost `count` still change with the Padé order at MAX_PADE_ORDER.
+    the rightmost `count` of all roots found still change with the Padé order at MAX_PADE_ORDER.
     """
     modes, damping = v.modal(modes), v.rayleigh(damping)
     r = v.index("sensor", sensor, modes.n)
@@ -206,7 +206,7 @@ def delayed_poles(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, 
     tau = delay(delay_s)
     count = min(RIGHTMOST_COUNT, modes.n) if count is None else v.integer("count", count, 1, 4 * modes.n)
     kw = {"sensor": r, "actuator": q, "F": F, "T": T, "delay_s": tau}
-    found, converged, order = [], False, pade_order
+    found, top, converged, order = [], None, False, pade_order
     # roots crossing the jω axis do so at the gain crossovers: seed there, and one and two
     # delay periods (2π/τ) on either side, so that long delays (beyond Padé's reach) are seen
     wc = gain_crossings(modes, damping, sensor=r, actuator=q, F=F, T=T) if tau > 0 else np.zeros(0)
@@ -217,13 +217,16 @@ def delayed_poles(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, 
         seeds = np.concatenate([lam[lam.imag >= 0], extra])
         roots, ok = newton_roots(modes, damping, seeds=seeds, **kw)
         found.append(_unique(np.where(roots[ok].imag < 0, np.conj(roots[ok]), roots[ok])))
+        # every root Newton found is a root of the exact equation: the answer is the rightmost of
+        # all of them, settled when a higher Padé order adds none (one order alone may miss a far
+        # root of a long delay's chain that another order's seeds reach)
+        a, top = top, _unique(np.concatenate(found))[:count]
         if tau == 0.0:  # no delay: the loop's eigenvalues, exact at any order
             converged = True
-        elif len(found) >= 2:
-            a, b = found[-2][:count], found[-1][:count]
-            converged = a.size == b.size and all(np.min(np.abs(b - z)) <= ROOT_RTOL * abs(z) for z in a)
+        elif a is not None:
+            converged = a.size == top.size and all(np.min(np.abs(top - z)) <= ROOT_RTOL * abs(z) for z in a)
         order += 4
-    poles = _unique(np.concatenate(found))[:count]
+    poles = top
     resid = relative_residual(modes, damping, s=poles, **kw)
     return DelayedPoles(poles=poles, residual=resid, delay_s=tau, pade_order=order - 4,
                         converged=bool(converged))

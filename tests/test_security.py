@@ -96,15 +96,33 @@ def start(*args: str) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
+def _race(port: int) -> tuple[list, bool]:
+    """Two servers started at once on one port: (their processes, whether a third party held it)."""
+    procs = [start("--port", str(port)) for _ in range(2)]
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and all(p.poll() is None for p in procs):
+        time.sleep(0.05)
+    loser = next((p for p in procs if p.poll() is not None), None)
+    winner = next(p for p in procs if p is not loser)
+    try:  # both refused: the port free_port found was taken by another program in between
+        winner.wait(2)
+        return procs, loser is not None
+    except subprocess.TimeoutExpired:
+        return procs, False
+
+
 def test_two_servers_on_one_port_one_serves_the_other_exits_1():
     from tests.conftest import free_port
 
-    port = free_port()
-    procs = [start("--port", str(port)) for _ in range(2)]
+    for _ in range(3):
+        procs, taken = _race(free_port())
+        if not taken:
+            break
+        for p in procs:
+            p.stdout.close()
+            p.stderr.close()
+    port = int(procs[0].args[-1])
     try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and all(p.poll() is None for p in procs):
-            time.sleep(0.05)
         loser = next(p for p in procs if p.poll() is not None)
         winner = next(p for p in procs if p is not loser)
         assert loser.returncode == 1
@@ -112,10 +130,10 @@ def test_two_servers_on_one_port_one_serves_the_other_exits_1():
         assert f"port {port}" in err and "already in use" in err
         assert "open http" not in loser.stdout.read()
         assert winner.poll() is None
-        line = ""
-        while "open http" not in line and time.monotonic() < deadline:
+        line, deadline = "", time.monotonic() + 60
+        while "open http" not in line and time.monotonic() < deadline and winner.poll() is None:
             line = winner.stdout.readline()
-        assert f"http://localhost:{port}" in line  # the winner serves the port it was given
+        assert f"http://localhost:{port}" in line, f"the winner printed {line!r}, exit {winner.poll()}"
         assert " 101 " in handshake(port, None)
     finally:
         for p in procs:
