@@ -18,7 +18,7 @@ last column is old / new for the slider rows.
 from __future__ import annotations
 
 import argparse
-import importlib.util
+import importlib
 import json
 import os
 import socket
@@ -184,7 +184,8 @@ def main() -> None:
                     results[f"slider_change_ms_N{n}{suffix}"] = round(wall, 2)
                     results[f"slider_change_cpu_ms_N{n}{suffix}"] = round(cpu, 2)
             state.DENSE = paths[0][0]
-            if importlib.util.find_spec("app.judged") is not None:  # a baseline before the Real beam tab has none
+            params_module = importlib.import_module("app.params")
+            if hasattr(params_module, "CONTROLLER_NAMES"):  # a baseline before the Real beam tab has none
                 results.update(switch_costs(lab))
         for n in (10, 50):
             results.update(frame_costs(server, lab, n))
