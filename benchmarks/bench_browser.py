@@ -97,7 +97,7 @@ def main() -> int:
                         out["panel_px"][key] = (settled_height(page), height)
                         if shots and lesson_box == "closed":
                             page.wait_for_timeout(1200)
-                            page.screenshot(path=str(ROOT / "assets" / f"tab-{tab.lower()}.png"))
+                            page.screenshot(path=str(ROOT / "assets" / f"tab-{tab.lower().replace(' ', '-')}.png"))
                 if shots:  # the lesson at its most telling step: the paper's gains over 3 s
                     show_tab(page, "Lesson")
                     page.get_by_role("button", name="4 · Spillover: the paper's gains over 3 s").dispatch_event("click")
