@@ -217,17 +217,6 @@ def show_tab(page, tab: str) -> None:
     page.get_by_role("button", name=f"● {tab}", exact=True).wait_for(state="visible")
 
 
-#: The tallest scrolling element inside the control panel: its content height in pixels.
-PANEL_HEIGHT_JS = """() => {
-  const els = [...document.querySelectorAll('*')].filter(e => {
-    const s = getComputedStyle(e);
-    return (s.overflowY === 'auto' || s.overflowY === 'scroll') && e.clientHeight > 100
-        && e.getBoundingClientRect().left > window.innerWidth / 2;
-  });
-  return Math.max(...els.map(e => e.scrollHeight), 0);
-}"""
-
-
 def number_box(page, label: str):
     """The number box that viser shows beside a slider or number input labelled `label`."""
     target = page.locator("label", has_text=label).first.get_attribute("for")
