@@ -10,8 +10,9 @@ a real monic polynomial of degree 2N. Its roots are found by Aberth–Ehrlich it
 the open-loop roots, one iterate per underdamped mode standing for a conjugate pair (`aberth`);
 each iterate evaluates the factor of its home mode h (the smallest |P_m|)
 g_h = P_h + R (K_h + P_h S_h), R = F + T s, S_h = Σ_{m≠h} K_m / P_m, which has no cancellation as
-s → a_h (a mode with K_h = 0 keeps its open-loop root exactly). Iterates whose step is far below
-the distance to their neighbours are frozen (deflated). Right eigenvectors are (λI − A0)⁻¹ b up
+s → a_h (a mode with K_h = 0 keeps its open-loop root exactly). Iterates whose Aberth correction
+and step are small against the distance to their neighbours go on with plain Newton steps (no
+repulsion, O(N) less each), and those whose step is far below that distance are frozen (deflated). Right eigenvectors are (λI − A0)⁻¹ b up
 to scale, in two scalings (one valid when v_qh = 0, one when v_rh = 0); the one with the smaller
 residual is kept.
 
@@ -36,6 +37,7 @@ SPLIT_AFTER = 6        # sweeps after which a conjugate pair near the real axis 
 REAL_SHIFT = 0.25      # real starts that move begin this fraction of the gap to their neighbour off the axis
 MOVE_RATIO = 0.1       # … they move: first-order move above MOVE_RATIO × that gap
 FREEZE = 1e-6          # freeze after a step below FREEZE × the distance to the nearest other root
+ALONE = 1e-3           # Newton alone once the Aberth correction and the step / that distance are below this
 STEP_TOL = 2e-16       # … or below STEP_TOL × |s|
 RESIDUAL_TOL = 1e-12   # |g_h| relative to its terms' size and to |s g_h'|
 VECTOR_TOL = 1e-11     # ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖)
@@ -95,15 +97,19 @@ def _factor(z, res, F, T, a, b):
     return home, g, dg, L, Ph, S, inv, size
 
 
+_KINDS = dict(terms=(2, 2), pull=(0, 4), vectors=(3, 0))  # (complex, real) buffers of each kind
+
+
 def _work(kind: str, rows: int, cols: int) -> list:
     """This thread's buffers of one kind ("terms": 2 complex and 2 real arrays for `_terms`,
-    "pull": 1 complex and 2 real for `_repulsion`, "vectors": 3 complex and 2 real for
-    `eigenvectors`), at least rows × cols. Fresh temporaries of
-    this size cost more than the arithmetic on them (page faults), so they are kept."""
+    "pull": 4 real for `_repulsion`, "vectors": 3 complex for `eigenvectors`), at least
+    rows × cols. Fresh temporaries of this size cost more than the arithmetic on them (page
+    faults), so they are kept."""
     kept = _buffers.__dict__.setdefault(kind, [])
     if not kept or kept[0].shape[0] < rows or kept[0].shape[1] != cols:
-        kept[:] = [np.empty((rows, cols), dtype=complex) for _ in range(dict(pull=1, terms=2, vectors=3)[kind])]
-        kept += [np.empty((rows, cols)) for _ in range(2)]
+        n_complex, n_real = _KINDS[kind]
+        kept[:] = [np.empty((rows, cols), dtype=complex) for _ in range(n_complex)]
+        kept += [np.empty((rows, cols)) for _ in range(n_real)]
     return kept
 
 
@@ -147,16 +153,18 @@ def _newton(z, a, b, res, F, T, work):
 
 def _repulsion(zl, live, roots, work):
     """(Σ_{j≠i} 1/(z_i − ζ_j), 1 / min_j |z_i − ζ_j|²) for the iterates zl = roots[live] against
-    all roots ζ; work: buffers (D complex, d2, tmp real), at least (L, roots.size) each."""
+    all roots ζ; work: 4 real buffers, at least (L, roots.size) each (`_work("pull", …)`).
+    Real and imaginary parts apart: contiguous real passes cost less than complex ones."""
     n = zl.size
-    D, d2, tmp = (w[:n] for w in work)
-    np.subtract(zl[:, None], roots[None, :], out=D)
-    np.multiply(D.real, D.real, out=d2)
-    np.multiply(D.imag, D.imag, out=tmp)
+    dr, di, d2, tmp = (w[:n] for w in work)
+    np.subtract.outer(zl.real, np.ascontiguousarray(roots.real), out=dr)
+    np.subtract.outer(zl.imag, np.ascontiguousarray(roots.imag), out=di)
+    np.multiply(dr, dr, out=d2)
+    np.multiply(di, di, out=tmp)
     d2 += tmp
     d2[np.arange(n), live] = np.inf
     np.divide(1.0, d2, out=d2)
-    pull = np.einsum("ij,ij->i", D.real, d2) - 1j * np.einsum("ij,ij->i", D.imag, d2)
+    pull = np.einsum("ij,ij->i", dr, d2) - 1j * np.einsum("ij,ij->i", di, d2)
     return pull, d2.max(axis=1)
 
 
@@ -201,24 +209,34 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
     shift = np.where(moves, REAL_SHIFT, 1e-7) * np.minimum(gap, np.abs(start))
     z = np.where(res[mode] != 0.0, start + shift * np.exp(1j * side * np.linspace(0.3, 2.8, m)), start)
     live = rows
+    close2 = np.zeros(m)  # 1 / (distance to the nearest other root)² at each iterate's last Aberth step
+    alone = np.zeros(m, dtype=bool)  # isolated iterates: Newton steps without the repulsion
     newton_work, pull_work = _work("terms", 2 * n, n), _work("pull", 2 * n, 2 * n)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for sweep in range(max_sweeps):
             zl = z[live]
-            newton = _newton(zl, a, b, res, F, T, newton_work)
-            pull, close2 = _repulsion(zl, live, np.concatenate([z, np.conj(z[conj])]), pull_work)
-            w = newton / (1.0 - newton * pull)
-            w = np.where(np.isfinite(w), w, newton)
+            w = _newton(zl, a, b, res, F, T, newton_work)
+            crowd = np.nonzero(~alone[live])[0]
+            if crowd.size:
+                pull, close2[live[crowd]] = _repulsion(zl[crowd], live[crowd], np.concatenate([z, np.conj(z[conj])]),
+                                                       pull_work)
+                newton = w[crowd]
+                correction = newton * pull
+                aberth_step = newton / (1.0 - correction)
+                w[crowd] = np.where(np.isfinite(aberth_step), aberth_step, newton)
+                step2 = np.abs(w[crowd]) ** 2
+                alone[live[crowd]] = (np.abs(correction) <= ALONE) & (step2 * close2[live[crowd]] <= ALONE ** 2)
             if not np.all(np.isfinite(w)):
                 return None
             z[live] = zl - w
             step2 = w.real * w.real + w.imag * w.imag
-            keep = (step2 * close2 > FREEZE ** 2) & (step2 > STEP_TOL ** 2 * (zl.real ** 2 + zl.imag ** 2))
+            near2 = close2[live]
+            keep = (step2 * near2 > FREEZE ** 2) & (step2 > STEP_TOL ** 2 * (zl.real ** 2 + zl.imag ** 2))
             split = np.zeros(0, dtype=int)
             if sweep + 1 >= SPLIT_AFTER:
                 # a pair still moving whose nearest root is its own conjugate may be two real roots
                 # (a gain that overdamps a mode): from here on it is two independent iterates
-                split = live[keep & conj[live] & (z[live].imag ** 2 * close2 <= 0.25)]
+                split = live[keep & conj[live] & ~alone[live] & (z[live].imag ** 2 * near2 <= 0.25)]
             live = live[keep]
             if split.size:
                 nudge = 0.1 * np.abs(z[split].imag)
@@ -227,6 +245,8 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
                 conj[split] = False
                 live = np.concatenate([live, np.arange(conj.size, z.size)])
                 conj = np.concatenate([conj, np.zeros(split.size, dtype=bool)])
+                close2 = np.concatenate([close2, close2[split]])
+                alone = np.concatenate([alone, alone[split]])
             if not live.size:
                 return z, conj
     return None
@@ -361,14 +381,15 @@ def _checked(z, conj, omega, sigma, v_r, v_q, F, T, a, b):
     with np.errstate(all="ignore"):  # non-finite values fail the checks below
         _, vec_err, sec_err = eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, rows[:lam.size])
         polish = np.nonzero(sec_err > RESIDUAL_TOL)[0]
-        if polish.size:  # frozen a little early: one more Aberth step for those, then check again
+        if polish.size:  # frozen a little early: one more Aberth step for those, then check them again
             full = np.concatenate([lam, np.conj(up)])
             newton = _newton(lam[polish], a, b, v_r * v_q, F, T, _work("terms", polish.size, a.size))
             pull, _ = _repulsion(lam[polish], polish, full, _work("pull", polish.size, full.size))
             step = newton / (1.0 - newton * pull)
             lam[polish] -= np.where(polish < up.size, step, step.real)
             up = lam[:up.size]
-            _, vec_err, sec_err = eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, rows[:lam.size])
+            X, vec_err[polish], sec_err[polish] = eigenvectors(lam[polish], omega, sigma, v_r, v_q, F, T, a, b)
+            rows[polish] = X.T
     if np.any(sec_err > RESIDUAL_TOL):
         return None, None, f"secular residual {sec_err.max():.2e}"
     if np.any(vec_err > VECTOR_TOL):
@@ -385,9 +406,26 @@ def _checked(z, conj, omega, sigma, v_r, v_q, F, T, a, b):
 
 def _distinct(lam, full) -> bool:
     """No root of full (which holds lam first) closer than DISTINCT_TOL relative to any root of
-    lam (one root found twice; full = lam and the conjugates of lam's upper half)."""
-    _, close2 = _repulsion(lam, np.arange(lam.size), full, _work("pull", lam.size, full.size))
-    return bool(np.all(close2 * DISTINCT_TOL ** 2 * (lam.real ** 2 + lam.imag ** 2) < 1.0))
+    lam (one root found twice; full = lam and the conjugates of lam's upper half).
+
+    Two roots that close have moduli that close: only the pairs within a window of the sorted
+    moduli (conjugate pairs, rarely more) are compared, O(N log N); the all-pairs distances if
+    the windows hold many."""
+    if not np.all(np.isfinite(full)):
+        return False
+    mod = np.abs(full)
+    order = np.argsort(mod)
+    ranked = mod[order]
+    tol = DISTINCT_TOL * mod[:lam.size]
+    lo = np.searchsorted(ranked, mod[:lam.size] - tol, side="left")
+    count = np.searchsorted(ranked, mod[:lam.size] + tol, side="right") - lo
+    if count.sum() > 4 * full.size:
+        _, close2 = _repulsion(lam, np.arange(lam.size), full, _work("pull", lam.size, full.size))
+        return bool(np.all(close2 * DISTINCT_TOL ** 2 * (lam.real ** 2 + lam.imag ** 2) < 1.0))
+    i = np.repeat(np.arange(lam.size), count)
+    j = order[np.repeat(lo - np.cumsum(count) + count, count) + np.arange(i.size)]
+    near = (j != i) & (np.abs(lam[i] - full[j]) <= tol[i])
+    return not bool(near.any())
 
 
 # ---------------------------------------------------------------- many loops: spectral abscissa

@@ -4,6 +4,8 @@ References: scipy.linalg.eig of A0 + b kᵀ written out here from the definition
 [[0, ω], [−ω, −2σ]] per mode, b = [0; v_q], k = −[F v_r/ω; T v_r]), and for the N = 200 design a
 Newton refinement of the secular equation in extended precision (np.clongdouble).
 """
+import dataclasses
+
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -225,3 +227,64 @@ def test_a_root_frozen_early_is_polished_not_sent_to_lapack():
     residual of 3e-12 (above RESIDUAL_TOL): one more Aberth step, no fallback."""
     md, w, sigma = beam(5, False)
     check_against_lapack(w, sigma, md.shapes[3], md.shapes[4], -190738.15872449562, -80.51514244999298)
+
+
+def test_modes_that_barely_move_take_plain_newton_steps(monkeypatch):
+    """All residues but mode 1's scaled by 1e-3: mode 1's pair moves far (to real poles), the
+    others barely. The result agrees with LAPACK, and after the first sweep the iterates of the
+    barely moving modes went on without the repulsion sums (Aberth's O(N) extra per iterate)."""
+    md, w, sigma = beam(60, False)
+    v_r, v_q = md.shapes[59].copy(), md.shapes[59].copy()
+    v_q[1:] *= 1e-3
+    rows = dict(newton=0, repulsion=0)
+    for name in rows:
+        inner = getattr(secular, f"_{name}")
+
+        def counted(z, *args, name=name, inner=inner):
+            rows[name] += z.size
+            return inner(z, *args)
+        monkeypatch.setattr(secular, f"_{name}", counted)
+    lam = check_against_lapack(w, sigma, v_r, v_q, 0.0, 60.0)
+    a, _ = secular.open_loop_roots(w, sigma)
+    assert np.min(np.abs(lam - a[0])) > 0.5 * abs(a[0])  # mode 1 moved far
+    assert np.all(np.min(np.abs(lam[:, None] - a[1:]), axis=0) < 1e-3 * np.abs(a[1:]))  # the others barely
+    assert rows["repulsion"] - 60 < 0.1 * (rows["newton"] - 60)  # sweeps after the first
+
+
+def test_an_exactly_repeated_mode_fails_the_checks_and_falls_back_counted():
+    """Modes 1 and 2 at the same frequency: the loop keeps one copy of the double pole, which
+    the secular factor of the home mode cannot resolve; the checks refuse the result and LAPACK
+    answers, counted once."""
+    md = modal_analysis(build_model(n=secular.DENSE_BELOW_N))
+    w = md.omega_rad_s.copy()
+    w[1] = w[0]
+    twin = dataclasses.replace(md, omega_rad_s=w)
+    n = twin.n
+    *_, why = secular.loop_spectrum(w, w * 0.0, md.shapes[n - 1], md.shapes[0], 66.8, 20.7)
+    assert why is not None
+    before = secular.FALLBACKS
+    eig = state.structured_eigensystem(twin, None, n - 1, 0, 66.8, 20.7)
+    assert secular.FALLBACKS == before + 1
+    ref = sla.eig(dense(w, w * 0.0, md.shapes[n - 1], md.shapes[0], 66.8, 20.7))[0]
+    np.testing.assert_allclose(np.sort_complex(eig.lam), np.sort_complex(ref), rtol=1e-9, atol=1e-9)
+    assert np.min(np.abs(eig.lam - 1j * w[0])) < 1e-6 * w[0]  # one copy of the double pole stays
+
+
+@pytest.mark.parametrize("n", [3, 40])
+def test_distinct_finds_a_root_found_twice(n):
+    """`_distinct` (sorted moduli) against the all-pairs distances, on roots with a conjugate
+    pair near the axis, a duplicate within and one outside DISTINCT_TOL."""
+    rng = np.random.default_rng(n)
+    up = rng.normal(size=n) + 1j * rng.uniform(1, 2, size=n)
+    lam = np.concatenate([up, [-1.0, -2.0]])
+    full = lambda lam: np.concatenate([lam, np.conj(lam[:n])])
+    assert secular._distinct(lam, full(lam))
+    for moved, partner in [(1, 0), (n + 1, n)]:  # a complex root next to root 0, the real −2 next to −1
+        for gap, verdict in [(0.5e-11, False), (2e-11, True)]:
+            twin = lam.copy()
+            twin[moved] = lam[partner] * (1 + gap)
+            assert secular._distinct(twin, full(twin)) is verdict
+    near_axis = lam.copy()
+    near_axis[0] = 3.0 + 1e-12j  # its conjugate is 2e-12 away
+    assert not secular._distinct(near_axis, full(near_axis))
+    assert not secular._distinct(lam, np.concatenate([full(lam), [np.nan]]))
