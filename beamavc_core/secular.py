@@ -12,14 +12,14 @@ each iterate evaluates the factor of its home mode h (the smallest |P_m|)
 g_h = P_h + R (K_h + P_h S_h), R = F + T s, S_h = Σ_{m≠h} K_m / P_m, which has no cancellation as
 s → a_h (a mode with K_h = 0 keeps its open-loop root exactly). Iterates whose Aberth correction
 and step are small against the distance to their neighbours go on with plain Newton steps (no
-repulsion, O(N) less each), and those whose step is far below that distance are frozen (deflated). Right eigenvectors are (λI − A0)⁻¹ b up
-to scale, in two scalings (one valid when v_qh = 0, one when v_rh = 0); the one with the smaller
-residual is kept.
+repulsion, O(N) less each), and those whose step is far below that distance are frozen
+(deflated). Right eigenvectors are (λI − A0)⁻¹ b up to scale, in two scalings (one valid when
+v_qh = 0, one when v_rh = 0); the one with the smaller residual is kept.
 
 Checks on every result: relative residual of g_h at each root, ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖)
-evaluated in O(N), distinct roots, conjugate pairs, and the traces Σλ = tr A_cl and Σ 1/λ =
-tr A_cl⁻¹. A failure means a second try with 2N independent iterates, then the caller uses
-LAPACK; `FALLBACKS` counts those.
+evaluated in O(N), distinct roots (by sorted moduli, O(N log N)), conjugate pairs, and the
+traces Σλ = tr A_cl and Σ 1/λ = tr A_cl⁻¹. A failure means a second try with 2N independent
+iterates, then the caller uses LAPACK; `FALLBACKS` counts those.
 
 `AbscissaPlan` serves the many loops of a placement map or a stability region on one A0: the
 rightmost pole and the stability verdict from one local root per open-loop root.
