@@ -37,8 +37,9 @@ SPLIT_AFTER = 6        # sweeps after which a conjugate pair near the real axis 
 REAL_SHIFT = 0.25      # real starts that move begin this fraction of the gap to their neighbour off the axis
 MOVE_RATIO = 0.1       # … they move: first-order move above MOVE_RATIO × that gap
 FREEZE = 1e-6          # freeze after a step below FREEZE × the distance to the nearest other root
-ALONE = 1e-3           # Newton alone once the Aberth correction and the step / that distance are below this
 STEP_TOL = 2e-16       # … or below STEP_TOL × |s|
+ALONE = 1e-3           # plain Newton once the Aberth correction and the step / that distance are below this
+                       # (larger: fewer repulsion sums, less accurate poles: 1e-2 → 4e-15, 3e-2 → 3e-13 worst)
 RESIDUAL_TOL = 1e-12   # |g_h| relative to its terms' size and to |s g_h'|
 VECTOR_TOL = 1e-11     # ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖)
 DISTINCT_TOL = 1e-11   # two roots closer than this (relative) count as one root found twice
