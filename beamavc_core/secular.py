@@ -116,7 +116,7 @@ def _work(kind: str, rows: int, cols: int) -> list:
 
 def _terms(z, a, b, res, work):
     """At points z (L,) of one loop res (N,): (home, P_h, P_h', S_h, S_h', Σ_{m≠h} P_m'/P_m,
-    1/P_m and 1/|P_m|² with the home column 0); home: the mode with the smallest |P_m(z)|.
+    conj(1/P_m) and 1/|P_m|² with the home column 0); home: the mode with the smallest |P_m(z)|.
     The last two live in `work` (`_work("terms", …)`) until its next use."""
     n = z.size
     P, Q, mag, tmp = (w[:n] for w in work)
@@ -131,14 +131,13 @@ def _terms(z, a, b, res, work):
     home = np.argmin(mag, axis=1)
     mag[rows, home] = np.inf
     np.divide(1.0, mag, out=mag)
-    inv = np.conjugate(P, out=Q)
-    inv *= mag
-    inv2 = np.multiply(inv, inv, out=P)
+    cinv = np.multiply(P, mag, out=P)  # P / |P|² = conj(1 / P): the sums below are conjugated once each
+    cinv2 = np.multiply(cinv, cinv, out=Q)
     ah, bh = a[home], b[home]
     apb = a.real + b.real  # = −2σ
-    dS = inv2 @ (res * apb) - 2.0 * z * (inv2 @ res)
-    L = 2.0 * z * inv.sum(axis=1) - inv @ apb
-    return home, (z - ah) * (z - bh), 2.0 * z - (ah + bh), inv @ res, dS, L, inv, mag
+    dS = np.conj(cinv2 @ (res * apb)) - 2.0 * z * np.conj(cinv2 @ res)
+    L = 2.0 * z * np.conj(cinv.sum(axis=1)) - np.conj(cinv @ apb)
+    return home, (z - ah) * (z - bh), 2.0 * z - (ah + bh), np.conj(cinv @ res), dS, L, cinv, mag
 
 
 def _newton(z, a, b, res, F, T, work):
@@ -310,7 +309,7 @@ def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, out=None):
     res = v_r * v_q
     m = lam.size
     rows = np.arange(m)
-    home, Ph, dPh, S, dS, _, inv, rmag = _terms(lam, a, b, res, _work("terms", m, res.size))
+    home, Ph, dPh, S, dS, _, cinv, rmag = _terms(lam, a, b, res, _work("terms", m, res.size))
     R = F + T * lam
     kh = res[home]
     base = kh + Ph * S
@@ -321,13 +320,14 @@ def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, out=None):
             + np.abs(lam) * np.abs(dg))
     norm_a = np.sqrt(2.0 * omega ** 2 + 4.0 * sigma ** 2).max()
     norm_a += np.linalg.norm(v_q) * np.hypot(np.linalg.norm(F * v_r / omega), np.linalg.norm(T * v_r))
-    coef = np.multiply(inv, -(R * v_r[home])[:, None], out=_work("vectors", m, res.size)[2][:m])
+    coef = np.conjugate(cinv, out=_work("vectors", m, res.size)[2][:m])
+    coef *= -(R * v_r[home])[:, None]
     coef *= v_q
     coef[rows, home] = 1.0 + R * S
     X, err = _unit_vectors(coef, lam, omega, sigma, v_r, v_q, F, T, norm_a, out)
     redo = np.nonzero(err > VECTOR_TOL)[0]
     if redo.size:
-        coef = v_q * Ph[redo, None] * inv[redo]
+        coef = v_q * Ph[redo, None] * np.conj(cinv[redo])
         coef[np.arange(redo.size), home[redo]] = v_q[home[redo]]
         Xa, err_a = _unit_vectors(coef, lam[redo], omega, sigma, v_r, v_q, F, T, norm_a)
         pick = err_a < err[redo]
