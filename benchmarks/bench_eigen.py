@@ -2,7 +2,7 @@
 solver of another revision (`--baseline`, default main), in one run.
 
     python benchmarks/bench_eigen.py [--quick] [--designs 1000] [--baseline REV] [--map-sizes 50 100]
-                                     [--json PATH]
+                                     [--cpu-time] [--json PATH]
 
 1. All 2N poles and eigenvectors of the mode-1 design (tip sensor, root actuator, σ = 5/s) at
    N = 10, 50, 100, 200, undamped and with Rayleigh damping: scipy.linalg.eig on the dense matrix,
@@ -16,7 +16,8 @@ solver of another revision (`--baseline`, default main), in one run.
    N and damping.
 3. Placement map (mode 1, σ = 5/s, Rayleigh, 2 workers): structured vs dense.
 
-Times are wall-clock medians; the machine may be shared — compare within one run.
+Times are wall-clock medians (--cpu-time: this process's CPU time, steadier on a shared machine;
+sections 1 and 2 only); the machine may be shared — compare within one run.
 """
 from __future__ import annotations
 
@@ -59,19 +60,22 @@ def load_baseline(rev):
     return mod
 
 
+clock = time.perf_counter  # time.process_time with --cpu-time
+
+
 def timed(fn, repeat, budget_s=5.0):
     times = []
     while len(times) < repeat and sum(times) < budget_s:
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
     return statistics.median(times)
 
 
 def once(fn):
-    t0 = time.perf_counter()
+    t0 = clock()
     out = fn()
-    return out, time.perf_counter() - t0
+    return out, clock() - t0
 
 
 def refine(z, omega, sigma, res, F, T, steps=3):
@@ -242,13 +246,17 @@ def main():
     p.add_argument("--baseline", default="main", help="git revision whose secular.py runs beside today's")
     p.add_argument("--map-sizes", type=int, nargs="*", default=[50, 100])
     p.add_argument("--map-dense-up-to", type=int, default=50, help="largest N for the dense map")
+    p.add_argument("--cpu-time", action="store_true", help="time sections 1 and 2 by this process's CPU time")
     p.add_argument("--json", metavar="PATH")
     args = p.parse_args()
+    global clock
+    clock = time.process_time if args.cpu_time else time.perf_counter
     designs = min(args.designs, 100) if args.quick else args.designs
     base = load_baseline(args.baseline)
     load = os.getloadavg()
     print(f"bench_eigen — load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}, {os.cpu_count()} CPUs, "
-          f"BLAS threads {os.environ['OPENBLAS_NUM_THREADS']}; baseline: {args.baseline}")
+          f"BLAS threads {os.environ['OPENBLAS_NUM_THREADS']}; baseline: {args.baseline}; "
+          f"{'CPU' if args.cpu_time else 'wall-clock'} time")
     single = bench_single([10, 50, 100, 200], 3 if args.quick else 11, base)
     print("\n1. All 2N poles and eigenvectors, mode-1 design (tip sensor, root actuator, σ = 5/s) [ms, median]")
     print(f"{'N':>4} {'damping':>8} {'LAPACK eig':>11} {'baseline':>9} {'today':>8} {'LAPACK/today':>13} "
