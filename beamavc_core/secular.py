@@ -10,15 +10,16 @@ a real monic polynomial of degree 2N. Its roots are found by Aberth–Ehrlich it
 the open-loop roots, one iterate per underdamped mode standing for a conjugate pair (`aberth`);
 each iterate evaluates the factor of its home mode h (the smallest |P_m|)
 g_h = P_h + R (K_h + P_h S_h), R = F + T s, S_h = Σ_{m≠h} K_m / P_m, which has no cancellation as
-s → a_h (a mode with K_h = 0 keeps its open-loop root exactly). Iterates whose step is far below
-the distance to their neighbours are frozen (deflated). Right eigenvectors are (λI − A0)⁻¹ b up
-to scale, in two scalings (one valid when v_qh = 0, one when v_rh = 0); the one with the smaller
-residual is kept.
+s → a_h (a mode with K_h = 0 keeps its open-loop root exactly). Iterates whose Aberth correction
+and step are small against the distance to their neighbours go on with plain Newton steps (no
+repulsion, O(N) less each), and those whose step is far below that distance are frozen
+(deflated). Right eigenvectors are (λI − A0)⁻¹ b up to scale, in two scalings (one valid when
+v_qh = 0, one when v_rh = 0); the one with the smaller residual is kept.
 
 Checks on every result: relative residual of g_h at each root, ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖)
-evaluated in O(N), distinct roots, conjugate pairs, and the traces Σλ = tr A_cl and Σ 1/λ =
-tr A_cl⁻¹. A failure means a second try with 2N independent iterates, then the caller uses
-LAPACK; `FALLBACKS` counts those.
+evaluated in O(N), distinct roots (by sorted moduli, O(N log N)), conjugate pairs, and the
+traces Σλ = tr A_cl and Σ 1/λ = tr A_cl⁻¹. A failure means a second try with 2N independent
+iterates, then the caller uses LAPACK; `FALLBACKS` counts those.
 
 `AbscissaPlan` serves the many loops of a placement map or a stability region on one A0: the
 rightmost pole and the stability verdict from one local root per open-loop root.
@@ -37,6 +38,8 @@ REAL_SHIFT = 0.25      # real starts that move begin this fraction of the gap to
 MOVE_RATIO = 0.1       # … they move: first-order move above MOVE_RATIO × that gap
 FREEZE = 1e-6          # freeze after a step below FREEZE × the distance to the nearest other root
 STEP_TOL = 2e-16       # … or below STEP_TOL × |s|
+ALONE = 1e-3           # plain Newton once the Aberth correction and the step / that distance are below this
+                       # (larger: fewer repulsion sums, less accurate poles: 1e-2 → 4e-15, 3e-2 → 3e-13 worst)
 RESIDUAL_TOL = 1e-12   # |g_h| relative to its terms' size and to |s g_h'|
 VECTOR_TOL = 1e-11     # ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖)
 DISTINCT_TOL = 1e-11   # two roots closer than this (relative) count as one root found twice
@@ -95,21 +98,25 @@ def _factor(z, res, F, T, a, b):
     return home, g, dg, L, Ph, S, inv, size
 
 
+_KINDS = dict(terms=(2, 2), pull=(0, 4), vectors=(3, 0))  # (complex, real) buffers of each kind
+
+
 def _work(kind: str, rows: int, cols: int) -> list:
     """This thread's buffers of one kind ("terms": 2 complex and 2 real arrays for `_terms`,
-    "pull": 1 complex and 2 real for `_repulsion`, "vectors": 3 complex and 2 real for
-    `eigenvectors`), at least rows × cols. Fresh temporaries of
-    this size cost more than the arithmetic on them (page faults), so they are kept."""
+    "pull": 4 real for `_repulsion`, "vectors": 3 complex for `eigenvectors`), at least
+    rows × cols. Fresh temporaries of this size cost more than the arithmetic on them (page
+    faults), so they are kept."""
     kept = _buffers.__dict__.setdefault(kind, [])
     if not kept or kept[0].shape[0] < rows or kept[0].shape[1] != cols:
-        kept[:] = [np.empty((rows, cols), dtype=complex) for _ in range(dict(pull=1, terms=2, vectors=3)[kind])]
-        kept += [np.empty((rows, cols)) for _ in range(2)]
+        n_complex, n_real = _KINDS[kind]
+        kept[:] = [np.empty((rows, cols), dtype=complex) for _ in range(n_complex)]
+        kept += [np.empty((rows, cols)) for _ in range(n_real)]
     return kept
 
 
 def _terms(z, a, b, res, work):
     """At points z (L,) of one loop res (N,): (home, P_h, P_h', S_h, S_h', Σ_{m≠h} P_m'/P_m,
-    1/P_m and 1/|P_m|² with the home column 0); home: the mode with the smallest |P_m(z)|.
+    conj(1/P_m) and 1/|P_m|² with the home column 0); home: the mode with the smallest |P_m(z)|.
     The last two live in `work` (`_work("terms", …)`) until its next use."""
     n = z.size
     P, Q, mag, tmp = (w[:n] for w in work)
@@ -124,14 +131,13 @@ def _terms(z, a, b, res, work):
     home = np.argmin(mag, axis=1)
     mag[rows, home] = np.inf
     np.divide(1.0, mag, out=mag)
-    inv = np.conjugate(P, out=Q)
-    inv *= mag
-    inv2 = np.multiply(inv, inv, out=P)
+    cinv = np.multiply(P, mag, out=P)  # P / |P|² = conj(1 / P): the sums below are conjugated once each
+    cinv2 = np.multiply(cinv, cinv, out=Q)
     ah, bh = a[home], b[home]
     apb = a.real + b.real  # = −2σ
-    dS = inv2 @ (res * apb) - 2.0 * z * (inv2 @ res)
-    L = 2.0 * z * inv.sum(axis=1) - inv @ apb
-    return home, (z - ah) * (z - bh), 2.0 * z - (ah + bh), inv @ res, dS, L, inv, mag
+    dS = np.conj(cinv2 @ (res * apb)) - 2.0 * z * np.conj(cinv2 @ res)
+    L = 2.0 * z * np.conj(cinv.sum(axis=1)) - np.conj(cinv @ apb)
+    return home, (z - ah) * (z - bh), 2.0 * z - (ah + bh), np.conj(cinv @ res), dS, L, cinv, mag
 
 
 def _newton(z, a, b, res, F, T, work):
@@ -147,16 +153,18 @@ def _newton(z, a, b, res, F, T, work):
 
 def _repulsion(zl, live, roots, work):
     """(Σ_{j≠i} 1/(z_i − ζ_j), 1 / min_j |z_i − ζ_j|²) for the iterates zl = roots[live] against
-    all roots ζ; work: buffers (D complex, d2, tmp real), at least (L, roots.size) each."""
+    all roots ζ; work: 4 real buffers, at least (L, roots.size) each (`_work("pull", …)`).
+    Real and imaginary parts apart: contiguous real passes cost less than complex ones."""
     n = zl.size
-    D, d2, tmp = (w[:n] for w in work)
-    np.subtract(zl[:, None], roots[None, :], out=D)
-    np.multiply(D.real, D.real, out=d2)
-    np.multiply(D.imag, D.imag, out=tmp)
+    dr, di, d2, tmp = (w[:n] for w in work)
+    np.subtract.outer(zl.real, np.ascontiguousarray(roots.real), out=dr)
+    np.subtract.outer(zl.imag, np.ascontiguousarray(roots.imag), out=di)
+    np.multiply(dr, dr, out=d2)
+    np.multiply(di, di, out=tmp)
     d2 += tmp
     d2[np.arange(n), live] = np.inf
     np.divide(1.0, d2, out=d2)
-    pull = np.einsum("ij,ij->i", D.real, d2) - 1j * np.einsum("ij,ij->i", D.imag, d2)
+    pull = np.einsum("ij,ij->i", dr, d2) - 1j * np.einsum("ij,ij->i", di, d2)
     return pull, d2.max(axis=1)
 
 
@@ -201,24 +209,34 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
     shift = np.where(moves, REAL_SHIFT, 1e-7) * np.minimum(gap, np.abs(start))
     z = np.where(res[mode] != 0.0, start + shift * np.exp(1j * side * np.linspace(0.3, 2.8, m)), start)
     live = rows
+    close2 = np.zeros(m)  # 1 / (distance to the nearest other root)² at each iterate's last Aberth step
+    alone = np.zeros(m, dtype=bool)  # isolated iterates: Newton steps without the repulsion
     newton_work, pull_work = _work("terms", 2 * n, n), _work("pull", 2 * n, 2 * n)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for sweep in range(max_sweeps):
             zl = z[live]
-            newton = _newton(zl, a, b, res, F, T, newton_work)
-            pull, close2 = _repulsion(zl, live, np.concatenate([z, np.conj(z[conj])]), pull_work)
-            w = newton / (1.0 - newton * pull)
-            w = np.where(np.isfinite(w), w, newton)
+            w = _newton(zl, a, b, res, F, T, newton_work)
+            crowd = np.nonzero(~alone[live])[0]
+            if crowd.size:
+                pull, close2[live[crowd]] = _repulsion(zl[crowd], live[crowd], np.concatenate([z, np.conj(z[conj])]),
+                                                       pull_work)
+                newton = w[crowd]
+                correction = newton * pull
+                aberth_step = newton / (1.0 - correction)
+                w[crowd] = np.where(np.isfinite(aberth_step), aberth_step, newton)
+                step2 = np.abs(w[crowd]) ** 2
+                alone[live[crowd]] = (np.abs(correction) <= ALONE) & (step2 * close2[live[crowd]] <= ALONE ** 2)
             if not np.all(np.isfinite(w)):
                 return None
             z[live] = zl - w
             step2 = w.real * w.real + w.imag * w.imag
-            keep = (step2 * close2 > FREEZE ** 2) & (step2 > STEP_TOL ** 2 * (zl.real ** 2 + zl.imag ** 2))
+            near2 = close2[live]
+            keep = (step2 * near2 > FREEZE ** 2) & (step2 > STEP_TOL ** 2 * (zl.real ** 2 + zl.imag ** 2))
             split = np.zeros(0, dtype=int)
             if sweep + 1 >= SPLIT_AFTER:
                 # a pair still moving whose nearest root is its own conjugate may be two real roots
                 # (a gain that overdamps a mode): from here on it is two independent iterates
-                split = live[keep & conj[live] & (z[live].imag ** 2 * close2 <= 0.25)]
+                split = live[keep & conj[live] & ~alone[live] & (z[live].imag ** 2 * near2 <= 0.25)]
             live = live[keep]
             if split.size:
                 nudge = 0.1 * np.abs(z[split].imag)
@@ -227,6 +245,8 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
                 conj[split] = False
                 live = np.concatenate([live, np.arange(conj.size, z.size)])
                 conj = np.concatenate([conj, np.zeros(split.size, dtype=bool)])
+                close2 = np.concatenate([close2, close2[split]])
+                alone = np.concatenate([alone, alone[split]])
             if not live.size:
                 return z, conj
     return None
@@ -289,7 +309,7 @@ def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, out=None):
     res = v_r * v_q
     m = lam.size
     rows = np.arange(m)
-    home, Ph, dPh, S, dS, _, inv, rmag = _terms(lam, a, b, res, _work("terms", m, res.size))
+    home, Ph, dPh, S, dS, _, cinv, rmag = _terms(lam, a, b, res, _work("terms", m, res.size))
     R = F + T * lam
     kh = res[home]
     base = kh + Ph * S
@@ -300,13 +320,14 @@ def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, out=None):
             + np.abs(lam) * np.abs(dg))
     norm_a = np.sqrt(2.0 * omega ** 2 + 4.0 * sigma ** 2).max()
     norm_a += np.linalg.norm(v_q) * np.hypot(np.linalg.norm(F * v_r / omega), np.linalg.norm(T * v_r))
-    coef = np.multiply(inv, -(R * v_r[home])[:, None], out=_work("vectors", m, res.size)[2][:m])
+    coef = np.conjugate(cinv, out=_work("vectors", m, res.size)[2][:m])
+    coef *= -(R * v_r[home])[:, None]
     coef *= v_q
     coef[rows, home] = 1.0 + R * S
     X, err = _unit_vectors(coef, lam, omega, sigma, v_r, v_q, F, T, norm_a, out)
     redo = np.nonzero(err > VECTOR_TOL)[0]
     if redo.size:
-        coef = v_q * Ph[redo, None] * inv[redo]
+        coef = v_q * Ph[redo, None] * np.conj(cinv[redo])
         coef[np.arange(redo.size), home[redo]] = v_q[home[redo]]
         Xa, err_a = _unit_vectors(coef, lam[redo], omega, sigma, v_r, v_q, F, T, norm_a)
         pick = err_a < err[redo]
@@ -361,14 +382,15 @@ def _checked(z, conj, omega, sigma, v_r, v_q, F, T, a, b):
     with np.errstate(all="ignore"):  # non-finite values fail the checks below
         _, vec_err, sec_err = eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, rows[:lam.size])
         polish = np.nonzero(sec_err > RESIDUAL_TOL)[0]
-        if polish.size:  # frozen a little early: one more Aberth step for those, then check again
+        if polish.size:  # frozen a little early: one more Aberth step for those, then check them again
             full = np.concatenate([lam, np.conj(up)])
             newton = _newton(lam[polish], a, b, v_r * v_q, F, T, _work("terms", polish.size, a.size))
             pull, _ = _repulsion(lam[polish], polish, full, _work("pull", polish.size, full.size))
             step = newton / (1.0 - newton * pull)
             lam[polish] -= np.where(polish < up.size, step, step.real)
             up = lam[:up.size]
-            _, vec_err, sec_err = eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, rows[:lam.size])
+            X, vec_err[polish], sec_err[polish] = eigenvectors(lam[polish], omega, sigma, v_r, v_q, F, T, a, b)
+            rows[polish] = X.T
     if np.any(sec_err > RESIDUAL_TOL):
         return None, None, f"secular residual {sec_err.max():.2e}"
     if np.any(vec_err > VECTOR_TOL):
@@ -385,9 +407,26 @@ def _checked(z, conj, omega, sigma, v_r, v_q, F, T, a, b):
 
 def _distinct(lam, full) -> bool:
     """No root of full (which holds lam first) closer than DISTINCT_TOL relative to any root of
-    lam (one root found twice; full = lam and the conjugates of lam's upper half)."""
-    _, close2 = _repulsion(lam, np.arange(lam.size), full, _work("pull", lam.size, full.size))
-    return bool(np.all(close2 * DISTINCT_TOL ** 2 * (lam.real ** 2 + lam.imag ** 2) < 1.0))
+    lam (one root found twice; full = lam and the conjugates of lam's upper half).
+
+    Two roots that close have moduli that close: only the pairs within a window of the sorted
+    moduli (conjugate pairs, rarely more) are compared, O(N log N); the all-pairs distances if
+    the windows hold many."""
+    if not np.all(np.isfinite(full)):
+        return False
+    mod = np.abs(full)
+    order = np.argsort(mod)
+    ranked = mod[order]
+    tol = DISTINCT_TOL * mod[:lam.size]
+    lo = np.searchsorted(ranked, mod[:lam.size] - tol, side="left")
+    count = np.searchsorted(ranked, mod[:lam.size] + tol, side="right") - lo
+    if count.sum() > 4 * full.size:
+        _, close2 = _repulsion(lam, np.arange(lam.size), full, _work("pull", lam.size, full.size))
+        return bool(np.all(close2 * DISTINCT_TOL ** 2 * (lam.real ** 2 + lam.imag ** 2) < 1.0))
+    i = np.repeat(np.arange(lam.size), count)
+    j = order[np.repeat(lo - np.cumsum(count) + count, count) + np.arange(i.size)]
+    near = (j != i) & (np.abs(lam[i] - full[j]) <= tol[i])
+    return not bool(near.any())
 
 
 # ---------------------------------------------------------------- many loops: spectral abscissa
