@@ -1,6 +1,6 @@
 """The server's edge: the listening socket (bound before anything is printed), the HTTP page's
-security headers, the websocket Origin check, joins admitted at a bounded rate, and an `Inlet`
-on every connection.
+security headers, the websocket Origin check, joins admitted at a bounded rate (lower while the
+server falls behind), and an `Inlet` on every connection.
 
 viser 1.1.1 starts `websockets.asyncio.server.serve(ws_handler, host, port, process_request=…)`
 on its own thread and, if the port is busy, silently tries port + 1. `viser_server` replaces
@@ -25,7 +25,11 @@ import websockets.asyncio.server as ws_server
 from .inlet import Inlet
 
 JOINS_PER_S = 20.0  # new browsers admitted per second (a class joining at once waits a few seconds)
+JOINS_STRAINED_PER_S = 12.0  # while the frames or this event loop fall behind (100 joins still take < 10 s)
 JOIN_BURST = 10
+LAG_S = 0.004  # the event loop counts as behind when its wake-ups are this late (smoothed)
+LAG_SMOOTHING = 0.2  # weight of the newest wake-up in lag_s
+POLL_S = 0.02  # while laboratories are being built, joins look again this often
 MAX_MESSAGE_BYTES = 2 * 2**20  # one websocket message from a browser (uploads come in 512 kB parts)
 SUBPROTOCOL = f"viser-v{viser.__version__}"
 # viser's page is one inline, self-decompressing script with inline styles and data: images.
@@ -89,7 +93,10 @@ class Edge:
         self.inlets: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
         self.on_inlet = lambda inlet: None  # the server attaches laboratories to new inlets
         self.busy = lambda: False  # the server is still building earlier laboratories: wait
+        self.strained = lambda: False  # the server's frames are late: admit at JOINS_STRAINED_PER_S
+        self.lag_s = 0.0  # how late this event loop woke up lately (see admit)
         self._tokens, self._last = float(JOIN_BURST), None
+        self._door = asyncio.Lock()  # joins wait in line: only the first one polls (asyncio's lock is FIFO)
 
     def origin_ok(self, origin: str | None, host_header: str | None) -> bool:
         """No Origin (not a browser), an allowed one, or this very page (same host and port) by a
@@ -126,21 +133,34 @@ class Edge:
             return response
         return process
 
+    def rate(self) -> float:
+        """Joins per second admitted now: fewer while the server falls behind."""
+        return JOINS_STRAINED_PER_S if self.lag_s > LAG_S or self.strained() else JOINS_PER_S
+
+    def take(self, now: float) -> float:
+        """Take a join token at time `now` (seconds): 0.0, or how long to wait before asking again."""
+        if self._last is not None:
+            self._tokens = min(float(JOIN_BURST), self._tokens + (now - self._last) * self.rate())
+        self._last = now
+        if self._tokens >= 1.0:
+            self._tokens -= 1.0
+            return 0.0
+        return (1.0 - self._tokens) / self.rate()
+
     async def admit(self) -> None:
-        """Wait until the server is not busy building laboratories, then for a join token
-        (JOINS_PER_S, bursts of JOIN_BURST); one event loop, no lock."""
+        """In line behind earlier joins: wait until the server is not busy building laboratories,
+        then for a join token. Every wait measures how late this event loop wakes up (`lag_s`,
+        smoothed): a loop busy sending the joiners' GUIs admits the next ones more slowly."""
         loop = asyncio.get_running_loop()
-        while self.busy():
-            await asyncio.sleep(0.02)
-        while True:
-            now = loop.time()
-            if self._last is not None:
-                self._tokens = min(float(JOIN_BURST), self._tokens + (now - self._last) * JOINS_PER_S)
-            self._last = now
-            if self._tokens >= 1.0:
-                self._tokens -= 1.0
-                return
-            await asyncio.sleep((1.0 - self._tokens) / JOINS_PER_S)
+        async with self._door:
+            while True:
+                wait = POLL_S if self.busy() else self.take(loop.time())
+                if wait == 0.0:
+                    return
+                t0 = loop.time()
+                await asyncio.sleep(wait)
+                late = max(0.0, loop.time() - t0 - wait)
+                self.lag_s += LAG_SMOOTHING * (late - self.lag_s)
 
     def handler(self, inner):
         async def handle(connection) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import gc
+import sys
 import threading
 import time
 
@@ -18,8 +19,10 @@ FRAME_S = 1 / 30
 WORKERS = 2  # recomputations of different laboratories run side by side (LAPACK releases the GIL)
 HEAVY_WORKERS = 1  # expensive jobs (maps, regions, long downloads) never take the other worker
 BUILDING_MAX = 2  # laboratories built at once; further joins wait at the door (the GIL is shared)
+BEHIND_HOLD_S = 1.0  # after a frame half a frame late, joins are admitted more slowly for this long
 STILL_BUDGET_S = FRAME_S / 4  # per frame, for laboratories that are not moving (see _frame_loop)
 CAMERA_SHIFT_M = (0.2, 0.06)  # (right, up) of the view's centre from the beams' midpoint
+SWITCH_INTERVAL_S = 0.001  # the GIL's switch interval (Python's default is 5 ms; see Labs)
 TRIM_S = 5.0  # at most this often, after a browser left: collect its laboratory, return the heap to the OS
 
 
@@ -61,7 +64,13 @@ class Labs:
         self.scheduler = Scheduler(WORKERS, HEAVY_WORKERS)
         self._stop = threading.Event()
         self._left = False  # a laboratory closed since the last trim
+        self._behind_until = 0.0  # until then joins are admitted more slowly (a frame came late)
         self._building = 0  # laboratories under construction (joins wait while BUILDING_MAX are)
+        # Every socket write of viser's event loop (and every wake of it) lets go of the GIL; getting it
+        # back waits until a busy thread (a laboratory being built, a recomputation) is asked to yield,
+        # after the switch interval. At Python's 5 ms that capped the loop at ~200 sends a second while
+        # a class joined: the watchers' frames waited behind the joiners' builds.
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         # the camera looks right of and above the beams: they and their captions sit in the part of
         # the canvas the panel leaves free, the headline inside the top edge (also at 1280×720)
         server.initial_camera.position = (CAMERA_SHIFT_M[0], -0.75, 0.3 + CAMERA_SHIFT_M[1])
@@ -79,6 +88,7 @@ class Labs:
             server.on_client_disconnect(self._disconnect)
             if edge is not None:
                 edge.busy = lambda: self._building >= BUILDING_MAX
+                edge.strained = lambda: time.monotonic() < self._behind_until
         self._frames = threading.Thread(target=self._frame_loop, daemon=True, name="beamavc-frames")
         self._frames.start()
 
@@ -146,6 +156,8 @@ class Labs:
                     _TRIM(0)
             due += FRAME_S
             late = time.monotonic() - due
+            if late > FRAME_S / 2:
+                self._behind_until = time.monotonic() + BEHIND_HOLD_S
             if late > FRAME_S:
                 due = time.monotonic()
             self._stop.wait(max(0.0, due - time.monotonic()))

@@ -15,6 +15,12 @@
   switch interval each time). Inside `one_wakeup` (the frame loop: one block per laboratory)
   the buffers are woken together by one call at the end.
 
+- `GuiApi._root_server` imports `ViserServer` on every call (~380 calls per laboratory, each a
+  trip through the import system): here the answer is kept per GuiApi (its owner never changes).
+- Every GUI and scene handle gets a `uuid.uuid4()`: one `os.urandom` system call each (~150 per
+  laboratory), each letting go of the GIL and waiting to get it back while a class joins. Here
+  the random bytes come from a pool filled by one call per IDS_PER_CALL ids (still uuid4s).
+
 And `set_figure`: a Plotly figure shown in many browsers (the same shared result) is turned
 into JSON once, not once per browser.
 """
@@ -24,13 +30,15 @@ from __future__ import annotations
 import contextlib
 import functools
 import json
+import os
 import threading
 import typing
+import uuid
 from collections import OrderedDict
 from pathlib import Path
 
 from viser import _assignable_props_api as _props
-from viser import _gui_api, _messages
+from viser import _gui_api, _gui_handles, _messages
 from viser._gui_handles import GuiPlotlyHandle
 from viser.infra._async_message_buffer import AsyncMessageBuffer
 
@@ -40,6 +48,25 @@ _figures: OrderedDict[tuple, tuple[object, str]] = OrderedDict()
 _figures_lock = threading.Lock()
 _batch = threading.local()  # .buffers: the message buffers to wake at the end of one_wakeup
 _atomic_end = AsyncMessageBuffer.atomic_end
+_root_server = _gui_api.GuiApi._root_server
+IDS_PER_CALL = 256
+_ids = threading.local()  # .pool: random bytes for uuid4s still unused, .at: where the next one starts
+
+
+def make_uuid() -> str:
+    """A random uuid4 string (viser's `_make_uuid`) from this thread's pool of os.urandom bytes."""
+    at = getattr(_ids, "at", IDS_PER_CALL * 16)
+    if at >= IDS_PER_CALL * 16:
+        _ids.pool, at = os.urandom(IDS_PER_CALL * 16), 0
+    _ids.at = at + 16
+    return str(uuid.UUID(bytes=_ids.pool[at:at + 16], version=4))
+
+
+def _kept_root_server(self):
+    root = self.__dict__.get("_root_server_kept")
+    if root is None:
+        root = self._root_server_kept = _root_server(self)
+    return root
 
 
 def _prop_hints(self) -> dict:
@@ -110,8 +137,10 @@ def one_wakeup():
 
 
 def install() -> None:
-    """Idempotent: per-class hints, plotly.min.js deferred, batched wake-ups."""
+    """Idempotent: per-class hints, plotly.min.js deferred, batched wake-ups, pooled ids, kept root server."""
     _props.AssignablePropsBase._prop_hints = property(_prop_hints)
+    _gui_api._make_uuid = _gui_handles._make_uuid = make_uuid
+    _gui_api.GuiApi._root_server = _kept_root_server
     AsyncMessageBuffer.atomic_end = _batched_atomic_end
     if not getattr(_gui_api.GuiApi.add_plotly, "installed", False):
         _gui_api.GuiApi.add_plotly = _deferred_plotly_js(_gui_api.GuiApi.add_plotly)

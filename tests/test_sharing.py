@@ -5,8 +5,10 @@ plotly.min.js only when a chart is first shown, and one wake of viser's event lo
 from __future__ import annotations
 
 import dataclasses
+import os
 import threading
 import typing
+import uuid
 
 import numpy as np
 import pytest
@@ -151,3 +153,28 @@ def test_atomic_blocks_in_one_wakeup_wake_the_event_loop_once(server, monkeypatc
     assert len(calls) == 1
     assert wait_until(lambda: buffer.message_event.is_set(), what="the woken buffer")
     assert [h.content for h in handles] == [f"frame {k}" for k in range(5)]
+
+
+def test_gui_ids_are_distinct_uuid4s_from_one_system_call_per_pool(server, monkeypatch):
+    viserfix.install()
+    calls, real = [], os.urandom
+
+    def urandom(n):
+        calls.append(n)
+        return real(n)
+    monkeypatch.setattr(viserfix.os, "urandom", urandom)
+    ids = [viserfix.make_uuid() for _ in range(3 * viserfix.IDS_PER_CALL)]
+    handles = [server.gui.add_markdown(f"{k}") for k in range(20)]  # viser's own handles draw from the pool
+    ids += [h._impl.uuid for h in handles]
+    assert len(set(ids)) == len(ids)
+    assert all(uuid.UUID(i).version == 4 and uuid.UUID(i).variant == uuid.RFC_4122 for i in ids)
+    assert len(calls) <= 4 and all(n == 16 * viserfix.IDS_PER_CALL for n in calls)
+    for h in handles:
+        h.remove()
+
+
+def test_the_root_server_is_looked_up_once_per_gui(server):
+    viserfix.install()
+    assert server.gui._root_server() is server
+    assert server.gui.__dict__["_root_server_kept"] is server  # kept: no import on the next call
+    assert server.gui._root_server() is server
