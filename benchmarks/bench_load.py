@@ -10,7 +10,8 @@
 Adversary: 10 watching browsers (N = 50, playing, a σ change every ~0.5 s whose recomputation
 latency is timed until their design readout shows it) beside one browser doing one row of
 issue 14's table, in a process of its own; --compare runs the same against another source tree
-first (old vs new). server_cores: the server's CPU during the measurement.
+first (old vs new). server_cores: the server's CPU during the measurement; fps_of_baseline (with
+`none` among the kinds): the watchers' median fps over the same server's baseline in this run.
 
 Load: each client gets its own laboratory, sets N = 50, Duration = 5 s and playback speed 10^-2
 (one play lasts 500 s of wall time, longer than any measurement), presses Play, and counts the
@@ -511,6 +512,10 @@ async def run(args) -> dict:
         out["adversary"] = []
         for kind in args.adversary.split(","):
             out["adversary"] += await on_each_tree(args, lambda s, kind=kind: adversary_case(s, kind, args.seconds))
+        base = {r["server"]: r["fps_median"] for r in out["adversary"] if r["adversary"] == "none"}
+        for r in out["adversary"]:  # a shared machine moves every row: the ratio to this run's baseline moves less
+            if base.get(r["server"]):
+                r["fps_of_baseline"] = round(r["fps_median"] / base[r["server"]], 3)
         return out
     server = Server()
     try:
@@ -578,8 +583,8 @@ def main() -> None:
         print_load(result["load"])
     if "adversary" in result:
         print()
-        cols = ["server", "adversary", "fps_median", "fps_min", "latency_median_s", "latency_max_s", "unanswered",
-                "all_guis_s", "server_cores", "rss_before_mb", "rss_peak_mb", "rss_after_mb"]
+        cols = ["server", "adversary", "fps_median", "fps_min", "fps_of_baseline", "latency_median_s", "latency_max_s",
+                "unanswered", "all_guis_s", "server_cores", "rss_before_mb", "rss_peak_mb", "rss_after_mb"]
         print(" | ".join(cols))
         for r in result["adversary"]:
             print(" | ".join(str(r.get(c)) for c in cols))
