@@ -21,6 +21,11 @@
   laboratory), each letting go of the GIL and waiting to get it back while a class joins. Here
   the random bytes come from a pool filled by one call per IDS_PER_CALL ids (still uuid4s).
 
+- `_prepare_for_serialization` (viser's message → dict, on its event loop for every message to
+  every browser: 60 % of the loop's time while a class joins) runs a dozen type checks on each
+  string, number and None it meets: here those leaves return at once (`serialize_leaf`), the
+  same values viser would make; everything else goes to viser's own function.
+
 And `set_figure`: a Plotly figure shown in many browsers (the same shared result) is turned
 into JSON once, not once per browser.
 """
@@ -39,6 +44,7 @@ from pathlib import Path
 
 from viser import _assignable_props_api as _props
 from viser import _gui_api, _gui_handles, _messages
+from viser.infra import _messages as _wire
 from viser._gui_handles import GuiPlotlyHandle
 from viser.infra._async_message_buffer import AsyncMessageBuffer
 
@@ -49,6 +55,8 @@ _figures_lock = threading.Lock()
 _batch = threading.local()  # .buffers: the message buffers to wake at the end of one_wakeup
 _atomic_end = AsyncMessageBuffer.atomic_end
 _root_server = _gui_api.GuiApi._root_server
+_prepare = _wire._prepare_for_serialization
+_NUMBERS = (float, int, bool)
 IDS_PER_CALL = 256
 _ids = threading.local()  # .pool: random bytes for uuid4s still unused, .at: where the next one starts
 
@@ -60,6 +68,18 @@ def make_uuid() -> str:
         _ids.pool, at = os.urandom(IDS_PER_CALL * 16), 0
     _ids.at = at + 16
     return str(uuid.UUID(bytes=_ids.pool[at:at + 16], version=4))
+
+
+def serialize_leaf(value, annotation, binary_buffers=None):
+    """viser's `_prepare_for_serialization`, answered at once for a str or None (not annotated as a
+    number) and for a float, int or bool annotated as its own type or Any: viser returns those as they are."""
+    kind = type(value)
+    if kind is str or value is None:
+        if annotation not in _NUMBERS:
+            return value
+    elif kind in _NUMBERS and (annotation is kind or annotation is typing.Any):
+        return value
+    return _prepare(value, annotation, binary_buffers)
 
 
 def _kept_root_server(self):
@@ -137,8 +157,10 @@ def one_wakeup():
 
 
 def install() -> None:
-    """Idempotent: per-class hints, plotly.min.js deferred, batched wake-ups, pooled ids, kept root server."""
+    """Idempotent: per-class hints, plotly.min.js deferred, batched wake-ups, pooled ids, kept root
+    server, quick leaves in serialization."""
     _props.AssignablePropsBase._prop_hints = property(_prop_hints)
+    _wire._prepare_for_serialization = serialize_leaf
     _gui_api._make_uuid = _gui_handles._make_uuid = make_uuid
     _gui_api.GuiApi._root_server = _kept_root_server
     AsyncMessageBuffer.atomic_end = _batched_atomic_end

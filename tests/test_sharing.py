@@ -178,3 +178,36 @@ def test_the_root_server_is_looked_up_once_per_gui(server):
     assert server.gui._root_server() is server
     assert server.gui.__dict__["_root_server_kept"] is server  # kept: no import on the next call
     assert server.gui._root_server() is server
+
+
+def test_quick_leaves_serialize_every_message_as_viser_does(server, monkeypatch):
+    """A laboratory's whole GUI and scene (and a frame) on the wire: the same bytes with viser's
+    own `_prepare_for_serialization`."""
+    import msgspec
+    from viser.infra import _messages as wire
+
+    from app.laboratory import Laboratory
+    from app.scheduler import Scheduler
+
+    viserfix.install()
+    scheduler = Scheduler(2, 1)
+    try:
+        lab = Laboratory(server.gui, server.scene, server.atomic, scheduler)
+        assert lab.wait_idle(90)
+        lab.tick(1.0)
+        sent = list(server._websock_server.get_message_buffer().message_from_id.values())
+
+        def wire_bytes():
+            out = []
+            for m in sent:
+                buffers: list = []
+                out.append((msgspec.msgpack.encode(m.as_serializable_dict(buffers)), [bytes(b) for b in buffers]))
+            return out
+        assert wire._prepare_for_serialization is viserfix.serialize_leaf
+        quick = wire_bytes()
+        monkeypatch.setattr(wire, "_prepare_for_serialization", viserfix._prepare)
+        assert quick == wire_bytes()
+        assert len(sent) > 200 and any(b for _, b in quick)  # GUI, scene and arrays were compared
+        lab.close()
+    finally:
+        scheduler.close()
