@@ -5,8 +5,10 @@ plotly.min.js only when a chart is first shown, and one wake of viser's event lo
 from __future__ import annotations
 
 import dataclasses
+import os
 import threading
 import typing
+import uuid
 
 import numpy as np
 import pytest
@@ -151,3 +153,61 @@ def test_atomic_blocks_in_one_wakeup_wake_the_event_loop_once(server, monkeypatc
     assert len(calls) == 1
     assert wait_until(lambda: buffer.message_event.is_set(), what="the woken buffer")
     assert [h.content for h in handles] == [f"frame {k}" for k in range(5)]
+
+
+def test_gui_ids_are_distinct_uuid4s_from_one_system_call_per_pool(server, monkeypatch):
+    viserfix.install()
+    calls, real = [], os.urandom
+
+    def urandom(n):
+        calls.append(n)
+        return real(n)
+    monkeypatch.setattr(viserfix.os, "urandom", urandom)
+    ids = [viserfix.make_uuid() for _ in range(3 * viserfix.IDS_PER_CALL)]
+    handles = [server.gui.add_markdown(f"{k}") for k in range(20)]  # viser's own handles draw from the pool
+    ids += [h._impl.uuid for h in handles]
+    assert len(set(ids)) == len(ids)
+    assert all(uuid.UUID(i).version == 4 and uuid.UUID(i).variant == uuid.RFC_4122 for i in ids)
+    assert len(calls) <= 4 and all(n == 16 * viserfix.IDS_PER_CALL for n in calls)
+    for h in handles:
+        h.remove()
+
+
+def test_the_root_server_is_looked_up_once_per_gui(server):
+    viserfix.install()
+    assert server.gui._root_server() is server
+    assert server.gui.__dict__["_root_server_kept"] is server  # kept: no import on the next call
+    assert server.gui._root_server() is server
+
+
+def test_quick_leaves_serialize_every_message_as_viser_does(server, monkeypatch):
+    """A laboratory's whole GUI and scene (and a frame) on the wire: the same bytes with viser's
+    own `_prepare_for_serialization`."""
+    import msgspec
+    from viser.infra import _messages as wire
+
+    from app.laboratory import Laboratory
+    from app.scheduler import Scheduler
+
+    viserfix.install()
+    scheduler = Scheduler(2, 1)
+    try:
+        lab = Laboratory(server.gui, server.scene, server.atomic, scheduler)
+        assert lab.wait_idle(90)
+        lab.tick(1.0)
+        sent = list(server._websock_server.get_message_buffer().message_from_id.values())
+
+        def wire_bytes():
+            out = []
+            for m in sent:
+                buffers: list = []
+                out.append((msgspec.msgpack.encode(m.as_serializable_dict(buffers)), [bytes(b) for b in buffers]))
+            return out
+        assert wire._prepare_for_serialization is viserfix.serialize_leaf
+        quick = wire_bytes()
+        monkeypatch.setattr(wire, "_prepare_for_serialization", viserfix._prepare)
+        assert quick == wire_bytes()
+        assert len(sent) > 200 and any(b for _, b in quick)  # GUI, scene and arrays were compared
+        lab.close()
+    finally:
+        scheduler.close()
