@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import sys
+import time
 
 import pytest
 
@@ -81,9 +82,14 @@ def test_a_class_joining_at_once_is_paced_and_every_browser_gets_its_whole_gui()
         async def join(c):
             await c.connect(timeout_s=120)
             await c.wait_for_gui(LAST, timeout_s=120)
+        def kinds():
+            return [sorted(g.kind for g in c.gui.values()) for c in clients]
         try:
             await asyncio.gather(*(join(c) for c in clients))
-            return [sorted(g.kind for g in c.gui.values()) for c in clients]
+            deadline = time.monotonic() + 120  # the tabs built after the panel's last control may still be coming
+            while len({tuple(g) for g in kinds()}) > 1 and time.monotonic() < deadline:
+                await asyncio.sleep(0.05)
+            return kinds()
         finally:
             for c in clients:
                 await c.close()
