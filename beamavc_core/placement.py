@@ -28,7 +28,7 @@ from .tracking import landing
 BATCH_ENTRIES = 200_000  # loops per batch × (2N)²: bounds the memory of one batch
 _CHUNK_SAMPLES = 2_000_000  # pairs per batch × 2N poles × time samples, with a scenario
 WARM_CHAINS = 8  # chains of unsettled loops solved in lockstep (each chain's first loop by LAPACK)
-WARM_MIN_N = 64  # below, LAPACK is quicker than warm starts for the unsettled loops (1.5 ms a loop at N = 50)
+WARM_MIN_N = 64  # below, AbscissaPlan's completion (then LAPACK) is quicker than warm starts for the unsettled loops
 WARM_SHARE = 0.6  # of the progress bar for the batches; the rest for the unsettled loops
 
 
@@ -147,7 +147,8 @@ def placement_map(modes: ModalResult, damping: Rayleigh | None, *, mode: int, si
     in the calling thread; `workers` threads share the batches. An exception raised by
     `progress` cancels the batches not yet started and propagates once the running ones end
     (no worker thread outlives the call). Without a scenario the spectral abscissa comes from
-    `secular.AbscissaPlan` (LAPACK for the loops whose local roots do not settle).
+    `secular.AbscissaPlan` (which, below WARM_MIN_N modes, also completes the loops whose local
+    roots do not settle); the loops left are solved by `warm`.
     """
     d, sigma, omega, design_damping = design_target(modes, damping, mode, sigma_per_s, omega_rad_s,
                                                     design_on)
@@ -192,7 +193,7 @@ def placement_map(modes: ModalResult, damping: Rayleigh | None, *, mode: int, si
             lam = np.linalg.eigvals(loop_stack(A0, V, qc, kk))
             return rc, qc, lam.real.max(axis=1), stability.stable(lam), None
         if scenario is None:  # where the local roots do not settle: `warm`, after every batch
-            sa, st, ok = plan.abscissa(V[rc] * V[qc], Fc, Tc)
+            sa, st, ok = plan.abscissa(V[rc] * V[qc], Fc, Tc, complete=n < WARM_MIN_N)
             return rc, qc, sa, st, ~ok
         # u = kᵀ z is not symmetric in (r, q): both orders
         r2, q2, F2, T2 = (np.concatenate([x, y]) for x, y in ((rc, qc), (qc, rc), (Fc, Fc), (Tc, Tc)))

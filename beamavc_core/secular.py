@@ -399,6 +399,77 @@ ROUCHE_MAX = 0.5       # |R H| on that circle below this: it holds as many roots
 BATCH_VALUES = 4_000_000  # bounds the memory of one abscissa call (loops × slots × terms)
 
 
+ROWS_SWEEPS = 80  # aberth_rows: the crowd of slow overdamped roots converges only linearly, its few iterates cheaply
+COMPLETE_SWEEPS = ROWS_SWEEPS  # AbscissaPlan's completion of the loops its local roots do not settle (0: none)
+
+
+def aberth_rows(z, a, b, res, F, T, live=None, sweeps: int = ROWS_SWEEPS):
+    """Aberth–Ehrlich sweeps on many loops at once, from given starts: row i of z (C, 2N) holds
+    iterates of all 2N roots of loop res[i] (C, N), F[i], T[i] (C,); only the iterates where
+    live (C, 2N) is True move (default: all), the others are roots held fixed. Each iterate
+    freezes by itself (FREEZE, STEP_TOL). Returns the new rows, NaN where one did not converge."""
+    z = z.copy()
+    c, m = z.shape
+    live = np.ones((c, m), dtype=bool) if live is None else live
+    cell, idx = np.nonzero(live)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        for _ in range(sweeps):
+            zi = z[cell, idx]
+            _, g, dg, L, *_ = _factor(zi, res[cell], F[cell], T[cell], a, b)
+            newton = g / (dg + L * g)
+            diff = zi[:, None] - z[cell]
+            diff[np.arange(zi.size), idx] = np.inf
+            step = newton / (1.0 - newton * (1.0 / diff).sum(axis=1))
+            step = np.where(np.isfinite(step), step, newton)
+            z[cell, idx] = zi - step
+            dmin = np.sqrt((diff.real ** 2 + diff.imag ** 2).min(axis=1))
+            keep = (np.abs(step) > FREEZE * dmin) & (np.abs(step) > STEP_TOL * np.abs(zi))
+            keep |= ~np.isfinite(step)
+            cell, idx = cell[keep], idx[keep]
+            if not cell.size:
+                return z
+    z[np.unique(cell)] = np.nan
+    return z
+
+
+CHECK_VALUES = 2_000_000  # roots_checked, AbscissaPlan: loops per pass × 2N × N (and × 2N) bound the memory
+
+
+def roots_checked(z, a, b, omega, sigma, res, F, T) -> np.ndarray:
+    """Per loop, whether the rows of z (C, 2N) pass the structured solver's checks as all 2N roots
+    of loop res (C, N), F, T (C,): finite, conjugate pairs, distinct (DISTINCT_TOL), a small
+    residual of each (RESIDUAL_TOL), Σλ and Σ1/λ against the traces (`_traces_agree`)."""
+    ok = np.all(np.isfinite(z), axis=1)
+    if not ok.all():
+        out = np.zeros(ok.size, dtype=bool)
+        out[ok] = roots_checked(z[ok], a, b, omega, sigma, res[ok], F[ok], T[ok])
+        return out
+    c, m = z.shape
+    rows = max(1, CHECK_VALUES // (m * m))
+    with np.errstate(all="ignore"):
+        for lo in range(0, c, rows):
+            sl = slice(lo, lo + rows)
+            zs = z[sl]
+            d2 = np.abs(zs[:, :, None] - zs[:, None, :]) ** 2
+            d2[:, np.arange(m), np.arange(m)] = np.inf
+            ok[sl] &= np.all(DISTINCT_TOL ** 2 * np.abs(zs) ** 2 < d2.min(axis=2), axis=1)
+            cell = np.repeat(np.arange(lo, lo + zs.shape[0]), m)
+            _, g, _, _, _, _, _, size = _factor(zs.ravel(), res[cell], F[cell], T[cell], a, b)
+            ok[sl] &= np.all((np.abs(g) / size).reshape(-1, m) <= RESIDUAL_TOL, axis=1)
+        # Σλ = tr A_cl = −Σ2σ − T ΣK, and Σ1/λ = tr A_cl⁻¹ = −p'(0)/p(0) (undefined for a root at 0)
+        trace = -2.0 * sigma.sum() - T * res.sum(axis=1)
+        ok &= np.abs(z.sum(axis=1) - trace) <= TRACE_TOL * np.abs(z).sum(axis=1)
+        w2 = omega ** 2
+        H0, dH0 = res @ (1.0 / w2), -(res @ (2.0 * sigma / w2 ** 2))
+        f0 = 1.0 + F * H0
+        inv_trace = -(np.sum(2.0 * sigma / w2) + (T * H0 + F * dH0) / f0)
+        recip = 1.0 / z
+        ok &= (f0 == 0.0) | (np.abs(recip.sum(axis=1) - inv_trace) <= TRACE_TOL * np.abs(recip).sum(axis=1))
+    for i in np.nonzero(ok)[0]:
+        ok[i] = pair_conjugates(z[i]) is not None
+    return ok
+
+
 class AbscissaPlan:
     """What every loop on one A0 shares: the open-loop roots (slots), the Taylor coefficients of
     1/P_m around each slot, and a circle around the crowded slow roots of overdamped modes."""
@@ -447,11 +518,20 @@ class AbscissaPlan:
                 self.circle = (centre, radius, s, 1.0 / ((s[:, None] - a) * (s[:, None] - b)))
         if self.circle is None:
             self.inside = np.zeros(J, dtype=bool)
+        self.omega, self.sigma = omega, sigma
+        self.pair = np.nonzero(self.p.imag > 0)[0]  # slots that stand for a conjugate pair
+        # `_complete`'s starts: real slots REAL_SHIFT × the gap off the axis, alternately up and down
+        side = np.where(self.p.imag == 0, (-1.0) ** np.arange(J), 1.0)
+        shift = np.where(self.p.imag == 0, REAL_SHIFT, 1e-3) * np.minimum(self.d, np.abs(self.p))
+        start = self.p + shift * np.exp(1j * side * np.linspace(0.3, 2.8, J))
+        self.start = np.concatenate([start, np.conj(start[self.pair])])
 
-    def abscissa(self, res: np.ndarray, F: np.ndarray, T: np.ndarray):
+    def abscissa(self, res: np.ndarray, F: np.ndarray, T: np.ndarray, complete: bool = True):
         """(max Re of all poles (C,), stable (C,): no pole grows (`stability.stable`), ok (C,))
-        of the loops res (C, N), F, T (C,); ok False: the local roots did not settle in their
-        discs — compute those loops another way."""
+        of the loops res (C, N), F, T (C,). Where the local roots do not all settle in their
+        discs or the circle's count fails, complete: all 2N roots by `aberth_rows` (the settled
+        ones held, the others from the open-loop roots), kept if they pass `roots_checked`.
+        ok False: neither way worked — compute those loops another way."""
         C, J, K = res.shape[0], self.J, SERIES_TERMS
         ok = np.full(C, self.valid)
         if not self.valid or C == 0:
@@ -491,7 +571,12 @@ class AbscissaPlan:
                     break
         delta, done = delta.reshape(C, J), done.reshape(C, J)
         settled = done & (np.abs(delta) <= SERIES_DISC * self.d_series) & np.isfinite(delta)
-        redo = ~settled & ~self.inside
+        crowd = np.ones(C, dtype=bool)  # the circle holds the crowd's roots (Rouché)
+        if self.circle is not None:
+            centre, radius, s, invP = self.circle
+            H = res @ invP.T  # (C, points)
+            crowd = np.abs((F[:, None] + T[:, None] * s) * H).max(axis=1) <= ROUCHE_MAX
+        redo = ~settled & ~self.inside & crowd[:, None]
         if redo.any():  # the exact factor (all N terms) where the series is not accurate enough
             c_idx, j_idx = np.nonzero(redo)
             z, fine = self._exact(self.p[j_idx] + np.where(np.isfinite(delta[redo]), delta[redo], 0.0),
@@ -503,14 +588,31 @@ class AbscissaPlan:
         out = local.max(axis=1)
         # the roots inside the circle have Re ≤ centre + radius < 0: they never grow
         stable = ~np.any(stability.growing(roots) & ~self.inside, axis=1)
-        need = ~self.inside
-        ok &= np.all(settled | ~need, axis=1)
+        ok &= np.all(settled | self.inside, axis=1) & crowd
         if self.circle is not None:
-            centre, radius, s, invP = self.circle
-            H = res @ invP.T  # (C, points)
-            RH = np.abs((F[:, None] + T[:, None] * s) * H)
-            ok &= (RH.max(axis=1) <= ROUCHE_MAX) & (centre + radius < np.minimum(out, 0.0))
+            ok &= centre + radius < np.minimum(out, 0.0)
+        redo = np.nonzero(~ok)[0] if complete else np.zeros(0, dtype=int)
+        if redo.size:  # all 2N roots: the settled ones held, the others by Aberth (the crowd's too)
+            live = ~settled[redo] | self.inside
+            start = np.where(live, self.start[:J], roots[redo])
+            z = np.concatenate([start, np.where(live[:, self.pair], self.start[J:], np.conj(start[:, self.pair]))],
+                               axis=1)
+            live = np.concatenate([live, live[:, self.pair]], axis=1)
+            lam, fine = self._complete(z, live, res[redo], F[redo], T[redo])
+            done = redo[fine]
+            out[done], stable[done], ok[done] = lam[fine].real.max(axis=1), stability.stable(lam[fine]), True
         return out, stable, ok
+
+    def _complete(self, z, live, res, F, T):
+        """All 2N roots (C, 2N) of loops res (C, N), F, T (C,) by `aberth_rows` from z, moving the
+        iterates where live, and per loop whether they pass `roots_checked`."""
+        lam, fine = np.empty_like(z), np.empty(z.shape[0], dtype=bool)
+        rows = max(1, CHECK_VALUES // (z.shape[1] * res.shape[1]))  # bounds aberth_rows' memory
+        for lo in range(0, z.shape[0], rows):
+            sl = slice(lo, lo + rows)
+            lam[sl] = aberth_rows(z[sl], self.a, self.b, res[sl], F[sl], T[sl], live[sl], COMPLETE_SWEEPS)
+            fine[sl] = roots_checked(lam[sl], self.a, self.b, self.omega, self.sigma, res[sl], F[sl], T[sl])
+        return lam, fine
 
     def _exact(self, z, res, F, T, sweeps: int = 30):
         """Newton on the exact home factor g_h from z (M,) for loops res (M, N), F, T (M,):

@@ -3,12 +3,11 @@
 The loops of a placement map that `secular.AbscissaPlan` cannot settle have large gains (r or q
 near the clamp, a small residue): their poles leave the open-loop discs, and LAPACK costs
 O(N³) a loop. Neighbouring cells of one sensor row differ little, so Aberth–Ehrlich iteration
-on the secular factor (`secular._factor`) started near the previous cells' poles (on the line
-through the two before) converges in a few dozen sweeps of O(N²), most with only the crowd of
-slow overdamped roots still moving. Every result passes the structured solver's checks (a small
-residual of each root, conjugate pairs, distinct roots, Σλ and Σ1/λ against the traces); a
-loop that fails is solved by LAPACK (counted by `secular.count_fallback`) and its chain goes
-on from there. The first loop of a chain is solved by LAPACK too (counted).
+(`secular.aberth_rows`) started near the previous cells' poles (on the line through the two
+before) converges in a few dozen sweeps of O(N²), most with only the crowd of slow overdamped
+roots still moving. Every result must pass `secular.roots_checked`; a loop that fails is solved
+by LAPACK (counted by `secular.count_fallback`) and its chain goes on from there. The first loop
+of a chain is solved by LAPACK too (counted).
 """
 from __future__ import annotations
 
@@ -17,44 +16,6 @@ from collections.abc import Callable
 import numpy as np
 
 from . import secular
-
-SWEEPS = 80  # the crowd of slow overdamped roots converges only linearly, but its few iterates are cheap
-
-
-def _aberth(z, a, b, res, F, T, sweeps: int = SWEEPS):
-    """Aberth–Ehrlich sweeps from the rows of z (C, 2N) for loops res (C, N), F, T (C,);
-    a row is NaN where it did not converge."""
-    z = z.copy()
-    c, m = z.shape
-    cell, idx = (x.ravel() for x in np.meshgrid(np.arange(c), np.arange(m), indexing="ij"))
-    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        for _ in range(sweeps):
-            zi = z[cell, idx]
-            _, g, dg, L, *_ = secular._factor(zi, res[cell], F[cell], T[cell], a, b)
-            newton = g / (dg + L * g)
-            diff = zi[:, None] - z[cell]
-            diff[np.arange(zi.size), idx] = np.inf
-            step = newton / (1.0 - newton * (1.0 / diff).sum(axis=1))
-            step = np.where(np.isfinite(step), step, newton)
-            z[cell, idx] = zi - step
-            dmin = np.sqrt((diff.real ** 2 + diff.imag ** 2).min(axis=1))
-            keep = (np.abs(step) > secular.FREEZE * dmin) & (np.abs(step) > secular.STEP_TOL * np.abs(zi))
-            keep |= ~np.isfinite(step)
-            cell, idx = cell[keep], idx[keep]
-            if not cell.size:
-                return z
-    z[np.unique(cell)] = np.nan
-    return z
-
-
-def _checked(z, a, b, omega, sigma, res, F, T) -> bool:
-    """The structured solver's checks on all 2N roots z of one loop."""
-    if not np.all(np.isfinite(z)) or secular.pair_conjugates(z) is None or not secular._distinct(z, z):
-        return False
-    with np.errstate(all="ignore"):
-        _, g, _, _, _, _, _, size = secular._factor(z, np.broadcast_to(res, (z.size, res.size)), F, T, a, b)
-        residual = np.abs(g) / size
-    return bool(np.all(residual <= secular.RESIDUAL_TOL)) and secular._traces_agree(z, omega, sigma, res, F, T)
 
 
 def chain_poles(omega: np.ndarray, sigma: np.ndarray, res: np.ndarray, F: np.ndarray, T: np.ndarray,
@@ -87,9 +48,8 @@ def chain_poles(omega: np.ndarray, sigma: np.ndarray, res: np.ndarray, F: np.nda
         todo = np.arange(now.size)
         for start in tries:
             k = now[todo]
-            z = _aberth(start[todo], a, b, res[k], F[k], T[k])
-            ok = np.array([_checked(z[i], a, b, omega, sigma, res[m], F[m], T[m]) for i, m in enumerate(k)],
-                          dtype=bool)
+            z = secular.aberth_rows(start[todo], a, b, res[k], F[k], T[k])
+            ok = secular.roots_checked(z, a, b, omega, sigma, res[k], F[k], T[k])
             poles[k[ok]] = z[ok]
             todo = todo[~ok]
             if not todo.size:

@@ -132,9 +132,11 @@ def test_progress_may_cancel_a_map_promptly():
 @pytest.mark.parametrize("n", [20, 30])
 def test_warm_started_map_equals_one_by_one_designs(n, damping, monkeypatch):
     """The loops AbscissaPlan leaves unsettled (large gains near the clamp) by warm-started chains,
-    forced at small N: the map equals the LAPACK path's, and cells near the clamp equal design_pd
-    + closed_loop one pair at a time and a dense solve of the physical-size matrix."""
+    forced at small N (and AbscissaPlan's own completion of them off): the map equals the LAPACK
+    path's, and cells near the clamp equal design_pd + closed_loop one pair at a time and a dense
+    solve of the physical-size matrix."""
     md = modal_analysis(build_model(n=n))
+    monkeypatch.setattr(secular, "COMPLETE_SWEEPS", 0)
     before = secular.FALLBACKS
     ref = placement_map(md, damping, mode=0, sigma_per_s=5.0)
     dense_ref = secular.FALLBACKS - before
