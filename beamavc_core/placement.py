@@ -29,6 +29,7 @@ BATCH_ENTRIES = 200_000  # loops per batch × (2N)²: bounds the memory of one b
 _CHUNK_SAMPLES = 2_000_000  # pairs per batch × 2N poles × time samples, with a scenario
 WARM_CHAINS = 8  # chains of unsettled loops solved in lockstep (each chain's first loop by LAPACK)
 WARM_MIN_N = 64  # below, AbscissaPlan's completion (then LAPACK) is quicker than warm starts for the unsettled loops
+BATCHES_PER_WORKER = 4  # at least, for the balance of the threads
 WARM_SHARE = 0.6  # of the progress bar for the batches; the rest for the unsettled loops
 
 
@@ -179,7 +180,12 @@ def placement_map(modes: ModalResult, damping: Rayleigh | None, *, mode: int, si
         chunk = BATCH_ENTRIES // (4 * n * n)
     else:
         chunk = min(BATCH_ENTRIES // (4 * n * n), _CHUNK_SAMPLES // (4 * n * t.size))
-    chunk = max(1, chunk)
+    # at least BATCHES_PER_WORKER batches a worker, each pair k of nb batches in batch k mod nb:
+    # the costly loops (near the clamp, the first rows) are shared out evenly
+    chunk = max(1, min(chunk, -(-r.size // (BATCHES_PER_WORKER * workers))))
+    nb = -(-r.size // chunk)
+    order = np.argsort(np.arange(r.size) % nb, kind="stable")
+    r, q, maxres, candidate = r[order], q[order], maxres[order], candidate[order]
 
     def batch(start):
         """(r, q, spectral abscissa) of the feasible pairs in one batch, and their peak forces."""
