@@ -6,6 +6,7 @@ import pytest
 
 from beamavc_core import (DesignError, ParameterError, Rayleigh, build_model, closed_loop, design_pd,
                           modal_analysis, placement, placement_map, secular, state)
+from beamavc_core.damping import modal_decay
 from beamavc_core.scenario import Scenario
 from beamavc_core.simulate import simulate
 
@@ -156,5 +157,30 @@ def test_warm_started_map_equals_one_by_one_designs(n, damping, monkeypatch):
         assert pm.spectral_abscissa[r, q] == pytest.approx(cl.spectral_abscissa, rel=1e-9, abs=1e-9)
         assert pm.stable[r, q] == cl.stable
         lam = np.linalg.eigvals(state.closed_loop_matrix(md, damping, r, q, des.F, des.T))
+        scale = np.finfo(float).eps * np.abs(lam).max()
+        assert abs(pm.spectral_abscissa[r, q] - lam.real.max()) <= 1e-9 * abs(lam.real.max()) + 1e3 * scale
+
+
+@pytest.mark.parametrize("n", [8, 30])
+def test_completed_cells_equal_one_by_one_designs(n, damping):
+    """The loops whose local roots AbscissaPlan cannot settle (large gains near the clamp) get all
+    2N roots by its completion: every such cell equals design_pd + closed_loop made one pair at a
+    time and a dense solve, and LAPACK solved fewer loops than there were such cells."""
+    md = modal_analysis(build_model(n=n))
+    V, w = md.shapes, md.omega_rad_s
+    before = secular.FALLBACKS
+    pm = placement_map(md, damping, mode=0, sigma_per_s=5.0)
+    dense = secular.FALLBACKS - before
+    r, q = np.triu_indices(n)
+    plan = secular.AbscissaPlan(w, modal_decay(w, damping))
+    _, _, ok = plan.abscissa(V[r] * V[q], pm.F[r, q], pm.T[r, q], complete=False)
+    hard = list(zip(r[~ok], q[~ok]))
+    assert len(hard) > dense
+    for r, q in hard:
+        des = design_pd(md, sensor=int(r), actuator=int(q), mode=0, sigma_per_s=5.0)
+        cl = closed_loop(md, damping, sensor=int(r), actuator=int(q), F=des.F, T=des.T)
+        assert pm.spectral_abscissa[r, q] == pytest.approx(cl.spectral_abscissa, rel=1e-9, abs=1e-9)
+        assert pm.stable[r, q] == cl.stable
+        lam = np.linalg.eigvals(state.closed_loop_matrix(md, damping, int(r), int(q), des.F, des.T))
         scale = np.finfo(float).eps * np.abs(lam).max()
         assert abs(pm.spectral_abscissa[r, q] - lam.real.max()) <= 1e-9 * abs(lam.real.max()) + 1e3 * scale

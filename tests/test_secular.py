@@ -225,3 +225,38 @@ def test_a_root_frozen_early_is_polished_not_sent_to_lapack():
     residual of 3e-12 (above RESIDUAL_TOL): one more Aberth step, no fallback."""
     md, w, sigma = beam(5, False)
     check_against_lapack(w, sigma, md.shapes[3], md.shapes[4], -190738.15872449562, -80.51514244999298)
+
+
+def test_batched_aberth_and_its_checks_against_lapack():
+    """aberth_rows from the open-loop roots (some held fixed where their mode has no residue)
+    gives LAPACK's poles of the dense matrix, and roots_checked accepts them and refuses a set
+    with one root moved, one found twice or a conjugate lost."""
+    md = modal_analysis(build_model(n=12))
+    w, sig = md.omega_rad_s, modal_decay(md.omega_rad_s, Rayleigh())
+    a, b = secular.open_loop_roots(w, sig)
+    rng = np.random.default_rng(3)
+    pairs = [(11, 0, 30.0, 2.0), (5, 5, 800.0, 40.0), (2, 9, -50.0, 1.0)]
+    res = np.array([md.shapes[r] * md.shapes[q] for r, q, _, _ in pairs])
+    res[0, 4] = 0.0  # mode 5 keeps its open-loop roots exactly: held fixed
+    F, T = np.array([p[2] for p in pairs]), np.array([p[3] for p in pairs])
+    z = np.concatenate([a, b]) * (1.0 + 1e-3 * (rng.standard_normal((3, 24)) + 1j * rng.standard_normal((3, 24))))
+    live = np.ones(z.shape, dtype=bool)
+    z[0, [4, 16]] = a[4], b[4]
+    live[0, [4, 16]] = False
+    lam = secular.aberth_rows(z, a, b, res, F, T, live)
+    assert lam[0, 4] == a[4] and lam[0, 16] == b[4]
+    for k, (r, q, f, t) in enumerate(pairs):
+        v_r, v_q = md.shapes[r].copy(), md.shapes[q].copy()
+        if k == 0:
+            v_r[4] = 0.0
+        ref = sla.eigvals(dense(w, sig, v_r, v_q, f, t))
+        i, j = linear_sum_assignment(np.abs(lam[k][:, None] - ref[None, :]))
+        assert np.abs(lam[k][i] - ref[j]).max() <= POLE_RTOL * np.abs(ref).max()
+    assert secular.roots_checked(lam, a, b, w, sig, res, F, T).all()
+    moved, twice, lost = lam.copy(), lam.copy(), lam.copy()
+    moved[0, 3] *= 1 + 1e-6
+    twice[1, 1] = twice[1, 2]
+    upper = np.nonzero(lost[2].imag > 0)[0][0]
+    lost[2, upper] = lost[2, upper].real
+    for bad in (moved, twice, lost):
+        assert secular.roots_checked(bad, a, b, w, sig, res, F, T).sum() == 2
