@@ -21,7 +21,9 @@ tr A_cl⁻¹. A failure means a second try with 2N independent iterates, then th
 LAPACK; `FALLBACKS` counts those.
 
 `AbscissaPlan` serves the many loops of a placement map or a stability region on one A0: the
-rightmost pole and the stability verdict from one local root per open-loop root.
+rightmost pole and the stability verdict from one local root per open-loop root; where those do
+not settle, all 2N roots by `aberth_rows` (many loops at once, given starts, some roots held
+fixed), accepted when `roots_checked` passes them.
 """
 from __future__ import annotations
 
