@@ -10,13 +10,17 @@ import numpy as np
 
 import beamavc_core as core
 from beamavc_core import export
+from beamavc_core.controllers import controller_response, pd
+from beamavc_core.delay import simulate_delayed
 from beamavc_core.fidelity import fidelity_curves
 from beamavc_core.placement import placement_map
+from beamavc_core.plant import plant_for
 from beamavc_core.ranking import RANK_DIGITS, rank_placements
 from beamavc_core.region import default_ranges, stability_region
 
 from . import charts, costs, download, plots
-from .params import element_index, gui_number, number
+from .judged import judged_loop
+from .params import CONTROLLER_NAMES, PLANT_NAMES, element_index, gui_number, number
 from .scheduler import Cancelled
 
 MAP_VIEWS = {"Worst decay rate (spectral abscissa)": "spectral_abscissa", "|F|": "F", "|T|": "T",
@@ -50,6 +54,39 @@ def load_case(p, what: str) -> tuple[core.Scenario, str]:
     return core.Scenario("release", p.load_element, p.force_n), text
 
 
+def shown_loop(p) -> str:
+    """The loop the Real beam tab chose, in words (controller, plant, delay)."""
+    text = f"{CONTROLLER_NAMES[p.controller]} on {PLANT_NAMES[p.plant]}"
+    return text + (f" with τ = {plots.fmt(p.delay_s * 1e3)} ms" if p.delay_s > 0 else "")
+
+
+def loop_simulation(snap) -> core.SimulationResult:
+    """The simulation file's response: the loop the laboratory shows (the Real beam tab's plant,
+    controller and delay; the force limit) at every Newmark step of the duration, at the design
+    model's coordinates (the real beam sampled there, as in the 3D view). AVC off when no controller."""
+    p, j = snap.params, snap.judged
+    plant = j.plant if j is not None else plant_for(snap.modes, plant=p.plant)
+    scenario = plant.scenario(core.Scenario(p.scenario, p.load_element, p.force_n,
+                                            p.frequency_hz if p.scenario == "harmonic" else None))
+    kw = dict(sensor=plant.coordinate(p.sensor, "sensor"), actuator=plant.coordinate(p.actuator, "actuator"),
+              duration_s=p.duration_s, dt_s=p.newmark_dt_s)
+    controller = j.controller if j is not None else pd(snap.loop.F, snap.loop.T) if snap.loop is not None else None
+    if controller is not None and controller.kind == "ppf":
+        res = controller_response(plant.modes, snap.damping, scenario, controller=controller, **kw)
+    elif controller is not None and p.delay_s > 0:
+        F, T = controller.pd_gains
+        res = simulate_delayed(plant.modes, snap.damping, scenario, F=F, T=T, delay_s=p.delay_s, **kw)
+    else:
+        F, T = controller.pd_gains if controller is not None else (0.0, 0.0)
+        res = core.simulate(plant.modes, snap.damping, scenario, F=F, T=T, avc=controller is not None,
+                            method=p.method, force_limit_n=p.force_limit_n if controller is not None else None,
+                            **kw)
+    if plant.stride == 1:
+        return res
+    v = None if res.v_m_s is None else plant.at_design_coordinates(res.v_m_s)
+    return dataclasses.replace(res, y_m=plant.at_design_coordinates(res.y_m), v_m_s=v)
+
+
 class Explore:
     """The "5 · Explore" folder of one laboratory."""
 
@@ -75,7 +112,9 @@ class Explore:
                 self.best = gui.add_dropdown("Best placements", ("—",), visible=False)
                 self.use_best = gui.add_button("Use this placement", visible=False)
             with gui.add_folder("Stability region in (F, T)", expand_by_default=False):
-                gui.add_markdown("Every loop u = −(F y_r + T ẏ_r) for this r, q around the design. "
+                gui.add_markdown("Every PD loop u = −(F y_r + T ẏ_r) for this r, q around the design, on "
+                                 "the design model (N elements) without a delay. Your pick is judged, and "
+                                 "simulated, as PD on the Real beam tab's plant with its delay. "
                                  "Blue: every mode decays (darker: faster); red: a mode grows; green "
                                  "shade: stable and the target met. Square: the design; diamond: "
                                  f"the paper's F = {core.defaults.PAPER_F_N_M:g}, T = "
@@ -93,6 +132,10 @@ class Explore:
                 self.fidelity_button = gui.add_button("Show convergence with N")
                 self.fidelity_chart = charts.add(gui, "fidelity", visible=False)
             with gui.add_folder("Export and load", expand_by_default=False):
+                gui.add_markdown("Simulation: the loop shown (the Real beam tab's controller, plant and "
+                                 "delay), every Newmark step, at the N coordinates of the 3D view. Design: "
+                                 "the PD design made on the design model, with its poles there. Modes: "
+                                 "the design model's.")
                 self.get_design = gui.add_button("Download design (JSON)")
                 self.get_modes = gui.add_button("Download modes (CSV)")
                 self.get_sim = gui.add_button("Download simulation (CSV)")
@@ -296,12 +339,16 @@ class Explore:
     def _compute_region(self, job) -> None:
         snap = self.lab.snapshot
         p = snap.params
-        if snap.design is None and p.gains is None:
+        if p.controller != "pd":
+            raise core.BeamAVCError(f"the region is a map of PD gains (F, T) and the loop shown is "
+                                    f"{shown_loop(p)}: choose PD in the Real beam tab first")
+        delayed = snap.judged.design if snap.judged is not None else None  # PD placed with the delay
+        if snap.design is None and p.gains is None and delayed is None:
             raise core.BeamAVCError("no controller to centre the region on: make a design first")
         if snap.design is not None:
             F_range, T_range = default_ranges(snap.design)
         else:
-            F, T = p.gains
+            F, T = p.gains if p.gains is not None else (delayed.F, delayed.T)
             F_range = (-3 * abs(F) - 1.0, 3 * abs(F) + 1.0)
             T_range = (-3 * abs(T) - 0.01, 3 * abs(T) + 0.01)
         self.region = stability_region(snap.modes, snap.damping, sensor=p.sensor, actuator=p.actuator,
@@ -332,19 +379,25 @@ class Explore:
                                   f"{plots.fmt(tv[0])} to {plots.fmt(tv[-1])} N s/m (↑); stable in "
                                   f"{plots.fmt(100 * share, 3)} % of the grid; green: stable and mode "
                                   f"{gui_number(reg.mode)} decays at least at σ = {plots.fmt(reg.sigma_per_s)} 1/s.")
-        cl = core.closed_loop(snap.modes, snap.damping, sensor=reg.sensor, actuator=reg.actuator, F=F, T=T)
+        cl = self.pick_loop(F, T)
         verdict = "stable" if cl.stable else "UNSTABLE"
         self.pick_md.content = (f"Your pick: F = {plots.fmt(F)}, T = {plots.fmt(T)} → {verdict}, "
-                                f"spectral abscissa {plots.fmt(cl.spectral_abscissa)} 1/s")
+                                f"spectral abscissa {plots.fmt(cl.spectral_abscissa)} 1/s as "
+                                f"{shown_loop(dataclasses.replace(snap.params, controller='pd'))}")
+
+    def pick_loop(self, F: float, T: float):
+        """The loop "Simulate this controller" makes: PD (F, T) on the shown plant with the shown delay."""
+        snap, reg = self.lab.snapshot, self.region
+        plant = snap.judged.plant if snap.judged is not None else plant_for(snap.modes, plant=snap.params.plant)
+        return judged_loop(plant, snap.damping, pd(F, T), sensor=reg.sensor, actuator=reg.actuator,
+                           delay_s=snap.params.delay_s)[0]
 
     def _apply_pick(self) -> None:
         if self.region is None:
             return
-        F, T = self._pick()
-        panels = self.lab.panels
-        panels.manual_F.value, panels.manual_T.value = round(F, 6), round(T, 6)
-        panels.manual.value = True
-        self.lab.start()
+        F, T = self._pick()  # PD by hand (the region's controller), plant and delay as the user chose
+        self.lab.apply(dataclasses.replace(self.lab.params, controller="pd", gains=(round(F, 6), round(T, 6))),
+                       play=True)
 
     # -- fidelity -----------------------------------------------------------
     def _compute_fidelity(self, job) -> None:
@@ -356,13 +409,16 @@ class Explore:
     # -- export / load ------------------------------------------------------
     def _export_design(self, job, client) -> None:
         snap = self.lab.snapshot
-        if snap.design is None:
-            raise core.BeamAVCError("there is no design to export (gains by hand or no feasible design)")
         p = snap.params
+        if snap.design is None:
+            why = ("gains by hand or no feasible design" if (p.controller, p.delay_s) == ("pd", 0.0) else
+                   f"the loop shown is {shown_loop(p)}: the file holds a PD pole placement without a delay")
+            raise core.BeamAVCError(f"there is no design to export ({why})")
         scenario = core.Scenario(p.scenario, p.load_element, p.force_n,
                                  p.frequency_hz if p.scenario == "harmonic" else None)
         text = export.design_to_json(snap.modes, snap.damping, snap.design, scenario)
-        self._send(job, client, "beamavc-design.json", lambda: (text,))
+        self._send(job, client, "beamavc-design.json", lambda: (text,),
+                   "" if p.plant == "model" else " (the design and its poles on the design model)")
 
     def _export_modes(self, job, client) -> None:
         text = export.modal_csv(self.lab.snapshot.modes)
@@ -370,17 +426,12 @@ class Explore:
 
     def _export_sim(self, job, client) -> None:
         snap = self.lab.snapshot
-        p = snap.params
-        F, T = (snap.loop.F, snap.loop.T) if snap.loop is not None else (0.0, 0.0)
-        scenario = core.Scenario(p.scenario, p.load_element, p.force_n,
-                                 p.frequency_hz if p.scenario == "harmonic" else None)
-        res = core.simulate(snap.modes, snap.damping, scenario, sensor=p.sensor, actuator=p.actuator, F=F, T=T,
-                            avc=snap.loop is not None, duration_s=p.duration_s, dt_s=p.newmark_dt_s,
-                            method=p.method)
+        res = loop_simulation(snap)
         job.check()  # the browser may have left while it was simulated
-        self._send(job, client, "beamavc-simulation.csv", lambda: export.simulation_csv_pieces(res))
+        loop = shown_loop(snap.params) if snap.loop is not None else "no controller, AVC off"
+        self._send(job, client, "beamavc-simulation.csv", lambda: export.simulation_csv_pieces(res), f": {loop}")
 
-    def _send(self, job, client, name: str, make) -> None:
+    def _send(self, job, client, name: str, make, note: str = "") -> None:
         """Stream the file `make()` produces to the one browser that asked (`download.stream`);
         with no browser behind the request (in-process use) it is handed whole to `send_file`."""
         if client is None:
@@ -390,7 +441,7 @@ class Explore:
             size = len(data)
         else:
             size = download.stream(client, name, make, job.check)
-        self.io_md.content = f"Sent {name} ({size / 1024:.1f} kB) to this browser."
+        self.io_md.content = f"Sent {name} ({size / 1024:.1f} kB) to this browser{note}."
 
     def _load(self) -> None:
         state = export.load_lab_state(self.upload.value.content)

@@ -1,16 +1,22 @@
 """The Explore folder in-process: maps, region, fidelity, export and load against the core."""
+import dataclasses
 import json
 from types import SimpleNamespace
 
 import numpy as np
 import plotly.graph_objects as go
 import pytest
+import scipy.linalg as sla
 
 import beamavc_core as core
-from app import costs
+from app import costs, plots
+from app.params import Params
 from beamavc_core.fidelity import fidelity_curves
 from beamavc_core.placement import placement_map
+from beamavc_core.plant import plant_for
 from beamavc_core.ranking import rank_placements
+
+from .conftest import loop_matrices, physical_state_matrix
 
 
 def drain(lab):
@@ -163,3 +169,100 @@ def test_using_the_best_placement_is_one_computation(lab):
     p = lab.snapshot.params
     assert (p.sensor, p.actuator, p.gains) == (best.sensor, best.actuator, None)
     assert lab.panels.sensor.value == best.sensor + 1 and lab.panels.actuator.value == best.actuator + 1
+
+
+def sent_files(lab) -> dict:
+    sent = {}
+    lab.explore._send_file = lambda name, content: sent.__setitem__(name, content)
+    return sent
+
+
+def csv_table(data: bytes) -> np.ndarray:
+    return np.array([row.split(",") for row in data.decode().splitlines()[1:]], dtype=float)
+
+
+def dense_march(A: np.ndarray, x0: np.ndarray, dt: float, steps: int) -> np.ndarray:
+    """x(k dt) = e^{A dt}^k x0, k = 0…steps (the exact solution of ẋ = A x)."""
+    phi = sla.expm(A * dt)
+    out = [x0]
+    for _ in range(steps):
+        out.append(phi @ out[-1])
+    return np.array(out)
+
+
+def test_simulation_file_is_the_real_beam_tabs_loop(lab):
+    """DVF by hand on the real beam, then PPF on the model: the file is the loop shown, checked against
+    the exact solution of the dense physical equations (M ÿ + C ẏ + K y = e_q u)."""
+    sent = sent_files(lab)
+    base = dataclasses.replace(Params(), n=5, sensor=4, actuator=0, load_element=4, duration_s=0.3,
+                               newmark_dt_s=1e-3, method="exact")
+    damping = core.Rayleigh()
+    modes = core.modal_analysis(core.build_model(core.Beam(), 5))
+    g = 3.0
+    lab.apply(dataclasses.replace(base, plant="beam", controller="dvf", dvf_gain=g))
+    drain(lab)
+    click(lab.explore.get_sim)
+    drain(lab)
+    got = csv_table(sent["beamavc-simulation.csv"])
+    beam = plant_for(modes, plant="beam")
+    model, r, q = beam.modes.model, beam.coordinate(4), beam.coordinate(0)
+    K, C = loop_matrices(model, damping, r, q, 0.0, g)  # u = −g ẏ_r
+    y0, v0 = beam.scenario(core.Scenario("release", 4)).initial_state(beam.modes)
+    x = dense_march(physical_state_matrix(model, K, C), np.concatenate([y0, v0]), 1e-3, 300)
+    np.testing.assert_allclose(got[:, 0], 1e-3 * np.arange(301), atol=1e-12)
+    assert got.shape[1] == 1 + 5 + 1  # t, the N = 5 coordinates of the 3D view, the force
+    scale = np.abs(x[:, :model.n]).max()
+    np.testing.assert_allclose(got[:, 1:6], beam.at_design_coordinates(x[:, :model.n]), atol=1e-7 * scale)
+    force = -g * x[:, model.n + r]
+    np.testing.assert_allclose(got[:, 6], force, atol=1e-7 * np.abs(force).max())
+    assert "DVF (velocity feedback) on the real beam" in lab.explore.io_md.content
+    # PPF on the design model: [y, v, η, η̇] with u = g η, η̈ + 2ζω η̇ + ω² η = ω² y_r, η(0) = y_r(0)
+    lab.apply(dataclasses.replace(base, controller="ppf", ppf_gain=200.0, ppf_mode=0))
+    drain(lab)
+    click(lab.explore.get_sim)
+    drain(lab)
+    got = csv_table(sent["beamavc-simulation.csv"])
+    m = modes.model
+    n, w, z = m.n, float(modes.omega_rad_s[0]), lab.snapshot.params.ppf_damping
+    K, C = loop_matrices(m, damping, 4, 0, 0.0, 0.0)
+    A = np.zeros((2 * n + 2, 2 * n + 2))
+    A[:2 * n, :2 * n] = physical_state_matrix(m, K, C)
+    A[n:2 * n, 2 * n] = np.linalg.inv(m.M)[:, 0] * 200.0
+    A[2 * n, 2 * n + 1] = 1.0
+    A[2 * n + 1, 4], A[2 * n + 1, 2 * n], A[2 * n + 1, 2 * n + 1] = w ** 2, -w ** 2, -2 * z * w
+    y0, v0 = core.Scenario("release", 4).initial_state(modes)
+    x = dense_march(A, np.concatenate([y0, v0, [y0[4], 0.0]]), 1e-3, 300)
+    np.testing.assert_allclose(got[:, 1:6], x[:, :n], atol=1e-7 * np.abs(x[:, :n]).max())
+    np.testing.assert_allclose(got[:, 6], 200.0 * x[:, 2 * n], atol=1e-7 * 200.0 * np.abs(x[:, 2 * n]).max())
+    assert np.abs(got[:, 6]).max() > 0  # PD with F = T = 0 (the old file) would have no force
+
+
+def test_region_pick_is_judged_and_simulated_on_the_shown_plant(lab):
+    """The region is the design model's (said so); the pick's verdict and "Simulate this controller"
+    are PD (F, T) on the real beam, the plant the user chose: dense eigenvalues of the reduced beam."""
+    lab.apply(dataclasses.replace(Params(), n=5, sensor=4, actuator=0, load_element=4, plant="beam",
+                                  controller="dvf"))
+    drain(lab)
+    click(lab.explore.region_button)
+    drain(lab)
+    assert lab.explore.region is None and "choose PD in the Real beam tab" in lab.panels.status.content
+    lab.apply(dataclasses.replace(lab.params, controller="pd"))
+    drain(lab)
+    click(lab.explore.region_button)
+    drain(lab)
+    lab.explore.pick_F.value, lab.explore.pick_T.value = 0.3, -0.2
+    drain(lab)
+    F, T = lab.explore._pick()
+    beam = plant_for(lab.snapshot.modes, plant="beam")
+    K, C = loop_matrices(beam.modes.model, core.Rayleigh(), beam.coordinate(4), beam.coordinate(0), F, T)
+    abscissa = np.linalg.eigvals(physical_state_matrix(beam.modes.model, K, C)).real.max()
+    text = lab.explore.pick_md.content
+    assert f"spectral abscissa {plots.fmt(abscissa)} 1/s" in text and "on the real beam" in text
+    assert ("UNSTABLE" in text) == (abscissa > 0)
+    lab.apply(dataclasses.replace(lab.params, controller="dvf"))  # the user switched back to DVF meanwhile
+    drain(lab)
+    click(lab.explore.use_pick)
+    drain(lab)
+    p = lab.snapshot.params
+    assert (p.controller, p.plant) == ("pd", "beam") and p.gains == (round(F, 6), round(T, 6))
+    assert lab.snapshot.loop.spectral_abscissa == pytest.approx(abscissa, rel=1e-6, abs=1e-9)
