@@ -8,7 +8,9 @@ size must be exact before the first part: `stream` makes the file twice from `ma
 pass that only counts bytes and parts, then the pass that sends) and never holds more than
 WINDOW_PARTS parts that the browser has not taken yet. It stops when the job is cancelled
 (Cancel, browser gone, server stopping), when the browser's connection closes, or when the
-browser takes nothing for STALL_S (a client that stops reading must not hold a worker).
+browser takes nothing for STALL_S (a client that stops reading must not hold a worker). A stream
+stopped while its browser is still there replaces that browser's "Receiving …" notice (viser's
+client names it "download-" + the transfer's uuid) by one that says it was stopped.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ PART_BYTES = 256 * 1024  # bytes per FileTransferPart message
 WINDOW_PARTS = 4  # parts queued for the browser and not yet taken by its connection
 STALL_S = 30.0  # the browser took no part for this long: the download is given up
 POLL_S = 0.005  # how often a full window looks whether the browser took a part
+STOPPED_NOTICE_S = 8.0  # the "download stopped" notice closes itself after this long
 
 
 def parts(pieces: Iterable[str | bytes], part_bytes: int = PART_BYTES) -> Iterator[bytes]:
@@ -61,13 +64,19 @@ def stream(client, name: str, make: Callable[[], Iterable[str | bytes]], check: 
         part_count=count, size_bytes=size))
     queued: deque[str] = deque()  # redundancy keys of parts the connection has not taken yet
     sent = 0
-    for index, part in enumerate(parts(make())):
-        _wait_for_room(buffer, queued, check)
-        message = _messages.FileTransferPart(None, transfer_uuid=transfer, part_index=index, content=part)
-        connection.queue_message(message)
-        client.flush()
-        queued.append(message.redundancy_key())
-        sent += len(part)
+    try:
+        for index, part in enumerate(parts(make())):
+            _wait_for_room(buffer, queued, check)
+            message = _messages.FileTransferPart(None, transfer_uuid=transfer, part_index=index, content=part)
+            connection.queue_message(message)
+            client.flush()
+            queued.append(message.redundancy_key())
+            sent += len(part)
+    except (Cancelled, BeamAVCError) as exc:
+        if not buffer.done:
+            stopped_notice(connection, transfer, name, "cancelled" if isinstance(exc, Cancelled) else str(exc))
+            client.flush()
+        raise
     if sent != size:
         raise RuntimeError(f"{name}: the second pass made {sent} bytes, the first {size}")
     return size
@@ -89,3 +98,12 @@ def _wait_for_room(buffer, queued: deque[str], check: Callable[[], None]) -> Non
             raise BeamAVCError(f"the browser took no part of the file for {STALL_S:.0f} s; the download "
                                "was stopped (try again)")
         time.sleep(POLL_S)
+
+
+def stopped_notice(connection, transfer: str, name: str, why: str) -> None:
+    """Replace the browser's "Receiving name" notice of this transfer by "name: download stopped (why)"."""
+    connection.queue_message(_messages.NotificationUpdateMessage(
+        uuid=f"download-{transfer}",
+        props=_messages.NotificationProps(title=f"{name}: download stopped", body=f"Nothing was saved ({why}).",
+                                          loading=False, with_close_button=True,
+                                          auto_close_seconds=STOPPED_NOTICE_S, color="yellow")))

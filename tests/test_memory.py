@@ -187,3 +187,44 @@ def test_a_browser_that_stops_reading_has_its_download_stopped(server, labs, mon
         assert await until(lambda: not labs.by_client, 60)
 
     run(body, 300)
+
+
+def test_cancel_mid_download_replaces_the_receiving_notice(server, labs):
+    """Cancel during a stream: no part after it, and that browser's "Receiving …" notice (viser's
+    client shows it under the id "download-" + transfer uuid) is replaced by a closable "stopped" one."""
+    async def body(clients):
+        c = await open_client(server)
+        other = await open_client(server)  # a second browser: its notices are its own
+        assert await until(lambda: len(labs.by_client) == 2, 60)
+        c.ws.transport.get_extra_info("socket").setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 65536)
+        await c.set(DURATION, 2.0)
+        await c.set(N_LABEL, 50)  # a 22 MB file: more than the socket buffers between us hold
+        assert await until(lambda: any(lab.params.n == 50 for lab in labs.by_client.values()), 60)
+        lab = next(lab for lab in labs.by_client.values() if lab.params.n == 50)
+        assert await until(lambda: lab.snapshot.params.n == 50 and lab.snapshot.params.duration_s == 2.0, 120)
+        await c.click(SIM)
+        assert await until(lambda: c.stats.by_type.get("FileTransferPart", 0) >= 1, 120, step_s=0.005)
+        c.ws.transport.pause_reading()  # a slow browser: the stream waits with a full window
+        assert lab.jobs.busy("heavy")
+        lab.jobs.cancel()  # what its Cancel button does (a click would wait behind the unread stream)
+        assert await until(lambda: not lab.jobs.busy("heavy"), 60)
+        assert lab.explore.job_md.content == "Cancelled preparing the simulation file.", lab.explore.io_md.content
+        c.ws.transport.resume_reading()
+        start, _ = received(c)
+        notice = f"download-{start['transfer_uuid']}"
+        updates = lambda: [m for m in c.kept if m["type"] == "NotificationUpdateMessage"  # noqa: E731
+                           and m["uuid"] == notice]
+        assert await until(updates, 60), "the Receiving notice was left up"
+        props = updates()[-1]["props"]
+        assert "stopped" in props["title"] and "cancelled" in props["body"] and not props["loading"]
+        assert props["with_close_button"] and props["auto_close_seconds"] > 0
+        taken = sum(len(m["content"]) for m in received(c)[1])
+        assert taken < start["size_bytes"]  # it was stopped mid-stream
+        after = c.kept.index(updates()[-1])
+        assert not any(m["type"] == "FileTransferPart" for m in c.kept[after:])
+        assert not any(m["type"].startswith("Notification") for m in other.kept)
+        for x in (c, other):
+            await x.close()
+        assert await until(lambda: not labs.by_client, 60)
+
+    run(body, 300)
