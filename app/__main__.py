@@ -94,5 +94,20 @@ def shutdown(labs, server, timeout_s: float = 1.5) -> None:
     os._exit(0)
 
 
+def use_glibc_allocator() -> None:
+    """Run this server again (same pid, arguments, pipes) with PYTHONMALLOC=malloc, once, on Linux.
+
+    Python's own allocator gives a 1 MiB arena back only when every object in it is gone; a class
+    joining and leaving leaves a few long-lived objects in most arenas it used (300 browsers: 122
+    arenas, 31 MB of objects in them, RSS 198 MB against 95 MB idle, and malloc_trim could not help).
+    With glibc's malloc the frame loop's malloc_trim after the leave returns the free pages (132 MB).
+    An allocator the user chose (PYTHONMALLOC set) is kept.
+    """
+    if sys.platform.startswith("linux") and "PYTHONMALLOC" not in os.environ:
+        os.environ["PYTHONMALLOC"] = "malloc"
+        os.execv(sys.executable, [sys.executable, *sys.orig_argv[1:]])  # the same interpreter options
+
+
 if __name__ == "__main__":
+    use_glibc_allocator()
     sys.exit(main())

@@ -10,7 +10,10 @@ import asyncio
 import contextlib
 import csv
 import gc
+import os
 import socket
+import subprocess
+import sys
 import weakref
 
 from pathlib import Path
@@ -28,6 +31,7 @@ from tests.test_hostile import first_drawn, run, until
 from tests.viser_client import DURATION, LAST, N_LABEL, ViserClient
 
 SIM = "Download simulation (CSV)"
+ROOT = Path(__file__).resolve().parent.parent
 PLOTLY_JS = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"  # what viser itself would send
 
 
@@ -79,6 +83,40 @@ def test_closed_laboratories_are_freed(server, labs):
 
     run(body, 240)
     assert len(refs) == 4
+
+
+def per_browser(server, labs) -> dict[str, list]:
+    """Weak references to every per-browser structure (a function: no local keeps one alive)."""
+    refs: dict[str, list] = {}
+    live = server._websock_server._live_connections
+    for client in server.get_clients().values():
+        connection = client._websock_connection
+        for name, obj in (("client", client), ("connection", connection), ("buffer", connection.get_message_buffer()),
+                          ("gui", client.gui), ("scene", client.scene),
+                          ("laboratory", labs.by_client[client.client_id]),
+                          ("live connection", live.get(client.client_id))):
+            if obj is not None:
+                refs.setdefault(name, []).append(weakref.ref(obj))
+    return refs
+
+
+def test_nothing_of_a_browser_survives_its_leave(server, labs):
+    """viser's ClientHandle, its connection and message buffer, its GUI and scene APIs and our
+    laboratory: all freed once the browsers left (what a class leaving must give back)."""
+    refs: dict[str, list] = {}
+
+    async def body(clients):
+        cs = [await open_client(server) for _ in range(3)]
+        assert await until(lambda: len(labs.by_client) == 3 and len(server.get_clients()) == 3, 60)
+        refs.update(per_browser(server, labs))
+        for c in cs:
+            await c.close()
+        assert await until(lambda: not labs.by_client and not server.get_clients(), 60)
+        assert await until(lambda: not any(alive(r) for r in refs.values()), 60), \
+            {name: len(alive(r)) for name, r in refs.items() if alive(r)}
+
+    run(body, 240)
+    assert all(len(refs[name]) == 3 for name in ("client", "connection", "buffer", "gui", "scene", "laboratory"))
 
 
 def received(c: ViserClient) -> tuple[dict, list[dict]]:
@@ -228,3 +266,25 @@ def test_cancel_mid_download_replaces_the_receiving_notice(server, labs):
         assert await until(lambda: not labs.by_client, 60)
 
     run(body, 300)
+
+
+@pytest.mark.parametrize("chosen, expected", [(None, "malloc"), ("pymalloc", "pymalloc")])
+def test_the_server_runs_on_glibc_malloc_unless_told_otherwise(chosen, expected):
+    """`python -m app` re-runs itself (same pid) with PYTHONMALLOC=malloc: the free pages a class
+    leaves behind can then be trimmed; an allocator the user chose is kept."""
+    from tests.conftest import free_port
+
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONMALLOC"}
+    if chosen is not None:
+        env["PYTHONMALLOC"] = chosen
+    proc = subprocess.Popen([sys.executable, "-m", "app", "--port", str(free_port())], cwd=ROOT, env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    try:
+        lines = iter(proc.stdout.readline, "")
+        assert any("open http" in line for line in lines), "the server did not start"
+        environ = Path(f"/proc/{proc.pid}/environ").read_bytes().split(b"\0")
+        assert f"PYTHONMALLOC={expected}".encode() in environ
+    finally:
+        proc.terminate()
+        assert proc.wait(30) == 0
+        proc.stdout.close()
