@@ -1,5 +1,6 @@
-"""Memory after browsers leave (issue 13): a closed laboratory is freed, not kept by a worker or
-the frame loop; downloads are streamed part by part and stop when their browser leaves.
+"""Memory after browsers leave (issue 13): nothing of a browser (viser's handle and buffers, our
+laboratory) survives its leave; the server runs on glibc's malloc (its free pages can be trimmed);
+downloads are streamed part by part, stop when their browser leaves, and a stopped one says so.
 
 A real viser server runs in this process (weakrefs and gc can see its laboratories); the
 browsers are tests/viser_client.py speaking viser's protocol."""
