@@ -1,5 +1,6 @@
-"""Memory after browsers leave (issue 13): a closed laboratory is freed, not kept by a worker or
-the frame loop; downloads are streamed part by part and stop when their browser leaves.
+"""Memory after browsers leave (issue 13): nothing of a browser (viser's handle and buffers, our
+laboratory) survives its leave; the server runs on glibc's malloc (its free pages can be trimmed);
+downloads are streamed part by part, stop when their browser leaves, and a stopped one says so.
 
 A real viser server runs in this process (weakrefs and gc can see its laboratories); the
 browsers are tests/viser_client.py speaking viser's protocol."""
@@ -10,7 +11,10 @@ import asyncio
 import contextlib
 import csv
 import gc
+import os
 import socket
+import subprocess
+import sys
 import weakref
 
 from pathlib import Path
@@ -28,6 +32,7 @@ from tests.test_hostile import first_drawn, run, until
 from tests.viser_client import DURATION, LAST, N_LABEL, ViserClient
 
 SIM = "Download simulation (CSV)"
+ROOT = Path(__file__).resolve().parent.parent
 PLOTLY_JS = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"  # what viser itself would send
 
 
@@ -79,6 +84,40 @@ def test_closed_laboratories_are_freed(server, labs):
 
     run(body, 240)
     assert len(refs) == 4
+
+
+def per_browser(server, labs) -> dict[str, list]:
+    """Weak references to every per-browser structure (a function: no local keeps one alive)."""
+    refs: dict[str, list] = {}
+    live = server._websock_server._live_connections
+    for client in server.get_clients().values():
+        connection = client._websock_connection
+        for name, obj in (("client", client), ("connection", connection), ("buffer", connection.get_message_buffer()),
+                          ("gui", client.gui), ("scene", client.scene),
+                          ("laboratory", labs.by_client[client.client_id]),
+                          ("live connection", live.get(client.client_id))):
+            if obj is not None:
+                refs.setdefault(name, []).append(weakref.ref(obj))
+    return refs
+
+
+def test_nothing_of_a_browser_survives_its_leave(server, labs):
+    """viser's ClientHandle, its connection and message buffer, its GUI and scene APIs and our
+    laboratory: all freed once the browsers left (what a class leaving must give back)."""
+    refs: dict[str, list] = {}
+
+    async def body(clients):
+        cs = [await open_client(server) for _ in range(3)]
+        assert await until(lambda: len(labs.by_client) == 3 and len(server.get_clients()) == 3, 60)
+        refs.update(per_browser(server, labs))
+        for c in cs:
+            await c.close()
+        assert await until(lambda: not labs.by_client and not server.get_clients(), 60)
+        assert await until(lambda: not any(alive(r) for r in refs.values()), 60), \
+            {name: len(alive(r)) for name, r in refs.items() if alive(r)}
+
+    run(body, 240)
+    assert all(len(refs[name]) == 3 for name in ("client", "connection", "buffer", "gui", "scene", "laboratory"))
 
 
 def received(c: ViserClient) -> tuple[dict, list[dict]]:
@@ -187,3 +226,66 @@ def test_a_browser_that_stops_reading_has_its_download_stopped(server, labs, mon
         assert await until(lambda: not labs.by_client, 60)
 
     run(body, 300)
+
+
+def test_cancel_mid_download_replaces_the_receiving_notice(server, labs):
+    """Cancel during a stream: no part after it, and that browser's "Receiving …" notice (viser's
+    client shows it under the id "download-" + transfer uuid) is replaced by a closable "stopped" one."""
+    async def body(clients):
+        c = await open_client(server)
+        other = await open_client(server)  # a second browser: its notices are its own
+        assert await until(lambda: len(labs.by_client) == 2, 60)
+        c.ws.transport.get_extra_info("socket").setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 65536)
+        await c.set(DURATION, 2.0)
+        await c.set(N_LABEL, 50)  # a 22 MB file: more than the socket buffers between us hold
+        assert await until(lambda: any(lab.params.n == 50 for lab in labs.by_client.values()), 60)
+        lab = next(lab for lab in labs.by_client.values() if lab.params.n == 50)
+        assert await until(lambda: lab.snapshot.params.n == 50 and lab.snapshot.params.duration_s == 2.0, 120)
+        await c.click(SIM)
+        assert await until(lambda: c.stats.by_type.get("FileTransferPart", 0) >= 1, 120, step_s=0.005)
+        c.ws.transport.pause_reading()  # a slow browser: the stream waits with a full window
+        assert lab.jobs.busy("heavy")
+        lab.jobs.cancel()  # what its Cancel button does (a click would wait behind the unread stream)
+        assert await until(lambda: not lab.jobs.busy("heavy"), 60)
+        assert lab.explore.job_md.content == "Cancelled preparing the simulation file.", lab.explore.io_md.content
+        c.ws.transport.resume_reading()
+        start, _ = received(c)
+        notice = f"download-{start['transfer_uuid']}"
+        updates = lambda: [m for m in c.kept if m["type"] == "NotificationUpdateMessage"  # noqa: E731
+                           and m["uuid"] == notice]
+        assert await until(updates, 60), "the Receiving notice was left up"
+        props = updates()[-1]["props"]
+        assert "stopped" in props["title"] and "cancelled" in props["body"] and not props["loading"]
+        assert props["with_close_button"] and props["auto_close_seconds"] > 0
+        taken = sum(len(m["content"]) for m in received(c)[1])
+        assert taken < start["size_bytes"]  # it was stopped mid-stream
+        after = c.kept.index(updates()[-1])
+        assert not any(m["type"] == "FileTransferPart" for m in c.kept[after:])
+        assert not any(m["type"].startswith("Notification") for m in other.kept)
+        for x in (c, other):
+            await x.close()
+        assert await until(lambda: not labs.by_client, 60)
+
+    run(body, 300)
+
+
+@pytest.mark.parametrize("chosen, expected", [(None, "malloc"), ("pymalloc", "pymalloc")])
+def test_the_server_runs_on_glibc_malloc_unless_told_otherwise(chosen, expected):
+    """`python -m app` re-runs itself (same pid) with PYTHONMALLOC=malloc: the free pages a class
+    leaves behind can then be trimmed; an allocator the user chose is kept."""
+    from tests.conftest import free_port
+
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONMALLOC"}
+    if chosen is not None:
+        env["PYTHONMALLOC"] = chosen
+    proc = subprocess.Popen([sys.executable, "-m", "app", "--port", str(free_port())], cwd=ROOT, env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    try:
+        lines = iter(proc.stdout.readline, "")
+        assert any("open http" in line for line in lines), "the server did not start"
+        environ = Path(f"/proc/{proc.pid}/environ").read_bytes().split(b"\0")
+        assert f"PYTHONMALLOC={expected}".encode() in environ
+    finally:
+        proc.terminate()
+        assert proc.wait(30) == 0
+        proc.stdout.close()
