@@ -39,6 +39,7 @@ GIF_FRAMES = 20  # an animated GIF: this many browser renders, one after the oth
 GIF_WIDTH_PX = 480  # ... at most this wide after cropping ...
 GIF_CROP = (0.2, 0.12, 0.8, 0.8)  # ... to this part of the canvas (left, top, right, bottom): the two beams
 GIF_SECONDS = 6.0  # playing this long
+RENDER_TIMEOUT_S = 30.0  # the browser's answer to one render request (PNG, one GIF frame)
 
 
 class Laboratory:
@@ -362,7 +363,7 @@ class Laboratory:
     def _send_png(self, client) -> tuple[str, bytes]:
         from PIL import Image
 
-        rgba = client.get_render(*self._render_size(client), transport_format="png", timeout=30)
+        rgba = client.get_render(*self._render_size(client), transport_format="png", timeout=RENDER_TIMEOUT_S)
         img = Image.new("RGB", (rgba.shape[1], rgba.shape[0]), (255, 255, 255))
         img.paste(Image.fromarray(rgba), mask=Image.fromarray(rgba[..., 3]))
         out = io.BytesIO()
@@ -387,7 +388,7 @@ class Laboratory:
             self.panels.export_md.content = f"Rendering frame {k + 1} of {GIF_FRAMES} in this browser…"
             self.t_s = snap.motion.end_s * k / (GIF_FRAMES - 1)
             self.draw(snap, self.view, time.monotonic())
-            img = Image.fromarray(client.get_render(*size, transport_format="jpeg", timeout=30)).crop(box)
+            img = Image.fromarray(client.get_render(*size, transport_format="jpeg", timeout=RENDER_TIMEOUT_S)).crop(box)
             ImageDraw.Draw(img).text((10, 8), f"t = {self.t_s:.3f} s   grey: AVC off   blue: AVC on",
                                      fill=(20, 20, 20), font=font)
             frames.append(img.convert("P", palette=Image.Palette.ADAPTIVE, colors=128))

@@ -4,7 +4,8 @@ Nothing here waits a fixed time. Every wait polls one specific condition (a DOM 
 text, a pixel count) until a generous deadline, because the suite must pass on a loaded 2-core
 machine. Everything started is stopped in `finally`.
 
-Use: `running_app()` and `chromium()` in module fixtures, `lab_page(browser, url)` per test,
+Use: conftest.py's session fixtures `browser` (one Chromium) and `url` (one app; `running_app()`
+for a server with its own arguments or directory), `lab_page(browser, url)` per test (a fresh context),
 `wait_text`, `wait_for_blue_beam` and `poll_value` for everything a test waits for; see
 tests/test_browser.py.
 

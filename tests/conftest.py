@@ -99,3 +99,23 @@ def lab(server):
         yield lab
     finally:
         labs.close()
+
+
+@pytest.fixture(scope="session")
+def browser():
+    """One headless Chromium for the whole session (tests/browser.py); every test opens its pages in
+    fresh contexts (`lab_page`, `new_page`), so nothing but the process is shared."""
+    from .browser import chromium
+
+    with chromium() as b:
+        yield b
+
+
+@pytest.fixture(scope="session")
+def url():
+    """One `python -m app` (a laboratory per browser) for every browser test that needs no
+    special server: each page gets its own laboratory, closed when the page closes."""
+    from .browser import running_app
+
+    with running_app() as app:
+        yield app.url

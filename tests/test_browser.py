@@ -10,15 +10,18 @@ from io import BytesIO
 from pathlib import Path
 
 import numpy as np
-import pytest
 from playwright.sync_api import expect
 
-from app.laboratory import GIF_FRAMES, GIF_WIDTH_PX
+from app.laboratory import GIF_FRAMES, GIF_WIDTH_PX, RENDER_TIMEOUT_S
 from app.params import TABS
 
-from .browser import (FIRST_SCREEN, PANEL_HEIGHT_JS, PANEL_LEFT_PX, blue_beam_mask, chromium, lab_page, number_box,
-                      poll_value, running_app, screenshot_rgb, set_number, show_tab, wait_for_blue_beam, wait_text)
+from .browser import (DEADLINE_S, FIRST_SCREEN, PANEL_HEIGHT_JS, PANEL_LEFT_PX, blue_beam_mask, lab_page, number_box,
+                      poll_value, screenshot_rgb, set_number, show_tab, wait_for_blue_beam, wait_text)
 
+# a download waits as long as the server would for the browser's renders (software WebGL: a GIF
+# frame took ~6 s at load 12, the whole GIF 118 s, just under Playwright's 120 s wait: a flake)
+PNG_TIMEOUT_MS = 1000 * (DEADLINE_S + RENDER_TIMEOUT_S)
+GIF_TIMEOUT_MS = 1000 * (DEADLINE_S + GIF_FRAMES * RENDER_TIMEOUT_S)
 BEAM_REGION = (slice(150, 700), slice(150, PANEL_LEFT_PX))  # rows, columns: the 3D view beside the panel
 # viser 1.1.1's own drag handler logs this Chromium notice on pointer drags; nothing else may
 PASSIVE_NOTICE = "preventDefault inside passive event listener"
@@ -30,18 +33,6 @@ TAB_INPUTS = {  # labels that belong to one tab only
     "Real beam": ("Judge on", "Loop delay τ (ms)"),
     "Explore": ("Map shows",),
 }
-
-
-@pytest.fixture(scope="module")
-def url():
-    with running_app() as app:
-        yield app.url
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with chromium() as b:
-        yield b
 
 
 def beam_view(img: np.ndarray) -> np.ndarray:
@@ -136,13 +127,13 @@ def test_png_and_gif_downloads(browser, url):
     with lab_page(browser, url, FIRST_SCREEN) as (page, errors):
         show_tab(page, "Simulate")
         wait_for_blue_beam(page)
-        with page.expect_download() as png:
+        with page.expect_download(timeout=PNG_TIMEOUT_MS) as png:
             page.get_by_role("button", name="3D view (PNG)").dispatch_event("click")
         data = Path(png.value.path()).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and png.value.suggested_filename.endswith(".png")
         with Image.open(BytesIO(data)) as img:
             assert img.size[0] > 300 and np.asarray(img.convert("RGB")).std() > 5  # not blank
-        with page.expect_download() as gif:
+        with page.expect_download(timeout=GIF_TIMEOUT_MS) as gif:
             page.get_by_role("button", name="Animation (GIF)").dispatch_event("click")
         with Image.open(BytesIO(Path(gif.value.path()).read_bytes())) as anim:
             assert anim.format == "GIF" and anim.n_frames == GIF_FRAMES and anim.size[0] <= GIF_WIDTH_PX

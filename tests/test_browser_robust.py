@@ -4,7 +4,6 @@ axis titles and a colour bar; the tab as it opens within 1.5 screens at 1280×72
 from __future__ import annotations
 
 from .browser import FIRST_SCREEN, PANEL_HEIGHT_JS, lab_page, reveal, show_tab, wait_text
-from .test_browser import browser, url  # noqa: F401 (the app and chromium, shared fixtures)
 
 SMALL = {"width": 1280, "height": 720}
 MAP_FOLDER = "Stable on the real beam? (N × stiffness)"
@@ -12,7 +11,7 @@ TITLES = ("Array.from(document.querySelectorAll('.js-plotly-plot .g-xtitle, .js-
           ".js-plotly-plot .colorbar .cbtitle')).map(e => e.textContent)")
 
 
-def test_robust_tab_shows_the_table_and_the_map(browser, url):  # noqa: F811
+def test_robust_tab_shows_the_table_and_the_map(browser, url):
     with lab_page(browser, url, FIRST_SCREEN, viewport=SMALL) as (page, errors):
         page.get_by_role("button", name="Close", exact=True).first.dispatch_event("click")  # the lesson box
         show_tab(page, "Robust")

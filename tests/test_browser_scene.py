@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 
 from .browser import FIRST_SCREEN, PANEL_LEFT_PX, lab_page, poll_value, screenshot_rgb, show_tab
-from .test_browser import browser, url  # noqa: F401 (the app and chromium, shared fixtures)
 
 TOP_ROWS = 0.4  # the captions sit above the beams, in the upper part of the view
 
@@ -36,7 +35,7 @@ def large_captions(mask: np.ndarray) -> bool:
     return sum(b >= 18 for b in bands) >= 3 and sum(b >= 15 for b in bands) >= 4
 
 
-def test_captions_are_large_and_follow_the_clock(browser, url):  # noqa: F811
+def test_captions_are_large_and_follow_the_clock(browser, url):
     with lab_page(browser, url, FIRST_SCREEN) as (page, errors):
         page.add_style_tag(content=".mantine-Notifications-root{display:none !important}")  # "software WebGL"
         show_tab(page, "Simulate")  # AVC on beside off, with their captions

@@ -269,18 +269,17 @@ MAP_FOLDERS = ("Placement map (every r, q)",)  # the folder in the Explore tab
 
 
 @pytest.fixture(scope="module")
-def page():
-    """The app in a subprocess and one Chromium page on it at 1600×1000 (tests/browser.py)."""
-    from .browser import FIRST_SCREEN, chromium, new_page, open_lab, running_app
+def page(browser, url):
+    """One Chromium page at 1600×1000 on the session's app (conftest.py, tests/browser.py)."""
+    from .browser import FIRST_SCREEN, new_page, open_lab
 
-    with running_app() as app, chromium() as browser:
-        pg, errors = new_page(browser, viewport={"width": 1600, "height": 1000}, accept_downloads=True)
-        pg.errors = errors
-        try:
-            open_lab(pg, app.url, FIRST_SCREEN)
-            yield pg
-        finally:
-            pg.close()
+    pg, errors = new_page(browser, viewport={"width": 1600, "height": 1000}, accept_downloads=True)
+    pg.errors = errors
+    try:
+        open_lab(pg, url, FIRST_SCREEN)
+        yield pg
+    finally:
+        pg.close()
 
 
 def test_loop_charts_render_with_axis_titles(page):

@@ -9,9 +9,8 @@ import re
 from pathlib import Path
 from urllib.parse import urlsplit
 
-import pytest
 
-from .browser import FIRST_SCREEN, chromium, new_page, open_lab, reveal, running_app, show_tab, wait_text, wait_until
+from .browser import FIRST_SCREEN, new_page, open_lab, reveal, running_app, show_tab, wait_text, wait_until
 
 LOCAL_HOSTS = {"127.0.0.1", "localhost", "::1", "[::1]"}
 DOWNLOADS = ("Download design (JSON)", "Download modes (CSV)", "Download simulation (CSV)")
@@ -33,12 +32,6 @@ def is_local(url: str) -> bool:
 
 def listing(path: Path) -> list[str]:
     return sorted(str(p.relative_to(path)) for p in path.rglob("*"))
-
-
-@pytest.fixture
-def browser():
-    with chromium() as b:
-        yield b
 
 
 def download_each(page) -> list[str]:
