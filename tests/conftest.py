@@ -101,10 +101,12 @@ def lab(server):
         labs.close()
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser():
-    """One headless Chromium for the whole session (tests/browser.py); every test opens its pages in
-    fresh contexts (`lab_page`, `new_page`), so nothing but the process is shared."""
+    """One headless Chromium per test module (tests/browser.py); every test opens its pages in fresh
+    contexts (`lab_page`, `new_page`), so nothing but the process is shared. Not per session: while
+    Playwright's sync API is open its event loop runs in this thread, and `asyncio.run` (the scripted
+    clients of other modules) refuses to start."""
     from .browser import chromium
 
     with chromium() as b:

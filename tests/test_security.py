@@ -79,11 +79,11 @@ def test_page_has_security_headers(server):
     assert "frame-ancestors 'none'" in csp and "object-src 'none'" in csp and "default-src 'self'" in csp
 
 
-def test_page_works_in_chromium_under_its_csp(server, browser):
+def test_page_works_in_chromium_under_its_csp(server):
     """viser's page runs under the CSP: the first result is shown and no console error mentions the policy."""
-    from .browser import FIRST_SCREEN, lab_page
+    from .browser import FIRST_SCREEN, chromium, lab_page
 
-    with lab_page(browser, f"http://127.0.0.1:{server.port}", FIRST_SCREEN) as (page, errors):
+    with chromium() as browser, lab_page(browser, f"http://127.0.0.1:{server.port}", FIRST_SCREEN) as (page, errors):
         page.get_by_text("N elements").first.wait_for()
     policy = [m for m in errors if "Content Security Policy" in m or "Refused to" in m]
     assert not policy, policy
