@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import json
 import math
-import threading
-from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,6 +17,7 @@ from beamavc_core import defaults as D
 from beamavc_core.numbering import to_paper
 
 from . import viserfix
+from .lru import LRU
 
 FONT_PX = 15
 TICK_PX = 14
@@ -526,14 +525,12 @@ def add_decay_plot(gui):
 
 
 _LOOP_KEPT = 8  # snapshots whose loop charts are remembered (laboratories showing one result share them)
-_loop_figures: OrderedDict = OrderedDict()  # Params -> (snapshot, pole map, decay chart)
-_loop_lock = threading.Lock()
+_loop_figures = LRU(_LOOP_KEPT)  # Params -> (snapshot, pole map, decay chart)
 
 
 def loop_figures(snap) -> tuple[Figure, Figure]:
     """The pole map and decay chart of one snapshot (app.compute.Snapshot), built once per snapshot."""
-    with _loop_lock:
-        hit = _loop_figures.get(snap.params)
+    hit = _loop_figures.peek(snap.params)
     if hit is not None and hit[0] is snap:
         return hit[1], hit[2]
     cl, judged = snap.loop, getattr(snap, "judged", None)
@@ -548,10 +545,7 @@ def loop_figures(snap) -> tuple[Figure, Figure]:
         figures = (pole_map(cl.open_loop_mode_poles, cl.damped.mode_poles, cl.undamped.mode_poles, target),
                    decay(cl.sigma_open, cl.sigma_closed, cl.sigma_closed_undamped,
                          None if design is None else design.sigma_per_s))
-    with _loop_lock:
-        _loop_figures[snap.params] = (snap, *figures)
-        while len(_loop_figures) > _LOOP_KEPT:
-            _loop_figures.popitem(last=False)
+    _loop_figures.put(snap.params, (snap, *figures))
     return figures
 
 

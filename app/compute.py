@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import threading
-from collections import OrderedDict
 
 import numpy as np
 
@@ -15,6 +13,7 @@ from beamavc_core.delay import simulate_delayed
 from beamavc_core.plant import plant_for
 
 from .judged import Judged, judge
+from .lru import LRU
 from .params import BEAM_FIELDS, Params, gui_words, problems
 
 TRACE_SAMPLES = 1001  # samples of the 1 s traces (the frame loop interpolates)
@@ -183,46 +182,7 @@ def _motion(p: Params, modes, damping, off, F: float, T: float, judged: Judged |
                   peak_force_n=float(np.abs(force).max()))
 
 
-class _Memo:
-    """The last MEMO_SIZE results by their frozen Params; a request equal to one being computed
-    waits for it instead of computing it again. Errors are not kept (the next request retries)."""
-
-    def __init__(self, size: int):
-        self.size = size
-        self._lock = threading.Lock()
-        self._done: OrderedDict[Params, Snapshot] = OrderedDict()
-        self._running: dict[Params, threading.Event] = {}
-
-    def get(self, p: Params, fresh) -> Snapshot:
-        try:
-            hash(p)
-        except TypeError:  # not a well-formed Params: nothing to share
-            return fresh(p)
-        while True:
-            with self._lock:
-                snap = self._done.get(p)
-                if snap is not None:
-                    self._done.move_to_end(p)
-                    return snap
-                running = self._running.get(p)
-                if running is None:
-                    running = self._running[p] = threading.Event()
-                    break
-            running.wait()  # computed (then found above) or failed (then computed here)
-        try:
-            snap = fresh(p)
-            with self._lock:
-                self._done[p] = snap
-                while len(self._done) > self.size:
-                    self._done.popitem(last=False)
-            return snap
-        finally:
-            with self._lock:
-                del self._running[p]
-            running.set()
-
-
-_MEMO = _Memo(MEMO_SIZE)
+_MEMO = LRU(MEMO_SIZE)
 
 
 def compute(p: Params) -> Snapshot:

@@ -26,7 +26,6 @@ import functools
 import json
 import threading
 import typing
-from collections import OrderedDict
 from pathlib import Path
 
 from viser import _assignable_props_api as _props
@@ -34,10 +33,11 @@ from viser import _gui_api, _messages
 from viser._gui_handles import GuiPlotlyHandle
 from viser.infra._async_message_buffer import AsyncMessageBuffer
 
+from .lru import LRU
+
 _hints = functools.cache(typing.get_type_hints)
 FIGURES_KEPT = 16  # serialized figures remembered (with their figure, so an id is never reused)
-_figures: OrderedDict[tuple, tuple[object, str]] = OrderedDict()
-_figures_lock = threading.Lock()
+_figures = LRU(FIGURES_KEPT)  # (figure id, config) -> (figure, its JSON)
 _batch = threading.local()  # .buffers: the message buffers to wake at the end of one_wakeup
 _atomic_end = AsyncMessageBuffer.atomic_end
 
@@ -121,16 +121,10 @@ def set_figure(handle, figure) -> None:
     """`handle.figure = figure`, reusing the JSON viser made for this very figure object and
     config (the figure is shared and never changed after it was built)."""
     key = (id(figure), json.dumps(handle._config, sort_keys=True))
-    with _figures_lock:
-        hit = _figures.get(key)
-        if hit is not None:
-            _figures.move_to_end(key)
+    hit = _figures.peek(key)
     if hit is None or hit[0] is not figure:
         handle.figure = figure
-        with _figures_lock:
-            _figures[key] = (figure, handle._plotly_json_str)
-            while len(_figures) > FIGURES_KEPT:
-                _figures.popitem(last=False)
+        _figures.put(key, (figure, handle._plotly_json_str))
         return
     handle._figure = figure  # what viser's setter does, with its JSON
     handle._plotly_json_str = hit[1]

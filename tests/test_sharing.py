@@ -13,7 +13,8 @@ import pytest
 
 import beamavc_core as core
 from app import charts, viserfix
-from app.compute import _Memo, compute, compute_fresh
+from app.compute import compute, compute_fresh
+from app.lru import LRU
 from app.params import Params
 
 from .polling import wait_until
@@ -40,7 +41,7 @@ def test_different_params_never_share():
 
 
 def test_requests_for_one_params_at_once_compute_it_once():
-    memo, calls, gate = _Memo(4), [], threading.Event()
+    memo, calls, gate = LRU(4), [], threading.Event()
 
     def fresh(p):
         calls.append(p)
@@ -58,7 +59,7 @@ def test_requests_for_one_params_at_once_compute_it_once():
 
 
 def test_a_failed_computation_is_not_remembered_and_the_memo_is_bounded():
-    memo, calls = _Memo(2), []
+    memo, calls = LRU(2), []
 
     def fresh(p):
         calls.append(p)
