@@ -135,15 +135,23 @@ def _evaluate_judged(p: Params, damping, judged: Judged):
 
 
 @functools.lru_cache(maxsize=16)
+def _structure(beam: tuple, n: int, stiffness: str):
+    """(modes, Euler–Bernoulli frequencies, self-weight sag) of one beam, N and joint stiffness:
+    what damping, the load and the loop never change."""
+    beam = core.Beam(**dict(zip(BEAM_FIELDS, beam)))
+    model = core.build_model(beam, n, stiffness=stiffness)
+    modes = core.modal_analysis(model)
+    eb_hz = core.euler_bernoulli_frequencies_hz(beam, max(n, 2))
+    return modes, eb_hz, np.asarray(core.self_weight_deflection(model))
+
+
+@functools.lru_cache(maxsize=16)
 def _uncontrolled(p: Params):
     """Everything that does not depend on r, q, d, σ or Ω (reused while those are dragged)."""
-    beam = core.Beam(**dict(zip(BEAM_FIELDS, p.beam)))
-    model = core.build_model(beam, p.n, stiffness=p.stiffness)
-    modes = core.modal_analysis(model)
-    eb_hz = core.euler_bernoulli_frequencies_hz(beam, max(p.n, 2))
+    modes, eb_hz, static_y = _structure(p.beam, p.n, p.stiffness)
     damping = _damping(p, modes.f_hz, eb_hz)
     _, off = _evaluate(p, modes, damping, 0.0, 0.0, avc=False)
-    return modes, eb_hz, np.asarray(core.self_weight_deflection(model)), damping, off
+    return modes, eb_hz, static_y, damping, off
 
 
 @functools.lru_cache(maxsize=16)

@@ -61,15 +61,60 @@ def _truncate(t, y, vel, u, limit_m, method, avc, growth) -> SimulationResult:
     return SimulationResult(t[:i], y[:i], None if vel is None else vel[:i], u[:i], method, avc, True, msg)
 
 
-def _outputs(Y: np.ndarray, W: np.ndarray, ku: np.ndarray):
-    """Z ↦ [Y; W; kuᵀ] Z for complex Z (2N, K), using that Y = [V/ω, 0] and W = [0, V]
-    (`state.output_maps`): real products with each half, a quarter of the complex product's work."""
+COORDINATE_TOL = 1e-13  # `coordinates`: ‖X ξ − z‖∞ against max(|X| |ξ|) before LAPACK takes over
+REFINEMENTS = 8  # … after at most this many refinement steps
+
+
+def coordinates(eig, modes: ModalResult, damping: Rayleigh | None, k: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """ξ with X ξ = z for the eigen-decomposition of A0 + b kᵀ in O(N²), checked (else eig's LU).
+
+    Without feedback (k = 0) X is 2×2 blocks, solved by Cramer's rule. Else each left eigenvector
+    is kᵀ(λI − A0)⁻¹ (A0's 2×2 blocks inverted by hand, each row scaled by its home mode's P_h(λ)
+    so that no term is infinite), ξ_i = w_iᵀz / w_iᵀx_i, refined by ξ += Wᵀ(z − X ξ) until it fits
+    (clustered roots' computed vectors are not quite biorthogonal)."""
+    lam, X, n = eig.lam, eig.X, modes.n
+    w, sig = modes.omega_rad_s, modal_decay(modes.omega_rad_s, damping)
+    z = np.asarray(z, dtype=complex)
+    with np.errstate(all="ignore"):
+        if not np.any(k):
+            i = np.arange(n)
+            a, b, c, d = X[i, i], X[i, n + i], X[n + i, i], X[n + i, n + i]
+            det = a * d - b * c
+            xi = np.concatenate([(d * z[:n] - b * z[n:]) / det, (a * z[n:] - c * z[:n]) / det])
+            return xi if _fits(X, xi, z) else eig.coordinates(z)
+        L = lam[:, None]
+        P = L * (L + 2.0 * sig) + w * w
+        rows, home = np.arange(lam.size), np.argmin(np.abs(P), axis=1)
+        scale = P[rows, home][:, None] / P
+        scale[rows, home] = 1.0
+        kx, kv = k[:n], k[n:]
+        left = np.concatenate([(kx * (L + 2.0 * sig) - kv * w) * scale, (kx * w + kv * L) * scale], axis=1)
+        left /= np.einsum("ij,ji->i", left, X)[:, None]
+        xi = left @ z
+        for _ in range(REFINEMENTS):
+            if _fits(X, xi, z):
+                return xi
+            xi = xi + left @ (z - X @ xi)
+    return eig.coordinates(z)
+
+
+def _fits(X: np.ndarray, xi: np.ndarray, z: np.ndarray) -> bool:
+    """‖X ξ − z‖∞ ≤ COORDINATE_TOL · max(|X| |ξ|) (so ξ is as good as an LU solve's)."""
+    with np.errstate(all="ignore"):
+        return bool(np.max(np.abs(X @ xi - z), initial=0.0) <= COORDINATE_TOL * np.max(np.abs(X) @ np.abs(xi),
+                                                                                     initial=0.0))
+
+
+def _outputs(Y: np.ndarray, W: np.ndarray, ku: np.ndarray, velocities: bool = True):
+    """Z ↦ [Y; W; kuᵀ] Z for complex Z (2N, K) (without the W rows unless `velocities`), using that
+    Y = [V/ω, 0] and W = [0, V] (`state.output_maps`): real products with each half, a quarter of
+    the complex product's work."""
     n = Y.shape[0]
+    maps = ((Y, slice(0, n)), (W, slice(n, 2 * n))) if velocities else ((Y, slice(0, n)),)
 
     def apply(Z: np.ndarray) -> np.ndarray:
         Z = np.ascontiguousarray(Z, dtype=complex)
-        halves = [(M[:, half] @ Z[half].view(float)).view(complex)
-                  for M, half in ((Y, slice(0, n)), (W, slice(n, 2 * n)))]
+        halves = [(M[:, half] @ Z[half].view(float)).view(complex) for M, half in maps]
         return np.concatenate(halves + [(ku @ Z)[None]])
     return apply
 
@@ -107,7 +152,7 @@ class ClosedFormResponse:
         zp = np.zeros(len(lam), dtype=complex)
         if self._forcing is not None:
             a, sf = self._forcing
-            fm = eig.coordinates(force_input(modes, scenario.force_vector(modes)).astype(complex)) * a
+            fm = coordinates(eig, modes, damping, ku, force_input(modes, scenario.force_vector(modes))) * a
             if self.method == "newmark":
                 e = np.exp(sf * h)
                 gap = e - rho
@@ -120,29 +165,36 @@ class ClosedFormResponse:
                     f"frequency_hz = {abs(sf) / (2 * np.pi):.6g} is a natural frequency of the "
                     "undamped loop: the response grows linearly forever; add damping or move it")
             zp = X @ (gain * fm)
-        xi0 = eig.coordinates((z0 - zp.real).astype(complex))
+        xi0 = coordinates(eig, modes, damping, ku, z0 - zp.real)
         keep = lam.imag >= 0
         wgt = np.where(lam.imag > 0, 2.0, 1.0)[keep] * xi0[keep]
-        Xk = X[:, keep]
+        self._Xk, self._wgt, self._zp = X[:, keep], wgt, zp
         self._rate = self._rate[keep]
-        outputs = _outputs(Y, W, ku)  # rows: y (N), ẏ (N), u (1)
-        self._coef = flush_negligible(outputs(Xk) * wgt)
-        self._part = outputs(zp[:, None])[:, 0]
+        self._maps, self._n = (Y, W, ku), modes.n
+        self._coefs: dict[bool, tuple[np.ndarray, np.ndarray]] = {}
         self._sf = 0j if self._forcing is None else self._forcing[1]
 
+    def _coefficients(self, velocities: bool) -> tuple[np.ndarray, np.ndarray]:
+        """(coefficients of each kept eigen-coordinate, particular solution) of the output rows
+        y (N), ẏ (N, only with `velocities`), u (1); made on first use."""
+        if velocities not in self._coefs:
+            outputs = _outputs(*self._maps, velocities=velocities)
+            self._coefs[velocities] = (flush_negligible(outputs(self._Xk) * self._wgt),
+                                       outputs(self._zp[:, None])[:, 0])
+        return self._coefs[velocities]
+
     def _result(self, t: np.ndarray, blocks, velocities: bool = True) -> SimulationResult:
-        """Fill the outputs block by block: blocks yields (slice, coefficients, E, particular).
+        """Fill the outputs block by block: blocks yields (slice, coefficient scale, E, particular).
 
         Re(coef E) is one real product; the rows of E.imag that are 0 (real rates) are left out,
         and the velocity outputs too unless `velocities`."""
         n = self.n
-        rows = np.arange(2 * n + 1) if velocities else np.r_[0:n, 2 * n]
+        coefs, part_out = self._coefficients(velocities)
         osc = self._rate.imag != 0
-        part_out = self._part[rows]
-        out = np.empty((t.size, rows.size))
+        out = np.empty((t.size, coefs.shape[0]))
         with np.errstate(over="ignore", invalid="ignore"):
-            for sl, coef, E, part in blocks:
-                coef = coef[rows]
+            for sl, scale, E, part in blocks:
+                coef = coefs if scale is None else coefs * scale
                 out[sl] = (np.concatenate([E.real, E.imag[osc]]).T
                            @ np.concatenate([coef.real, -coef.imag[:, osc]], axis=1).T)
                 if self._forcing is not None:
@@ -152,7 +204,7 @@ class ClosedFormResponse:
 
     @property
     def n(self) -> int:
-        return (self._coef.shape[0] - 1) // 2
+        return self._n
 
     def evaluate(self, t_s) -> SimulationResult:
         """The response at any times t_s [s] (t ≥ 0); stops where it diverges."""
@@ -163,7 +215,7 @@ class ClosedFormResponse:
                 tb = t[i:i + _BLOCK]
                 with np.errstate(over="ignore", invalid="ignore"):
                     E, f = np.exp(np.outer(self._rate, tb)), np.exp(self._sf * tb)
-                yield slice(i, i + tb.size), self._coef, E, f
+                yield slice(i, i + tb.size), None, E, f
         return self._result(t, blocks())
 
     def evaluate_grid(self, dt_s: float, count: int, velocities: bool = True) -> SimulationResult:
@@ -183,7 +235,7 @@ class ClosedFormResponse:
             for i in range(0, count, size):
                 nb = min(size, count - i)
                 with np.errstate(over="ignore", invalid="ignore"):
-                    block = slice(i, i + nb), self._coef * scale, E0[:, :nb], f0[:nb] * fscale
+                    block = slice(i, i + nb), scale, E0[:, :nb], f0[:nb] * fscale
                     scale, fscale = scale * jump, fscale * fjump
                 yield block
         return self._result(t, blocks(), v.flag("velocities", velocities))
