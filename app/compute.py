@@ -119,7 +119,7 @@ def _sampled(res, t: np.ndarray, dt_s: float):
 
 def _evaluate_judged(p: Params, damping, judged: Judged):
     """AVC on with a PPF controller (exact, e^{A dt} at the trace step) or a delay (Newmark
-    stepped with the delayed force), on the judged plant."""
+    with the delayed force, at the trace times), on the judged plant."""
     t, plant = trace_times(p), judged.plant
     scenario = plant.scenario(_scenario(p))
     r, q = plant.coordinate(p.sensor, "sensor"), plant.coordinate(p.actuator, "actuator")
@@ -130,8 +130,9 @@ def _evaluate_judged(p: Params, damping, judged: Judged):
         return t, res
     F, T = judged.controller.pd_gains
     res = simulate_delayed(plant.modes, damping, scenario, sensor=r, actuator=q, F=F, T=T,
-                           delay_s=p.delay_s, duration_s=float(t[-1]), dt_s=p.newmark_dt_s)
-    return t, _sampled(res, t, p.newmark_dt_s)
+                           delay_s=p.delay_s, duration_s=float(t[-1]), dt_s=p.newmark_dt_s,
+                           every=round(_trace_grid(p)[0] / p.newmark_dt_s))
+    return t, res
 
 
 @functools.lru_cache(maxsize=16)

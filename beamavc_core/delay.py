@@ -28,8 +28,9 @@ from .defaults import DEFAULT_DESIGN_ON, DELAY_RANGE_S, DESIGN_ON, RATE_RANGE_PE
 from .modal import ModalResult
 from .receptance import frequency_grid
 from .scenario import Scenario
-from .simulate import SimulationResult, _truncate, simulate, time_grid
-from .state import feedback_vectors, gains, open_loop_matrix
+from .simulate import SimulationResult, _truncate, coordinates, simulate, time_grid
+from .state import (feedback_vectors, force_input, gains, loop_eigensystem, open_loop_matrix, output_maps,
+                    state_from_physical)
 
 PADE_ORDER = 6
 MAX_PADE_ORDER = 18
@@ -294,70 +295,115 @@ def delay_margin(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, a
     return DelayMargin(tau, True, float(upper[i]), float(np.max(lower)), float(wc[i]))
 
 
-def newmark_map(M, C, K, h, actuator, p_shape):
-    """(A_y, g_u, g_p): Newmark's average-acceleration step with known end forces solved once,
-    y' = A_y [y, ẏ, ÿ] + g_u u' + g_p p(t') (u at coordinate `actuator`); then
-    ẏ' = (2/h)(y' − y) − ẏ and ÿ' = (4/h²)(y' − y) − (4/h) ẏ − ÿ."""
-    c0, c1 = 4.0 / h ** 2, 2.0 / h
-    Sinv = np.linalg.inv(K + c1 * C + c0 * M)
-    return Sinv @ np.hstack([c0 * M + c1 * C, 2.0 * c1 * M + C, M]), Sinv[:, actuator], Sinv @ p_shape
+BLOCK_WORK = 2e5  # simulate_delayed: steps solved at once so that a block's sample table has about this many entries
+
+
+def _lower_toeplitz(table: np.ndarray, rows: np.ndarray, size: int) -> np.ndarray:
+    """P[a, l] = table[rows[a] − l] for l = 1 … size with l ≤ rows[a], else 0 (rows 1-based)."""
+    k = rows[:, None] - np.arange(1, size + 1)[None, :]
+    P = table[np.maximum(k, 0)]
+    P[k < 0] = 0.0
+    return P
 
 
 def simulate_delayed(modes: ModalResult, damping: Rayleigh | None, scenario: Scenario, *,
                      sensor: int, actuator: int, F: float, T: float, delay_s: float,
-                     avc: bool = True, duration_s: float = 1.0, dt_s: float = 1e-4) -> SimulationResult:
-    """Newmark (β = 1/4, γ = 1/2) stepped with the delayed force from a history buffer.
+                     avc: bool = True, duration_s: float = 1.0, dt_s: float = 1e-4,
+                     every: int = 1) -> SimulationResult:
+    """Newmark (β = 1/4, γ = 1/2) with the delayed force from the sensor's history, at every
+    `every`-th step (0, every·dt_s, …).
 
     The force at step i is −(F y_r + T ẏ_r) at t_i − τ: exact (no interpolation) when τ is a
     whole number of steps, linearly interpolated otherwise; before t = 0 the history is the
     initial state (the controller saw the held beam). τ = 0 is the undelayed loop (`simulate`).
+
+    Newmark is the trapezoidal rule of ż = A0 z + b u + f p in scaled modal coordinates, and A0's
+    eigen-coordinates advance by ρ = (1 + hλ/2)/(1 − hλ/2) a step. A block of steps is taken at
+    once (up to 256, fewer at large N: BLOCK_WORK): their forces depend on the history before the
+    block and, when τ is shorter than the block, on the block's own readings: a unit
+    lower-triangular system, the same for every block.
     """
     modes, damping = v.modal(modes), v.rayleigh(damping)
     scenario = v.instance("scenario", scenario, Scenario)
     tau = delay(delay_s)
-    if tau == 0.0 or not avc:
-        return simulate(modes, damping, scenario, sensor=sensor, actuator=actuator, F=F, T=T,
-                        avc=avc, duration_s=duration_s, dt_s=dt_s, method="newmark")
     t = time_grid(duration_s, dt_s, modes.n)
+    every = v.integer("every", every, 1, max(t.size - 1, 1))
+    if tau == 0.0 or not avc:
+        res = simulate(modes, damping, scenario, sensor=sensor, actuator=actuator, F=F, T=T,
+                       avc=avc, duration_s=duration_s, dt_s=dt_s, method="newmark")
+        return _every(res, every)
     r = v.index("sensor", sensor, modes.n)
     q = v.index("actuator", actuator, modes.n)
     F, T = gains(F, T)
-    h, n, model = float(t[1] - t[0]), modes.n, modes.model
+    h, n = float(t[1] - t[0]), modes.n
     lag = tau / h
     whole = abs(lag - round(lag)) <= 1e-9 * max(lag, 1.0)
     m, frac = (round(lag), 0.0) if whole else (int(np.floor(lag)), lag - np.floor(lag))
     if m == 0:
         raise v.ParameterError(f"delay_s = {tau:g} is shorter than dt_s = {h:g}; use dt_s <= delay_s")
-    M, K = model.M, model.K
-    C = np.zeros((n, n)) if damping is None else damping.matrix(model)
-    step, gain_u, gain_p = newmark_map(M, C, K, h, q, scenario.force_vector(modes))
-    p_time = scenario.force_at(t)
-    y, vel = scenario.initial_state(modes)
-    yr, vr = np.empty(t.size), np.empty(t.size)  # the sensor's history
-    yr[0], vr[0] = y[r], vel[r]
+    eig = loop_eigensystem(modes, damping, r, q, 0.0, 0.0)  # A0's, analytic
+    lam, X0, none = eig.lam, eig.X, np.zeros(2 * n)
+    rho, gam = (1.0 + h * lam / 2.0) / (1.0 - h * lam / 2.0), (h / 2.0) / (1.0 - h * lam / 2.0)
+    b, k = feedback_vectors(modes, r, q, F, T)
+    bu = gam * coordinates(eig, modes, damping, none, b)
+    bp = gam * coordinates(eig, modes, damping, none, force_input(modes, scenario.force_vector(modes)))
+    y0, v0 = scenario.initial_state(modes)
+    xi = coordinates(eig, modes, damping, none, state_from_physical(modes, y0, v0))
+    c = k @ X0  # the sensor reading kᵀz = −(F y_r + T ẏ_r) = c·ξ
+    L = every * max(1, round(min(256.0, np.sqrt(BLOCK_WORK * every / (2 * n))) / every))
+    steps = np.arange(1, L + 1)
+    with np.errstate(all="ignore"):
+        powers = np.cumprod(np.vstack([np.ones(2 * n), np.repeat(rho[None, :], L, axis=0)]), axis=0)  # ρ^k
+        pw, ends = powers[steps], powers[L - steps]  # ρ^j (j = 1 … L) and ρ^(L − l): to the block's end
+        Hu, Hp = (_lower_toeplitz((powers[:L] @ (c * g)).real, steps, L) for g in (bu, bp))  # readings per input
+        shown = _lower_toeplitz(powers, steps[every - 1::every], L)  # ρ^(j − l) to the block's samples
+    # u_{B+j} = (1 − frac) s_{B+j−m} + frac s_{B+j−m−1}: the readings inside the block (j' ≥ 1)
+    A = np.zeros((L, L))
+    for shift, weight in ((m, 1.0 - frac), (m + 1, frac)):
+        if weight and shift < L:
+            A[np.arange(shift, L), np.arange(L - shift)] += weight
+    D = np.eye(L) + np.eye(L, k=-1)  # W_l = u_{B+l−1} + u_{B+l}: D U + u_B e_1
+    solve = np.linalg.inv(np.eye(L) - A @ Hu @ D) if A.any() else None
+    p_time = scenario.force_at(np.concatenate([t, t[-1] + h * steps]))  # past the end: padding
+    total = t.size - 1
+    hist = np.empty(total + L + 1)  # the sensor readings s_i (real)
+    hist[0] = (c @ xi).real
+    u = np.full(total + L + 1, np.nan)
+    u[0] = hist[0]  # before t = 0 the history is the initial state
+    samples = [xi]
+    with np.errstate(all="ignore"):
+        for start in range(0, total, L):
+            j = start + steps  # this block's steps
+            past = np.maximum(j - m, 0), np.maximum(j - m - 1, 0)
+            known = np.where(j - m <= start, (1.0 - frac) * hist[past[0]], 0.0) + np.where(
+                j - m - 1 <= start, frac * hist[past[1]], 0.0)
+            Q = p_time[j - 1] + p_time[j]
+            free = (pw @ (c * xi)).real + Hp @ Q
+            if solve is None:
+                U = known
+            else:
+                U = solve @ (known + A @ (free + Hu[:, 0] * u[start]))
+            W = np.concatenate([[u[start]], U[:-1]]) + U
+            hist[j] = free + Hu @ W
+            u[j] = U
+            drive = bu[None, :] * W[:, None] + bp[None, :] * Q[:, None]
+            samples.append(pw[every - 1::every] * xi + np.einsum("ajn,jn->an", shown, drive))
+            xi = rho ** L * xi + np.sum(ends * drive, axis=0)
+            if not np.all(np.isfinite(xi)):
+                break
+    Z = np.vstack(samples)[: total // every + 1]
+    Z = np.vstack([Z, np.full((total // every + 1 - len(Z), 2 * n), np.nan)])
+    Y, Wm = output_maps(modes)
+    with np.errstate(all="ignore"):
+        y, vel = (Z @ (Y @ X0).T).real, (Z @ (Wm @ X0).T).real
+    idx = np.arange(0, total + 1, every)
+    force = np.where(idx < len(u), u[np.minimum(idx, len(u) - 1)], np.nan)
+    return _truncate(t[idx], y, vel, force, modes.model.beam.length_m, "newmark", True, None)
 
-    def force(i):  # u at step i from the history at t_i − τ
-        def at(j):
-            return (yr[0], vr[0]) if j <= 0 else (yr[j], vr[j])
-        (y1, v1), (y0, v0) = at(i - m), at(i - m - 1)
-        ys, vs = (1.0 - frac) * y1 + frac * y0, (1.0 - frac) * v1 + frac * v0
-        return -(F * ys + T * vs)
-    X, U = np.full((t.size, 3 * n), np.nan), np.full(t.size, np.nan)
-    u = force(0)
-    acc = np.linalg.solve(M, p_time[0] * scenario.force_vector(modes) - C @ vel - K @ y + u * np.eye(n)[q])
-    X[0], U[0] = np.concatenate([y, vel, acc]), u
-    limit = model.beam.length_m
-    c0, c1 = 4.0 / h ** 2, 2.0 / h
-    for i in range(1, t.size):
-        u = force(i)
-        x = X[i - 1]
-        dy = step @ x + gain_u * u + gain_p * p_time[i] - x[:n]
-        X[i, :n] = x[:n] + dy
-        X[i, n:2 * n] = c1 * dy - x[n:2 * n]
-        X[i, 2 * n:] = c0 * dy - 2.0 * c1 * x[n:2 * n] - x[2 * n:]
-        U[i] = u
-        yr[i], vr[i] = X[i, r], X[i, n + r]
-        if not np.abs(X[i, :n]).max() <= limit:
-            break
-    Y, V = X[:, :n], X[:, n:2 * n]
-    return _truncate(t, Y, V, U, model.beam.length_m, "newmark", True, None)
+
+def _every(res: SimulationResult, every: int) -> SimulationResult:
+    """A stepped result at every `every`-th step."""
+    if every == 1:
+        return res
+    return SimulationResult(res.t_s[::every], res.y_m[::every], None if res.v_m_s is None else res.v_m_s[::every],
+                            res.control_force_n[::every], res.method, res.avc, res.diverged, res.message)

@@ -19,6 +19,7 @@ from beamavc_core.plant import beam_plant
 from beamavc_core.simulate import simulate
 from beamavc_core.state import (
     feedback_vectors,
+    force_input,
     open_loop_matrix,
     output_maps,
     state_from_physical,
@@ -99,6 +100,40 @@ def _trapezoid_reference(modes, damping, scenario, r, q, F, T, lag, steps, h):
         z.append(np.linalg.solve(left, right @ z[i] + h / 2 * b * (u(i) + u(i + 1))))
     Y, _ = output_maps(modes)
     return np.array(z) @ Y.T
+
+
+def _forced_reference(modes, damping, scenario, r, q, F, T, lag, steps, h):
+    """The trapezoidal rule on ż = A0 z + b u + f p(t), u_i = kᵀ z at t_i − lag·h (lag need not be
+    whole: linear between the neighbouring steps; the initial state before t = 0), one step at a time."""
+    A0 = open_loop_matrix(modes, damping)
+    b, k = feedback_vectors(modes, r, q, F, T)
+    f = force_input(modes, scenario.force_vector(modes))
+    p = scenario.force_at(h * np.arange(steps + 1))
+    y0, v0 = scenario.initial_state(modes)
+    z = [state_from_physical(modes, y0, v0)]
+    eye = np.eye(A0.shape[0])
+    left, right = eye - h / 2 * A0, eye + h / 2 * A0
+    m, frac = int(np.floor(lag)), lag - np.floor(lag)
+    u = lambda i: (1 - frac) * (k @ z[max(i - m, 0)]) + frac * (k @ z[max(i - m - 1, 0)])  # noqa: E731
+    for i in range(steps):
+        z.append(np.linalg.solve(left, right @ z[i] + h / 2 * b * (u(i) + u(i + 1)) + h / 2 * f * (p[i] + p[i + 1])))
+    Y, W = output_maps(modes)
+    return np.array(z) @ Y.T, np.array(z) @ W.T, np.array([u(i) for i in range(steps + 1)])
+
+
+@pytest.mark.parametrize("lag, every, kind", [(3.0, 1, "step"), (7.4, 10, "harmonic"), (400.0, 1, "release"),
+                                              (0.5e3 + 0.25, 20, "impulse")])
+def test_delayed_simulation_in_blocks_matches_step_by_step(lag, every, kind):
+    """Blocks of steps (delays shorter and longer than a block, fractional delays, forcing) and
+    every k-th step: the one-step-at-a-time trapezoidal rule's y, ẏ and u at those steps."""
+    h, steps = 1e-4, 3000
+    sc = Scenario(kind, frequency_hz=23.0) if kind == "harmonic" else Scenario(kind)
+    res = simulate_delayed(MODES5, Rayleigh(), sc, sensor=4, actuator=1, F=40.0, T=2.0, delay_s=lag * h,
+                           duration_s=steps * h, dt_s=h, every=every)
+    y, vel, u = (a[::every] for a in _forced_reference(MODES5, Rayleigh(), sc, 4, 1, 40.0, 2.0, lag, steps, h))
+    assert res.t_s == pytest.approx(h * np.arange(0, steps + 1, every), abs=1e-15) and not res.diverged
+    for got, ref in ((res.y_m, y), (res.v_m_s, vel), (res.control_force_n, u)):
+        assert got.shape == ref.shape and np.max(np.abs(got - ref)) < 1e-9 * np.max(np.abs(ref))
 
 
 @pytest.mark.parametrize("lag", [1, 7, 30])
