@@ -152,26 +152,31 @@ def newton_roots(modes, damping, *, sensor, actuator, F, T, delay_s, seeds, step
     """Newton on χ from many seeds at once; (roots, converged mask)."""
     s = np.array(seeds, dtype=complex)
     kw = {"sensor": sensor, "actuator": actuator, "F": F, "T": T, "delay_s": delay_s}
+    active = np.arange(s.size)  # seeds still moving: a settled one (or a non-finite step) stops
     with np.errstate(all="ignore"):
         for _ in range(steps):
-            chi, dchi, _ = characteristic(modes, damping, s=s, **kw)
+            z = s[active]
+            chi, dchi, _ = characteristic(modes, damping, s=z, **kw)
             step = chi / dchi
-            limit = 0.5 * np.abs(s) + 1.0  # no jumps across the plane
+            limit = 0.5 * np.abs(z) + 1.0  # no jumps across the plane
             step = np.where(np.abs(step) > limit, step / np.abs(step) * limit, step)
-            s = s - np.where(np.isfinite(step), step, 0.0)
-            if np.all(np.abs(step[np.isfinite(step)]) <= 1e-14 * np.abs(s[np.isfinite(step)]) + 1e-300):
+            finite = np.isfinite(step)
+            s[active] = z - np.where(finite, step, 0.0)
+            active = active[finite & ~(np.abs(step) <= 1e-14 * np.abs(s[active]) + 1e-300)]
+            if not active.size:
                 break
         ok = np.isfinite(s) & (relative_residual(modes, damping, s=s, **kw) <= ROOT_RTOL)
     return s, ok
 
 
 def _unique(roots: np.ndarray) -> np.ndarray:
+    """The roots rightmost first, each one dropped that lies within 1e-7 (relative) of one kept."""
     roots = roots[np.argsort(-roots.real, kind="stable")]
-    out: list[complex] = []
-    for z in roots:
-        if all(abs(z - w) > 1e-7 * max(abs(z), 1.0) for w in out):
-            out.append(complex(z))
-    return np.array(out, dtype=complex)
+    near = np.abs(roots[:, None] - roots[None, :]) <= 1e-7 * np.maximum(np.abs(roots), 1.0)[:, None]
+    kept = np.zeros(roots.size, dtype=bool)
+    for i in range(roots.size):
+        kept[i] = not near[i, :i][kept[:i]].any()
+    return roots[kept].astype(complex)
 
 
 @dataclass(frozen=True, eq=False)
