@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -549,8 +550,40 @@ def loop_figures(snap) -> tuple[Figure, Figure]:
     return figures
 
 
+LOOP_TAB = "Control"  # the tab holding the pole map and the decay chart
+_held: dict[int, tuple] = {}  # id(pole map handle) -> (decay handle, newest snapshot or None) while hidden
+_held_lock = threading.Lock()
+
+
 def show_loop(pole_handle, decay_handle, snap) -> None:
-    """Both loop charts from one laboratory snapshot (app.compute.Snapshot)."""
+    """Both loop charts from one laboratory snapshot (app.compute.Snapshot); while their tab is
+    hidden (`hold_loop`) only the snapshot is remembered: they are built when it is shown."""
+    with _held_lock:
+        if id(pole_handle) in _held:
+            _held[id(pole_handle)] = (decay_handle, snap)
+            return
+    _draw_loop(pole_handle, decay_handle, snap)
+
+
+def hold_loop(pole_handle, tab: str) -> None:
+    """The laboratory shows `tab`: off LOOP_TAB the loop charts wait; back on it, the newest
+    snapshot they were given is drawn now."""
+    with _held_lock:
+        if tab != LOOP_TAB:
+            _held.setdefault(id(pole_handle), (None, None))
+            return
+        decay_handle, snap = _held.pop(id(pole_handle), (None, None))
+        if snap is not None:
+            _draw_loop(pole_handle, decay_handle, snap)
+
+
+def release_loop(pole_handle) -> None:
+    """Forget a closed laboratory's charts."""
+    with _held_lock:
+        _held.pop(id(pole_handle), None)
+
+
+def _draw_loop(pole_handle, decay_handle, snap) -> None:
     pole, decay_chart = loop_figures(snap)
     viserfix.set_figure(pole_handle, pole)
     viserfix.set_figure(decay_handle, decay_chart)

@@ -14,7 +14,7 @@ import numpy as np
 
 import beamavc_core as core
 
-from . import captions, lesson, plots, viserfix
+from . import captions, charts, lesson, plots, viserfix
 from .compute import Snapshot, compute
 from .explore import Explore
 from .panels import PLAYBACK, SAVE, Panels
@@ -235,6 +235,7 @@ class Laboratory:
             if self.view.tab in self.panels.tabs:
                 viserfix.before_showing(self.panels.gui, self.panels.tabs[self.view.tab])
             self.panels.show_tab(self.view.tab)
+            charts.hold_loop(self.panels.pole_map, self.view.tab)
             self.real_beam.tab_shown(self.view.tab)
             snap = self.snapshot
             if snap is not None:
@@ -549,3 +550,4 @@ class Laboratory:
         with self._lock:
             self.closed = True
         self.jobs.close()
+        charts.release_loop(self.panels.pole_map)

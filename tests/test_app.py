@@ -598,3 +598,23 @@ def test_live_traces_have_axis_titles_and_span_the_whole_run_before_play(lab):
     for plot, y_label in ((lab.panels.tip_plot, "mm"), (lab.panels.force_plot, "N")):
         assert plot.scales["x"] == {"time": False, "range": (0.0, end)}
         assert [axis["label"] for axis in plot.axes] == ["time t (s)", y_label]
+
+
+def test_loop_charts_of_a_hidden_tab_wait_until_it_is_shown(lab):
+    """σ changed on another tab: the pole map and decay chart are built once the Control tab is
+    shown, then with the newest result (its closed-loop decay rates, against closed_loop)."""
+    lab.apply(Params(n=8, sensor=7, actuator=7, load_element=7), tab="Control")
+    settle(lab)
+    shown = lab.panels.decay_plot.figure
+    lab.set_tab("Beam")
+    for sigma in (6.0, 7.5):
+        lab.panels.sigma.value = sigma
+        settle(lab)
+    assert lab.panels.decay_plot.figure is shown  # nobody looks at it: not rebuilt
+    lab.set_tab("Control")
+    modes = core.modal_analysis(core.build_model(core.Beam(), 8))
+    design = core.design_pd(modes, sensor=7, actuator=7, mode=0, sigma_per_s=7.5)
+    cl = core.closed_loop(modes, core.Rayleigh(), sensor=7, actuator=7, F=design.F, T=design.T)
+    series = {t.name: t for t in go.Figure(lab.panels.decay_plot.figure.to_dict()).data}
+    np.testing.assert_allclose(series["closed loop"].customdata, cl.sigma_closed, rtol=1e-9)
+    assert lab.panels.pole_map.figure is not shown
