@@ -1,6 +1,7 @@
 """Server-side cost of a slider change (design, poles, 1 s AVC on/off traces, redraw) and of a frame.
 
-    python benchmarks/bench_app.py [--json PATH] [--dense-too] [--baseline REV | --no-baseline] [--frames-only]
+    python benchmarks/bench_app.py [--json PATH] [--dense-too] [--kinds] [--baseline REV | --no-baseline]
+                                   [--frames-only]
 
 The switch rows (N = 50, collocated at the tip): the plant (model ↔ real beam) and the controller
 (PD ↔ DVF, PD ↔ PPF, their gains by the rule once computed) switched in the Real beam tab, each
@@ -8,6 +9,9 @@ after a fresh σ (so no loop is cached), until the published snapshot, the tab's
 critical delay, and a redrawn frame; beside them, in the same state and run, a σ slider change
 (the budget) and the first use of a rule (its gain not yet cached).
 
+slider_delay: a σ change with a loop delay of 1 ms at N = 10 (the Real beam tab's delayed loop).
+--kinds: also one slider of each other kind (r, q, damping α, duration, N) at each N, and σ with
+the Control tab (its pole map and decay chart) shown; the other rows have the Beam tab shown.
 --dense-too: also every slider change with LAPACK only (beamavc_core.state.DENSE, the switch the
 environment variable BEAMAVC_DENSE_EIG=1 sets), in the same run: old beside new.
 Every row is measured for this tree and, in a subprocess in the same run, for the app of git
@@ -33,6 +37,7 @@ import msgspec
 import viser
 import zstandard
 
+from app.params import Params
 from app.server import Labs
 from beamavc_core import state
 
@@ -49,20 +54,48 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def slider_change_ms(lab, n: int) -> tuple[float, float]:
-    """Medians of the wall time from a σ slider change to the published snapshot and a redrawn
-    frame, and of the process's CPU time (all threads) meanwhile: steadier on a loaded machine."""
+KINDS = {  # --kinds: one slider of each kind, the k-th change a value not met before at this N
+    "sigma_control_tab": lambda p, n, k: setattr(p, "sigma", 4.25 + 0.5 * k),  # σ with the pole map shown
+    "r": lambda p, n, k: setattr(p, "sensor", max(n - 1 - k, 1)),
+    "q": lambda p, n, k: setattr(p, "actuator", max(n - 1 - k, 1)),
+    "damping": lambda p, n, k: setattr(p, "alpha", 0.1 + 0.01 * k + 0.001 * n),
+    "duration": lambda p, n, k: setattr(p, "duration", round(1.1 + 0.1 * k, 1)),
+    "N": lambda p, n, k: setattr(p, "n", n - 1 - k),
+}
+
+
+def slider_change_ms(lab, n: int, change=None) -> tuple[float, float]:
+    """Medians of the wall time from a σ slider change (or `change(panels, n, k)`) to the published
+    snapshot and a redrawn frame, and of the process's CPU time (all threads) meanwhile: steadier
+    on a loaded machine."""
     lab.panels.n.value = n
     lab.wait_idle(120)
     times, cpu = [], []
     for k in range(REPEATS):
         t0, c0 = time.perf_counter(), time.process_time()
-        lab.panels.sigma.value = 4.0 + 0.5 * k
+        if change is None:
+            lab.panels.sigma.value = 4.0 + 0.5 * k
+        else:
+            change(lab.panels, n, k)
         lab.wait_idle(120)
         lab.draw(lab.snapshot, lab.view, time.monotonic())
         times.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
+    if change is not None:
+        lab.apply(Params(n=n, sensor=n - 1, actuator=n - 1, load_element=n - 1))
+        lab.wait_idle(120)
     return 1e3 * statistics.median(times), 1e3 * statistics.median(cpu)
+
+
+def delayed_change_ms(lab, n: int = 10) -> tuple[float, float]:
+    """A σ slider change with a loop delay of 1 ms (Real beam tab): the delayed design, poles and
+    traces (the tab's own analysis job not included: it runs on the heavy lane)."""
+    lab.apply(Params(n=n, sensor=n - 1, actuator=n - 1, load_element=n - 1, delay_s=1e-3))
+    lab.wait_idle(120)
+    out = slider_change_ms(lab, n)
+    lab.apply(Params(n=n, sensor=n - 1, actuator=n - 1, load_element=n - 1))
+    lab.wait_idle(120)
+    return out
 
 
 def timed_ms(lab, change) -> float:
@@ -145,7 +178,7 @@ def frame_costs(server, lab, n: int, frames: int = 600) -> dict:
             f"frame_bytes_N{n}": round(size / frames)}
 
 
-def baseline(rev: str, frames_only: bool) -> dict:
+def baseline(rev: str, frames_only: bool, kinds: bool) -> dict:
     """The rows for the app and core of git revision `rev` (exported to a temporary tree)."""
     with tempfile.TemporaryDirectory(prefix="beamavc-baseline-") as tmp:
         archive = subprocess.run(["git", "archive", rev, "app", "beamavc_core"], cwd=ROOT, check=True,
@@ -153,7 +186,7 @@ def baseline(rev: str, frames_only: bool) -> dict:
         subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
         out = Path(tmp) / "rows.json"
         env = dict(os.environ, PYTHONPATH=tmp)
-        only = ["--frames-only"] if frames_only else []
+        only = (["--frames-only"] if frames_only else []) + (["--kinds"] if kinds else [])
         subprocess.run([sys.executable, __file__, *only, "--no-baseline", "--json", str(out)],
                        cwd=tmp, env=env, check=True, stdout=subprocess.DEVNULL)
         return json.loads(out.read_text())
@@ -167,6 +200,7 @@ def main() -> None:
                                            "with main)")
     parser.add_argument("--no-baseline", action="store_true", help="skip the comparison")
     parser.add_argument("--frames-only", action="store_true", help="only the frame rows")
+    parser.add_argument("--kinds", action="store_true", help="also r, q, damping, duration and N slider rows")
     args = parser.parse_args()
     server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     labs = Labs(server, shared=True)
@@ -184,8 +218,17 @@ def main() -> None:
                     results[f"slider_change_ms_N{n}{suffix}"] = round(wall, 2)
                     results[f"slider_change_cpu_ms_N{n}{suffix}"] = round(cpu, 2)
             state.DENSE = paths[0][0]
+            for kind, change in KINDS.items() if args.kinds else ():
+                for n in SIZES:
+                    lab.set_tab("Control" if kind == "sigma_control_tab" else "Beam")
+                    wall, cpu = slider_change_ms(lab, n, change)
+                    results[f"slider_{kind}_ms_N{n}"] = round(wall, 2)
+                    results[f"slider_{kind}_cpu_ms_N{n}"] = round(cpu, 2)
+            lab.set_tab("Beam")
             params_module = importlib.import_module("app.params")
             if hasattr(params_module, "CONTROLLER_NAMES"):  # a baseline before the Real beam tab has none
+                wall, cpu = delayed_change_ms(lab)
+                results["slider_delay_ms_N10"], results["slider_delay_cpu_ms_N10"] = round(wall, 2), round(cpu, 2)
                 results.update(switch_costs(lab))
         for n in (10, 50):
             results.update(frame_costs(server, lab, n))
@@ -196,15 +239,15 @@ def main() -> None:
     if not args.no_baseline:
         rev = args.baseline or subprocess.run(["git", "merge-base", "HEAD", "main"], cwd=ROOT, check=True,
                                               capture_output=True, text=True).stdout.strip()
-        old = baseline(rev, args.frames_only)
+        old = baseline(rev, args.frames_only, args.kinds)
         results["baseline_rev"] = rev[:12]
         results.update({f"baseline_{k}": v for k, v in old.items()})
     print(f"load {os.getloadavg()[0]:.2f}")
-    print(f"{'measurement':<28}{'value':>10}{'baseline':>10}{'old/new':>9}")
+    print(f"{'measurement':<40}{'value':>10}{'baseline':>10}{'old/new':>9}")
     for key, value in results.items():
         if not key.startswith("baseline_"):
             ratio = f"{old[key] / value:.2f}" if key.startswith("slider") and key in old and value else ""
-            print(f"{key:<28}{value:>10}{old.get(key, ''):>10}{ratio:>9}")
+            print(f"{key:<40}{value:>10}{old.get(key, ''):>10}{ratio:>9}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=2)
