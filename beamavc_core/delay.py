@@ -393,7 +393,7 @@ def simulate_delayed(modes: ModalResult, damping: Rayleigh | None, scenario: Sce
             u[j] = U
             drive = bu[None, :] * W[:, None] + bp[None, :] * Q[:, None]
             samples.append(pw[every - 1::every] * xi + np.einsum("ajn,jn->an", shown, drive))
-            xi = rho ** L * xi + np.sum(ends * drive, axis=0)
+            xi = powers[L] * xi + np.sum(ends * drive, axis=0)
             if not np.all(np.isfinite(xi)):
                 break
     Z = np.vstack(samples)[: total // every + 1]
@@ -402,8 +402,7 @@ def simulate_delayed(modes: ModalResult, damping: Rayleigh | None, scenario: Sce
     with np.errstate(all="ignore"):
         y, vel = (Z @ (Y @ X0).T).real, (Z @ (Wm @ X0).T).real
     idx = np.arange(0, total + 1, every)
-    force = np.where(idx < len(u), u[np.minimum(idx, len(u) - 1)], np.nan)
-    return _truncate(t[idx], y, vel, force, modes.model.beam.length_m, "newmark", True, None)
+    return _truncate(t[idx], y, vel, u[idx], modes.model.beam.length_m, "newmark", True, None)
 
 
 def _every(res: SimulationResult, every: int) -> SimulationResult:
