@@ -54,18 +54,18 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-KINDS = {  # --kinds: one slider of each kind, the k-th change a value not met before at this N
-    "sigma_control_tab": lambda p, n, k: setattr(p, "sigma", 4.25 + 0.5 * k),  # σ with the pole map shown
-    "r": lambda p, n, k: setattr(p, "sensor", max(n - 1 - k, 1)),
-    "q": lambda p, n, k: setattr(p, "actuator", max(n - 1 - k, 1)),
-    "damping": lambda p, n, k: setattr(p, "alpha", 0.1 + 0.01 * k + 0.001 * n),
-    "duration": lambda p, n, k: setattr(p, "duration", round(1.1 + 0.1 * k, 1)),
-    "N": lambda p, n, k: setattr(p, "n", n - 1 - k),
+KINDS = {  # --kinds: (Panels input, its k-th value at N = n): each change a value not met before at this N
+    "sigma_control_tab": ("sigma", lambda n, k: 4.25 + 0.5 * k),  # σ with the pole map shown
+    "r": ("sensor", lambda n, k: max(n - 1 - k, 1)),
+    "q": ("actuator", lambda n, k: max(n - 1 - k, 1)),
+    "damping": ("alpha", lambda n, k: 0.1 + 0.01 * k + 0.001 * n),
+    "duration": ("duration", lambda n, k: round(1.1 + 0.1 * k, 1)),
+    "N": ("n", lambda n, k: n - 1 - k),
 }
 
 
 def slider_change_ms(lab, n: int, change=None) -> tuple[float, float]:
-    """Medians of the wall time from a σ slider change (or `change(panels, n, k)`) to the published
+    """Medians of the wall time from a σ slider change (or a KINDS `change`) to the published
     snapshot and a redrawn frame, and of the process's CPU time (all threads) meanwhile: steadier
     on a loaded machine."""
     lab.panels.n.value = n
@@ -76,7 +76,7 @@ def slider_change_ms(lab, n: int, change=None) -> tuple[float, float]:
         if change is None:
             lab.panels.sigma.value = 4.0 + 0.5 * k
         else:
-            change(lab.panels, n, k)
+            getattr(lab.panels, change[0]).value = change[1](n, k)
         lab.wait_idle(120)
         lab.draw(lab.snapshot, lab.view, time.monotonic())
         times.append(time.perf_counter() - t0)
