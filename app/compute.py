@@ -72,8 +72,6 @@ def _scenario(p: Params) -> core.Scenario:
 def _padded(a, n: int, keep: int, width: int) -> np.ndarray:
     """First n rows of a, padded to keep rows by holding the last one (zeros if none)."""
     a = np.asarray(a, dtype=float)[:n].reshape(n, width)
-    if n == keep:  # nothing to hold (a view, not a copy)
-        return a
     hold = a[-1:] if n else np.zeros((1, width))
     return np.concatenate([a, np.repeat(hold, keep - n, axis=0)]).reshape(keep, width)
 
