@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import threading
-from collections import OrderedDict
 
 import numpy as np
 
@@ -15,6 +13,7 @@ from beamavc_core.delay import simulate_delayed
 from beamavc_core.plant import plant_for
 
 from .judged import Judged, judge
+from .lru import LRU
 from .params import BEAM_FIELDS, Params, gui_words, problems
 
 TRACE_SAMPLES = 1001  # samples of the 1 s traces (the frame loop interpolates)
@@ -120,7 +119,7 @@ def _sampled(res, t: np.ndarray, dt_s: float):
 
 def _evaluate_judged(p: Params, damping, judged: Judged):
     """AVC on with a PPF controller (exact, e^{A dt} at the trace step) or a delay (Newmark
-    stepped with the delayed force), on the judged plant."""
+    with the delayed force, at the trace times), on the judged plant."""
     t, plant = trace_times(p), judged.plant
     scenario = plant.scenario(_scenario(p))
     r, q = plant.coordinate(p.sensor, "sensor"), plant.coordinate(p.actuator, "actuator")
@@ -131,20 +130,29 @@ def _evaluate_judged(p: Params, damping, judged: Judged):
         return t, res
     F, T = judged.controller.pd_gains
     res = simulate_delayed(plant.modes, damping, scenario, sensor=r, actuator=q, F=F, T=T,
-                           delay_s=p.delay_s, duration_s=float(t[-1]), dt_s=p.newmark_dt_s)
-    return t, _sampled(res, t, p.newmark_dt_s)
+                           delay_s=p.delay_s, duration_s=float(t[-1]), dt_s=p.newmark_dt_s,
+                           every=round(_trace_grid(p)[0] / p.newmark_dt_s))
+    return t, res
+
+
+@functools.lru_cache(maxsize=16)
+def _structure(beam: tuple, n: int, stiffness: str):
+    """(modes, Euler–Bernoulli frequencies, self-weight sag) of one beam, N and joint stiffness:
+    what damping, the load and the loop never change."""
+    beam = core.Beam(**dict(zip(BEAM_FIELDS, beam)))
+    model = core.build_model(beam, n, stiffness=stiffness)
+    modes = core.modal_analysis(model)
+    eb_hz = core.euler_bernoulli_frequencies_hz(beam, max(n, 2))
+    return modes, eb_hz, np.asarray(core.self_weight_deflection(model))
 
 
 @functools.lru_cache(maxsize=16)
 def _uncontrolled(p: Params):
     """Everything that does not depend on r, q, d, σ or Ω (reused while those are dragged)."""
-    beam = core.Beam(**dict(zip(BEAM_FIELDS, p.beam)))
-    model = core.build_model(beam, p.n, stiffness=p.stiffness)
-    modes = core.modal_analysis(model)
-    eb_hz = core.euler_bernoulli_frequencies_hz(beam, max(p.n, 2))
+    modes, eb_hz, static_y = _structure(p.beam, p.n, p.stiffness)
     damping = _damping(p, modes.f_hz, eb_hz)
     _, off = _evaluate(p, modes, damping, 0.0, 0.0, avc=False)
-    return modes, eb_hz, np.asarray(core.self_weight_deflection(model)), damping, off
+    return modes, eb_hz, static_y, damping, off
 
 
 @functools.lru_cache(maxsize=16)
@@ -183,46 +191,7 @@ def _motion(p: Params, modes, damping, off, F: float, T: float, judged: Judged |
                   peak_force_n=float(np.abs(force).max()))
 
 
-class _Memo:
-    """The last MEMO_SIZE results by their frozen Params; a request equal to one being computed
-    waits for it instead of computing it again. Errors are not kept (the next request retries)."""
-
-    def __init__(self, size: int):
-        self.size = size
-        self._lock = threading.Lock()
-        self._done: OrderedDict[Params, Snapshot] = OrderedDict()
-        self._running: dict[Params, threading.Event] = {}
-
-    def get(self, p: Params, fresh) -> Snapshot:
-        try:
-            hash(p)
-        except TypeError:  # not a well-formed Params: nothing to share
-            return fresh(p)
-        while True:
-            with self._lock:
-                snap = self._done.get(p)
-                if snap is not None:
-                    self._done.move_to_end(p)
-                    return snap
-                running = self._running.get(p)
-                if running is None:
-                    running = self._running[p] = threading.Event()
-                    break
-            running.wait()  # computed (then found above) or failed (then computed here)
-        try:
-            snap = fresh(p)
-            with self._lock:
-                self._done[p] = snap
-                while len(self._done) > self.size:
-                    self._done.popitem(last=False)
-            return snap
-        finally:
-            with self._lock:
-                del self._running[p]
-            running.set()
-
-
-_MEMO = _Memo(MEMO_SIZE)
+_MEMO = LRU(MEMO_SIZE)
 
 
 def compute(p: Params) -> Snapshot:
