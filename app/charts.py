@@ -507,8 +507,8 @@ def empty(title: str, message: str) -> Figure:
 
 
 # -- GUI handles (the only viser calls) ----------------------------------------
-ASPECT = {"pole-map": 0.8, "decay": 0.8, "placement-map": 1.15, "stability-region": 1.2, "fidelity": 1.2,
-          "beam-map": 0.8}
+ASPECT = {"pole-map": 0.72, "decay": 0.72, "placement-map": 1.15, "stability-region": 1.2, "fidelity": 1.2,
+          "beam-map": 0.62}
 
 
 def add(gui, name: str, figure: Figure | None = None, *, visible: bool = True):

@@ -250,13 +250,12 @@ class Laboratory:
     def show_lesson(self, k: int, text: str) -> None:
         """The lesson box above the tabs: step k's text, Back / Next."""
         self.lesson_step = k
-        self.panels.lesson_md.content = text
-        self.panels.lesson_md.visible = self.panels.lesson_nav.visible = True
+        self.panels.show_lesson(k, len(lesson.STEPS), text, lesson.STEPS[k].tab)
 
     def _on_lesson_nav(self, choice: str) -> None:
         if choice.startswith("Close") or self.lesson_step is None:
             self.lesson_step = None
-            self.panels.lesson_md.visible = self.panels.lesson_nav.visible = False
+            self.panels.close_lesson()
             return
         step = self.lesson_step + (1 if choice.startswith("Next") else -1)
         if 0 <= step < len(lesson.STEPS):
@@ -527,7 +526,7 @@ class Laboratory:
                 text = f"Exaggeration ×{plots.fmt(factor, 3)} ({how}, {note})"
                 if text != self._display_text:
                     self.panels.display_md.content = self._display_text = text
-                self._show_time(snap, view)
+                self._show_time(snap)
 
     @staticmethod
     def _exaggeration(view: ViewParams, peak_m: float, length_m: float) -> float:
@@ -535,14 +534,12 @@ class Laboratory:
             return plots.auto_exaggeration(peak_m, length_m)
         return 10 ** view.log10_exaggeration
 
-    def _show_time(self, snap: Snapshot, view: ViewParams) -> None:
+    def _show_time(self, snap: Snapshot) -> None:
         tip, force = plots.trace_data(snap, self.t_s)
         self.panels.tip_plot.data = tip
         self.panels.force_plot.data = force
         state = "playing" if self.playing else "paused"
-        self.panels.time_md.content = (f"#### t = {self.t_s:.3f} s of {snap.motion.end_s:.3f} s ({state})\n"
-                                       f"Playback ×{plots.fmt(view.speed, 2)}: one simulated second takes "
-                                       f"{plots.fmt(1 / view.speed, 3)} s.")
+        self.panels.time_md.content = f"#### t = {self.t_s:.3f} s of {snap.motion.end_s:.3f} s ({state})"
 
     def close(self) -> None:
         """Stop drawing and computing (browser closed): pending jobs dropped, running ones cancelled."""

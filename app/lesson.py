@@ -17,6 +17,7 @@ import beamavc_core as core
 from beamavc_core import defaults as D
 from beamavc_core.placement import placement_map
 
+from .panels import SIMULATE_MORE
 from .params import Params, gui_number
 from .plots import fmt
 
@@ -49,13 +50,10 @@ def _beam() -> list[str]:
     eb = core.euler_bernoulli_tip_deflection_m(core.Beam(), self_weight=True)
     beam = core.Beam()
     return [f"A steel strip {fmt(beam.length_m * 1e3)} × {fmt(beam.width_m * 1e3)} × "
-            f"{fmt(beam.height_m * 1e3)} mm cut into N = {COLLOCATED.n} rigid elements joined by springs; "
-            "element 1 is at the clamp, element N at the free end.",
-            f"Lying flat it sags under its own weight: the tip drops {fmt(-tip * 1e3)} mm "
-            f"(Euler–Bernoulli beam theory, q L⁴ / 8EI: {fmt(-eb * 1e3)} mm).",
-            f"The paper's joints make the chain {fmt(eb / tip, 3)}× stiffer than beam theory: step 2 says why.",
-            "The grey ghost is the straight beam; the sag is drawn exaggerated (the factor is printed "
-            "above the beam)."]
+            f"{fmt(beam.height_m * 1e3)} mm as N = {COLLOCATED.n} rigid elements on springs; element 1 at the clamp.",
+            f"Its own weight sags the tip {fmt(-tip * 1e3)} mm; beam theory (q L⁴ / 8EI) says "
+            f"{fmt(-eb * 1e3)} mm: the paper's chain is {fmt(eb / tip, 3)}× stiffer (step 2 says why).",
+            "Grey: the straight beam; the sag is drawn exaggerated (factor above the beam)."]
 
 
 def _modes_lines() -> list[str]:
@@ -65,13 +63,12 @@ def _modes_lines() -> list[str]:
     consistent = _modes(COLLOCATED, "consistent").f_hz
     rows = ["| mode | paper Tab. 1 (Hz) | ours (Hz) | Euler–Bernoulli (Hz) |", "|---:|---:|---:|---:|"]
     rows += [f"| {k + 1} | {fmt(D.PAPER_TAB1_HZ[k])} | {fmt(ours[k])} | {fmt(eb[k])} |" for k in range(4)]
-    return [f"Our N = {n} chain beside the paper's printed Tab. 1 (modes 1–4; all {n} under *All frequencies*):",
+    return [f"Our N = {n} chain beside the paper's printed Tab. 1 (all {n} modes under *All frequencies*):",
             "\n".join(rows),
-            f"Mode 1 is {fmt(ours[0] / eb[0], 3)}× beam theory here (the paper's printed value "
-            f"{fmt(D.PAPER_TAB1_HZ[0] / eb[0], 3)}×): the paper's joint stiffness "
-            f"K_δ = 3EI/ΔL is 3× too stiff, so its frequencies tend to √3 = {fmt(math.sqrt(3), 4)}× "
-            f"Euler–Bernoulli. With K_δ = EI/ΔL (*consistent*, Beam tab) mode 1 is {fmt(consistent[0], 4)} Hz.",
-            "Move *Show mode*: mode n has n − 1 nodes; Explore › Model fidelity shows both kinds converging."]
+            f"Mode 1 is {fmt(ours[0] / eb[0], 3)}× beam theory (paper {fmt(D.PAPER_TAB1_HZ[0] / eb[0], 3)}×): "
+            f"K_δ = 3EI/ΔL is 3× too stiff, frequencies tend to √3 = {fmt(math.sqrt(3), 4)}×. "
+            f"*Consistent* K_δ = EI/ΔL (Beam tab): mode 1 = {fmt(consistent[0], 4)} Hz.",
+            "Move *Show mode*: mode n has n − 1 nodes."]
 
 
 def _designs():
@@ -85,15 +82,14 @@ def _paper_design() -> list[str]:
     modes, und, dam = _designs()
     sigma1 = float(core.Rayleigh().sigma(modes.omega_rad_s)[0])
     pf, pt = PAPER_GAINS
-    return [f"The paper's Section 5: N = {PAPER.n}, sensor r = {gui_number(PAPER.sensor)} (tip), actuator "
-            f"q = {gui_number(PAPER.actuator)} (at the clamp), mode 1's decay raised to σ = "
-            f"{fmt(PAPER.sigma_per_s)} 1/s ({fmt(PAPER.sigma_per_s / sigma1, 3)}× its own "
-            f"{fmt(sigma1, 3)} 1/s), Ω = ω₁.",
-            f"Designed as the paper does (undamped receptance): F = {fmt(und.F)} N/m, T = {fmt(und.T)} N s/m. "
-            f"The paper printed F = {pf}, T = {pt}.",
-            f"Designed on the damped receptance: F = {fmt(dam.F)}, T = {fmt(dam.T)}. The paper's F matches this "
-            "design, its T the undamped one: no single design gives both printed numbers.",
-            "Look at the verdict and the decay plot: mode 1 is where it was asked to be — and the other modes?"]
+    return [f"Section 5: N = {PAPER.n}, r = {gui_number(PAPER.sensor)} (tip), q = {gui_number(PAPER.actuator)} "
+            f"(clamp); mode 1's decay to σ = {fmt(PAPER.sigma_per_s)} 1/s ({fmt(PAPER.sigma_per_s / sigma1, 3)}× "
+            "its own), Ω = ω₁.",
+            f"As the paper (undamped receptance): F = {fmt(und.F)} N/m, T = {fmt(und.T)} N s/m; "
+            f"printed F = {pf}, T = {pt}.",
+            f"Damped receptance: F = {fmt(dam.F)}, T = {fmt(dam.T)}: the paper's F, not its T. No single "
+            "design gives both.",
+            "Mode 1 is placed; the verdict tells what became of the others."]
 
 
 def _loop(p: Params, F: float, T: float, damping=core.Rayleigh()):
@@ -107,15 +103,12 @@ def _names(ks) -> str:
 def _spillover() -> list[str]:
     F, T = PAPER_GAINS
     cl, bare = _loop(PAPER, F, T), _loop(PAPER, F, T, None)
-    grow = "; ".join(f"mode {gui_number(k)}, σ = {fmt(cl.sigma_closed[k], 3)} 1/s (it grows ×e every "
+    grow = "; ".join(f"mode {gui_number(k)}, σ = {fmt(cl.sigma_closed[k], 3)} 1/s (×e every "
                      f"{fmt(-1 / cl.sigma_closed[k], 3)} s)" for k in cl.unstable_modes) or "none"
-    return [f"The paper's printed gains F = {F}, T = {T} over {fmt(SPILL.duration_s)} s, AVC off (grey) "
-            "beside on (blue).",
-            f"Mode 1 decays at σ = {fmt(cl.sigma_closed[0], 3)} 1/s, but the controller pushes other modes "
-            f"the wrong way — spillover. Growing even with the Rayleigh damping: {grow}.",
-            f"Without the damping modes {_names(bare.unstable_modes)} would grow.",
-            "Watch the blue tip trace: it calms first, then a faster oscillation builds up (mode 2). "
-            "A short simulation hides this."]
+    return [f"The paper's printed F = {F}, T = {T} over {fmt(SPILL.duration_s)} s; grey AVC off, blue on.",
+            f"Mode 1 decays (σ = {fmt(cl.sigma_closed[0], 3)} 1/s) but spillover drives other modes: "
+            f"growing with damping {grow}; without it, modes {_names(bare.unstable_modes)}.",
+            "The blue tip calms, then mode 2 builds up: a 1 s run would hide it."]
 
 
 def _collocated() -> list[str]:
@@ -123,26 +116,24 @@ def _collocated() -> list[str]:
     d = core.design_pd(modes, sensor=FIX.sensor, actuator=FIX.actuator, mode=FIX.mode, sigma_per_s=FIX.sigma_per_s)
     cl = _loop(FIX, d.F, d.T)
     faster = bool(np.all(cl.sigma_closed >= cl.sigma_open - 1e-12))
-    return [f"Put the actuator where the sensor is (r = q = {gui_number(FIX.sensor)}, the tip): "
-            f"F = {fmt(d.F)} N/m, T = {fmt(d.T)} N s/m for the same target.",
-            "Collocated, every mode's residue v_r·v_q = v_r² is ≥ 0: velocity feedback removes energy from "
-            "every mode, so spillover cannot destabilise one.",
-            f"Closed loop {'stable' if cl.stable else 'UNSTABLE'}; spectral abscissa "
-            f"{fmt(cl.spectral_abscissa, 3)} 1/s; every mode decays at least as fast as uncontrolled: "
-            f"{'yes' if faster else 'no'}.",
-            "Compare the two tip traces over 3 s; the Control tab's *Decay per mode* lists every mode's σ."]
+    return [f"Actuator at the sensor (r = q = {gui_number(FIX.sensor)}, the tip): F = {fmt(d.F)} N/m, "
+            f"T = {fmt(d.T)} N s/m for the same target.",
+            "Collocated, each mode's residue v_r·v_q = v_r² ≥ 0: velocity feedback takes energy from every "
+            "mode, so spillover cannot destabilise one.",
+            f"Closed loop {'stable' if cl.stable else 'UNSTABLE'}, max Re s = {fmt(cl.spectral_abscissa, 3)} 1/s; "
+            f"every mode decays at least as fast as uncontrolled: {'yes' if faster else 'no'}."]
 
 
 def _placement() -> list[str]:
     p = COLLOCATED
     m = placement_map(_modes(p), core.Rayleigh(), mode=p.mode, sigma_per_s=p.sigma_per_s, workers=1)
     stable = m.feasible & m.stable
-    return [f"Where should sensor and actuator go? Press *Compute placement map*: the same target (mode 1, "
-            f"σ = {fmt(p.sigma_per_s)} 1/s) designed for every (r, q) of N = {p.n}.",
-            f"Of the {m.feasible.size} pairs, {int(m.feasible.sum())} have a design and {int(stable.sum())} "
-            f"give a stable loop with damping; collocated (the diagonal): {int(np.diag(stable).sum())} of {p.n}.",
-            "Switch *Map shows* to |F|, |T| or the peak force: a stable placement can still need a huge force.",
-            "Pick one from the best placements and press *Use this placement*, then simulate it."]
+    return [f"Press *Compute placement map*: the same target (mode 1, σ = {fmt(p.sigma_per_s)} 1/s) designed "
+            f"for every sensor r and actuator q of N = {p.n}.",
+            f"Of {m.feasible.size} pairs {int(m.feasible.sum())} have a design, {int(stable.sum())} a stable loop; "
+            f"collocated (the diagonal): {int(np.diag(stable).sum())} of {p.n}.",
+            "*Map shows* |F|, |T| or the peak force: a stable placement can still need a huge force.",
+            "Pick from *Best placements*, press *Use this placement*, then simulate it."]
 
 
 def _settling_s(res) -> float | None:
@@ -167,10 +158,9 @@ def _saturation() -> list[str]:
     peak = float(np.abs(runs["unlimited"].control_force_n).max())
     return [f"Beyond the paper: σ = {fmt(p.sigma_per_s)} 1/s at the collocated tip (F = {fmt(d.F)}, "
             f"T = {fmt(d.T)}) asks for up to {fmt(peak, 3)} N against the {fmt(p.force_n)} N load.",
-            f"A real actuator has a limit: here ±{fmt(LIMIT_N)} N (Simulate tab, *Actuator force limit*).",
-            f"The tip settles within 10 % of its start after: {settle}.",
-            "Watch the control force trace flatten at the limit: saturated, the controller still calms the "
-            "beam, only more slowly."]
+            f"A real actuator has a limit: here ±{fmt(LIMIT_N)} N (folded under *{SIMULATE_MORE}*).",
+            f"The tip is within 10 % of its start after: {settle}.",
+            "The force trace flattens at the limit: saturated, the beam still calms, more slowly."]
 
 
 SPILL = dataclasses.replace(PAPER, gains=PAPER_GAINS, duration_s=3.0)

@@ -25,26 +25,36 @@ _DAMPING = ("Rayleigh α, β", "Fit to ξ₁ at f₁ and ξ₂ at f₂")
 SAVE = ("3D view (PNG)", "Animation (GIF)")
 PLAYBACK = ("▶ Play", "❚❚ Pause", "↺ Reset")
 TIP_ASPECT, FORCE_ASPECT = 2.6, 3.4  # uPlot's aspect is width / height (title, axes and legend included)
+SIMULATE_MORE = "Load size and place, force limit, integrator"  # the Simulate tab's folded inputs
 SHOWN, HIDDEN = "● ", "○ "  # the tab bar marks the shown tab (a button group has no selected state)
 _NUM = dict(x={"time": False})
 
 
 def _axes(y_label: str) -> tuple[uplot.Axis, uplot.Axis]:
-    """Axis titles of a live trace: time below, the quantity at the left."""
-    return uplot.Axis(label="time t (s)"), uplot.Axis(label=y_label)
+    """Axis titles of a live trace: time below, the quantity at the left; uPlot's default room for
+    the x axis (80 px with its title) would leave the plot itself a thin strip."""
+    return (uplot.Axis(label="time t (s)", size=28, labelSize=18, labelGap=0),
+            uplot.Axis(label=y_label, size=44, labelSize=18, labelGap=0))
 
 
 L = LABELS
 _INTRO = {
-    "Beam": "N rigid elements on springs, clamped at element 1, sagging under its own weight.",
+    "Beam": "a cantilever beam for active vibration control: N rigid elements on springs, clamped at "
+            "element 1, sagging under its own weight.",
     "Modes": "free vibration, one mode at a time, in slow motion.",
     "Control": "u = −(F y_r + T ẏ_r), sensor r, actuator q.",
     "Simulate": "grey: AVC off, blue: AVC on (drag it).",
     "Real beam": "design on the model, judge on the beam: plant, controller, loop delay.",
     "Robust": "other controllers, the real beam, margins (on request).",
     "Explore": "beyond the paper: placements, stability region, convergence, files.",
-    "Lesson": "the paper's story in seven clicks, and past it; each sets inputs and tab.",
+    "Lesson": "beamavc, active vibration control of a cantilever beam: the paper's story in seven clicks, "
+              "and past it; each sets inputs and tab.",
 }
+
+
+def soft_range(half: float) -> dict:
+    """A uPlot y scale from −half to +half that still widens to data beyond (soft limits, mode 1)."""
+    return {"range": {"min": {"soft": -half, "mode": 1, "pad": 0.05}, "max": {"soft": half, "mode": 1, "pad": 0.05}}}
 
 
 def tab_labels(shown: str) -> tuple[str, ...]:
@@ -67,12 +77,12 @@ class Panels:
 
     def __init__(self, gui, lesson_titles: tuple[str, ...] = ()):
         self.gui = gui
-        gui.add_markdown("**beamavc** — active vibration control of a cantilever beam")
         self.status = gui.add_markdown("")
         # no hint: its tooltip would cover the buttons; the options carry the ○/● marks (tab_labels)
         self.tab = gui.add_button_group("Show", tab_labels(""))
         self.lesson_md = gui.add_markdown("", visible=False)
         self.lesson_nav = gui.add_button_group("Lesson", ("◀ Back", "Next ▶", "Close"), visible=False)
+        self.lesson_tab: str | None = None  # the tab of the lesson step shown (None: the lesson box is closed)
         self.tabs: dict[str, object] = {}
         self._beam_tab(gui)
         self._modes_tab(gui)
@@ -178,48 +188,49 @@ class Panels:
                 self.estimate_md = gui.add_markdown("")
 
     def _simulate_tab(self, gui) -> None:
-        """The load case, Play, the clock in large type and the two traces; the integrator folded."""
+        """The load case, Play, the clock in large type and the two traces; the rest folded."""
         with self._tab("Simulate"):
             self.summary_md = gui.add_markdown("")
             self.scenario = gui.add_dropdown(L["scenario"], tuple(SCENARIOS),
                                              hint="How the beam is set moving: released from a held force "
                                                   "(the paper's 9.81 N at the tip), a kick, a step or a "
-                                                  "harmonic force. Or drag the blue beam sideways and let go.")
-            self.load_element = gui.add_slider(L["load_element"], 1, 10, 1, 10,
-                                               hint="Element where the load acts (1 = at the clamp, N = tip).")
-            self.force = gui.add_number(L["force_n"], 9.81, step=0.01,
-                                        hint="Size of the load: a force in N (an impulse in N s for a kick).")
-            self.frequency = gui.add_number(L["frequency_hz"], 10.0, min=0.0, step=0.1, visible=False,
-                                            hint="Frequency of the harmonic force.")
+                                                  "harmonic force; its size and place are folded below. Or "
+                                                  "drag the blue beam sideways and let go.")
             self.duration = gui.add_slider(L["duration_s"], *D.DASHBOARD_DURATION_RANGE_S, 0.1, D.DURATION_S,
                                            hint="Simulated time. 3 s shows the paper's design's spillover.")
-            self.force_limit = gui.add_number(
-                L["force_limit_n"], 0.0, min=0.0, step=0.5,
-                hint="The largest force the actuator can give (N); 0 = no limit. A limit saturates the "
-                     "controller: the loop becomes nonlinear and Newmark is stepped (slower).")
-            with gui.add_folder("Integrator and time step", expand_by_default=False):
+            self.playback = gui.add_button_group(
+                "Playback", PLAYBACK, hint="Play the simulation (AVC off beside on), hold the beams where "
+                                           "they are, or go back to t = 0.")
+            self.speed = gui.add_slider("Playback speed (log₁₀)", -3.0, 0.0, 0.1, -1.3,
+                                        hint="Slow motion: −1.3 plays one simulated second in 20 s, 0 in real time.")
+            self.time_md = gui.add_markdown("")
+            self.tip_plot = gui.add_uplot(
+                (np.zeros(2), np.zeros(2), np.zeros(2)),
+                (uplot.Series(label="t (s)"), uplot.Series(label="tip, AVC on (mm)", stroke="#1f6fc0", width=2),
+                 uplot.Series(label="tip, AVC off (mm)", stroke="#999999", width=1.5)),
+                scales=_NUM, axes=_axes("tip displacement (mm)"), aspect=TIP_ASPECT)
+            self.force_md = gui.add_markdown("")
+            self.force_plot = gui.add_uplot(
+                (np.zeros(2), np.zeros(2)),
+                (uplot.Series(label="t (s)"), uplot.Series(label="control force (N)", stroke="#d0501e", width=2)),
+                scales=_NUM, axes=_axes("control force u (N)"), aspect=FORCE_ASPECT)
+            with gui.add_folder(SIMULATE_MORE, expand_by_default=False):
+                self.load_element = gui.add_slider(L["load_element"], 1, 10, 1, 10,
+                                                   hint="Element where the load acts (1 = at the clamp, N = tip).")
+                self.force = gui.add_number(L["force_n"], 9.81, step=0.01,
+                                            hint="Size of the load: a force in N (an impulse in N s for a kick).")
+                self.frequency = gui.add_number(L["frequency_hz"], 10.0, min=0.0, step=0.1, visible=False,
+                                                hint="Frequency of the harmonic force.")
+                self.force_limit = gui.add_number(
+                    L["force_limit_n"], 0.0, min=0.0, step=0.5,
+                    hint="The largest force the actuator can give (N); 0 = no limit. A limit saturates the "
+                         "controller: the loop becomes nonlinear and Newmark is stepped (slower).")
                 self.method = gui.add_dropdown(L["method"], tuple(METHODS),
                                                hint="Newmark's average acceleration (as the paper) or the exact "
                                                     "solution of the linear equations.")
                 self.newmark_dt = gui.add_number(L["newmark_dt_s"], D.DT_S, min=D.DASHBOARD_DT_RANGE_S[0],
                                                  max=D.DASHBOARD_DT_RANGE_S[1], step=1e-5,
                                                  hint="Newmark time step (1e-6…1e-3 s); the paper's 1e-4 s.")
-            self.playback = gui.add_button_group(
-                "Playback", PLAYBACK, hint="Play the simulation (AVC off beside on), hold the beams where "
-                                           "they are, or go back to t = 0.")
-            self.speed = gui.add_slider("Playback speed (log₁₀)", -3.0, 0.0, 0.1, -1.3,
-                                        hint="Slow motion: −1.3 plays one simulated second in 20 s.")
-            self.time_md = gui.add_markdown("")
-            self.tip_plot = gui.add_uplot(
-                (np.zeros(2), np.zeros(2), np.zeros(2)),
-                (uplot.Series(label="t (s)"), uplot.Series(label="tip, AVC on (mm)", stroke="#1f6fc0", width=2),
-                 uplot.Series(label="tip, AVC off (mm)", stroke="#999999", width=1.5)),
-                title="Tip displacement", scales=_NUM, axes=_axes("mm"), aspect=TIP_ASPECT)
-            self.force_md = gui.add_markdown("")
-            self.force_plot = gui.add_uplot(
-                (np.zeros(2), np.zeros(2)),
-                (uplot.Series(label="t (s)"), uplot.Series(label="control force (N)", stroke="#d0501e", width=2)),
-                title="Control force u(t)", scales=_NUM, axes=_axes("N"), aspect=FORCE_ASPECT)
 
     def _lesson_tab(self, gui, lesson_titles: tuple[str, ...]) -> None:
         with self._tab("Lesson"):
@@ -261,6 +272,25 @@ class Panels:
             container.visible = tab == name
         self.tab.options = tab_labels(name)
         self.shown_tab = name
+        self._follow_lesson()
+
+    def show_lesson(self, k: int, count: int, text: str, tab: str) -> None:
+        """The lesson box: step k (0-based) of `count`, about tab `tab`."""
+        self.lesson_md.content = text
+        self.lesson_nav.label = f"Lesson {k + 1}/{count}"
+        self.lesson_tab = tab
+        self.lesson_nav.visible = True
+        self._follow_lesson()
+
+    def close_lesson(self) -> None:
+        self.lesson_tab = None
+        self.lesson_md.visible = self.lesson_nav.visible = False
+
+    def _follow_lesson(self) -> None:
+        """The step's text is shown in its own tab and the Lesson tab; elsewhere only Back / Next /
+        Close (the text is about what that tab shows, and would push every other tab's results down)."""
+        if self.lesson_tab is not None:
+            self.lesson_md.visible = self.shown_tab in (self.lesson_tab, "Lesson")
 
     def read_params(self) -> Params:
         v = lambda handle: number(handle.value)  # noqa: E731
@@ -350,9 +380,12 @@ class Panels:
         self.pole_md.content = plots.pole_table_md(snap)
         self.estimate_md.content = plots.estimate_md(snap)
         charts.show_loop(self.pole_map, self.decay_plot, snap)
-        span = {"x": {"time": False, "range": (0.0, float(snap.motion.end_s) or 1.0)}}
-        if self.tip_plot.scales != span:  # the time axis spans the whole run, before Play too
-            self.tip_plot.scales = self.force_plot.scales = span
+        # the axes span the whole run before Play: time 0 … end, y ± the run's largest value
+        x = {"time": False, "range": (0.0, float(snap.motion.end_s) or 1.0)}
+        for handle, half in zip((self.tip_plot, self.force_plot), plots.trace_limits(snap)):
+            scales = {"x": x, "y": soft_range(half)}
+            if handle.scales != scales:
+                handle.scales = scales
 
     def show_mode(self, snap: Snapshot, view: ViewParams) -> None:
         self.mode_md.content = plots.mode_md(snap, min(view.shown_mode, snap.params.n - 1))

@@ -87,13 +87,12 @@ def design_md(snap: Snapshot) -> str:
                 "No pole placed; untick *Gains by hand* (Design options) to design.")
     if d is None:
         return f"#### No controller\n{snap.design_error}"
-    model = "damped design" if p.design_on == "damped" else "undamped design (as the paper)"
+    model = "damped" if p.design_on == "damped" else "undamped (as the paper)"
     text = (f"#### F = {fmt(d.F)} N/m, T = {fmt(d.T)} N s/m\n"
-            f"target pole s = −{fmt(d.sigma_per_s)} ± {fmt(d.omega_rad_s)} i s⁻¹ "
-            f"(Ω = {fmt(d.omega_rad_s)} rad/s{' = ω_d' if p.omega_rad_s is None else ''}), {model}.")
+            f"pole s = −{fmt(d.sigma_per_s)} ± {fmt(d.omega_rad_s)} i 1/s, "
+            f"Ω = {fmt(d.omega_rad_s)} rad/s{' = ω_d' if p.omega_rad_s is None else ''}; design {model}.")
     if _is_paper_case(p):
-        text += (f"  \nThe paper printed F = {PAPER_SECTION5['F']}, T = {PAPER_SECTION5['T']}: its F matches "
-                 "the design on the damped model, its T the undamped one (Lesson step 3).")
+        text += f"  \nPrinted: F = {PAPER_SECTION5['F']}, T = {PAPER_SECTION5['T']} (Lesson step 3)."
     return text
 
 
@@ -131,16 +130,15 @@ def force_md(snap: Snapshot) -> str:
     load = abs(p.force_n) if p.scenario != "impulse" else 0.0
     unit = "N s" if p.scenario == "impulse" else "N"
     limit = p.force_limit_n
-    text = (f"**Peak control force {fmt(peak)} N**" + ("" if limit is None else f" (actuator limit {fmt(limit)} N)")
-            + f" — load: {p.scenario} of {fmt(p.force_n)} {unit} at element {gui_number(p.load_element)}.")
+    text = (f"**Peak control force {fmt(peak)} N**" + ("" if limit is None else f" (limit {fmt(limit)} N)")
+            + f" · {p.scenario} of {fmt(p.force_n)} {unit} at element {gui_number(p.load_element)}")
     if limit is not None:
         saturated = float(np.mean(np.abs(m.force_on[: max(len(m.t_s), 1)]) >= limit * (1 - 1e-9)))
         if saturated > 0:
-            text += (f"  \n⚠ The controller asks for more than the actuator's {fmt(limit)} N: it is "
-                     f"saturated {fmt(100 * saturated, 3)} % of the time.")
+            text += f"  \n⚠ The actuator is saturated {fmt(100 * saturated, 3)} % of the time."
     if load > 0 and peak > LOAD_WARN_FACTOR * load:
-        text += (f"  \n⚠ The peak control force is {fmt(peak / load, 3)}× the applied load: a real "
-                 "actuator may not give it. Set an actuator force limit in the Simulate tab.")
+        text += (f"  \n⚠ {fmt(peak / load, 3)}× the applied load: a real actuator may not give it "
+                 "(Simulate › force limit).")
     return text
 
 
@@ -149,33 +147,49 @@ def verdict_md(snap: Snapshot) -> str:
     if cl is None:
         return "### No closed loop\nThe design is impossible: the beam is shown without control."
     names = lambda ks: ", ".join(str(gui_number(k)) for k in ks)  # noqa: E731
-    if cl.stable:
-        text = f"### Closed loop STABLE\nSpectral abscissa {fmt(cl.spectral_abscissa)} s⁻¹."
-    else:
-        spill = f" — spillover destabilises mode(s) {names(cl.unstable_modes)}" if cl.unstable_modes else ""
-        text = f"### Closed loop UNSTABLE\nSpectral abscissa {fmt(cl.spectral_abscissa)} s⁻¹{spill}."
+    head = f"### Closed loop {'STABLE' if cl.stable else 'UNSTABLE'}\nmax Re s = {fmt(cl.spectral_abscissa)} 1/s"
+    spill = f": spillover destabilises mode(s) {names(cl.unstable_modes)}" if cl.unstable_modes else ""
+    text = head + spill + "."
     if cl.worse_modes:
-        text += f" Decay got worse in mode(s) {names(cl.worse_modes)}."
+        text += f" Worse decay: mode(s) {names(cl.worse_modes)}."
     bare = cl.unstable_modes_undamped
     text += (" Without the Rayleigh damping: " +
              (f"mode(s) {names(bare)} would grow." if bare else "no mode would grow."))
     return text
 
 
+def short(x: float, digits: int = 3) -> str:
+    """A compact table number: `digits` significant digits, no exponent from 0.001 to 10⁶
+    (≥ 10^digits as a whole number), a real minus sign; never 'nan'."""
+    x = float(x)
+    if not math.isfinite(x):
+        return "—"
+    a = abs(x)
+    if a >= 10 ** digits and a < 1e6:
+        text = f"{x:.0f}"
+    elif a == 0 or 1e-3 <= a:
+        text = f"{x:.{digits}g}"
+    else:
+        mantissa, exponent = f"{x:.{max(digits - 1, 1)}e}".split("e")
+        text = f"{float(mantissa):g}e{int(exponent)}"
+    return text.replace("-", "−")
+
+
 def pole_table_md(snap: Snapshot) -> str:
+    """Per mode: decay σ open and closed (4 digits), closed-loop ξ and frequency, σ without damping.
+    Narrow enough for the panel (no horizontal scroll); units in the header."""
     cl = snap.loop
     if cl is None:
         return ""
-    rows = ["| mode | σ open (s⁻¹) | ξ open | σ closed (s⁻¹) | ξ closed | ω closed (rad/s) | σ closed, no damping |",
-            "|---:|---:|---:|---:|---:|---:|---:|"]
+    rows = ["| d | σ open (1/s) | σ closed (1/s) | ξ closed | f closed (Hz) | σ, no damping |",
+            "|---:|---:|---:|---:|---:|---:|"]
     unstable = set(cl.unstable_modes)  # each property computes its array: once, not per row
-    columns = zip(cl.sigma_open, cl.xi_open, cl.sigma_closed, cl.xi_closed, cl.omega_closed_rad_s,
-                  cl.sigma_closed_undamped)
-    for k, (s_open, x_open, s_closed, x_closed, w_closed, s_bare) in enumerate(columns):
-        warn = " (unstable)" if k in unstable else ""
-        rows.append(f"| {gui_number(k)}{warn} | {fmt(s_open)} | {fmt(x_open, 3)} | {fmt(s_closed)} | "
-                    f"{fmt(x_closed, 3)} | {fmt(w_closed)} | {fmt(s_bare)} |")
-    return "\n".join(rows)
+    columns = zip(cl.sigma_open, cl.sigma_closed, cl.xi_closed, cl.omega_closed_rad_s, cl.sigma_closed_undamped)
+    for k, (s_open, s_closed, x_closed, w_closed, s_bare) in enumerate(columns):
+        warn = "\u00a0⚠" if k in unstable else ""  # no break: the mode column stays narrow
+        rows.append(f"| {gui_number(k)}{warn} | {short(s_open, 4)} | {short(s_closed, 4)} | {short(x_closed, 2)} | "
+                    f"{short(w_closed / (2 * math.pi))} | {short(s_bare, 4)} |")
+    return "\n".join(rows) + "\n\nσ < 0: the mode grows (⚠). ξ: damping ratio. *No damping*: this loop without α, β."
 
 
 def trace_data(snap: Snapshot, t_now: float) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
@@ -187,6 +201,28 @@ def trace_data(snap: Snapshot, t_now: float) -> tuple[tuple[np.ndarray, ...], tu
     t = m.t_s[idx]
     tip = (t, finite(m.y_on[idx, -1] * 1e3), finite(m.y_off[idx, -1] * 1e3))
     return tip, (t, finite(m.force_on[idx]))
+
+
+TRACE_STEPS = (1.0, 1.5, 2.0, 3.0, 5.0, 7.0)  # a trace's axis ends at one of these times a power of ten
+
+
+def nice_up(x: float) -> float:
+    """The smallest of 1, 1.5, 2, 3, 5, 7 times a power of ten that is ≥ x (1 for x ≤ 0 or non-finite)."""
+    if not math.isfinite(x) or x <= 0:
+        return 1.0
+    e = math.floor(math.log10(x))
+    for m in (*TRACE_STEPS, 10.0):
+        if m * 10.0 ** e >= x * (1 - 1e-12):
+            return float(f"{m}e{e}")  # exactly the decimal, not m × 10.0 ** e
+    return float(f"1e{e + 1}")
+
+
+def trace_limits(snap: Snapshot) -> tuple[float, float]:
+    """The live traces' y-axis half-ranges, known before Play: the whole run's largest tip
+    displacement (mm, AVC on or off) and control force (N), rounded up by `nice_up`."""
+    m = snap.motion
+    tip = np.abs(finite(np.concatenate([m.y_on[:, -1], m.y_off[:, -1]]))) * 1e3
+    return nice_up(float(tip.max(initial=0.0))), nice_up(float(np.abs(finite(m.force_on)).max(initial=0.0)))
 
 
 def nice(x: float) -> float:

@@ -28,6 +28,7 @@ from .scheduler import Cancelled
 
 WHAT = {"compare": "comparing the controllers", "map": "computing the N × stiffness map"}
 BUTTONS = {"compare": "Compare controllers", "map": "Compute N × stiffness map"}
+MARGINS_FOLDER = "Margins of the PD design"
 PLANT_NAMES = {"model": "model", "beam": "real beam"}
 KINDS = {"pd": "PD", "dvf": "DVF", "ppf": "PPF"}
 _LABELS = {**LABELS, "beam": "Geometry and material", "damping_fit": "Damping", "gains": "Gains by hand",
@@ -227,7 +228,7 @@ class Robust:
                                              "all three on the model and on the real (finite-element) beam; "
                                              "the PD loop's margins.")
                 self.table_md = gui.add_markdown("")
-            with gui.add_folder("Margins of the PD design"):
+            with gui.add_folder(MARGINS_FOLDER, expand_by_default=False):  # folded: the map fits below
                 self.margins_md = gui.add_markdown("Press Compare controllers.")
             with gui.add_folder("Stable on the real beam? (N × stiffness)", expand_by_default=False):
                 self.map_button = gui.add_button(

@@ -90,14 +90,17 @@ def test_pole_table_matches_closed_loop(lab):
     settle(lab)
     modes, design = reference(10, 9, 0, 0)
     cl = core.closed_loop(modes, core.Rayleigh(), sensor=9, actuator=0, F=design.F, T=design.T)
-    rows = [r for r in lab.panels.pole_md.content.splitlines()[2:]]
+    rows = [r for r in lab.panels.pole_md.content.splitlines()[2:] if r.startswith("|")]
     assert len(rows) == 10
+    bare = core.closed_loop(modes, None, sensor=9, actuator=0, F=design.F, T=design.T).sigma_closed
     for k, row in enumerate(rows):
-        cells = [c.strip() for c in row.strip("|").split("|")]
-        assert float(cells[1]) == pytest.approx(cl.sigma_open[k], rel=1e-3)
-        assert float(cells[3].replace("−", "-")) == pytest.approx(cl.sigma_closed[k], rel=1e-3, abs=1e-9)
-        bare = core.closed_loop(modes, None, sensor=9, actuator=0, F=design.F, T=design.T).sigma_closed
-        assert float(cells[6].replace("−", "-")) == pytest.approx(bare[k], rel=1e-3, abs=1e-9)
+        cells = [float(c.strip().replace("−", "-").removesuffix("⚠")) for c in row.strip("|").split("|")]
+        assert cells[0] == k + 1 and (k in cl.unstable_modes) == ("⚠" in row)
+        assert cells[1] == pytest.approx(cl.sigma_open[k], rel=1e-3)
+        assert cells[2] == pytest.approx(cl.sigma_closed[k], rel=1e-3, abs=1e-9)
+        assert cells[3] == pytest.approx(cl.xi_closed[k], rel=0.05, abs=1e-3)
+        assert cells[4] == pytest.approx(cl.omega_closed_rad_s[k] / (2 * np.pi), rel=5e-3)
+        assert cells[5] == pytest.approx(bare[k], rel=1e-3, abs=1e-9)
     series = {t.name: t for t in go.Figure(lab.panels.decay_plot.figure.to_dict()).data}
     np.testing.assert_allclose(series["closed loop"].customdata, cl.sigma_closed)
     np.testing.assert_allclose(series["no damping"].customdata,
@@ -595,6 +598,18 @@ def test_live_traces_have_axis_titles_and_span_the_whole_run_before_play(lab):
     assert lab.wait_idle() and not lab.playing
     end = lab.snapshot.motion.end_s
     assert end == pytest.approx(3.0, abs=lab.snapshot.params.newmark_dt_s * 10)
-    for plot, y_label in ((lab.panels.tip_plot, "mm"), (lab.panels.force_plot, "N")):
+    m = lab.snapshot.motion
+    largest = {"mm": 1e3 * max(np.abs(m.y_on[:, -1]).max(), np.abs(m.y_off[:, -1]).max()),
+               "N": np.abs(m.force_on).max()}
+    for plot, unit in ((lab.panels.tip_plot, "mm"), (lab.panels.force_plot, "N")):
         assert plot.scales["x"] == {"time": False, "range": (0.0, end)}
-        assert [axis["label"] for axis in plot.axes] == ["time t (s)", y_label]
+        assert [axis["label"] for axis in plot.axes] == ["time t (s)", plot.axes[1]["label"]]
+        assert plot.axes[1]["label"].endswith(f"({unit})")
+        y = plot.scales["y"]["range"]  # soft limits: ± the run's largest value, before any data is shown
+        assert y["min"]["soft"] == -y["max"]["soft"] and y["min"]["mode"] == y["max"]["mode"] == 1
+        assert largest[unit] <= y["max"]["soft"] <= 1.5 * largest[unit]
+
+
+def test_trace_axes_end_at_round_numbers():
+    assert [plots.nice_up(x) for x in (0.5511, 5.645, 7.0, 7.01, 1.0, 1.2e-4, 0.0, float("nan"))] == [
+        0.7, 7.0, 7.0, 10.0, 1.0, 1.5e-4, 1.0, 1.0]

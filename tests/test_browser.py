@@ -14,6 +14,7 @@ import pytest
 from playwright.sync_api import expect
 
 from app.laboratory import GIF_FRAMES, GIF_WIDTH_PX
+from app.lesson import STEPS
 from app.params import TABS
 
 from .browser import (FIRST_SCREEN, PANEL_HEIGHT_JS, PANEL_LEFT_PX, blue_beam_mask, chromium, lab_page, number_box,
@@ -76,17 +77,47 @@ SMALL_SCREEN = {"width": 1280, "height": 720}  # a classroom projector
 MAX_SCREENS = 1.5  # the panel of every tab scrolls at most this many viewport heights
 
 
+def settled_panel_height(page, reads: int = 3) -> int:
+    """The panel's scroll height once `reads` reads 0.25 s apart agree (charts lay out after their
+    container appears: a Plotly chart is first drawn 450 px high, then at its aspect)."""
+    heights: list[int] = []
+
+    def read() -> list[int]:
+        heights.append(page.evaluate(PANEL_HEIGHT_JS))
+        return heights[-reads:]
+
+    return poll_value(read, lambda last: len(last) == reads and len(set(last)) == 1 and last[0] > 0,
+                      what="the panel's height to settle", page=page, interval_s=0.25)[-1]
+
+
 def test_every_tab_fits_in_one_and_a_half_screens_at_1280x720(browser, url):
-    """The panel's scroll height per tab (as benchmarks/bench_browser.py measures it), lesson box closed."""
+    """The panel's scroll height (as benchmarks/bench_browser.py measures it) in the states a user sees:
+    every tab with the lesson box open, each lesson step in its own tab (its text shown), every tab
+    with the box closed."""
     limit = MAX_SCREENS * SMALL_SCREEN["height"]
+    tall: dict[str, int] = {}
+
+    def measure(state: str) -> None:
+        height = settled_panel_height(page)
+        if height > limit:
+            tall[state] = height
+
     with lab_page(browser, url, FIRST_SCREEN, viewport=SMALL_SCREEN) as (page, errors):
+        for tab in TABS:  # lesson step 1 open: its text in the Beam and Lesson tabs, Back / Next elsewhere
+            show_tab(page, tab)
+            measure(f"{tab}, lesson step 1 open")
+        for k, step in enumerate(STEPS):
+            show_tab(page, "Lesson")
+            page.get_by_role("button", name=step.title).dispatch_event("click")
+            wait_text(page, f"{step.tab} —")
+            wait_text(page, f"Lesson {k + 1} of {len(STEPS)}")  # the step's text, shown in its tab
+            measure(f"{step.tab}, lesson step {k + 1}")
         page.get_by_role("button", name="Close", exact=True).dispatch_event("click")
-        page.get_by_text("Lesson 1 of").first.wait_for(state="hidden")
+        page.get_by_text(f"Lesson {len(STEPS)} of").first.wait_for(state="hidden")
         for tab in TABS:
             show_tab(page, tab)
-            poll_value(lambda: page.evaluate(PANEL_HEIGHT_JS), lambda px: 0 < px <= limit,
-                       what=f"the {tab} tab's panel to fit in {limit:g} px", page=page, interval_s=0.25,
-                       describe=lambda px: f"{px} px")
+            measure(f"{tab}, lesson box closed")
+        assert tall == {}, f"taller than {limit:g} px: {tall}"
         assert errors == []
 
 
