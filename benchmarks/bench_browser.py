@@ -1,4 +1,5 @@
-"""Measured in a real browser (headless Chromium, page clock): the panel's height per tab, and the
+"""Measured in a real browser (headless Chromium, page clock): the panel's height per tab (lesson box
+open at step 1, each lesson step in its own tab, the box closed), and the
 time from a σ change to the updated readout at N = 10, 50, 200. Optionally refreshes assets/.
 
     python benchmarks/bench_browser.py [--json PATH] [--screenshots] [--heights-only]
@@ -17,6 +18,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # the browser-test helpers in tests/browser.py
 from tests.browser import PANEL_HEIGHT_JS, number_box, tab_button  # noqa: E402  (before numpy: pins BLAS)
+from app.lesson import STEPS  # noqa: E402
 from app.params import TABS  # noqa: E402
 
 CHROMIUM = "/usr/bin/chromium"
@@ -87,6 +89,16 @@ def main() -> int:
                     for close in page.locator(".mantine-Notification-closeButton").all():
                         close.dispatch_event("click")
                     page.screenshot(path=str(ROOT / "assets" / "screenshot.png"))
+                for k, step in enumerate(STEPS):  # each lesson step in its own tab, its text shown
+                    show_tab(page, "Lesson")
+                    page.get_by_role("button", name=step.title).dispatch_event("click")
+                    page.get_by_role("button", name=f"● {step.tab}", exact=True).wait_for(timeout=60000)
+                    page.get_by_text(f"Lesson {k + 1} of").first.wait_for(timeout=60000)
+                    key = f"{step.tab}, {width}×{height}, lesson step {k + 1}"
+                    out["panel_px"][key] = (settled_height(page), height)
+                show_tab(page, "Lesson")
+                page.get_by_role("button", name=STEPS[0].title).dispatch_event("click")
+                page.get_by_text("Lesson 1 of").first.wait_for(timeout=60000)
                 for lesson_box in ("open", "closed"):
                     if lesson_box == "closed":
                         page.get_by_role("button", name="Close", exact=True).first.dispatch_event("click")
