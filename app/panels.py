@@ -24,8 +24,8 @@ from .realbeam import RealBeamInputs
 _DAMPING = ("Rayleigh α, β", "Fit to ξ₁ at f₁ and ξ₂ at f₂")
 SAVE = ("3D view (PNG)", "Animation (GIF)")
 PLAYBACK = ("▶ Play", "❚❚ Pause", "↺ Reset")
-TIP_ASPECT, FORCE_ASPECT = 2.6, 3.0  # uPlot's aspect: width / height of the plot with its axes
-TRACE_PADDING = (8, 16, 0, 0)  # top, right, bottom, left (px): room for the top tick's label
+TIP_ASPECT, FORCE_ASPECT = 2.7, 3.4  # uPlot's aspect: width / height of the plot with its axes
+TRACE_PADDING = (6, 16, 0, 0)  # top, right, bottom, left (px): room for the top tick's label
 SIMULATE_MORE = "Load, force limit, integrator"  # the Simulate tab's folded inputs
 SHOWN, HIDDEN = "● ", "○ "  # the tab bar marks the shown tab (a button group has no selected state)
 _NUM = dict(x={"time": False})
