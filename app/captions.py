@@ -42,6 +42,9 @@ def verdict(snap: Snapshot) -> str:
     return f"UNSTABLE: {mode_list(cl.unstable_modes)} grow{'s' if len(cl.unstable_modes) == 1 else ''}"
 
 
+FORCE_FLOOR_N = 1e-6  # a µN against loads of newtons; a decayed run's force is ~1e-12 N of round-off
+
+
 def gains_line(snap: Snapshot) -> str:
     p = snap.params
     place = f"r = {to_paper(p.sensor)}, q = {to_paper(p.actuator)}"
@@ -62,7 +65,12 @@ def control(snap: Snapshot, view: ViewParams, *, t_s: float, playing: bool, fact
                             gains_line(snap), verdict(snap), f"displacements ×{fmt(factor, 3)}")),
         on=("AVC on" if controlled else NO_CONTROLLER) + where, off="AVC off" + where,
         sensor=f"← sensor r = {to_paper(p.sensor)}",
-        actuator=f"← actuator q = {to_paper(p.actuator)}\n    u = {fmt(force_n, 3)} N" if controlled else None)
+        actuator=f"← actuator q = {to_paper(p.actuator)}\n    u = {force_words(force_n)} N" if controlled else None)
+
+
+def force_words(force_n: float) -> str:
+    """The actuator's force for the canvas: below FORCE_FLOOR_N it reads 0, not solver round-off."""
+    return fmt(0.0 if abs(force_n) < FORCE_FLOOR_N else force_n, 3)
 
 
 def mode(snap: Snapshot, k: int, factor: float) -> Captions:

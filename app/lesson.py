@@ -87,9 +87,8 @@ def _paper_design() -> list[str]:
             "its own), Ω = ω₁.",
             f"As the paper (undamped receptance): F = {fmt(und.F)} N/m, T = {fmt(und.T)} N s/m; "
             f"printed F = {pf}, T = {pt}.",
-            f"Damped receptance: F = {fmt(dam.F)}, T = {fmt(dam.T)}: the paper's F, not its T. No single "
-            "design gives both.",
-            "Mode 1 is placed; the verdict tells what became of the others."]
+            f"Damped receptance: F = {fmt(dam.F)}, T = {fmt(dam.T)}: the paper's F, not its T; no design "
+            "gives both. The verdict says what became of the other modes."]
 
 
 def _loop(p: Params, F: float, T: float, damping=core.Rayleigh()):

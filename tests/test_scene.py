@@ -63,6 +63,13 @@ def test_static_caption_is_the_tip_deflection_beside_euler_bernoulli():
     assert after(text, "Euler–Bernoulli") == pytest.approx(-q * beam.length_m ** 4 / (8 * ei) * 1e3, rel=5e-4)
 
 
+def test_the_actuator_caption_reads_zero_for_round_off_forces():
+    snap = compute(FIG7)
+    for force_n, shown in ((-1.5, "-1.5"), (6.3e-12, "0"), (-2e-6, "-2e-06"), (float("nan"), "—")):
+        c = captions.control(snap, ViewParams(), t_s=1.0, playing=True, factor=1.0, force_n=force_n)
+        assert c.actuator.endswith(f"u = {shown} N"), (force_n, c.actuator)
+
+
 def test_control_caption_gives_time_gains_and_the_verdict_of_the_closed_loop():
     snap = compute(FIG7)
     view = ViewParams(speed=0.1)
