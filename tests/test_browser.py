@@ -10,6 +10,7 @@ from io import BytesIO
 from pathlib import Path
 
 import numpy as np
+import pytest
 from playwright.sync_api import expect
 
 from app.laboratory import GIF_FRAMES, GIF_WIDTH_PX, RENDER_TIMEOUT_S
@@ -253,4 +254,24 @@ def test_real_beam_tab_shows_the_table_and_the_plant_switch_changes_the_verdict(
         page.get_by_role("option", name="The real beam (FE Euler–Bernoulli)").click()
         wait_text(page, "PD (pole placement) on the real beam")
         expect(page.get_by_text("on the design model:", exact=False).filter(visible=True)).to_have_count(0)
+        assert errors == []
+
+
+# uPlot draws its ticks on a canvas: an axis with ticks has `_splits` (viser's testpoint exposes the charts)
+TRACE_TICKS_JS = """() => Object.values((window.__viserTestpoints || {}).uplots || {})
+  .map(v => v.chart.axes.map(a => (a._splits || []).length))"""
+
+
+@pytest.mark.xfail(strict=True, reason="charts mounted while the trace plays with x range (0, 3) keep no ticks "
+                                       "(uPlot's axes last computed at width 0); not fixed yet")
+def test_lesson_spillover_step_shows_the_traces_axes(browser, url):
+    with lab_page(browser, url, FIRST_SCREEN) as (page, errors):
+        show_tab(page, "Lesson")
+        page.get_by_role("button", name=STEPS[3].title).dispatch_event("click")
+        wait_text(page, "Simulate —")
+        wait_text(page, "(playing)")
+        ticks = poll_value(lambda: page.evaluate(TRACE_TICKS_JS),
+                           lambda charts: len(charts) == 2 and all(n >= 2 for axes in charts for n in axes),
+                           DEADLINE_S, "ticks on both axes of both live traces", page, 0.25)
+        assert len(ticks) == 2
         assert errors == []
