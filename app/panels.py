@@ -25,7 +25,6 @@ _DAMPING = ("Rayleigh α, β", "Fit to ξ₁ at f₁ and ξ₂ at f₂")
 SAVE = ("3D view (PNG)", "Animation (GIF)")
 PLAYBACK = ("▶ Play", "❚❚ Pause", "↺ Reset")
 TIP_ASPECT, FORCE_ASPECT = 2.7, 3.4  # uPlot's aspect: width / height of the plot with its axes
-TRACE_PADDING = (6, 16, 0, 0)  # top, right, bottom, left (px): room for the top tick's label
 SIMULATE_MORE = "Load, force limit, integrator"  # the Simulate tab's folded inputs
 SHOWN, HIDDEN = "● ", "○ "  # the tab bar marks the shown tab (a button group has no selected state)
 _NUM = dict(x={"time": False})
@@ -209,12 +208,12 @@ class Panels:
                 (np.zeros(2), np.zeros(2), np.zeros(2)),
                 (uplot.Series(label="t (s)"), uplot.Series(label="tip, AVC on (mm)", stroke="#1f6fc0", width=2),
                  uplot.Series(label="tip, AVC off (mm)", stroke="#999999", width=1.5)),
-                scales=_NUM, axes=_axes("tip (mm)"), aspect=TIP_ASPECT, padding=TRACE_PADDING)
+                scales=_NUM, axes=_axes("tip (mm)"), aspect=TIP_ASPECT)
             self.force_md = gui.add_markdown("")
             self.force_plot = gui.add_uplot(
                 (np.zeros(2), np.zeros(2)),
                 (uplot.Series(label="t (s)"), uplot.Series(label="control force (N)", stroke="#d0501e", width=2)),
-                scales=_NUM, axes=_axes("u (N)"), aspect=FORCE_ASPECT, padding=TRACE_PADDING)
+                scales=_NUM, axes=_axes("u (N)"), aspect=FORCE_ASPECT)
             with gui.add_folder(SIMULATE_MORE, expand_by_default=False):
                 self.load_element = gui.add_slider(L["load_element"], 1, 10, 1, 10,
                                                    hint="Element where the load acts (1 = at the clamp, N = tip).")

@@ -10,7 +10,6 @@ from io import BytesIO
 from pathlib import Path
 
 import numpy as np
-import pytest
 from playwright.sync_api import expect
 
 from app.laboratory import GIF_FRAMES, GIF_WIDTH_PX, RENDER_TIMEOUT_S
@@ -257,13 +256,12 @@ def test_real_beam_tab_shows_the_table_and_the_plant_switch_changes_the_verdict(
         assert errors == []
 
 
-# uPlot draws its ticks on a canvas: an axis with ticks has `_splits` (viser's testpoint exposes the charts)
+# uPlot draws its ticks on a canvas: an axis with ticks has `_splits` (viser's testpoint exposes the charts).
+# An explicit uPlot padding left charts mounted while a trace plays with no ticks at all.
 TRACE_TICKS_JS = """() => Object.values((window.__viserTestpoints || {}).uplots || {})
   .map(v => v.chart.axes.map(a => (a._splits || []).length))"""
 
 
-@pytest.mark.xfail(strict=True, reason="charts mounted while the trace plays with x range (0, 3) keep no ticks "
-                                       "(uPlot's axes last computed at width 0); not fixed yet")
 def test_lesson_spillover_step_shows_the_traces_axes(browser, url):
     with lab_page(browser, url, FIRST_SCREEN) as (page, errors):
         show_tab(page, "Lesson")
