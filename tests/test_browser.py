@@ -254,3 +254,22 @@ def test_real_beam_tab_shows_the_table_and_the_plant_switch_changes_the_verdict(
         wait_text(page, "PD (pole placement) on the real beam")
         expect(page.get_by_text("on the design model:", exact=False).filter(visible=True)).to_have_count(0)
         assert errors == []
+
+
+# uPlot draws its ticks on a canvas: an axis with ticks has `_splits` (viser's testpoint exposes the charts).
+# An explicit uPlot padding left charts mounted while a trace plays with no ticks at all.
+TRACE_TICKS_JS = """() => Object.values((window.__viserTestpoints || {}).uplots || {})
+  .map(v => v.chart.axes.map(a => (a._splits || []).length))"""
+
+
+def test_lesson_spillover_step_shows_the_traces_axes(browser, url):
+    with lab_page(browser, url, FIRST_SCREEN) as (page, errors):
+        show_tab(page, "Lesson")
+        page.get_by_role("button", name=STEPS[3].title).dispatch_event("click")
+        wait_text(page, "Simulate —")
+        wait_text(page, "(playing)")
+        ticks = poll_value(lambda: page.evaluate(TRACE_TICKS_JS),
+                           lambda charts: len(charts) == 2 and all(n >= 2 for axes in charts for n in axes),
+                           DEADLINE_S, "ticks on both axes of both live traces", page, 0.25)
+        assert len(ticks) == 2
+        assert errors == []
