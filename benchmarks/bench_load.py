@@ -288,16 +288,19 @@ ADVERSARIES = ("none", "maps", "regions", "csv", "nflip", "flood", "drags", "joi
 WATCHERS = 10
 
 
+DESIGN_WORDS = "pole s = −"  # the design readout, "(target) pole s = −σ ± ω i", in this build and older ones
+
+
 def design_uuid(c: ViserClient) -> str:
-    """The markdown that shows the design (its target pole s = −σ ± …): the latency probe reads it."""
+    """The markdown that shows the design (its placed pole s = −σ ± …): the latency probe reads it."""
     return next(g.uuid for g in c.gui.values()
-                if g.kind == "GuiMarkdownMessage" and "target pole" in str(g.props.get("_markdown", "")))
+                if g.kind == "GuiMarkdownMessage" and DESIGN_WORDS in str(g.props.get("_markdown", "")))
 
 
 async def latency_probe(c: ViserClient, stop: asyncio.Event, out: list, timeout_s: float = 30.0) -> None:
     """σ changes every ~0.5 s; the time until this browser's design readout shows the new σ."""
     deadline = time.monotonic() + timeout_s
-    while not any(g.kind == "GuiMarkdownMessage" and "target pole" in str(g.props.get("_markdown", ""))
+    while not any(g.kind == "GuiMarkdownMessage" and DESIGN_WORDS in str(g.props.get("_markdown", ""))
                   for g in c.gui.values()) and time.monotonic() < deadline:
         await asyncio.sleep(0.05)  # the design readout is shown with the first result
     uuid, k = design_uuid(c), 0
