@@ -108,9 +108,11 @@ class Explore:
                 self.map_button = gui.add_button("Compute placement map")
                 self.map_chart = charts.add(gui, "placement-map", visible=False)
                 self.map_md = gui.add_markdown("")
-                self.ranking_md = gui.add_markdown("")
+                self.ranking_note = gui.add_markdown("")
                 self.best = gui.add_dropdown("Best placements", ("—",), visible=False)
                 self.use_best = gui.add_button("Use this placement", visible=False)
+                with gui.add_folder("The ranking, entry by entry", expand_by_default=False):
+                    self.ranking_md = gui.add_markdown("")
             with gui.add_folder("Stability region in (F, T)", expand_by_default=False):
                 gui.add_markdown("Every PD loop u = −(F y_r + T ẏ_r) for this r, q around the design, on "
                                  "the design model (N elements) without a delay. Your pick is judged, and "
@@ -149,8 +151,8 @@ class Explore:
             self._draw_map()
         elif self.map is not None and self.best.visible:  # the ranking was for another N
             self.best.visible = self.use_best.visible = False
-            self.ranking_md.content = (f"The ranking was made for N = {self.map.F.shape[0]}; compute the "
-                                       "placement map again for this N.")
+            self.ranking_md.content = self.ranking_note.content = (
+                f"The ranking was made for N = {self.map.F.shape[0]}; compute the placement map again for this N.")
 
     def _wire(self) -> None:
         for button, key in ((self.map_button, "map"), (self.region_button, "region"),
@@ -269,7 +271,17 @@ class Explore:
         self.best.options = options or ("no ranked placement",)
         self.best.visible = self.use_best.visible = bool(options)
         self.ranking_md.content = self._ranking_text(p)
+        self.ranking_note.content = self._ranking_note(p)
         self._draw_map()
+
+    def _ranking_note(self, p) -> str:
+        """What stays in view: the first ranked placement, or why there is none."""
+        if p.n > PEAK_FORCE_MAX_N or not self.ranked:
+            return self._ranking_text(p)
+        e = self.ranked[0]
+        return (f"Ranked first: **r = {gui_number(e.sensor)}, q = {gui_number(e.actuator)}**, peak |u| "
+                f"{plots.fmt(e.peak_control_force_n, RANK_DIGITS)} N (the rules and all {len(self.ranked)} "
+                "entries: below).")
 
     def _ranking_text(self, p) -> str:
         """The ranked list with each entry's numbers (markdown)."""

@@ -14,7 +14,7 @@ from app.params import Params
 from beamavc_core.fidelity import fidelity_curves
 from beamavc_core.placement import placement_map
 from beamavc_core.plant import plant_for
-from beamavc_core.ranking import rank_placements
+from beamavc_core.ranking import RANK_DIGITS, rank_placements
 
 from .conftest import loop_matrices, physical_state_matrix
 
@@ -61,6 +61,9 @@ def test_placement_map_matches_the_core_and_one_by_one_designs(lab):
     first = ranked[0]
     assert best == f"1 · r = {first.sensor + 1}, q = {first.actuator + 1}"
     assert f"1. **r = {first.sensor + 1}, q = {first.actuator + 1}**" in lab.explore.ranking_md.content
+    note = lab.explore.ranking_note.content  # in view while the whole list is folded
+    assert f"Ranked first: **r = {first.sensor + 1}, q = {first.actuator + 1}**, peak |u| " in note
+    assert f"|u| {plots.fmt(first.peak_control_force_n, RANK_DIGITS)} N" in note
     assert len(lab.explore.best.options) == len(ranked) == 8
     click(lab.explore.use_best)
     drain(lab)
@@ -153,7 +156,7 @@ def test_ranking_is_withdrawn_when_n_changes(lab):
     lab.panels.n.value = 7
     drain(lab)
     assert not lab.explore.best.visible and not lab.explore.use_best.visible
-    assert "made for N = 5" in lab.explore.ranking_md.content
+    assert "made for N = 5" in lab.explore.ranking_md.content and "made for N = 5" in lab.explore.ranking_note.content
 
 
 def test_using_the_best_placement_is_one_computation(lab):
