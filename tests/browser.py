@@ -261,3 +261,16 @@ def wait_for_blue_beam(page, min_pixels: int = 500, timeout_s: float = DEADLINE_
     return poll_value(lambda: screenshot_rgb(page), lambda img: blue_beam_mask(img).sum() > min_pixels,
                       timeout_s, f"more than {min_pixels} blue beam pixels", page, 0.25,
                       describe=lambda img: f"{blue_beam_mask(img).sum()} blue pixels")
+
+
+def settled_panel_height(page, reads: int = 3) -> int:
+    """The panel's scroll height once `reads` reads 0.25 s apart agree (charts lay out after their
+    container appears: a Plotly chart is first drawn 450 px high, then at its aspect)."""
+    heights: list[int] = []
+
+    def read() -> list[int]:
+        heights.append(page.evaluate(PANEL_HEIGHT_JS))
+        return heights[-reads:]
+
+    return poll_value(read, lambda last: len(last) == reads and len(set(last)) == 1 and last[0] > 0,
+                      what="the panel's height to settle", page=page, interval_s=0.25)[-1]

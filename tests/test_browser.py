@@ -16,8 +16,9 @@ from app.laboratory import GIF_FRAMES, GIF_WIDTH_PX, RENDER_TIMEOUT_S
 from app.lesson import STEPS
 from app.params import TABS
 
-from .browser import (DEADLINE_S, FIRST_SCREEN, PANEL_HEIGHT_JS, PANEL_LEFT_PX, blue_beam_mask, lab_page, number_box,
-                      poll_value, screenshot_rgb, set_number, show_tab, wait_for_blue_beam, wait_text)
+from .browser import (DEADLINE_S, FIRST_SCREEN, PANEL_LEFT_PX, blue_beam_mask, lab_page, number_box,
+                      poll_value, screenshot_rgb, set_number, settled_panel_height, show_tab, wait_for_blue_beam,
+                      wait_text)
 
 # a download waits as long as the server would for the browser's renders (software WebGL: a GIF
 # frame took ~6 s at load 12, the whole GIF 118 s, just under Playwright's 120 s wait: a flake)
@@ -66,19 +67,6 @@ def test_tabs_switch_and_show_only_their_inputs(browser, url):
 
 SMALL_SCREEN = {"width": 1280, "height": 720}  # a classroom projector
 MAX_SCREENS = 1.5  # the panel of every tab scrolls at most this many viewport heights
-
-
-def settled_panel_height(page, reads: int = 3) -> int:
-    """The panel's scroll height once `reads` reads 0.25 s apart agree (charts lay out after their
-    container appears: a Plotly chart is first drawn 450 px high, then at its aspect)."""
-    heights: list[int] = []
-
-    def read() -> list[int]:
-        heights.append(page.evaluate(PANEL_HEIGHT_JS))
-        return heights[-reads:]
-
-    return poll_value(read, lambda last: len(last) == reads and len(set(last)) == 1 and last[0] > 0,
-                      what="the panel's height to settle", page=page, interval_s=0.25)[-1]
 
 
 def test_every_tab_fits_in_one_and_a_half_screens_at_1280x720(browser, url):

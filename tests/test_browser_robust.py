@@ -5,8 +5,7 @@ from __future__ import annotations
 
 from app.robust import MARGINS_FOLDER
 
-from .browser import FIRST_SCREEN, lab_page, reveal, show_tab, wait_text
-from .test_browser import settled_panel_height
+from .browser import FIRST_SCREEN, lab_page, reveal, settled_panel_height, show_tab, wait_text
 
 SMALL = {"width": 1280, "height": 720}
 MAP_FOLDER = "Stable on the real beam? (N × stiffness)"
