@@ -339,20 +339,19 @@ def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, out=None):
     return X.T, err, np.where(np.isfinite(secular), secular, np.inf)
 
 
-def _traces_agree(lam, omega, sigma, res, F, T) -> bool:
-    """Σλ = tr A_cl = −Σ2σ − T ΣK, and Σ1/λ = tr A_cl⁻¹ = −p'(0)/p(0)."""
-    trace = -2.0 * sigma.sum() - T * res.sum()
-    if abs(lam.sum() - trace) > TRACE_TOL * np.abs(lam).sum():
-        return False
+def _traces_agree(z, omega, sigma, res, F, T) -> np.ndarray:
+    """Per loop, rows of z (C, 2N) as the roots of loops res (C, N), F, T (C,): Σλ = tr A_cl =
+    −Σ2σ − T ΣK, and Σ1/λ = tr A_cl⁻¹ = −p'(0)/p(0) (not checked where p(0) = 0: a root at s = 0),
+    each relative to Σ|λ| and Σ1/|λ| (TRACE_TOL)."""
+    trace = -2.0 * sigma.sum() - T * res.sum(axis=1)
+    ok = np.abs(z.sum(axis=1) - trace) <= TRACE_TOL * np.abs(z).sum(axis=1)
     w2 = omega ** 2
-    H0, dH0 = np.sum(res / w2), -np.sum(res * 2.0 * sigma / w2 ** 2)
+    H0, dH0 = res @ (1.0 / w2), -(res @ (2.0 * sigma / w2 ** 2))
     f0 = 1.0 + F * H0
-    if f0 == 0.0:
-        return True  # a root at s = 0: Σ1/λ undefined; the other checks stand
-    inv_trace = -(np.sum(2.0 * sigma / w2) + (T * H0 + F * dH0) / f0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        recip = 1.0 / lam
-    return bool(abs(recip.sum() - inv_trace) <= TRACE_TOL * np.abs(recip).sum())
+        inv_trace = -(np.sum(2.0 * sigma / w2) + (T * H0 + F * dH0) / f0)
+        recip = 1.0 / z
+        return ok & ((f0 == 0.0) | (np.abs(recip.sum(axis=1) - inv_trace) <= TRACE_TOL * np.abs(recip).sum(axis=1)))
 
 
 def loop_spectrum(omega, sigma, v_r, v_q, F: float, T: float):
@@ -400,7 +399,7 @@ def _checked(z, conj, omega, sigma, v_r, v_q, F, T, a, b):
     full = np.concatenate([lam, np.conj(up)])
     if not _distinct(lam, full):
         return None, None, "a root found twice"
-    if not _traces_agree(full, omega, sigma, v_r * v_q, F, T):
+    if not _traces_agree(full[None], omega, sigma, (v_r * v_q)[None], F, T)[0]:
         return None, None, "traces"
     rows[up.size:lam.size].imag = 0.0
     np.conjugate(rows[:up.size], out=rows[lam.size:])
@@ -497,15 +496,7 @@ def roots_checked(z, a, b, omega, sigma, res, F, T) -> np.ndarray:
             cell = np.repeat(np.arange(lo, lo + zs.shape[0]), m)
             _, g, _, _, _, _, _, size = _factor(zs.ravel(), res[cell], F[cell], T[cell], a, b)
             ok[sl] &= np.all((np.abs(g) / size).reshape(-1, m) <= RESIDUAL_TOL, axis=1)
-        # Σλ = tr A_cl = −Σ2σ − T ΣK, and Σ1/λ = tr A_cl⁻¹ = −p'(0)/p(0) (undefined for a root at 0)
-        trace = -2.0 * sigma.sum() - T * res.sum(axis=1)
-        ok &= np.abs(z.sum(axis=1) - trace) <= TRACE_TOL * np.abs(z).sum(axis=1)
-        w2 = omega ** 2
-        H0, dH0 = res @ (1.0 / w2), -(res @ (2.0 * sigma / w2 ** 2))
-        f0 = 1.0 + F * H0
-        inv_trace = -(np.sum(2.0 * sigma / w2) + (T * H0 + F * dH0) / f0)
-        recip = 1.0 / z
-        ok &= (f0 == 0.0) | (np.abs(recip.sum(axis=1) - inv_trace) <= TRACE_TOL * np.abs(recip).sum(axis=1))
+    ok &= _traces_agree(z, omega, sigma, res, F, T)
     for i in np.nonzero(ok)[0]:
         ok[i] = pair_conjugates(z[i]) is not None
     return ok

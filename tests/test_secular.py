@@ -323,3 +323,20 @@ def test_batched_aberth_and_its_checks_against_lapack():
     lost[2, upper] = lost[2, upper].real
     for bad in (moved, twice, lost):
         assert secular.roots_checked(bad, a, b, w, sig, res, F, T).sum() == 2
+
+
+def test_traces_agree_per_loop():
+    """`_traces_agree` on several loops at once: LAPACK's poles of each dense matrix pass, a row
+    with one pole moved by 1e-8 relative fails alone, and so does a row paired with another
+    loop's gains."""
+    md, w, sigma = beam(8, True)
+    loops = [(7, 0, 30.0, 2.0), (3, 3, 800.0, 40.0), (2, 6, -50.0, 1.0)]
+    res = np.array([md.shapes[r] * md.shapes[q] for r, q, _, _ in loops])
+    F, T = np.array([lp[2] for lp in loops]), np.array([lp[3] for lp in loops])
+    lam = np.array([sla.eigvals(dense(w, sigma, md.shapes[r], md.shapes[q], f, t)) for r, q, f, t in loops])
+    assert secular._traces_agree(lam, w, sigma, res, F, T).all()
+    moved = lam.copy()
+    moved[1, 0] *= 1 + 1e-8
+    np.testing.assert_array_equal(secular._traces_agree(moved, w, sigma, res, F, T), [True, False, True])
+    swapped = lam[[0, 2, 1]]
+    np.testing.assert_array_equal(secular._traces_agree(swapped, w, sigma, res, F, T), [True, False, False])
