@@ -63,9 +63,12 @@ def count_fallback(loops: int = 1) -> None:
 
 
 def open_loop_roots(omega: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(a, b): the roots −σ ± √(σ² − ω²) of each P_n (a: Im ≥ 0, or the slower real root)."""
-    root = np.sqrt((sigma ** 2 - omega ** 2).astype(complex))
-    return -sigma + root, -sigma - root
+    """(a, b): the roots −σ ± √(σ² − ω²) of each P_n (a: Im ≥ 0, or the slower real root).
+    The slower real root is ω²/b (a b = ω²): −σ + √(σ² − ω²) cancels where σ ≫ ω (Rayleigh
+    damping: 5e-12 relative at N = 200)."""
+    root = np.sqrt(((sigma - omega) * (sigma + omega)).astype(complex))
+    b = -sigma - root
+    return np.where(root.imag == 0, omega ** 2 / b, -sigma + root), b
 
 
 def _factor(z, res, F, T, a, b):

@@ -112,6 +112,21 @@ def test_zero_gain_gives_the_open_loop_roots():
     np.testing.assert_allclose(np.sort_complex(lam), np.sort_complex(np.concatenate([a, b])), rtol=1e-15)
 
 
+@pytest.mark.parametrize("damped", [False, True])
+def test_open_loop_roots_solve_their_quadratics(damped):
+    """Each root of s² + 2σs + ω², evaluated in extended precision, to a few eps of its terms'
+    size — the slow roots of strongly overdamped modes (σ/ω up to 130 at N = 200) too."""
+    _, w, sigma = beam(200, damped)
+    a, b = secular.open_loop_roots(w, sigma)
+    ld = np.clongdouble
+    for s in (a, b):
+        x = s.astype(ld)
+        P = x * x + 2 * sigma.astype(ld) * x + (w.astype(ld)) ** 2
+        size = np.abs(x) ** 2 + 2 * sigma * np.abs(x) + w ** 2
+        assert np.all(np.abs(P).astype(float) <= 4 * np.finfo(float).eps * size)
+    assert np.all(a.imag >= 0) and np.all(np.abs(a) <= np.abs(b))
+
+
 def test_zero_residues_keep_their_open_loop_poles():
     """v_r2 = 0 (sensor at a node of mode 2) and v_q4 = 0 (actuator at a node of mode 4)."""
     md, w, sigma = beam(8, True)
