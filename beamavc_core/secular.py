@@ -14,12 +14,13 @@ s → a_h (a mode with K_h = 0 keeps its open-loop root exactly). Iterates whose
 and step are small against the distance to their neighbours go on with plain Newton steps (no
 repulsion, O(N) less each), and those whose step is far below that distance are frozen
 (deflated). Right eigenvectors are (λI − A0)⁻¹ b up to scale, in two scalings (one valid when
-v_qh = 0, one when v_rh = 0); the one with the smaller residual is kept.
+v_qh = 0, one when v_rh = 0); the one with the smaller residual bound is kept.
 
-Checks on every result: relative residual of g_h at each root, ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖)
-evaluated in O(N), distinct roots (by sorted moduli, O(N log N)), conjugate pairs, and the
-traces Σλ = tr A_cl and Σ 1/λ = tr A_cl⁻¹. A failure means a second try with 2N independent
-iterates, then the caller uses LAPACK; `FALLBACKS` counts those.
+Checks on every result: relative residual of g_h at each root, a bound on ‖A_cl x − λx‖ /
+(‖A_cl‖ ‖x‖) from g_h and the rounding (O(1) per root, `eigenvectors`), distinct roots (by
+sorted moduli, O(N log N)), conjugate pairs, and the traces Σλ = tr A_cl and Σ 1/λ = tr A_cl⁻¹.
+A failure means a second try with 2N independent iterates, then the caller uses LAPACK;
+`FALLBACKS` counts those.
 
 `AbscissaPlan` serves the many loops of a placement map or a stability region on one A0: the
 rightmost pole and the stability verdict from one local root per open-loop root; where those do
@@ -43,7 +44,7 @@ STEP_TOL = 2e-16       # … or below STEP_TOL × |s|
 ALONE = 1e-3           # plain Newton once the Aberth correction and the step / that distance are below this
                        # (larger: fewer repulsion sums, less accurate poles: 1e-2 → 4e-15, 3e-2 → 3e-13 worst)
 RESIDUAL_TOL = 1e-12   # |g_h| relative to its terms' size and to |s g_h'|
-VECTOR_TOL = 1e-11     # ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖)
+VECTOR_TOL = 1e-11     # ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖), its bound
 DISTINCT_TOL = 1e-11   # two roots closer than this (relative) count as one root found twice
 TRACE_TOL = 1e-10      # Σλ and Σ1/λ against the traces, relative to Σ|λ| and Σ1/|λ|
 REAL_TOL = 1e-13       # |Im λ| / |λ| below which a root is real
@@ -103,12 +104,12 @@ def _factor(z, res, F, T, a, b):
     return home, g, dg, L, Ph, S, inv, size
 
 
-_KINDS = dict(terms=(2, 2), pull=(0, 4), vectors=(3, 0))  # (complex, real) buffers of each kind
+_KINDS = dict(terms=(2, 2), pull=(0, 4), vectors=(1, 0))  # (complex, real) buffers of each kind
 
 
 def _work(kind: str, rows: int, cols: int) -> list:
     """This thread's buffers of one kind ("terms": 2 complex and 2 real arrays for `_terms`,
-    "pull": 4 real for `_repulsion`, "vectors": 3 complex for `eigenvectors`), at least
+    "pull": 4 real for `_repulsion`, "vectors": 1 complex for `eigenvectors`), at least
     rows × cols. Fresh temporaries of this size cost more than the arithmetic on them (page
     faults), so they are kept."""
     kept = _buffers.__dict__.setdefault(kind, [])
@@ -274,72 +275,67 @@ def pair_conjugates(z: np.ndarray):
     return up, re
 
 
-def _rowsq(x: np.ndarray) -> np.ndarray:
-    """Σ_j |x_ij|² per row of a complex array, in one pass."""
-    v = np.ascontiguousarray(x).view(np.float64)
-    return np.einsum("ij,ij->i", v, v)
-
-
-def _unit_vectors(coef, lam, omega, sigma, v_r, v_q, F, T, norm_a, out=None):
-    """x = coef·[ω; λ] per mode, normalised, as rows (M, 2N) (into out if given), and
-    ‖A_cl x − λx‖ / ‖A_cl‖ (inf for x = 0). The upper half of A_cl x − λx, ω x_bot − λ x_top,
-    vanishes by construction; the lower half −ω x_top − 2σ x_bot + v_q kᵀx − λ x_bot is evaluated."""
-    m, n = coef.shape
-    X = np.empty((m, 2 * n), dtype=complex) if out is None else out
-    top = np.multiply(coef, omega, out=X[:, :n])
-    bot = np.multiply(coef, lam[:, None], out=X[:, n:])
-    scale = np.sqrt(_rowsq(X))
-    zero = ~(scale > 0)  # a zero vector is no eigenvector
-    scale = np.where(zero, 1.0, scale)
-    kx = -(top @ (F * v_r / omega) + bot @ (T * v_r))
-    r, tmp = _work("vectors", m, n)[:2]
-    r, tmp = r[:m], tmp[:m]
-    np.multiply(v_q, kx[:, None], out=r)
-    r -= np.multiply(top, omega, out=tmp)
-    np.add(2.0 * sigma, lam[:, None], out=tmp)
-    tmp *= bot
-    r -= tmp
-    err = np.sqrt(_rowsq(r)) / (scale * norm_a)
-    X /= scale[:, None]
-    return X, np.where(np.isfinite(err) & ~zero, err, np.inf)
+VECTOR_SLACK = 4.0     # eigenvectors: the rounding bound's factor on N eps (sums) and eps (forming x)
 
 
 def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, out=None):
     """Unit right eigenvectors (2N, M) of A_cl for roots lam (M,) (the transpose of out (M, 2N)
-    if given), their relative residuals ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖), and the relative residuals
-    of g_h at lam.
+    if given), bounds on their relative residuals ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖), and the relative
+    residuals of g_h at lam.
 
-    Scaling B (home component 1 + R S_h, the others −R v_rh v_qm / P_m) is tried first; where
-    its residual is above VECTOR_TOL (v_rh ≈ 0), scaling A (v_qh, and v_qm P_h / P_m)."""
+    x = c·[ω; λ] per mode. Scaling B: c_h = 1 + R S_h, c_m = −R v_rh v_qm / P_m; scaling A:
+    c_h = v_qh, c_m = v_qm P_h / P_m. In exact arithmetic A_cl x − λx is −g_h e_h (B) and −g_h v_q
+    (A) in the lower half, 0 in the upper; the rounding of c_m (relative few eps: P_m by the
+    product form), of S_h (N eps Σ|K_m/P_m|) and of forming x, and a, b against σ, ω (`drift`)
+    add at most the rest of the bound.
+    Each root keeps the scaling with the smaller bound (B fails where v_rh ≈ 0, A where v_qh ≈ 0).
+    ‖x‖ comes from Σ|c_m|²(ω_m² + |λ|²), |c_m|² = (|R v_rh|² or |P_h|²) v_qm² / |P_m|²."""
     res = v_r * v_q
-    m = lam.size
+    m, n = lam.size, res.size
     rows = np.arange(m)
-    home, Ph, dPh, S, dS, _, cinv, rmag = _terms(lam, a, b, res, _work("terms", m, res.size))
+    home, Ph, dPh, S, dS, _, cinv, rmag = _terms(lam, a, b, res, _work("terms", m, n))
     R = F + T * lam
     kh = res[home]
     base = kh + Ph * S
     g = Ph + R * base
     dg = dPh + T * base + R * (dPh * S + Ph * dS)
+    w2, vq2, lam2 = omega ** 2, v_q ** 2, lam.real ** 2 + lam.imag ** 2
+    tail = rmag @ (vq2 * w2) + lam2 * (rmag @ vq2)  # Σ_{m≠h} v_qm² (ω_m² + |λ|²) / |P_m|²
+    # (λ − a)(λ − b) against λ² + 2σλ + ω² (A_cl's blocks): |ΔP_m| ≤ |λ| ds_m + dp_m
+    ds, dp = np.abs(a + b + 2.0 * sigma), np.abs(a * b - w2)
+    drift = np.abs(lam) * np.sqrt(rmag @ (vq2 * ds ** 2)) + np.sqrt(rmag @ (vq2 * dp ** 2))
+    drift_h = np.abs(lam) * ds[home] + dp[home]
+    kp = np.sqrt(rmag, out=rmag) @ np.abs(res)  # Σ_{m≠h} |K_m / P_m|
     # the terms' sizes, and the change of g over a rounding-sized move of s
-    size = (np.abs(Ph) + np.abs(R) * (np.abs(kh) + np.abs(Ph) * (np.sqrt(rmag, out=rmag) @ np.abs(res)))
-            + np.abs(lam) * np.abs(dg))
-    norm_a = np.sqrt(2.0 * omega ** 2 + 4.0 * sigma ** 2).max()
+    size = np.abs(Ph) + np.abs(R) * (np.abs(kh) + np.abs(Ph) * kp) + np.abs(lam) * np.abs(dg)
+    norm_a = np.sqrt(2.0 * w2 + 4.0 * sigma ** 2).max()
     norm_a += np.linalg.norm(v_q) * np.hypot(np.linalg.norm(F * v_r / omega), np.linalg.norm(T * v_r))
-    coef = np.conjugate(cinv, out=_work("vectors", m, res.size)[2][:m])
-    coef *= -(R * v_r[home])[:, None]
-    coef *= v_q
-    coef[rows, home] = 1.0 + R * S
-    X, err = _unit_vectors(coef, lam, omega, sigma, v_r, v_q, F, T, norm_a, out)
-    redo = np.nonzero(err > VECTOR_TOL)[0]
-    if redo.size:
-        coef = v_q * Ph[redo, None] * np.conj(cinv[redo])
-        coef[np.arange(redo.size), home[redo]] = v_q[home[redo]]
-        Xa, err_a = _unit_vectors(coef, lam[redo], omega, sigma, v_r, v_q, F, T, norm_a)
-        pick = err_a < err[redo]
-        X[redo[pick]], err[redo[pick]] = Xa[pick], err_a[pick]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        secular = np.abs(g) / size
-    return X.T, err, np.where(np.isfinite(secular), secular, np.inf)
+    eps = np.finfo(float).eps
+    gam, norm_q, head = VECTOR_SLACK * n * eps, np.linalg.norm(v_q), w2[home] + lam2
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        rv, absg, absR = np.abs(R * v_r[home]), np.abs(g), np.abs(R)
+        c_b = 1.0 + R * S
+        x_b = np.sqrt(rv ** 2 * tail + np.abs(c_b) ** 2 * head)
+        e_b = (absg + gam * (size + rv * norm_q * (1.0 + absR * kp) + absR ** 2 * np.abs(kh) * kp)
+               + rv * drift + np.abs(c_b) * drift_h)
+        x_a = np.sqrt(np.abs(Ph) ** 2 * tail + vq2[home] * head)
+        e_a = (norm_q * (absg + gam * (size + np.abs(Ph) * (1.0 + absR * kp)))
+               + np.abs(Ph) * drift + np.abs(v_q[home]) * drift_h)
+        floor = VECTOR_SLACK * eps * (1.0 + np.abs(lam) / norm_a)
+        err_b, err_a = e_b / (norm_a * x_b) + floor, e_a / (norm_a * x_a) + floor
+        err_b = np.where(np.isfinite(err_b) & (x_b > 0), err_b, np.inf)
+        err_a = np.where(np.isfinite(err_a) & (x_a > 0), err_a, np.inf)
+        use_a = err_a < err_b
+        scale = np.where(use_a, x_a, x_b)
+        coef = np.conjugate(cinv, out=_work("vectors", m, n)[0][:m])
+        coef *= (np.where(use_a, Ph, -R * v_r[home]) / scale)[:, None]
+        coef *= v_q
+        coef[rows, home] = np.where(use_a, v_q[home], c_b) / scale
+        X = np.empty((m, 2 * n), dtype=complex) if out is None else out
+        np.multiply(coef, omega, out=X[:, :n])
+        np.multiply(coef, lam[:, None], out=X[:, n:])
+        secular = absg / size
+    return X.T, np.where(use_a, err_a, err_b), np.where(np.isfinite(secular), secular, np.inf)
 
 
 def _traces_agree(z, omega, sigma, res, F, T) -> np.ndarray:

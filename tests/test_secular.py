@@ -355,3 +355,33 @@ def test_traces_agree_per_loop():
     np.testing.assert_array_equal(secular._traces_agree(moved, w, sigma, res, F, T), [True, False, True])
     swapped = lam[[0, 2, 1]]
     np.testing.assert_array_equal(secular._traces_agree(swapped, w, sigma, res, F, T), [True, False, False])
+
+
+@pytest.mark.parametrize("n,damped", [(5, False), (30, True), (120, False), (200, True)])
+def test_vector_residual_bound_holds(n, damped):
+    """`eigenvectors`' O(1) bound on ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖) is at least the residual of the
+    returned unit vectors against the dense matrix (in extended precision) — at the roots
+    (collocated, non-collocated, large gains, a sensor on a node of one mode) and at points 1e-6
+    off them, where both grow."""
+    md, w, sigma = beam(n, damped)
+    rng = np.random.default_rng(7 * n + damped)
+    loops = [(n - 1, 0, 66.8, 20.7), (n // 2, n // 2, 3e4, 40.0),
+             (int(rng.integers(n)), int(rng.integers(n)), 1e5, -30.0)]
+    for k, (r, q, F, T) in enumerate(loops):
+        v_r, v_q = md.shapes[r].copy(), md.shapes[q].copy()
+        if k == 0 and n > 2:
+            v_r[1] = 0.0  # mode 2 unobserved: its roots need scaling A or keep e_h
+        lam, _, why = secular.loop_spectrum(w, sigma, v_r, v_q, F, T)
+        assert why is None, why
+        A = dense(w, sigma, v_r, v_q, F, T)
+        norm_a = (np.sqrt(2.0 * w ** 2 + 4.0 * sigma ** 2).max()
+                  + np.linalg.norm(v_q) * np.hypot(np.linalg.norm(F * v_r / w), np.linalg.norm(T * v_r)))
+        a, b = secular.open_loop_roots(w, sigma)
+        for at, small in ((lam, True), (lam * (1 + 1e-6), False)):
+            X, bound, _ = secular.eigenvectors(at, w, sigma, v_r, v_q, F, T, a, b)
+            np.testing.assert_allclose(np.linalg.norm(X, axis=0), 1.0, rtol=1e-12)
+            ld = np.clongdouble  # the residual of the stored vectors, not of its own rounding
+            resid = np.abs(A.astype(np.longdouble) @ X.astype(ld) - X.astype(ld) * at.astype(ld))
+            resid = np.sqrt(np.sum(resid ** 2, axis=0)).astype(float) / norm_a
+            assert np.all(resid <= bound)
+            assert bool(bound.max() <= secular.VECTOR_TOL) is small
