@@ -141,8 +141,11 @@ def _terms(z, a, b, res, work):
     cinv2 = np.multiply(cinv, cinv, out=Q)
     ah, bh = a[home], b[home]
     apb = a.real + b.real  # = −2σ
-    dS = np.conj(cinv2 @ (res * apb)) - 2.0 * z * np.conj(cinv2 @ res)
-    L = 2.0 * z * np.conj(cinv.sum(axis=1)) - np.conj(cinv @ apb)
+    dS = -2.0 * z * np.conj(cinv2 @ res)
+    L = 2.0 * z * np.conj(cinv @ np.ones(apb.size))  # a product: faster than .sum(axis=1)
+    if apb.any():  # damped
+        dS += np.conj(cinv2 @ (res * apb))
+        L -= np.conj(cinv @ apb)
     return home, (z - ah) * (z - bh), 2.0 * z - (ah + bh), np.conj(cinv @ res), dS, L, cinv, mag
 
 
