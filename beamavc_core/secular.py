@@ -41,6 +41,7 @@ REAL_SHIFT = 0.25      # real starts that move begin this fraction of the gap to
 MOVE_RATIO = 0.1       # … they move: first-order move above MOVE_RATIO × that gap
 FREEZE = 1e-6          # freeze after a step below FREEZE × the distance to the nearest other root
 STEP_TOL = 2e-16       # … or below STEP_TOL × |s|
+START_CAP = 0.5        # symmetric starts take their first-order move δ where it (and |R K_h / P_h'|) ≤ START_CAP × gap
 ALONE = 1e-3           # plain Newton once the Aberth correction and the step / that distance are below this
                        # (larger: fewer repulsion sums, less accurate poles: 1e-2 → 4e-15, 3e-2 → 3e-13 worst)
 RESIDUAL_TOL = 1e-12   # |g_h| relative to its terms' size and to |s g_h'|
@@ -160,6 +161,26 @@ def _newton(z, a, b, res, F, T, work):
     return g / (dg + L * g)
 
 
+def _first_order(p, mode, a, b, res, F, T, work):
+    """The Newton steps δ (L,) of g_h from open-loop roots p (L,) of modes `mode` (L,) (P_h(p) = 0:
+    g_h = R K_h, g_h' = P_h'(1 + R S_h) + T K_h), NaN where undefined; work: `_work("terms", …)`."""
+    n = p.size
+    P, Q, mag, tmp = (w[:n] for w in work)
+    np.subtract(p[:, None], a, out=P)
+    np.subtract(p[:, None], b, out=Q)
+    P *= Q
+    np.multiply(P.real, P.real, out=mag)
+    np.multiply(P.imag, P.imag, out=tmp)
+    mag += tmp
+    mag[np.arange(n), mode] = np.inf
+    np.divide(1.0, mag, out=mag)
+    S = np.conj(np.multiply(P, mag, out=P) @ res)
+    R, kh = F + T * p, res[mode]
+    with np.errstate(all="ignore"):
+        delta = -R * kh / ((2.0 * p - (a[mode] + b[mode])) * (1.0 + R * S) + T * kh)
+    return np.where(np.isfinite(delta), delta, np.nan)
+
+
 def _repulsion(zl, live, roots, work):
     """(Σ_{j≠i} 1/(z_i − ζ_j), 1 / min_j |z_i − ζ_j|²) for the iterates zl = roots[live] against
     all roots ζ; work: 4 real buffers, at least (L, roots.size) each (`_work("pull", …)`).
@@ -189,7 +210,9 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
     begin REAL_SHIFT × the gap to their nearest neighbour off the axis, alternately up and down:
     where the slow roots of overdamped modes crowd (Rayleigh damping, towards −1/β) neighbouring
     real poles pair up into complex roots about a gap apart, and starts a tiny distance off the
-    axis took ~90 sweeps to get there (6 from a quarter gap, N = 200)."""
+    axis took ~90 sweeps to get there (6 from a quarter gap, N = 200). The other symmetric starts
+    take their first-order move (`_first_order`) where it is below START_CAP × the gap: one sweep
+    fewer for modes that move a fair part of their gap (a tip/root design, N = 200: 3 sweeps, not 4)."""
     n = a.size
     mode = np.arange(n)
     if symmetric:
@@ -217,10 +240,15 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
     moves = (start.imag == 0) & ~(move <= MOVE_RATIO * gap)
     shift = np.where(moves, REAL_SHIFT, 1e-7) * np.minimum(gap, np.abs(start))
     z = np.where(res[mode] != 0.0, start + shift * np.exp(1j * side * np.linspace(0.3, 2.8, m)), start)
+    newton_work, pull_work = _work("terms", 2 * n, n), _work("pull", 2 * n, 2 * n)
+    if symmetric:  # the first-order move where it stays within START_CAP × the gap (moving real starts: above)
+        near = np.nonzero(~moves & (res[mode] != 0.0) & (move <= START_CAP * gap))[0]
+        delta = _first_order(start[near], mode[near], a, b, res, F, T, newton_work)
+        near, delta = near[np.abs(delta) <= START_CAP * gap[near]], delta[np.abs(delta) <= START_CAP * gap[near]]
+        z[near] += delta
     live = rows
     close2 = np.zeros(m)  # 1 / (distance to the nearest other root)² at each iterate's last Aberth step
     alone = np.zeros(m, dtype=bool)  # isolated iterates: Newton steps without the repulsion
-    newton_work, pull_work = _work("terms", 2 * n, n), _work("pull", 2 * n, 2 * n)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for sweep in range(max_sweeps):
             zl = z[live]

@@ -246,24 +246,32 @@ def test_a_root_frozen_early_is_polished_not_sent_to_lapack():
 
 def test_modes_that_barely_move_take_plain_newton_steps(monkeypatch):
     """All residues but mode 1's scaled by 1e-3: mode 1's pair moves far (to real poles), the
-    others barely. The result agrees with LAPACK, and after the first sweep the iterates of the
-    barely moving modes went on without the repulsion sums (Aberth's O(N) extra per iterate)."""
+    others barely. The result agrees with LAPACK, and from the open-loop roots (START_CAP = 0)
+    after the first sweep the iterates of the barely moving modes went on without the repulsion
+    sums (Aberth's O(N) extra per iterate); from their first-order starts fewer Newton rows yet."""
     md, w, sigma = beam(60, False)
     v_r, v_q = md.shapes[59].copy(), md.shapes[59].copy()
     v_q[1:] *= 1e-3
-    rows = dict(newton=0, repulsion=0)
-    for name in rows:
-        inner = getattr(secular, f"_{name}")
+    newton_rows = {}
+    for cap in (0.0, secular.START_CAP):
+        monkeypatch.setattr(secular, "START_CAP", cap)
+        rows = dict(newton=0, repulsion=0)
+        for name in rows:
+            inner = getattr(secular, f"_{name}")
 
-        def counted(z, *args, name=name, inner=inner):
-            rows[name] += z.size
-            return inner(z, *args)
-        monkeypatch.setattr(secular, f"_{name}", counted)
-    lam = check_against_lapack(w, sigma, v_r, v_q, 0.0, 60.0)
-    a, _ = secular.open_loop_roots(w, sigma)
-    assert np.min(np.abs(lam - a[0])) > 0.5 * abs(a[0])  # mode 1 moved far
-    assert np.all(np.min(np.abs(lam[:, None] - a[1:]), axis=0) < 1e-3 * np.abs(a[1:]))  # the others barely
-    assert rows["repulsion"] - 60 < 0.1 * (rows["newton"] - 60)  # sweeps after the first
+            def counted(z, *args, name=name, inner=inner, rows=rows):
+                rows[name] += z.size
+                return inner(z, *args)
+            monkeypatch.setattr(secular, f"_{name}", counted)
+        lam = check_against_lapack(w, sigma, v_r, v_q, 0.0, 60.0)
+        monkeypatch.undo()
+        a, _ = secular.open_loop_roots(w, sigma)
+        assert np.min(np.abs(lam - a[0])) > 0.5 * abs(a[0])  # mode 1 moved far
+        assert np.all(np.min(np.abs(lam[:, None] - a[1:]), axis=0) < 1e-3 * np.abs(a[1:]))  # the others barely
+        if cap == 0.0:
+            assert rows["repulsion"] - 60 < 0.1 * (rows["newton"] - 60)  # sweeps after the first
+        newton_rows[cap] = rows["newton"]
+    assert newton_rows[secular.START_CAP] < newton_rows[0.0]
 
 
 def test_an_exactly_repeated_mode_fails_the_checks_and_falls_back_counted():
@@ -385,3 +393,32 @@ def test_vector_residual_bound_holds(n, damped):
             resid = np.sqrt(np.sum(resid ** 2, axis=0)).astype(float) / norm_a
             assert np.all(resid <= bound)
             assert bool(bound.max() <= secular.VECTOR_TOL) is small
+
+
+def test_first_order_starts_are_one_newton_step_and_save_a_sweep(monkeypatch):
+    """`_first_order` at the open-loop roots is the Newton step g_h / g_h' of `_terms`' factor there,
+    and starting from it the tip/root design (every mode moves ~0.3 of its gap, N = 200) takes
+    fewer sweeps than from the open-loop roots, with the same poles (LAPACK)."""
+    md, w, sigma = beam(200, False)
+    des = design_pd(md, sensor=199, actuator=0, mode=0, sigma_per_s=5.0)
+    v_r, v_q = md.shapes[199], md.shapes[0]
+    res = v_r * v_q
+    a, b = secular.open_loop_roots(w, sigma)
+    mode = np.arange(200)
+    delta = secular._first_order(a, mode, a, b, res, des.F, des.T, secular._work("terms", 200, 200))
+    home, Ph, dPh, S, dS, *_ = secular._terms(a, a, b, res, secular._work("terms", 200, 200))
+    assert np.all(home == mode)
+    R = des.F + des.T * a
+    g = Ph + R * (res + Ph * S)
+    dg = dPh + des.T * (res + Ph * S) + R * (dPh * S + Ph * dS)
+    np.testing.assert_allclose(delta, -g / dg, rtol=1e-12)
+    sweeps = {}
+    for cap in (0.0, secular.START_CAP):
+        monkeypatch.setattr(secular, "START_CAP", cap)
+        calls = []
+        inner = secular._newton
+        monkeypatch.setattr(secular, "_newton", lambda z, *args, inner=inner: calls.append(z.size) or inner(z, *args))
+        check_against_lapack(w, sigma, v_r, v_q, des.F, des.T)
+        monkeypatch.setattr(secular, "_newton", inner)
+        sweeps[cap] = len(calls)
+    assert sweeps[secular.START_CAP] < sweeps[0.0]
