@@ -17,7 +17,8 @@ solver of another revision (`--baseline`, default main), in one run.
 3. Placement map (mode 1, σ = 5/s, Rayleigh, 2 workers): structured vs dense.
 
 Times are wall-clock medians (--cpu-time: this process's CPU time, steadier on a shared machine;
-sections 1 and 2 only); the machine may be shared — compare within one run.
+sections 1 and 2 only); in section 1 the three solvers take turns, round after round; the machine
+may be shared — compare within one run.
 """
 from __future__ import annotations
 
@@ -63,13 +64,16 @@ def load_baseline(rev):
 clock = time.perf_counter  # time.process_time with --cpu-time
 
 
-def timed(fn, repeat, budget_s=5.0):
-    times = []
-    while len(times) < repeat and sum(times) < budget_s:
-        t0 = clock()
-        fn()
-        times.append(clock() - t0)
-    return statistics.median(times)
+def timed(fns, repeat, budget_s=15.0):
+    """Median time of each of fns, called in turn (one round each, `repeat` rounds within the
+    budget): on a shared machine, load changes hit all of them alike."""
+    times = [[] for _ in fns]
+    while len(times[0]) < repeat and sum(map(sum, times)) < budget_s:
+        for fn, kept in zip(fns, times):
+            t0 = clock()
+            fn()
+            kept.append(clock() - t0)
+    return [statistics.median(kept) for kept in times]
 
 
 def once(fn):
@@ -123,13 +127,13 @@ def bench_single(sizes, repeat, base):
         des = design_pd(md, sensor=n - 1, actuator=0, mode=0, sigma_per_s=5.0)
         for damping in (None, Rayleigh()):
             A = state.closed_loop_matrix(md, damping, n - 1, 0, des.F, des.T)
-            dense = timed(lambda A=A: sla.eig(A, check_finite=False), repeat)
-            old = timed(lambda md=md, dmp=damping, n=n, d=des: baseline_path(base, md, dmp, n - 1, 0, d.F, d.T),
-                        repeat)
             w = md.omega_rad_s
             *_, why = secular.loop_spectrum(w, modal_decay(w, damping), md.shapes[n - 1], md.shapes[0], des.F, des.T)
-            new = timed(lambda md=md, dmp=damping, n=n, d=des:
-                        state.structured_eigensystem(md, dmp, n - 1, 0, d.F, d.T), repeat)
+            dense, old, new = timed([lambda A=A: sla.eig(A, check_finite=False),
+                                     lambda md=md, dmp=damping, n=n, d=des: baseline_path(base, md, dmp, n - 1, 0,
+                                                                                          d.F, d.T),
+                                     lambda md=md, dmp=damping, n=n, d=des:
+                                     state.structured_eigensystem(md, dmp, n - 1, 0, d.F, d.T)], repeat)
             route = ("LAPACK (N < secular.DENSE_BELOW_N)" if n < secular.DENSE_BELOW_N
                      else "structured" if why is None else f"LAPACK ({why})")
             rows.append(dict(n=n, damped=damping is not None, dense_ms=1e3 * dense, baseline_ms=1e3 * old,
@@ -257,7 +261,7 @@ def main():
     print(f"bench_eigen — load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}, {os.cpu_count()} CPUs, "
           f"BLAS threads {os.environ['OPENBLAS_NUM_THREADS']}; baseline: {args.baseline}; "
           f"{'CPU' if args.cpu_time else 'wall-clock'} time")
-    single = bench_single([10, 50, 100, 200], 3 if args.quick else 11, base)
+    single = bench_single([10, 50, 100, 200], 5 if args.quick else 11, base)
     print("\n1. All 2N poles and eigenvectors, mode-1 design (tip sensor, root actuator, σ = 5/s) [ms, median]")
     print(f"{'N':>4} {'damping':>8} {'LAPACK eig':>11} {'baseline':>9} {'today':>8} {'LAPACK/today':>13} "
           f"{'baseline/today':>15}  today's route")
