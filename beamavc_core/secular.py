@@ -7,7 +7,8 @@ b = [0; V[q]] and k = −[F V[r]/ω; T V[r]]. The determinant lemma gives
     det(sI − A_cl) = Π_n P_n(s) · (1 + (F + T s) Σ_n K_n / P_n(s)),   K_n = v_rn v_qn,
 
 a real monic polynomial of degree 2N. Its roots are found by Aberth–Ehrlich iteration started at
-the open-loop roots, one iterate per underdamped mode standing for a conjugate pair (`aberth`);
+the open-loop roots moved by their first-order shift where it is small against their gap, one
+iterate per underdamped mode standing for a conjugate pair (`aberth`);
 each iterate evaluates the factor of its home mode h (the smallest |P_m|)
 g_h = P_h + R (K_h + P_h S_h), R = F + T s, S_h = Σ_{m≠h} K_m / P_m, which has no cancellation as
 s → a_h (a mode with K_h = 0 keeps its open-loop root exactly). Iterates whose Aberth correction
