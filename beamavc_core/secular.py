@@ -13,8 +13,8 @@ each iterate evaluates the factor of its home mode h (the smallest |P_m|)
 g_h = P_h + R (K_h + P_h S_h), R = F + T s, S_h = Σ_{m≠h} K_m / P_m, which has no cancellation as
 s → a_h (a mode with K_h = 0 keeps its open-loop root exactly). Iterates whose Aberth correction
 and step are small against the distance to their neighbours go on with plain Newton steps (no
-repulsion, O(N) less each), and those whose step is far below that distance are frozen
-(deflated). Right eigenvectors are (λI − A0)⁻¹ b up to scale, in two scalings (one valid when
+repulsion, O(N) less each), and those whose Newton error left (step² / that distance) is below
+LOOP_ACC |s| are frozen (deflated). Right eigenvectors are (λI − A0)⁻¹ b up to scale, in two scalings (one valid when
 v_qh = 0, one when v_rh = 0); the one with the smaller residual bound is kept.
 
 Checks on every result: relative residual of g_h at each root, a bound on ‖A_cl x − λx‖ /
@@ -42,6 +42,9 @@ REAL_SHIFT = 0.25      # real starts that move begin this fraction of the gap to
 MOVE_RATIO = 0.1       # … they move: first-order move above MOVE_RATIO × that gap
 FREEZE = 1e-6          # freeze after a step below FREEZE × the distance to the nearest other root
 STEP_TOL = 2e-16       # … or below STEP_TOL × |s|
+LOOP_ACC = 1e-15       # `aberth` (one loop) freezes instead after a step s from z with s²/d ≤ LOOP_ACC |z|,
+                       # d: that distance (Newton's error left): at FREEZE a root started at its first-order
+                       # move froze with neighbours still far off, 2e-12 from its pole (1 000 random loops)
 START_CAP = 0.5        # symmetric starts take their first-order move δ where it (and |R K_h / P_h'|) ≤ START_CAP × gap
 ALONE = 1e-3           # plain Newton once the Aberth correction and the step / that distance are below this
                        # (larger: fewer repulsion sums, less accurate poles: 1e-2 → 4e-15, 3e-2 → 3e-13 worst)
@@ -269,7 +272,8 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
             z[live] = zl - w
             step2 = w.real * w.real + w.imag * w.imag
             near2 = close2[live]
-            keep = (step2 * near2 > FREEZE ** 2) & (step2 > STEP_TOL ** 2 * (zl.real ** 2 + zl.imag ** 2))
+            size2 = zl.real ** 2 + zl.imag ** 2
+            keep = (step2 * step2 * near2 > LOOP_ACC ** 2 * size2) & (step2 > STEP_TOL ** 2 * size2)
             split = np.zeros(0, dtype=int)
             if sweep + 1 >= SPLIT_AFTER:
                 # a pair still moving whose nearest root is its own conjugate may be two real roots
