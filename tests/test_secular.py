@@ -422,3 +422,37 @@ def test_first_order_starts_are_one_newton_step_and_save_a_sweep(monkeypatch):
         monkeypatch.setattr(secular, "_newton", inner)
         sweeps[cap] = len(calls)
     assert sweeps[secular.START_CAP] < sweeps[0.0]
+
+
+def refined(z, omega, sigma, res, F, T, steps=3):
+    """Newton on g_h from roots z in extended precision (np.clongdouble)."""
+    ld = np.clongdouble
+    a, b = secular.open_loop_roots(omega, sigma)
+    a, b, res, z = a.astype(ld), b.astype(ld), res.astype(ld), z.astype(ld)
+    rows = np.arange(z.size)
+    for _ in range(steps):
+        P = (z[:, None] - a) * (z[:, None] - b)
+        inv = 1 / P
+        h = np.argmax(np.abs(inv), axis=1)
+        Ph, dPh = P[rows, h], 2 * z - (a[h] + b[h])
+        inv[rows, h] = 0
+        q = res * inv
+        S, dS = q.sum(1), -(q * (2 * z[:, None] - (a + b)) * inv).sum(1)
+        R = F + T * z
+        base = res[h] + Ph * S
+        g = Ph + R * base
+        z = z - g / (T * base + dPh + R * (dPh * S + Ph * dS))
+    return z.astype(complex)
+
+
+@pytest.mark.parametrize("n,r,q,F,T", [(5, 1, 4, 601982.1873500169, -273.741915353028),
+                                       (30, 2, 6, -1148213.9791091979, 5770.739652776136)])
+def test_roots_from_first_order_starts_freeze_converged(n, r, q, F, T):
+    """Large gains (bench_eigen's random loops) where a root started at its first-order move
+    converged while its neighbours were still far off and, frozen by FREEZE, stayed 6e-13 and
+    2e-12 from its pole: the freeze on Newton's error left keeps all poles within 1e-14 of an
+    extended-precision refinement."""
+    md, w, sigma = beam(n, False)
+    lam = check_against_lapack(w, sigma, md.shapes[r], md.shapes[q], F, T)
+    best = refined(lam, w, sigma, md.shapes[r] * md.shapes[q], F, T)
+    assert np.max(np.abs(lam - best) / np.abs(best)) <= 1e-14
