@@ -14,8 +14,9 @@ g_h = P_h + R (K_h + P_h S_h), R = F + T s, S_h = Σ_{m≠h} K_m / P_m, which ha
 s → a_h (a mode with K_h = 0 keeps its open-loop root exactly). Iterates whose Aberth correction
 and step are small against the distance to their neighbours go on with plain Newton steps (no
 repulsion, O(N) less each), and those whose Newton error left (step² / that distance) is below
-LOOP_ACC |s| are frozen (deflated). Right eigenvectors are (λI − A0)⁻¹ b up to scale, in two scalings (one valid when
-v_qh = 0, one when v_rh = 0); the one with the smaller residual bound is kept.
+LOOP_ACC |s| are frozen (deflated). Right eigenvectors are (λI − A0)⁻¹ b up to scale, in two
+scalings (one valid when v_qh = 0, one when v_rh = 0); the one with the smaller residual bound
+is kept.
 
 Checks on every result: relative residual of g_h at each root, a bound on ‖A_cl x − λx‖ /
 (‖A_cl‖ ‖x‖) from g_h and the rounding (O(1) per root, `eigenvectors`), distinct roots (by
@@ -248,8 +249,8 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
     if symmetric:  # the first-order move where it stays within START_CAP × the gap (moving real starts: above)
         near = np.nonzero(~moves & (res[mode] != 0.0) & (move <= START_CAP * gap))[0]
         delta = _first_order(start[near], mode[near], a, b, res, F, T, newton_work)
-        near, delta = near[np.abs(delta) <= START_CAP * gap[near]], delta[np.abs(delta) <= START_CAP * gap[near]]
-        z[near] += delta
+        small = np.abs(delta) <= START_CAP * gap[near]  # False where NaN
+        z[near[small]] += delta[small]
     live = rows
     close2 = np.zeros(m)  # 1 / (distance to the nearest other root)² at each iterate's last Aberth step
     alone = np.zeros(m, dtype=bool)  # isolated iterates: Newton steps without the repulsion
