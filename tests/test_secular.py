@@ -83,6 +83,17 @@ def test_random_loops_match_lapack(n, damped):
         check_against_lapack(w, sigma, md.shapes[r], md.shapes[q], F, T)
 
 
+def refined_undamped(s, w, res, F, T, steps=4):
+    """Newton on 1 + (F + T s) Σ res / (s² + ω²) = 0 from the roots s (M,), in extended precision."""
+    ld = np.clongdouble
+    s, w2, res, F, T = s.astype(ld), w.astype(ld) ** 2, res.astype(ld), ld(F), ld(T)
+    for _ in range(steps):
+        P = s[:, None] ** 2 + w2
+        H, dH = (res / P).sum(axis=1), -(res * 2 * s[:, None] / P ** 2).sum(axis=1)
+        s = s - (1 + (F + T * s) * H) / (T * H + (F + T * s) * dH)
+    return s.astype(complex)
+
+
 @pytest.mark.parametrize("n", [5, 30, 200])
 def test_design_pole_is_more_accurate_than_lapack(n):
     """The designed pole against an extended-precision Newton refinement of 1 + (F+Ts)H(s) = 0."""
@@ -92,15 +103,8 @@ def test_design_pole_is_more_accurate_than_lapack(n):
     lam = check_against_lapack(w, sigma, md.shapes[n - 1], md.shapes[0], des.F, des.T)
     target = complex(-5.0, w[0])
     got = lam[np.argmin(np.abs(lam - target))]
-    ld = np.clongdouble
-    s = ld(got)
-    for _ in range(4):
-        P = s * s + (w.astype(ld)) ** 2
-        f = 1 + (ld(des.F) + ld(des.T) * s) * np.sum(res.astype(ld) / P)
-        df = (ld(des.T) * np.sum(res.astype(ld) / P)
-              - (ld(des.F) + ld(des.T) * s) * np.sum(res.astype(ld) * 2 * s / P ** 2))
-        s = s - f / df
-    assert abs(got - complex(s)) <= 1e-14 * abs(s)
+    s = refined_undamped(np.array([got]), w, res, des.F, des.T)[0]
+    assert abs(got - s) <= 1e-14 * abs(s)
     assert abs(got - target) <= 1e-9 * abs(target)  # the design put it there
 
 
@@ -424,27 +428,6 @@ def test_first_order_starts_are_one_newton_step_and_save_a_sweep(monkeypatch):
     assert sweeps[secular.START_CAP] < sweeps[0.0]
 
 
-def refined(z, omega, sigma, res, F, T, steps=3):
-    """Newton on g_h from roots z in extended precision (np.clongdouble)."""
-    ld = np.clongdouble
-    a, b = secular.open_loop_roots(omega, sigma)
-    a, b, res, z = a.astype(ld), b.astype(ld), res.astype(ld), z.astype(ld)
-    rows = np.arange(z.size)
-    for _ in range(steps):
-        P = (z[:, None] - a) * (z[:, None] - b)
-        inv = 1 / P
-        h = np.argmax(np.abs(inv), axis=1)
-        Ph, dPh = P[rows, h], 2 * z - (a[h] + b[h])
-        inv[rows, h] = 0
-        q = res * inv
-        S, dS = q.sum(1), -(q * (2 * z[:, None] - (a + b)) * inv).sum(1)
-        R = F + T * z
-        base = res[h] + Ph * S
-        g = Ph + R * base
-        z = z - g / (T * base + dPh + R * (dPh * S + Ph * dS))
-    return z.astype(complex)
-
-
 @pytest.mark.parametrize("n,r,q,F,T", [(5, 1, 4, 601982.1873500169, -273.741915353028),
                                        (30, 2, 6, -1148213.9791091979, 5770.739652776136)])
 def test_roots_from_first_order_starts_freeze_converged(n, r, q, F, T):
@@ -454,5 +437,5 @@ def test_roots_from_first_order_starts_freeze_converged(n, r, q, F, T):
     extended-precision refinement."""
     md, w, sigma = beam(n, False)
     lam = check_against_lapack(w, sigma, md.shapes[r], md.shapes[q], F, T)
-    best = refined(lam, w, sigma, md.shapes[r] * md.shapes[q], F, T)
+    best = refined_undamped(lam, w, md.shapes[r] * md.shapes[q], F, T)
     assert np.max(np.abs(lam - best) / np.abs(best)) <= 1e-14
