@@ -7,19 +7,22 @@ b = [0; V[q]] and k = −[F V[r]/ω; T V[r]]. The determinant lemma gives
     det(sI − A_cl) = Π_n P_n(s) · (1 + (F + T s) Σ_n K_n / P_n(s)),   K_n = v_rn v_qn,
 
 a real monic polynomial of degree 2N. Its roots are found by Aberth–Ehrlich iteration started at
-the open-loop roots, one iterate per underdamped mode standing for a conjugate pair (`aberth`);
+the open-loop roots moved by their first-order shift where it is small against their gap, one
+iterate per underdamped mode standing for a conjugate pair (`aberth`);
 each iterate evaluates the factor of its home mode h (the smallest |P_m|)
 g_h = P_h + R (K_h + P_h S_h), R = F + T s, S_h = Σ_{m≠h} K_m / P_m, which has no cancellation as
 s → a_h (a mode with K_h = 0 keeps its open-loop root exactly). Iterates whose Aberth correction
 and step are small against the distance to their neighbours go on with plain Newton steps (no
-repulsion, O(N) less each), and those whose step is far below that distance are frozen
-(deflated). Right eigenvectors are (λI − A0)⁻¹ b up to scale, in two scalings (one valid when
-v_qh = 0, one when v_rh = 0); the one with the smaller residual is kept.
+repulsion, O(N) less each), and those whose Newton error left (step² / that distance) is below
+LOOP_ACC |s| are frozen (deflated). Right eigenvectors are (λI − A0)⁻¹ b up to scale, in two
+scalings (one valid when v_qh = 0, one when v_rh = 0); the one with the smaller residual bound
+is kept.
 
-Checks on every result: relative residual of g_h at each root, ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖)
-evaluated in O(N), distinct roots (by sorted moduli, O(N log N)), conjugate pairs, and the
-traces Σλ = tr A_cl and Σ 1/λ = tr A_cl⁻¹. A failure means a second try with 2N independent
-iterates, then the caller uses LAPACK; `FALLBACKS` counts those.
+Checks on every result: relative residual of g_h at each root, a bound on ‖A_cl x − λx‖ /
+(‖A_cl‖ ‖x‖) from g_h and the rounding (O(1) per root, `eigenvectors`), distinct roots (by
+sorted moduli, O(N log N)), conjugate pairs, and the traces Σλ = tr A_cl and Σ 1/λ = tr A_cl⁻¹.
+A failure means a second try with 2N independent iterates, then the caller uses LAPACK;
+`FALLBACKS` counts those.
 
 `AbscissaPlan` serves the many loops of a placement map or a stability region on one A0: the
 rightmost pole and the stability verdict from one local root per open-loop root; where those do
@@ -40,10 +43,14 @@ REAL_SHIFT = 0.25      # real starts that move begin this fraction of the gap to
 MOVE_RATIO = 0.1       # … they move: first-order move above MOVE_RATIO × that gap
 FREEZE = 1e-6          # freeze after a step below FREEZE × the distance to the nearest other root
 STEP_TOL = 2e-16       # … or below STEP_TOL × |s|
+LOOP_ACC = 1e-15       # `aberth` (one loop) freezes instead after a step s from z with s²/d ≤ LOOP_ACC |z|,
+                       # d: that distance (Newton's error left): at FREEZE a root started at its first-order
+                       # move froze with neighbours still far off, 2e-12 from its pole (1 000 random loops)
+START_CAP = 0.5        # symmetric starts take their first-order move δ where it (and |R K_h / P_h'|) ≤ START_CAP × gap
 ALONE = 1e-3           # plain Newton once the Aberth correction and the step / that distance are below this
                        # (larger: fewer repulsion sums, less accurate poles: 1e-2 → 4e-15, 3e-2 → 3e-13 worst)
 RESIDUAL_TOL = 1e-12   # |g_h| relative to its terms' size and to |s g_h'|
-VECTOR_TOL = 1e-11     # ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖)
+VECTOR_TOL = 1e-11     # ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖), its bound
 DISTINCT_TOL = 1e-11   # two roots closer than this (relative) count as one root found twice
 TRACE_TOL = 1e-10      # Σλ and Σ1/λ against the traces, relative to Σ|λ| and Σ1/|λ|
 REAL_TOL = 1e-13       # |Im λ| / |λ| below which a root is real
@@ -63,9 +70,12 @@ def count_fallback(loops: int = 1) -> None:
 
 
 def open_loop_roots(omega: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(a, b): the roots −σ ± √(σ² − ω²) of each P_n (a: Im ≥ 0, or the slower real root)."""
-    root = np.sqrt((sigma ** 2 - omega ** 2).astype(complex))
-    return -sigma + root, -sigma - root
+    """(a, b): the roots −σ ± √(σ² − ω²) of each P_n (a: Im ≥ 0, or the slower real root).
+    The slower real root is ω²/b (a b = ω²): −σ + √(σ² − ω²) cancels where σ ≫ ω (Rayleigh
+    damping: 5e-12 relative at N = 200)."""
+    root = np.sqrt(((sigma - omega) * (sigma + omega)).astype(complex))
+    b = -sigma - root
+    return np.where(root.imag == 0, omega ** 2 / b, -sigma + root), b
 
 
 def _factor(z, res, F, T, a, b):
@@ -100,12 +110,12 @@ def _factor(z, res, F, T, a, b):
     return home, g, dg, L, Ph, S, inv, size
 
 
-_KINDS = dict(terms=(2, 2), pull=(0, 4), vectors=(3, 0))  # (complex, real) buffers of each kind
+_KINDS = dict(terms=(2, 2), pull=(0, 4), vectors=(1, 0))  # (complex, real) buffers of each kind
 
 
 def _work(kind: str, rows: int, cols: int) -> list:
     """This thread's buffers of one kind ("terms": 2 complex and 2 real arrays for `_terms`,
-    "pull": 4 real for `_repulsion`, "vectors": 3 complex for `eigenvectors`), at least
+    "pull": 4 real for `_repulsion`, "vectors": 1 complex for `eigenvectors`), at least
     rows × cols. Fresh temporaries of this size cost more than the arithmetic on them (page
     faults), so they are kept."""
     kept = _buffers.__dict__.setdefault(kind, [])
@@ -137,8 +147,11 @@ def _terms(z, a, b, res, work):
     cinv2 = np.multiply(cinv, cinv, out=Q)
     ah, bh = a[home], b[home]
     apb = a.real + b.real  # = −2σ
-    dS = np.conj(cinv2 @ (res * apb)) - 2.0 * z * np.conj(cinv2 @ res)
-    L = 2.0 * z * np.conj(cinv.sum(axis=1)) - np.conj(cinv @ apb)
+    dS = -2.0 * z * np.conj(cinv2 @ res)
+    L = 2.0 * z * np.conj(cinv @ np.ones(apb.size))  # a product: faster than .sum(axis=1)
+    if apb.any():  # damped
+        dS += np.conj(cinv2 @ (res * apb))
+        L -= np.conj(cinv @ apb)
     return home, (z - ah) * (z - bh), 2.0 * z - (ah + bh), np.conj(cinv @ res), dS, L, cinv, mag
 
 
@@ -151,6 +164,26 @@ def _newton(z, a, b, res, F, T, work):
     g = Ph + R * base
     dg = dPh + T * base + R * (dPh * S + Ph * dS)
     return g / (dg + L * g)
+
+
+def _first_order(p, mode, a, b, res, F, T, work):
+    """The Newton steps δ (L,) of g_h from open-loop roots p (L,) of modes `mode` (L,) (P_h(p) = 0:
+    g_h = R K_h, g_h' = P_h'(1 + R S_h) + T K_h), NaN where undefined; work: `_work("terms", …)`."""
+    n = p.size
+    P, Q, mag, tmp = (w[:n] for w in work)
+    np.subtract(p[:, None], a, out=P)
+    np.subtract(p[:, None], b, out=Q)
+    P *= Q
+    np.multiply(P.real, P.real, out=mag)
+    np.multiply(P.imag, P.imag, out=tmp)
+    mag += tmp
+    mag[np.arange(n), mode] = np.inf
+    np.divide(1.0, mag, out=mag)
+    S = np.conj(np.multiply(P, mag, out=P) @ res)
+    R, kh = F + T * p, res[mode]
+    with np.errstate(all="ignore"):
+        delta = -R * kh / ((2.0 * p - (a[mode] + b[mode])) * (1.0 + R * S) + T * kh)
+    return np.where(np.isfinite(delta), delta, np.nan)
 
 
 def _repulsion(zl, live, roots, work):
@@ -182,7 +215,9 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
     begin REAL_SHIFT × the gap to their nearest neighbour off the axis, alternately up and down:
     where the slow roots of overdamped modes crowd (Rayleigh damping, towards −1/β) neighbouring
     real poles pair up into complex roots about a gap apart, and starts a tiny distance off the
-    axis took ~90 sweeps to get there (6 from a quarter gap, N = 200)."""
+    axis took ~90 sweeps to get there (6 from a quarter gap, N = 200). The other symmetric starts
+    take their first-order move (`_first_order`) where it is below START_CAP × the gap: one sweep
+    fewer for modes that move a fair part of their gap (a tip/root design, N = 200: 3 sweeps, not 4)."""
     n = a.size
     mode = np.arange(n)
     if symmetric:
@@ -210,10 +245,15 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
     moves = (start.imag == 0) & ~(move <= MOVE_RATIO * gap)
     shift = np.where(moves, REAL_SHIFT, 1e-7) * np.minimum(gap, np.abs(start))
     z = np.where(res[mode] != 0.0, start + shift * np.exp(1j * side * np.linspace(0.3, 2.8, m)), start)
+    newton_work, pull_work = _work("terms", 2 * n, n), _work("pull", 2 * n, 2 * n)
+    if symmetric:  # the first-order move where it stays within START_CAP × the gap (moving real starts: above)
+        near = np.nonzero(~moves & (res[mode] != 0.0) & (move <= START_CAP * gap))[0]
+        delta = _first_order(start[near], mode[near], a, b, res, F, T, newton_work)
+        small = np.abs(delta) <= START_CAP * gap[near]  # False where NaN
+        z[near[small]] += delta[small]
     live = rows
     close2 = np.zeros(m)  # 1 / (distance to the nearest other root)² at each iterate's last Aberth step
     alone = np.zeros(m, dtype=bool)  # isolated iterates: Newton steps without the repulsion
-    newton_work, pull_work = _work("terms", 2 * n, n), _work("pull", 2 * n, 2 * n)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for sweep in range(max_sweeps):
             zl = z[live]
@@ -233,7 +273,8 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
             z[live] = zl - w
             step2 = w.real * w.real + w.imag * w.imag
             near2 = close2[live]
-            keep = (step2 * near2 > FREEZE ** 2) & (step2 > STEP_TOL ** 2 * (zl.real ** 2 + zl.imag ** 2))
+            size2 = zl.real ** 2 + zl.imag ** 2
+            keep = (step2 * step2 * near2 > LOOP_ACC ** 2 * size2) & (step2 > STEP_TOL ** 2 * size2)
             split = np.zeros(0, dtype=int)
             if sweep + 1 >= SPLIT_AFTER:
                 # a pair still moving whose nearest root is its own conjugate may be two real roots
@@ -271,88 +312,82 @@ def pair_conjugates(z: np.ndarray):
     return up, re
 
 
-def _rowsq(x: np.ndarray) -> np.ndarray:
-    """Σ_j |x_ij|² per row of a complex array, in one pass."""
-    v = np.ascontiguousarray(x).view(np.float64)
-    return np.einsum("ij,ij->i", v, v)
-
-
-def _unit_vectors(coef, lam, omega, sigma, v_r, v_q, F, T, norm_a, out=None):
-    """x = coef·[ω; λ] per mode, normalised, as rows (M, 2N) (into out if given), and
-    ‖A_cl x − λx‖ / ‖A_cl‖ (inf for x = 0). The upper half of A_cl x − λx, ω x_bot − λ x_top,
-    vanishes by construction; the lower half −ω x_top − 2σ x_bot + v_q kᵀx − λ x_bot is evaluated."""
-    m, n = coef.shape
-    X = np.empty((m, 2 * n), dtype=complex) if out is None else out
-    top = np.multiply(coef, omega, out=X[:, :n])
-    bot = np.multiply(coef, lam[:, None], out=X[:, n:])
-    scale = np.sqrt(_rowsq(X))
-    zero = ~(scale > 0)  # a zero vector is no eigenvector
-    scale = np.where(zero, 1.0, scale)
-    kx = -(top @ (F * v_r / omega) + bot @ (T * v_r))
-    r, tmp = _work("vectors", m, n)[:2]
-    r, tmp = r[:m], tmp[:m]
-    np.multiply(v_q, kx[:, None], out=r)
-    r -= np.multiply(top, omega, out=tmp)
-    np.add(2.0 * sigma, lam[:, None], out=tmp)
-    tmp *= bot
-    r -= tmp
-    err = np.sqrt(_rowsq(r)) / (scale * norm_a)
-    X /= scale[:, None]
-    return X, np.where(np.isfinite(err) & ~zero, err, np.inf)
+VECTOR_SLACK = 4.0     # eigenvectors: the rounding bound's factor on N eps (sums) and eps (forming x)
 
 
 def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, out=None):
     """Unit right eigenvectors (2N, M) of A_cl for roots lam (M,) (the transpose of out (M, 2N)
-    if given), their relative residuals ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖), and the relative residuals
-    of g_h at lam.
+    if given), bounds on their relative residuals ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖), and the relative
+    residuals of g_h at lam.
 
-    Scaling B (home component 1 + R S_h, the others −R v_rh v_qm / P_m) is tried first; where
-    its residual is above VECTOR_TOL (v_rh ≈ 0), scaling A (v_qh, and v_qm P_h / P_m)."""
+    x = c·[ω; λ] per mode. Scaling B: c_h = 1 + R S_h, c_m = −R v_rh v_qm / P_m; scaling A:
+    c_h = v_qh, c_m = v_qm P_h / P_m. In exact arithmetic A_cl x − λx is −g_h e_h (B) and −g_h v_q
+    (A) in the lower half, 0 in the upper; the rounding of c_m (relative few eps: P_m by the
+    product form), of S_h (N eps Σ|K_m/P_m|) and of forming x, and a, b against σ, ω (`drift`)
+    add at most the rest of the bound.
+    Each root keeps the scaling with the smaller bound (B fails where v_rh ≈ 0, A where v_qh ≈ 0).
+    ‖x‖ comes from Σ|c_m|²(ω_m² + |λ|²), |c_m|² = (|R v_rh|² or |P_h|²) v_qm² / |P_m|²."""
     res = v_r * v_q
-    m = lam.size
+    m, n = lam.size, res.size
     rows = np.arange(m)
-    home, Ph, dPh, S, dS, _, cinv, rmag = _terms(lam, a, b, res, _work("terms", m, res.size))
+    home, Ph, dPh, S, dS, _, cinv, rmag = _terms(lam, a, b, res, _work("terms", m, n))
     R = F + T * lam
     kh = res[home]
     base = kh + Ph * S
     g = Ph + R * base
     dg = dPh + T * base + R * (dPh * S + Ph * dS)
+    w2, vq2, lam2 = omega ** 2, v_q ** 2, lam.real ** 2 + lam.imag ** 2
+    tail = rmag @ (vq2 * w2) + lam2 * (rmag @ vq2)  # Σ_{m≠h} v_qm² (ω_m² + |λ|²) / |P_m|²
+    # (λ − a)(λ − b) against λ² + 2σλ + ω² (A_cl's blocks): |ΔP_m| ≤ |λ| ds_m + dp_m
+    ds, dp = np.abs(a + b + 2.0 * sigma), np.abs(a * b - w2)
+    drift = np.abs(lam) * np.sqrt(rmag @ (vq2 * ds ** 2)) + np.sqrt(rmag @ (vq2 * dp ** 2))
+    drift_h = np.abs(lam) * ds[home] + dp[home]
+    kp = np.sqrt(rmag, out=rmag) @ np.abs(res)  # Σ_{m≠h} |K_m / P_m|
     # the terms' sizes, and the change of g over a rounding-sized move of s
-    size = (np.abs(Ph) + np.abs(R) * (np.abs(kh) + np.abs(Ph) * (np.sqrt(rmag, out=rmag) @ np.abs(res)))
-            + np.abs(lam) * np.abs(dg))
-    norm_a = np.sqrt(2.0 * omega ** 2 + 4.0 * sigma ** 2).max()
+    size = np.abs(Ph) + np.abs(R) * (np.abs(kh) + np.abs(Ph) * kp) + np.abs(lam) * np.abs(dg)
+    norm_a = np.sqrt(2.0 * w2 + 4.0 * sigma ** 2).max()
     norm_a += np.linalg.norm(v_q) * np.hypot(np.linalg.norm(F * v_r / omega), np.linalg.norm(T * v_r))
-    coef = np.conjugate(cinv, out=_work("vectors", m, res.size)[2][:m])
-    coef *= -(R * v_r[home])[:, None]
-    coef *= v_q
-    coef[rows, home] = 1.0 + R * S
-    X, err = _unit_vectors(coef, lam, omega, sigma, v_r, v_q, F, T, norm_a, out)
-    redo = np.nonzero(err > VECTOR_TOL)[0]
-    if redo.size:
-        coef = v_q * Ph[redo, None] * np.conj(cinv[redo])
-        coef[np.arange(redo.size), home[redo]] = v_q[home[redo]]
-        Xa, err_a = _unit_vectors(coef, lam[redo], omega, sigma, v_r, v_q, F, T, norm_a)
-        pick = err_a < err[redo]
-        X[redo[pick]], err[redo[pick]] = Xa[pick], err_a[pick]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        secular = np.abs(g) / size
-    return X.T, err, np.where(np.isfinite(secular), secular, np.inf)
+    eps = np.finfo(float).eps
+    gam, norm_q, head = VECTOR_SLACK * n * eps, np.linalg.norm(v_q), w2[home] + lam2
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        rv, absg, absR = np.abs(R * v_r[home]), np.abs(g), np.abs(R)
+        c_b = 1.0 + R * S
+        x_b = np.sqrt(rv ** 2 * tail + np.abs(c_b) ** 2 * head)
+        e_b = (absg + gam * (size + rv * norm_q * (1.0 + absR * kp) + absR ** 2 * np.abs(kh) * kp)
+               + rv * drift + np.abs(c_b) * drift_h)
+        x_a = np.sqrt(np.abs(Ph) ** 2 * tail + vq2[home] * head)
+        e_a = (norm_q * (absg + gam * (size + np.abs(Ph) * (1.0 + absR * kp)))
+               + np.abs(Ph) * drift + np.abs(v_q[home]) * drift_h)
+        floor = VECTOR_SLACK * eps * (1.0 + np.abs(lam) / norm_a)
+        err_b, err_a = e_b / (norm_a * x_b) + floor, e_a / (norm_a * x_a) + floor
+        err_b = np.where(np.isfinite(err_b) & (x_b > 0), err_b, np.inf)
+        err_a = np.where(np.isfinite(err_a) & (x_a > 0), err_a, np.inf)
+        use_a = err_a < err_b
+        scale = np.where(use_a, x_a, x_b)
+        coef = np.conjugate(cinv, out=_work("vectors", m, n)[0][:m])
+        coef *= (np.where(use_a, Ph, -R * v_r[home]) / scale)[:, None]
+        coef *= v_q
+        coef[rows, home] = np.where(use_a, v_q[home], c_b) / scale
+        X = np.empty((m, 2 * n), dtype=complex) if out is None else out
+        np.multiply(coef, omega, out=X[:, :n])
+        np.multiply(coef, lam[:, None], out=X[:, n:])
+        secular = absg / size
+    return X.T, np.where(use_a, err_a, err_b), np.where(np.isfinite(secular), secular, np.inf)
 
 
-def _traces_agree(lam, omega, sigma, res, F, T) -> bool:
-    """Σλ = tr A_cl = −Σ2σ − T ΣK, and Σ1/λ = tr A_cl⁻¹ = −p'(0)/p(0)."""
-    trace = -2.0 * sigma.sum() - T * res.sum()
-    if abs(lam.sum() - trace) > TRACE_TOL * np.abs(lam).sum():
-        return False
+def _traces_agree(z, omega, sigma, res, F, T) -> np.ndarray:
+    """Per loop, rows of z (C, 2N) as the roots of loops res (C, N), F, T (C,): Σλ = tr A_cl =
+    −Σ2σ − T ΣK, and Σ1/λ = tr A_cl⁻¹ = −p'(0)/p(0) (not checked where p(0) = 0: a root at s = 0),
+    each relative to Σ|λ| and Σ1/|λ| (TRACE_TOL)."""
+    trace = -2.0 * sigma.sum() - T * res.sum(axis=1)
+    ok = np.abs(z.sum(axis=1) - trace) <= TRACE_TOL * np.abs(z).sum(axis=1)
     w2 = omega ** 2
-    H0, dH0 = np.sum(res / w2), -np.sum(res * 2.0 * sigma / w2 ** 2)
+    H0, dH0 = res @ (1.0 / w2), -(res @ (2.0 * sigma / w2 ** 2))
     f0 = 1.0 + F * H0
-    if f0 == 0.0:
-        return True  # a root at s = 0: Σ1/λ undefined; the other checks stand
-    inv_trace = -(np.sum(2.0 * sigma / w2) + (T * H0 + F * dH0) / f0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        recip = 1.0 / lam
-    return bool(abs(recip.sum() - inv_trace) <= TRACE_TOL * np.abs(recip).sum())
+        inv_trace = -(np.sum(2.0 * sigma / w2) + (T * H0 + F * dH0) / f0)
+        recip = 1.0 / z
+        return ok & ((f0 == 0.0) | (np.abs(recip.sum(axis=1) - inv_trace) <= TRACE_TOL * np.abs(recip).sum(axis=1)))
 
 
 def loop_spectrum(omega, sigma, v_r, v_q, F: float, T: float):
@@ -400,7 +435,7 @@ def _checked(z, conj, omega, sigma, v_r, v_q, F, T, a, b):
     full = np.concatenate([lam, np.conj(up)])
     if not _distinct(lam, full):
         return None, None, "a root found twice"
-    if not _traces_agree(full, omega, sigma, v_r * v_q, F, T):
+    if not _traces_agree(full[None], omega, sigma, (v_r * v_q)[None], F, T)[0]:
         return None, None, "traces"
     rows[up.size:lam.size].imag = 0.0
     np.conjugate(rows[:up.size], out=rows[lam.size:])
@@ -497,15 +532,7 @@ def roots_checked(z, a, b, omega, sigma, res, F, T) -> np.ndarray:
             cell = np.repeat(np.arange(lo, lo + zs.shape[0]), m)
             _, g, _, _, _, _, _, size = _factor(zs.ravel(), res[cell], F[cell], T[cell], a, b)
             ok[sl] &= np.all((np.abs(g) / size).reshape(-1, m) <= RESIDUAL_TOL, axis=1)
-        # Σλ = tr A_cl = −Σ2σ − T ΣK, and Σ1/λ = tr A_cl⁻¹ = −p'(0)/p(0) (undefined for a root at 0)
-        trace = -2.0 * sigma.sum() - T * res.sum(axis=1)
-        ok &= np.abs(z.sum(axis=1) - trace) <= TRACE_TOL * np.abs(z).sum(axis=1)
-        w2 = omega ** 2
-        H0, dH0 = res @ (1.0 / w2), -(res @ (2.0 * sigma / w2 ** 2))
-        f0 = 1.0 + F * H0
-        inv_trace = -(np.sum(2.0 * sigma / w2) + (T * H0 + F * dH0) / f0)
-        recip = 1.0 / z
-        ok &= (f0 == 0.0) | (np.abs(recip.sum(axis=1) - inv_trace) <= TRACE_TOL * np.abs(recip).sum(axis=1))
+    ok &= _traces_agree(z, omega, sigma, res, F, T)
     for i in np.nonzero(ok)[0]:
         ok[i] = pair_conjugates(z[i]) is not None
     return ok

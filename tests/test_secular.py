@@ -83,6 +83,17 @@ def test_random_loops_match_lapack(n, damped):
         check_against_lapack(w, sigma, md.shapes[r], md.shapes[q], F, T)
 
 
+def refined_undamped(s, w, res, F, T, steps=4):
+    """Newton on 1 + (F + T s) Σ res / (s² + ω²) = 0 from the roots s (M,), in extended precision."""
+    ld = np.clongdouble
+    s, w2, res, F, T = s.astype(ld), w.astype(ld) ** 2, res.astype(ld), ld(F), ld(T)
+    for _ in range(steps):
+        P = s[:, None] ** 2 + w2
+        H, dH = (res / P).sum(axis=1), -(res * 2 * s[:, None] / P ** 2).sum(axis=1)
+        s = s - (1 + (F + T * s) * H) / (T * H + (F + T * s) * dH)
+    return s.astype(complex)
+
+
 @pytest.mark.parametrize("n", [5, 30, 200])
 def test_design_pole_is_more_accurate_than_lapack(n):
     """The designed pole against an extended-precision Newton refinement of 1 + (F+Ts)H(s) = 0."""
@@ -92,15 +103,8 @@ def test_design_pole_is_more_accurate_than_lapack(n):
     lam = check_against_lapack(w, sigma, md.shapes[n - 1], md.shapes[0], des.F, des.T)
     target = complex(-5.0, w[0])
     got = lam[np.argmin(np.abs(lam - target))]
-    ld = np.clongdouble
-    s = ld(got)
-    for _ in range(4):
-        P = s * s + (w.astype(ld)) ** 2
-        f = 1 + (ld(des.F) + ld(des.T) * s) * np.sum(res.astype(ld) / P)
-        df = (ld(des.T) * np.sum(res.astype(ld) / P)
-              - (ld(des.F) + ld(des.T) * s) * np.sum(res.astype(ld) * 2 * s / P ** 2))
-        s = s - f / df
-    assert abs(got - complex(s)) <= 1e-14 * abs(s)
+    s = refined_undamped(np.array([got]), w, res, des.F, des.T)[0]
+    assert abs(got - s) <= 1e-14 * abs(s)
     assert abs(got - target) <= 1e-9 * abs(target)  # the design put it there
 
 
@@ -110,6 +114,21 @@ def test_zero_gain_gives_the_open_loop_roots():
     assert why is None
     a, b = secular.open_loop_roots(w, sigma)
     np.testing.assert_allclose(np.sort_complex(lam), np.sort_complex(np.concatenate([a, b])), rtol=1e-15)
+
+
+@pytest.mark.parametrize("damped", [False, True])
+def test_open_loop_roots_solve_their_quadratics(damped):
+    """Each root of s² + 2σs + ω², evaluated in extended precision, to a few eps of its terms'
+    size — the slow roots of strongly overdamped modes (σ/ω up to 130 at N = 200) too."""
+    _, w, sigma = beam(200, damped)
+    a, b = secular.open_loop_roots(w, sigma)
+    ld = np.clongdouble
+    for s in (a, b):
+        x = s.astype(ld)
+        P = x * x + 2 * sigma.astype(ld) * x + (w.astype(ld)) ** 2
+        size = np.abs(x) ** 2 + 2 * sigma * np.abs(x) + w ** 2
+        assert np.all(np.abs(P).astype(float) <= 4 * np.finfo(float).eps * size)
+    assert np.all(a.imag >= 0) and np.all(np.abs(a) <= np.abs(b))
 
 
 def test_zero_residues_keep_their_open_loop_poles():
@@ -231,24 +250,32 @@ def test_a_root_frozen_early_is_polished_not_sent_to_lapack():
 
 def test_modes_that_barely_move_take_plain_newton_steps(monkeypatch):
     """All residues but mode 1's scaled by 1e-3: mode 1's pair moves far (to real poles), the
-    others barely. The result agrees with LAPACK, and after the first sweep the iterates of the
-    barely moving modes went on without the repulsion sums (Aberth's O(N) extra per iterate)."""
+    others barely. The result agrees with LAPACK, and from the open-loop roots (START_CAP = 0)
+    after the first sweep the iterates of the barely moving modes went on without the repulsion
+    sums (Aberth's O(N) extra per iterate); from their first-order starts fewer Newton rows yet."""
     md, w, sigma = beam(60, False)
     v_r, v_q = md.shapes[59].copy(), md.shapes[59].copy()
     v_q[1:] *= 1e-3
-    rows = dict(newton=0, repulsion=0)
-    for name in rows:
-        inner = getattr(secular, f"_{name}")
+    newton_rows = {}
+    for cap in (0.0, secular.START_CAP):
+        monkeypatch.setattr(secular, "START_CAP", cap)
+        rows = dict(newton=0, repulsion=0)
+        for name in rows:
+            inner = getattr(secular, f"_{name}")
 
-        def counted(z, *args, name=name, inner=inner):
-            rows[name] += z.size
-            return inner(z, *args)
-        monkeypatch.setattr(secular, f"_{name}", counted)
-    lam = check_against_lapack(w, sigma, v_r, v_q, 0.0, 60.0)
-    a, _ = secular.open_loop_roots(w, sigma)
-    assert np.min(np.abs(lam - a[0])) > 0.5 * abs(a[0])  # mode 1 moved far
-    assert np.all(np.min(np.abs(lam[:, None] - a[1:]), axis=0) < 1e-3 * np.abs(a[1:]))  # the others barely
-    assert rows["repulsion"] - 60 < 0.1 * (rows["newton"] - 60)  # sweeps after the first
+            def counted(z, *args, name=name, inner=inner, rows=rows):
+                rows[name] += z.size
+                return inner(z, *args)
+            monkeypatch.setattr(secular, f"_{name}", counted)
+        lam = check_against_lapack(w, sigma, v_r, v_q, 0.0, 60.0)
+        monkeypatch.undo()
+        a, _ = secular.open_loop_roots(w, sigma)
+        assert np.min(np.abs(lam - a[0])) > 0.5 * abs(a[0])  # mode 1 moved far
+        assert np.all(np.min(np.abs(lam[:, None] - a[1:]), axis=0) < 1e-3 * np.abs(a[1:]))  # the others barely
+        if cap == 0.0:
+            assert rows["repulsion"] - 60 < 0.1 * (rows["newton"] - 60)  # sweeps after the first
+        newton_rows[cap] = rows["newton"]
+    assert newton_rows[secular.START_CAP] < newton_rows[0.0]
 
 
 def test_an_exactly_repeated_mode_fails_the_checks_and_falls_back_counted():
@@ -323,3 +350,92 @@ def test_batched_aberth_and_its_checks_against_lapack():
     lost[2, upper] = lost[2, upper].real
     for bad in (moved, twice, lost):
         assert secular.roots_checked(bad, a, b, w, sig, res, F, T).sum() == 2
+
+
+def test_traces_agree_per_loop():
+    """`_traces_agree` on several loops at once: LAPACK's poles of each dense matrix pass, a row
+    with one pole moved by 1e-8 relative fails alone, and so does a row paired with another
+    loop's gains."""
+    md, w, sigma = beam(8, True)
+    loops = [(7, 0, 30.0, 2.0), (3, 3, 800.0, 40.0), (2, 6, -50.0, 1.0)]
+    res = np.array([md.shapes[r] * md.shapes[q] for r, q, _, _ in loops])
+    F, T = np.array([lp[2] for lp in loops]), np.array([lp[3] for lp in loops])
+    lam = np.array([sla.eigvals(dense(w, sigma, md.shapes[r], md.shapes[q], f, t)) for r, q, f, t in loops])
+    assert secular._traces_agree(lam, w, sigma, res, F, T).all()
+    moved = lam.copy()
+    moved[1, 0] *= 1 + 1e-8
+    np.testing.assert_array_equal(secular._traces_agree(moved, w, sigma, res, F, T), [True, False, True])
+    swapped = lam[[0, 2, 1]]
+    np.testing.assert_array_equal(secular._traces_agree(swapped, w, sigma, res, F, T), [True, False, False])
+
+
+@pytest.mark.parametrize("n,damped", [(5, False), (30, True), (120, False), (200, True)])
+def test_vector_residual_bound_holds(n, damped):
+    """`eigenvectors`' O(1) bound on ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖) is at least the residual of the
+    returned unit vectors against the dense matrix (in extended precision) — at the roots
+    (collocated, non-collocated, large gains, a sensor on a node of one mode) and at points 1e-6
+    off them, where both grow."""
+    md, w, sigma = beam(n, damped)
+    rng = np.random.default_rng(7 * n + damped)
+    loops = [(n - 1, 0, 66.8, 20.7), (n // 2, n // 2, 3e4, 40.0),
+             (int(rng.integers(n)), int(rng.integers(n)), 1e5, -30.0)]
+    for k, (r, q, F, T) in enumerate(loops):
+        v_r, v_q = md.shapes[r].copy(), md.shapes[q].copy()
+        if k == 0 and n > 2:
+            v_r[1] = 0.0  # mode 2 unobserved: its roots need scaling A or keep e_h
+        lam, _, why = secular.loop_spectrum(w, sigma, v_r, v_q, F, T)
+        assert why is None, why
+        A = dense(w, sigma, v_r, v_q, F, T)
+        norm_a = (np.sqrt(2.0 * w ** 2 + 4.0 * sigma ** 2).max()
+                  + np.linalg.norm(v_q) * np.hypot(np.linalg.norm(F * v_r / w), np.linalg.norm(T * v_r)))
+        a, b = secular.open_loop_roots(w, sigma)
+        for at, small in ((lam, True), (lam * (1 + 1e-6), False)):
+            X, bound, _ = secular.eigenvectors(at, w, sigma, v_r, v_q, F, T, a, b)
+            np.testing.assert_allclose(np.linalg.norm(X, axis=0), 1.0, rtol=1e-12)
+            ld = np.clongdouble  # the residual of the stored vectors, not of its own rounding
+            resid = np.abs(A.astype(np.longdouble) @ X.astype(ld) - X.astype(ld) * at.astype(ld))
+            resid = np.sqrt(np.sum(resid ** 2, axis=0)).astype(float) / norm_a
+            assert np.all(resid <= bound)
+            assert bool(bound.max() <= secular.VECTOR_TOL) is small
+
+
+def test_first_order_starts_are_one_newton_step_and_save_a_sweep(monkeypatch):
+    """`_first_order` at the open-loop roots is the Newton step g_h / g_h' of `_terms`' factor there,
+    and starting from it the tip/root design (every mode moves ~0.3 of its gap, N = 200) takes
+    fewer sweeps than from the open-loop roots, with the same poles (LAPACK)."""
+    md, w, sigma = beam(200, False)
+    des = design_pd(md, sensor=199, actuator=0, mode=0, sigma_per_s=5.0)
+    v_r, v_q = md.shapes[199], md.shapes[0]
+    res = v_r * v_q
+    a, b = secular.open_loop_roots(w, sigma)
+    mode = np.arange(200)
+    delta = secular._first_order(a, mode, a, b, res, des.F, des.T, secular._work("terms", 200, 200))
+    home, Ph, dPh, S, dS, *_ = secular._terms(a, a, b, res, secular._work("terms", 200, 200))
+    assert np.all(home == mode)
+    R = des.F + des.T * a
+    g = Ph + R * (res + Ph * S)
+    dg = dPh + des.T * (res + Ph * S) + R * (dPh * S + Ph * dS)
+    np.testing.assert_allclose(delta, -g / dg, rtol=1e-12)
+    sweeps = {}
+    for cap in (0.0, secular.START_CAP):
+        monkeypatch.setattr(secular, "START_CAP", cap)
+        calls = []
+        inner = secular._newton
+        monkeypatch.setattr(secular, "_newton", lambda z, *args, inner=inner: calls.append(z.size) or inner(z, *args))
+        check_against_lapack(w, sigma, v_r, v_q, des.F, des.T)
+        monkeypatch.setattr(secular, "_newton", inner)
+        sweeps[cap] = len(calls)
+    assert sweeps[secular.START_CAP] < sweeps[0.0]
+
+
+@pytest.mark.parametrize("n,r,q,F,T", [(5, 1, 4, 601982.1873500169, -273.741915353028),
+                                       (30, 2, 6, -1148213.9791091979, 5770.739652776136)])
+def test_roots_from_first_order_starts_freeze_converged(n, r, q, F, T):
+    """Large gains (bench_eigen's random loops) where a root started at its first-order move
+    converged while its neighbours were still far off and, frozen by FREEZE, stayed 6e-13 and
+    2e-12 from its pole: the freeze on Newton's error left keeps all poles within 1e-14 of an
+    extended-precision refinement."""
+    md, w, sigma = beam(n, False)
+    lam = check_against_lapack(w, sigma, md.shapes[r], md.shapes[q], F, T)
+    best = refined_undamped(lam, w, md.shapes[r] * md.shapes[q], F, T)
+    assert np.max(np.abs(lam - best) / np.abs(best)) <= 1e-14
