@@ -66,6 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     edge = Edge(args.port, tuple(args.allow_origin))
     server = viser_server(sock, edge, verbose=False)
     labs = Labs(server, shared=args.shared, edge=edge)
+    labs.scheduler.lane.start()  # the heavy lane's child process: its imports now, not at the first map
     shown = {"127.0.0.1": "localhost", "0.0.0.0": "localhost", "::": "localhost"}.get(args.host, args.host)
     mode = "shared laboratory" if args.shared else "one laboratory per browser"
     print(f"beamavc laboratory ({mode}): open {url(shown, args.port)}", flush=True)

@@ -260,11 +260,11 @@ class Explore:
         p = snap.params
         self.map_md.content = f"Computing {p.n * (p.n + 1) // 2} designs, each with all closed-loop poles…"
         scenario, self.load_text = load_case(p, "the map")
-        self.map = placement_map(snap.modes, snap.damping, mode=p.mode, sigma_per_s=p.sigma_per_s,
-                                 omega_rad_s=p.omega_rad_s, design_on=p.design_on,
-                                 scenario=scenario if p.n <= PEAK_FORCE_MAX_N else None,
-                                 duration_s=PEAK_HORIZON_S, dt_s=PEAK_DT_S, progress=job.progress, workers=1)
-        self.ranked = (rank_placements(self.map, snap.modes, snap.damping, limit=BEST)
+        self.map = job.compute(placement_map, snap.modes, snap.damping, mode=p.mode, sigma_per_s=p.sigma_per_s,
+                               omega_rad_s=p.omega_rad_s, design_on=p.design_on,
+                               scenario=scenario if p.n <= PEAK_FORCE_MAX_N else None,
+                               duration_s=PEAK_HORIZON_S, dt_s=PEAK_DT_S, progress=True, workers=1)
+        self.ranked = (job.compute(rank_placements, self.map, snap.modes, snap.damping, limit=BEST)
                        if p.n <= PEAK_FORCE_MAX_N else ())
         options = tuple(f"{i + 1} · r = {gui_number(e.sensor)}, q = {gui_number(e.actuator)}"
                         for i, e in enumerate(self.ranked))
@@ -363,10 +363,9 @@ class Explore:
             F, T = p.gains if p.gains is not None else (delayed.F, delayed.T)
             F_range = (-3 * abs(F) - 1.0, 3 * abs(F) + 1.0)
             T_range = (-3 * abs(T) - 0.01, 3 * abs(T) + 0.01)
-        self.region = stability_region(snap.modes, snap.damping, sensor=p.sensor, actuator=p.actuator,
-                                       F_range=F_range, T_range=T_range,
-                                       points=(region_points(p.n),) * 2, mode=p.mode,
-                                       sigma_per_s=p.sigma_per_s, progress=job.progress)
+        self.region = job.compute(stability_region, snap.modes, snap.damping, sensor=p.sensor, actuator=p.actuator,
+                                  F_range=F_range, T_range=T_range, points=(region_points(p.n),) * 2,
+                                  mode=p.mode, sigma_per_s=p.sigma_per_s, progress=True)
         self.pick_F.visible = self.pick_T.visible = self.use_pick.visible = True
         self._draw_region()
 
@@ -414,7 +413,7 @@ class Explore:
     # -- fidelity -----------------------------------------------------------
     def _compute_fidelity(self, job) -> None:
         beam = self.lab.snapshot.modes.model.beam
-        self.curves = fidelity_curves(beam, FIDELITY_N, modes=3)
+        self.curves = job.compute(fidelity_curves, beam, FIDELITY_N, modes=3)
         self.fidelity_chart.figure = charts.fidelity(self.curves)
         self.fidelity_chart.visible = True
 

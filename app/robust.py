@@ -2,9 +2,9 @@
 PD (the current design) beside velocity feedback and PPF (gains by the core's rule) on the design
 model and on the real beam, the margins of the current design, and the N × stiffness map.
 
-Each request is a heavy-lane job of the laboratory's queue, with its time estimate (`costs`), a
-progress bar and Cancel (checked between its steps); a result stays shown, marked stale, once an
-input it read changes.
+Each request is a heavy-lane job of the laboratory's queue, its numerics in the scheduler's child
+process (`lane`), with its time estimate (`costs`), a progress bar and Cancel (checked between its
+steps); a result stays shown, marked stale, once an input it read changes.
 """
 
 from __future__ import annotations
@@ -74,7 +74,8 @@ class Comparison:
 
 
 def run_comparison(snap, job) -> Comparison:
-    """The three controllers, tuned on the design model, on both plants, and the PD margins."""
+    """The three controllers, tuned on the design model, on both plants, and the PD margins
+    (each core call in the job's lane; Cancel is checked between them)."""
     p, modes, damping = snap.params, snap.modes, snap.damping
     where = {"sensor": p.sensor, "actuator": p.actuator}
     scenario, load_text = load_case(p, "PPF's response")
@@ -87,18 +88,19 @@ def run_comparison(snap, job) -> Comparison:
     for k, kind in enumerate(("dvf", "ppf")):
         job.progress(k / steps)
         try:
-            controllers.append(tuned(modes, damping, kind=kind, mode=p.mode, **where))
+            controllers.append(job.compute(tuned, modes, damping, kind=kind, mode=p.mode, **where))
         except core.DesignError as exc:
             missing[kind] = gui_words(str(exc))
     rows = []
     for k, plant in enumerate(PLANTS):
         job.progress((2 + k) / steps)
-        rows += compare_controllers(modes, damping, controllers=controllers, mode=p.mode, plants=(plant,),
-                                    scenario=scenario, count=MAX_ELEMENTS, **where)
+        rows += job.compute(compare_controllers, modes, damping, controllers=controllers, mode=p.mode,
+                            plants=(plant,), scenario=scenario, count=MAX_ELEMENTS, **where)
     margins = {}
     for k, plant in enumerate(PLANTS if snap.loop is not None else ()):
         job.progress((4 + k) / steps)
-        margins[plant] = robustness(modes, damping, F=snap.loop.F, T=snap.loop.T, mode=p.mode, plant=plant, **where)
+        margins[plant] = job.compute(robustness, modes, damping, F=snap.loop.F, T=snap.loop.T, mode=p.mode,
+                                     plant=plant, **where)
     job.progress(1.0)
     pd_label = "PD (gains by hand)" if p.gains is not None else "PD (current design)"
     return Comparison(pd_label, compare_inputs(snap), p.sensor, p.actuator, p.mode, p.n, tuple(rows), missing, margins,
@@ -287,9 +289,9 @@ class Robust:
 
     def _map(self, job, snap) -> None:
         p, inputs = snap.params, map_inputs(snap)
-        self.smap = beam_stability_map(snap.modes.model.beam, snap.damping, sensor_fraction=inputs["r/N"],
-                                       actuator_fraction=inputs["q/N"], mode=p.mode, sigma_per_s=p.sigma_per_s,
-                                       design_on=p.design_on, progress=job.progress)
+        self.smap = job.compute(beam_stability_map, snap.modes.model.beam, snap.damping,
+                                sensor_fraction=inputs["r/N"], actuator_fraction=inputs["q/N"], mode=p.mode,
+                                sigma_per_s=p.sigma_per_s, design_on=p.design_on, progress=True)
         self.map_for, self._framed = inputs, None
         self.follow(self.lab.snapshot)
 

@@ -9,15 +9,18 @@ seconds per second with a memory of TAU_S) waits while others within their share
 a browser sending 30 changes a second gets no more compute than one sending two (alone, or when
 every laboratory is over its share, it gets what is free). Expensive jobs (maps, regions, long
 downloads) run in the "heavy" lane, which may use only `heavy_workers` of the workers: the rest
-always stay free for the quick lane (slider recomputations of every browser).
+always stay free for the quick lane (slider recomputations of every browser). A heavy job's
+numerics go further, with `job.compute(fn, …)`: into the scheduler's `lane.Lane`, a child process
+at a lower priority, while its worker thread only waits (without the GIL, which the frame loop
+and viser's event loop need).
 
 A job is `fn(job)`; a heavy job reports `job.progress(fraction)`, which raises `Cancelled`
 once the job was cancelled (Cancel button, browser gone, server stopping), so the core's
-progress callbacks stop it. Every job's whole body is guarded: an exception is logged once
-per laboratory and cause on stderr (one line, never per frame) and handed to the queue's
-`on_error`, which shows a plain message in that browser; the queue stays usable.
+progress callbacks stop it (in the lane too: progress comes back from the child, Cancel goes to
+it). Every job's whole body is guarded: an exception is logged once per laboratory and cause on
+stderr (one line, never per frame) and handed to the queue's `on_error`, which shows a plain
+message in that browser; the queue stays usable.
 """
-
 from __future__ import annotations
 
 import math
@@ -41,9 +44,9 @@ class Job:
     """One submitted piece of work; `token` identifies equal requests (a repeat is ignored)."""
 
     def __init__(self, key: str, fn: Callable[[Job], None], lane: str, token,
-                 on_progress: Callable[[float], None] | None):
+                 on_progress: Callable[[float], None] | None, child):
         self.key, self.fn, self.lane, self.token = key, fn, lane, token
-        self._on_progress = on_progress
+        self._on_progress, self._child = on_progress, child
         self._cancelled = threading.Event()
 
     @property
@@ -64,9 +67,16 @@ class Job:
         if self._on_progress is not None:
             self._on_progress(min(max(float(fraction), 0.0), 1.0))
 
+    def compute(self, fn: Callable, *args, progress: bool = False, **kwargs):
+        """fn(*args, **kwargs) in the scheduler's child process (`lane.Lane.run`; fn module-level,
+        arguments and result picklable), given progress=<this job's progress> if progress."""
+        return self._child.run(self, fn, *args, progress=progress, **kwargs)
+
 
 def cause(exc: BaseException) -> str:
     """A short, stable name of where an exception came from: type and innermost frame."""
+    if getattr(exc, "lane_cause", None):  # raised in the lane's child: where it was raised there
+        return exc.lane_cause
     frames = traceback.extract_tb(exc.__traceback__)
     where = frames[-1] if frames else None
     place = f"{Path(where.filename).name}:{where.lineno} in {where.name}" if where else "?"
@@ -100,7 +110,7 @@ class Queue:
                         if j is not None and j.key == key and j.token == token and not j.cancelled]
                 if same:
                     return False
-            self._pending[key] = Job(key, fn, lane, token, on_progress)
+            self._pending[key] = Job(key, fn, lane, token, on_progress, self._sched.lane)
             self._sched._cond.notify_all()
             return True
 
@@ -180,11 +190,15 @@ class Queue:
 
 
 class Scheduler:
-    """`workers` daemon threads shared by every queue; at most `heavy_workers` run heavy jobs."""
+    """`workers` daemon threads shared by every queue; at most `heavy_workers` run heavy jobs;
+    one `lane` (its child process started by the first `Job.compute`, or by `lane.start()`)."""
 
     def __init__(self, workers: int = 2, heavy_workers: int = 1):
+        from .lane import Lane  # which imports this module
+
         if not 1 <= heavy_workers < workers:
             raise ValueError(f"heavy_workers = {heavy_workers} must be in 1…workers − 1 = {workers - 1}")
+        self.lane = Lane()
         self._cond = threading.Condition()
         self._queues: set[Queue] = set()
         self._heavy_running = 0
@@ -261,6 +275,7 @@ class Scheduler:
             queues = list(self._queues)
         for q in queues:
             q.close()
+        self.lane.close()
         deadline = time.monotonic() + timeout_s
         for t in self._threads:
             t.join(max(0.0, deadline - time.monotonic()))

@@ -86,17 +86,41 @@ class Server:
             self.stdout_tail = (self.stdout_tail + line)[-4000:]
         self.proc.stdout.close()
 
+    def children(self) -> list[int]:
+        """The server's child processes (its heavy lane's), from every /proc/<pid>/stat's parent."""
+        out = []
+        for stat in Path("/proc").glob("[0-9]*/stat"):
+            try:
+                if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == self.proc.pid:
+                    out.append(int(stat.parent.name))
+            except (OSError, ValueError, IndexError):  # gone meanwhile
+                pass
+        return out
+
     def cpu_s(self) -> float:
-        fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime, stime
+        """CPU seconds of the server and its children (live ones, and those it has waited for)."""
+        total = 0
+        for pid, own in [(self.proc.pid, True)] + [(c, False) for c in self.children()]:
+            try:
+                fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            total += sum(int(x) for x in fields[11:15 if own else 13])  # utime, stime (+ cutime, cstime)
+        return total / CLK_TCK
 
     def status(self) -> dict:
+        """RSS of the server and its children summed; threads and child processes."""
         if self.proc.poll() is not None:
             return {"rss_mb": None, "threads": None, "exit_code": self.proc.returncode}
-        text = Path(f"/proc/{self.proc.pid}/status").read_text()
-        rss = int(re.search(r"VmRSS:\s+(\d+) kB", text).group(1))
-        threads = int(re.search(r"Threads:\s+(\d+)", text).group(1))
-        return {"rss_mb": round(rss / 1024, 1), "threads": threads}
+        rss, threads, kids = 0, 0, self.children()
+        for pid in [self.proc.pid] + kids:
+            try:
+                text = Path(f"/proc/{pid}/status").read_text()
+            except OSError:
+                continue
+            rss += int(re.search(r"VmRSS:\s+(\d+) kB", text).group(1))
+            threads += int(re.search(r"Threads:\s+(\d+)", text).group(1))
+        return {"rss_mb": round(rss / 1024, 1), "threads": threads, "children": len(kids)}
 
     def stderr(self) -> str:
         if not self._err.closed:

@@ -21,6 +21,7 @@ from app import costs  # noqa: E402
 from app.compute import compute  # noqa: E402
 from app.params import Params  # noqa: E402
 from app.robust import map_inputs, run_comparison  # noqa: E402
+from app.lane import Lane  # noqa: E402
 from app.scheduler import HEAVY, Job  # noqa: E402
 from beamavc_core.judge import beam_stability_map  # noqa: E402
 from bench_realbeam import median_s  # noqa: E402 (this folder is on the path when run as a script)
@@ -32,7 +33,8 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=1)
     parser.add_argument("--json", type=str, default=None)
     args = parser.parse_args()
-    job = Job("bench", lambda job: None, HEAVY, None, None)
+    lane = Lane()  # the comparison's core calls run in its child, as in the server
+    job = Job("bench", lambda job: None, HEAVY, None, None, lane)
     rows = []
     for n in args.n:
         snap = compute(Params(n=n, sensor=n - 1, actuator=n - 1, load_element=n - 1))
@@ -43,6 +45,7 @@ def main() -> int:
     rows.append({"job": "map", "n": None, "estimate_s": costs.BEAM_MAP_S, "seconds": median_s(
         lambda: beam_stability_map(snap.modes.model.beam, snap.damping, sensor_fraction=inputs["r/N"],
                                    actuator_fraction=inputs["q/N"]), args.repeat)})
+    lane.close()
     print(f"load average {os.getloadavg()[0]:.1f}\n")
     print("| job | N | measured (s) | estimate (s) |\n| --- | ---: | ---: | ---: |")
     for r in rows:

@@ -14,7 +14,9 @@ from pathlib import Path
 
 import pytest
 
+from tests.polling import wait_until
 from tests.test_hostile import markdown, run, until
+from tests.test_lane import alive
 from tests.viser_client import N_LABEL, SUBPROTOCOL
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
@@ -191,6 +193,8 @@ def test_signal_during_the_heaviest_job_exits_0_within_2_s(sig):
                                            for g in list(c.gui.values())), 60), "the map never started"
 
         run(body, 120)  # (the client closes; the job runs on for seconds)
+        kids = srv.children()
+        assert len(kids) == 1, kids  # the heavy lane's child, computing the map
         t0 = time.monotonic()
         srv.proc.send_signal(sig)
         with contextlib.suppress(subprocess.TimeoutExpired):
@@ -199,6 +203,7 @@ def test_signal_during_the_heaviest_job_exits_0_within_2_s(sig):
         assert srv.proc.returncode == 0, (srv.proc.returncode, srv.stderr()[-2000:])
         assert elapsed < 2.0, f"stopping took {elapsed:.2f} s"
         assert "Traceback" not in srv.stderr()
+        wait_until(lambda: not alive(kids[0]), 30, "the lane's child to leave with the server")
     finally:
         srv.close()
     assert "stopped" in srv.stdout_tail

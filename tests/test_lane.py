@@ -1,0 +1,217 @@
+"""The heavy lane's child process (app/lane.py): the same results and progress as in-process, Cancel
+stops the child's work, a killed child is a failure message and is replaced, the child never
+outlives the server. Jobs run through a real Scheduler; waits poll conditions with a deadline."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import beamavc_core as core
+from app.lane import LaneDied
+from app.scheduler import HEAVY, Cancelled, Scheduler, cause
+from beamavc_core import Beam, Rayleigh, build_model, modal_analysis
+from beamavc_core.placement import placement_map
+
+from .polling import wait_until
+
+ROOT = Path(__file__).resolve().parents[1]
+LONG_N = 80  # a map of several seconds: Cancel and the kill below land in its middle
+
+
+def args(n: int, scenario: bool = False) -> tuple[tuple, dict]:
+    modes = modal_analysis(build_model(Beam(), n))
+    kw = dict(mode=0, sigma_per_s=3.0, design_on="damped", workers=1,
+              scenario=core.Scenario("release", n - 1, 1.0) if scenario else None)
+    return (modes, Rayleigh()), kw
+
+
+class Run:
+    """One heavy job of a queue: fn(job) → result; its progress, errors and whether it was cancelled."""
+
+    def __init__(self, sched: Scheduler, fn, on_progress=None):
+        self.result, self.progress, self.errors, self.cancelled = None, [], [], False
+        self.q = sched.queue("t", lambda key, exc: self.errors.append(exc))
+
+        def body(job):
+            try:
+                self.result = fn(job)
+            except Cancelled:
+                self.cancelled = True
+                raise
+
+        def progress(f):
+            self.progress.append(f)
+            if on_progress is not None:
+                on_progress(self)
+        self.q.submit("map", body, lane=HEAVY, on_progress=progress)
+        assert self.q.wait_idle(300), "the job did not end"
+
+
+def same(a, b) -> None:
+    """Every field of two result dataclasses equal (arrays bit for bit)."""
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray):
+            assert x.dtype == y.dtype and np.array_equal(x, y, equal_nan=True), f.name
+        else:
+            assert x == y, f.name
+
+
+@pytest.fixture
+def sched():
+    s = Scheduler(workers=2, heavy_workers=1)
+    yield s
+    s.close()
+
+
+@pytest.mark.parametrize("scenario", [False, True], ids=["structured", "peak-force"])
+def test_map_through_the_lane_is_the_in_process_map_with_the_same_progress(sched, scenario):
+    a, kw = args(12, scenario)
+    reference_progress = []
+    reference = placement_map(*a, progress=reference_progress.append, **kw)
+    run = Run(sched, lambda job: job.compute(placement_map, *a, progress=True, **kw))
+    assert not run.errors and sched.lane.pid is not None and sched.lane.pid != os.getpid()
+    same(reference, run.result)
+    assert run.progress == reference_progress and len(run.progress) > 1
+
+
+def test_cancel_stops_the_childs_work_and_the_next_job_runs(sched):
+    a, kw = args(LONG_N)
+    run = Run(sched, lambda job: job.compute(placement_map, *a, progress=True, **kw),
+              on_progress=lambda r: r.q.cancel())  # Cancel at the first progress
+    pid = sched.lane.pid
+    assert run.cancelled and run.result is None and not run.errors
+    small, small_kw = args(6)
+    after = Run(sched, lambda job: job.compute(placement_map, *small, progress=True, **small_kw))
+    # the child itself stopped at its next progress call (else it would have been replaced)
+    assert sched.lane.pid == pid
+    same(placement_map(*small, **small_kw), after.result)
+
+
+def test_a_killed_child_is_one_failure_message_and_the_next_job_succeeds(sched, capfd):
+    a, kw = args(LONG_N)
+    killed = []
+
+    def kill(r):
+        if not killed:
+            killed.append(sched.lane.pid)
+            os.kill(killed[0], signal.SIGKILL)
+    run = Run(sched, lambda job: job.compute(placement_map, *a, progress=True, **kw), on_progress=kill)
+    assert len(run.errors) == 1 and isinstance(run.errors[0], LaneDied), run.errors
+    assert "restarted" in str(run.errors[0]) and str(-signal.SIGKILL) in str(run.errors[0])
+    log = [line for line in capfd.readouterr().err.splitlines() if "failed" in line]
+    assert len(log) == 1 and "LaneDied" in log[0], log
+    small, small_kw = args(6)
+    after = Run(sched, lambda job: job.compute(placement_map, *small, **small_kw))
+    assert not after.errors and sched.lane.pid not in (None, killed[0])
+    same(placement_map(*small, **small_kw), after.result)
+
+
+def test_an_error_in_the_child_is_the_in_process_error(sched):
+    a, kw = args(6)
+    kw["mode"] = 99
+    with pytest.raises(core.ParameterError) as expected:
+        placement_map(*a, **kw)
+    run = Run(sched, lambda job: job.compute(placement_map, *a, **kw))
+    (exc,) = run.errors
+    assert type(exc) is type(expected.value) and str(exc) == str(expected.value)
+    assert cause(exc) == cause(expected.value) and "lane.py" not in cause(exc)
+
+
+def test_closing_the_scheduler_ends_the_child():
+    s = Scheduler(workers=2, heavy_workers=1)
+    s.lane.start()
+    pid = s.lane.pid
+    s.close()
+    assert s.lane.pid is None and not alive(pid)
+
+
+def alive(pid: int) -> bool:
+    """A process that runs (not gone, not a zombie)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def test_the_child_leaves_when_the_server_is_killed_mid_job():
+    """SIGKILL leaves the server no chance to stop it: the child sees its socket close, mid-map."""
+    script = textwrap.dedent(f"""
+        import sys, threading
+        from tests.test_lane import args
+        from app.scheduler import HEAVY, Scheduler
+        from beamavc_core.placement import placement_map
+        s = Scheduler(2, 1)
+        a, kw = args({LONG_N})
+        told = threading.Event()
+        def progress(f):
+            if not told.is_set():
+                told.set()
+                print(s.lane.pid, flush=True)
+        q = s.queue("t", lambda key, exc: None)
+        q.submit("map", lambda job: job.compute(placement_map, *a, progress=True, **kw), lane=HEAVY,
+                 on_progress=progress)
+        threading.Event().wait(300)
+    """)
+    server = subprocess.Popen([sys.executable, "-c", script], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    try:
+        child = int(server.stdout.readline())
+        assert alive(child)
+        server.kill()
+        server.wait(60)
+        wait_until(lambda: not alive(child), what=f"the lane's child {child} to leave")
+    finally:
+        server.kill()
+        server.wait(60)
+        server.stdout.close()
+
+
+def cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def test_the_map_costs_the_child_cpu_and_the_waiting_thread_almost_none(sched):
+    """The job's worker thread waits in poll (no GIL, no CPU) while the child does the work."""
+    a, kw = args(LONG_N)
+    sched.lane.start()
+    pid = sched.lane.pid
+    spent = {}
+
+    def body(job):
+        child0, mine0 = cpu_s(pid), time.thread_time()
+        out = job.compute(placement_map, *a, **kw)
+        spent.update(child=cpu_s(pid) - child0, thread=time.thread_time() - mine0)
+        return out
+    run = Run(sched, body)
+    assert not run.errors and run.result is not None
+    assert spent["child"] > 0.2 and spent["thread"] < 0.1 * spent["child"], spent
+
+
+def test_a_warning_in_the_child_is_issued_here(sched):
+    """Under this suite's filterwarnings=error it fails the job, as it would in-process."""
+    run = Run(sched, lambda job: job.compute(warnings.warn, "from the child", RuntimeWarning))
+    (exc,) = run.errors
+    assert type(exc) is RuntimeWarning and str(exc) == "from the child"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        Run(sched, lambda job: job.compute(warnings.warn, "kept", UserWarning))
+    assert [(w.category, str(w.message)) for w in caught] == [(UserWarning, "kept")]
+
+
+def test_what_cannot_travel_is_an_error_and_the_lane_goes_on(sched):
+    bad = Run(sched, lambda job: job.compute(len, lambda: 0))  # a lambda cannot be pickled
+    assert len(bad.errors) == 1 and "pickle" in str(bad.errors[0]).lower(), bad.errors
+    good = Run(sched, lambda job: job.compute(len, (1, 2, 3)))
+    assert good.result == 3 and not good.errors
