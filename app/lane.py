@@ -13,6 +13,7 @@ leaves when the server's end of the socket closes (server stopped or killed), ev
 
 from __future__ import annotations
 
+import ctypes
 import os
 import pickle
 import queue
@@ -159,6 +160,7 @@ def _serve(fd: int) -> None:
     import beamavc_core  # noqa: F401 -- what the calls need, imported before the first one
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the server's to handle; it stops us
     conn, calls, sending = Connection(fd), queue.Queue(), threading.Lock()
+    trim = getattr(ctypes.CDLL(None), "malloc_trim", None)
     cancelled: set[int] = set()
 
     def read() -> None:
@@ -195,7 +197,9 @@ def _serve(fd: int) -> None:
         except Exception as exc:  # fn's, or its arguments' or result's pickling
             send("error", call, *_travelling(exc))
         cancelled.discard(call)
-        payload = fn = args = kwargs = result = None  # an idle child keeps no arrays
+        payload = fn = args = kwargs = result = None  # an idle child keeps no arrays…
+        if trim is not None:
+            trim(0)  # … and gives their pages back (glibc's malloc, as the server uses)
 
 
 def _travelling(exc: Exception) -> tuple[Exception, str]:
