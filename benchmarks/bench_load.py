@@ -12,6 +12,7 @@ latency is timed until their design readout shows it) beside one browser doing o
 issue 14's table, in a process of its own; --compare runs the same against another source tree
 first (old vs new). server_cores: the server's CPU during the measurement; fps_of_baseline (with
 `none` among the kinds): the watchers' median fps over the same server's baseline in this run.
+The server's CPU and RSS (here and in --probe-memory) include its child processes (the heavy lane's).
 
 Load: each client gets its own laboratory, sets N = 50, Duration = 5 s and playback speed 10^-2
 (one play lasts 500 s of wall time, longer than any measurement), presses Play, and counts the
