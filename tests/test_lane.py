@@ -215,3 +215,31 @@ def test_what_cannot_travel_is_an_error_and_the_lane_goes_on(sched):
     assert len(bad.errors) == 1 and "pickle" in str(bad.errors[0]).lower(), bad.errors
     good = Run(sched, lambda job: job.compute(len, (1, 2, 3)))
     assert good.result == 3 and not good.errors
+
+
+def test_a_killed_child_is_a_message_in_the_laboratory_and_the_next_map_is_made(lab, monkeypatch, capfd):
+    lab.apply(dataclasses.replace(lab.params, n=40))
+    assert lab.wait_idle(60)
+    shown = lab.explore._progress
+    lane = lab.jobs._sched.lane
+
+    def kill_once(fraction):
+        if lane.pid is not None and not killed:
+            killed.append(lane.pid)
+            os.kill(lane.pid, signal.SIGKILL)
+        shown(fraction)
+    killed = []
+    monkeypatch.setattr(lab.explore, "_progress", kill_once)  # read by submit: this request's progress
+    assert lab.explore.submit("map")
+    assert lab.wait_idle(120) and killed
+    assert "Something went wrong** while computing the placement map" in lab.explore.io_md.content
+    assert lab.explore.map is None and not lab.explore.job_progress.visible
+    assert sum("LaneDied" in line for line in capfd.readouterr().err.splitlines()) == 1
+    monkeypatch.setattr(lab.explore, "_progress", shown)
+    assert lab.explore.submit("map")
+    assert lab.wait_idle(120)
+    snap = lab.snapshot
+    same(placement_map(snap.modes, snap.damping, mode=snap.params.mode, sigma_per_s=snap.params.sigma_per_s,
+                       omega_rad_s=snap.params.omega_rad_s, design_on=snap.params.design_on, workers=1),
+         lab.explore.map)
+    assert lane.pid not in (None, killed[0])
