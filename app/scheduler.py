@@ -21,6 +21,7 @@ it). Every job's whole body is guarded: an exception is logged once per laborato
 stderr (one line, never per frame) and handed to the queue's `on_error`, which shows a plain
 message in that browser; the queue stays usable.
 """
+
 from __future__ import annotations
 
 import math
