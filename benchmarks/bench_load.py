@@ -309,7 +309,7 @@ async def soak(server: Server, seconds: float, n_clients: int, seed: int = 1) ->
             "frames_per_client": frames, "samples": samples, **answer}
 
 
-ADVERSARIES = ("none", "maps", "regions", "csv", "nflip", "flood", "drags", "join100", "join300")
+ADVERSARIES = ("none", "maps", "maps100", "regions", "csv", "nflip", "flood", "drags", "join100", "join300")
 WATCHERS = 10
 
 
@@ -362,12 +362,12 @@ async def adversary(kind: str, url: str, stop: asyncio.Event, seconds: float) ->
             await c.close()
         ok = [t for t in times if t is not None]
         return {"joined": len(ok), "all_guis_s": round(max(ok), 2) if len(ok) == count else None}
-    n = {"maps": 60, "regions": 60, "csv": 4, "nflip": 150, "flood": 50, "drags": 200}[kind]
+    n = {"maps": 60, "maps100": 100, "regions": 60, "csv": 4, "nflip": 150, "flood": 50, "drags": 200}[kind]
     a = await open_lab(url, n=n)
     await wait_computed([a], n, 60)
     sent = 0
-    if kind in ("maps", "regions"):
-        label = "Compute placement map" if kind == "maps" else "Compute stability region"
+    if kind in ("maps", "maps100", "regions"):  # maps100: one map of ~15 s, the longest allowed below N = 101
+        label = "Compute stability region" if kind == "regions" else "Compute placement map"
         for _ in range(10):
             await a.click(label)
             sent += 1
