@@ -12,6 +12,7 @@ latency is timed until their design readout shows it) beside one browser doing o
 issue 14's table, in a process of its own; --compare runs the same against another source tree
 first (old vs new). server_cores: the server's CPU during the measurement; fps_of_baseline (with
 `none` among the kinds): the watchers' median fps over the same server's baseline in this run.
+The server's CPU and RSS (here and in --probe-memory) include its child processes (the heavy lane's).
 
 Load: each client gets its own laboratory, sets N = 50, Duration = 5 s and playback speed 10^-2
 (one play lasts 500 s of wall time, longer than any measurement), presses Play, and counts the
@@ -86,17 +87,41 @@ class Server:
             self.stdout_tail = (self.stdout_tail + line)[-4000:]
         self.proc.stdout.close()
 
+    def children(self) -> list[int]:
+        """The server's child processes (its heavy lane's), from every /proc/<pid>/stat's parent."""
+        out = []
+        for stat in Path("/proc").glob("[0-9]*/stat"):
+            try:
+                if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == self.proc.pid:
+                    out.append(int(stat.parent.name))
+            except (OSError, ValueError, IndexError):  # gone meanwhile
+                pass
+        return out
+
     def cpu_s(self) -> float:
-        fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime, stime
+        """CPU seconds of the server and its children (live ones, and those it has waited for)."""
+        total = 0
+        for pid, own in [(self.proc.pid, True)] + [(c, False) for c in self.children()]:
+            try:
+                fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            total += sum(int(x) for x in fields[11:15 if own else 13])  # utime, stime (+ cutime, cstime)
+        return total / CLK_TCK
 
     def status(self) -> dict:
+        """RSS of the server and its children summed; threads and child processes."""
         if self.proc.poll() is not None:
             return {"rss_mb": None, "threads": None, "exit_code": self.proc.returncode}
-        text = Path(f"/proc/{self.proc.pid}/status").read_text()
-        rss = int(re.search(r"VmRSS:\s+(\d+) kB", text).group(1))
-        threads = int(re.search(r"Threads:\s+(\d+)", text).group(1))
-        return {"rss_mb": round(rss / 1024, 1), "threads": threads}
+        rss, threads, kids = 0, 0, self.children()
+        for pid in [self.proc.pid] + kids:
+            try:
+                text = Path(f"/proc/{pid}/status").read_text()
+            except OSError:
+                continue
+            rss += int(re.search(r"VmRSS:\s+(\d+) kB", text).group(1))
+            threads += int(re.search(r"Threads:\s+(\d+)", text).group(1))
+        return {"rss_mb": round(rss / 1024, 1), "threads": threads, "children": len(kids)}
 
     def stderr(self) -> str:
         if not self._err.closed:
@@ -284,7 +309,7 @@ async def soak(server: Server, seconds: float, n_clients: int, seed: int = 1) ->
             "frames_per_client": frames, "samples": samples, **answer}
 
 
-ADVERSARIES = ("none", "maps", "regions", "csv", "nflip", "flood", "drags", "join100", "join300")
+ADVERSARIES = ("none", "maps", "maps100", "regions", "csv", "nflip", "flood", "drags", "join100", "join300")
 WATCHERS = 10
 
 
@@ -337,12 +362,12 @@ async def adversary(kind: str, url: str, stop: asyncio.Event, seconds: float) ->
             await c.close()
         ok = [t for t in times if t is not None]
         return {"joined": len(ok), "all_guis_s": round(max(ok), 2) if len(ok) == count else None}
-    n = {"maps": 60, "regions": 60, "csv": 4, "nflip": 150, "flood": 50, "drags": 200}[kind]
+    n = {"maps": 60, "maps100": 100, "regions": 60, "csv": 4, "nflip": 150, "flood": 50, "drags": 200}[kind]
     a = await open_lab(url, n=n)
     await wait_computed([a], n, 60)
     sent = 0
-    if kind in ("maps", "regions"):
-        label = "Compute placement map" if kind == "maps" else "Compute stability region"
+    if kind in ("maps", "maps100", "regions"):  # maps100: one map of ~15 s, the longest allowed below N = 101
+        label = "Compute stability region" if kind == "regions" else "Compute placement map"
         for _ in range(10):
             await a.click(label)
             sent += 1
