@@ -551,36 +551,43 @@ def loop_figures(snap) -> tuple[Figure, Figure]:
 
 
 LOOP_TAB = "Control"  # the tab holding the pole map and the decay chart
-_held: dict[int, tuple] = {}  # id(pole map handle) -> (decay handle, newest snapshot or None) while hidden
-_held_lock = threading.Lock()
 
 
-def show_loop(pole_handle, decay_handle, snap) -> None:
-    """Both loop charts from one laboratory snapshot (app.compute.Snapshot); while their tab is
-    hidden (`hold_loop`) only the snapshot is remembered: they are built when it is shown."""
-    with _held_lock:
-        if id(pole_handle) in _held:
-            _held[id(pole_handle)] = (decay_handle, snap)
-            return
-    _draw_loop(pole_handle, decay_handle, snap)
+class LoopCharts:
+    """One laboratory's pole map and decay chart. While their tab is hidden a snapshot is only
+    remembered (`show`); back on it, `follow_tab` (a GUI callback: it only records) says a
+    drawing is due and `draw_due` (the laboratory's worker) draws the newest one."""
 
+    def __init__(self, pole_handle, decay_handle):
+        self._handles = (pole_handle, decay_handle)
+        self._lock = threading.Lock()  # the flags: held briefly, never while drawing
+        self._draw_lock = threading.Lock()  # one drawing at a time, in the order asked
+        self._shown, self._due = True, None  # tab shown; newest snapshot not drawn (or None)
 
-def hold_loop(pole_handle, tab: str) -> None:
-    """The laboratory shows `tab`: off LOOP_TAB the loop charts wait; back on it, the newest
-    snapshot they were given is drawn now."""
-    with _held_lock:
-        if tab != LOOP_TAB:
-            _held.setdefault(id(pole_handle), (None, None))
-            return
-        decay_handle, snap = _held.pop(id(pole_handle), (None, None))
-        if snap is not None:
-            _draw_loop(pole_handle, decay_handle, snap)
+    def show(self, snap) -> None:
+        """Both charts from one laboratory snapshot (app.compute.Snapshot), or remembered if hidden."""
+        with self._draw_lock:
+            with self._lock:
+                shown = self._shown
+                self._due = None if shown else snap
+            if shown:
+                _draw_loop(*self._handles, snap)
 
+    def follow_tab(self, tab: str) -> bool:
+        """The laboratory shows `tab`; True if a drawing is now due (`draw_due`)."""
+        with self._lock:
+            self._shown = tab == LOOP_TAB
+            return self._shown and self._due is not None
 
-def release_loop(pole_handle) -> None:
-    """Forget a closed laboratory's charts."""
-    with _held_lock:
-        _held.pop(id(pole_handle), None)
+    def draw_due(self) -> None:
+        """Draw the snapshot remembered while hidden, if the tab is shown."""
+        with self._draw_lock:
+            with self._lock:
+                snap = self._due if self._shown else None
+                if snap is not None:
+                    self._due = None
+            if snap is not None:
+                _draw_loop(*self._handles, snap)
 
 
 def _draw_loop(pole_handle, decay_handle, snap) -> None:

@@ -14,7 +14,7 @@ import numpy as np
 
 import beamavc_core as core
 
-from . import captions, charts, lesson, plots, viserfix
+from . import captions, lesson, plots, viserfix
 from .compute import Snapshot, compute
 from .explore import Explore
 from .panels import PLAYBACK, SAVE, Panels
@@ -27,6 +27,7 @@ from .scene import Frame, LabScene, Layout, control_layouts
 from .scheduler import HEAVY, QUICK, Job, Scheduler
 
 RECOMPUTE = "recompute"
+LOOP_CHARTS = "loop charts"  # the Control tab's charts, due since it was shown again
 FAILED = ("**Something went wrong** while {what} (noted in the server's log). The laboratory "
           "is ready: change a value or press the button again.")
 
@@ -236,7 +237,8 @@ class Laboratory:
             if self.view.tab in self.panels.tabs:
                 viserfix.before_showing(self.panels.gui, self.panels.tabs[self.view.tab])
             self.panels.show_tab(self.view.tab)
-            charts.hold_loop(self.panels.pole_map, self.view.tab)
+            if self.panels.loop_charts.follow_tab(self.view.tab):  # drawn by the worker, not here
+                self.run_job(LOOP_CHARTS, lambda job: self.panels.loop_charts.draw_due())
             self.real_beam.tab_shown(self.view.tab)
             snap = self.snapshot
             if snap is not None:
@@ -427,6 +429,8 @@ class Laboratory:
             with self._lock:
                 self._requested = None  # the same values may be computed again
             self.panels.status.content = FAILED.format(what="recomputing")
+        elif key == LOOP_CHARTS:
+            self.panels.status.content = FAILED.format(what="drawing the pole map")
         elif key == REAL_BEAM_JOB:
             self.real_beam.job_failed()
         elif key.startswith("robust:"):
@@ -548,4 +552,3 @@ class Laboratory:
         with self._lock:
             self.closed = True
         self.jobs.close()
-        charts.release_loop(self.panels.pole_map)

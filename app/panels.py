@@ -184,6 +184,7 @@ class Panels:
                                                hint="Derivative gain T: force per m/s of sensor velocity.")
             with gui.add_folder("Decay per mode", expand_by_default=False):
                 self.decay_plot = charts.add_decay_plot(gui)
+                self.loop_charts = charts.LoopCharts(self.pole_map, self.decay_plot)
                 self.pole_md = gui.add_markdown("")
                 self.estimate_md = gui.add_markdown("")
 
@@ -379,7 +380,7 @@ class Panels:
         self.force_md.content = force
         self.pole_md.content = plots.pole_table_md(snap)
         self.estimate_md.content = plots.estimate_md(snap)
-        charts.show_loop(self.pole_map, self.decay_plot, snap)
+        self.loop_charts.show(snap)
         # the axes span the whole run before Play: time 0 … end, y ± the run's largest value
         x = {"time": False, "range": (0.0, float(snap.motion.end_s) or 1.0)}
         for handle, half in zip((self.tip_plot, self.force_plot), plots.trace_limits(snap)):

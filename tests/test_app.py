@@ -10,7 +10,7 @@ import plotly.graph_objects as go
 import pytest
 
 import beamavc_core as core
-from app import plots
+from app import charts, plots
 from app.panels import PLAYBACK, tab_of
 from app.compute import compute
 from app.params import PRESETS, TABS, Params, element_index, remap_element
@@ -610,9 +610,10 @@ def test_live_traces_have_axis_titles_and_span_the_whole_run_before_play(lab):
         assert largest[unit] <= y["max"]["soft"] <= 1.5 * largest[unit]
 
 
-def test_loop_charts_of_a_hidden_tab_wait_until_it_is_shown(lab):
+def test_loop_charts_of_a_hidden_tab_wait_until_it_is_shown(lab, monkeypatch):
     """σ changed on another tab: the pole map and decay chart are built once the Control tab is
-    shown, then with the newest result (its closed-loop decay rates, against closed_loop)."""
+    shown, by the worker (the tab's callback only records), then with the newest result (its
+    closed-loop decay rates, against closed_loop)."""
     lab.apply(Params(n=8, sensor=7, actuator=7, load_element=7), tab="Control")
     settle(lab)
     shown = lab.panels.decay_plot.figure
@@ -621,7 +622,12 @@ def test_loop_charts_of_a_hidden_tab_wait_until_it_is_shown(lab):
         lab.panels.sigma.value = sigma
         settle(lab)
     assert lab.panels.decay_plot.figure is shown  # nobody looks at it: not rebuilt
+    built_by, loop_figures = [], charts.loop_figures
+    monkeypatch.setattr(charts, "loop_figures", lambda snap: built_by.append(threading.current_thread())
+                        or loop_figures(snap))
     lab.set_tab("Control")
+    settle(lab)
+    assert built_by and threading.current_thread() not in built_by
     modes = core.modal_analysis(core.build_model(core.Beam(), 8))
     design = core.design_pd(modes, sensor=7, actuator=7, mode=0, sigma_per_s=7.5)
     cl = core.closed_loop(modes, core.Rayleigh(), sensor=7, actuator=7, F=design.F, T=design.T)

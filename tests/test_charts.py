@@ -328,3 +328,40 @@ def test_heatmap_hover_names_r_and_q_and_the_png_downloads(page):
     assert info.value.suggested_filename == "beamavc-placement-map.png"
     info.value.delete()
     assert page.errors == []
+
+
+class _Handle:
+    """What viserfix.set_figure reads and writes of a viser Plotly handle."""
+
+    _config: dict = {}
+    _plotly_json_str = ""
+    _figure = None
+    figure = property(lambda self: self._figure, lambda self, figure: setattr(self, "_figure", figure))
+
+
+def test_loop_charts_are_each_laboratorys_own_and_wait_while_hidden():
+    """Two laboratories' charts: one hidden keeps its last figure and only records; shown again,
+    `draw_due` draws the newest snapshot (its decay rates, against closed_loop); the other,
+    shown all along, is drawn at once and never waits."""
+    from app.compute import compute
+    from app.params import Params
+
+    first, second = compute(Params(n=6, sensor=5, actuator=5, load_element=5)), compute(
+        Params(n=6, sensor=5, actuator=5, load_element=5, sigma_per_s=7.0))
+    hidden, shown = charts.LoopCharts(_Handle(), _Handle()), charts.LoopCharts(_Handle(), _Handle())
+    hidden.show(first)
+    before = hidden._handles[1].figure
+    assert hidden.follow_tab("Beam") is False and shown.follow_tab(charts.LOOP_TAB) is False
+    hidden.show(second)
+    shown.show(second)
+    assert hidden._handles[1].figure is before and shown._handles[1].figure is charts.loop_figures(second)[1]
+    assert hidden.follow_tab(charts.LOOP_TAB) is True  # due: the GUI callback only records
+    assert hidden._handles[1].figure is before
+    hidden.draw_due()
+    decay = hidden._handles[1].figure
+    closed = next(t for t in decay.data if t["name"] == "closed loop")
+    cl = second.loop
+    np.testing.assert_allclose(closed["customdata"], cl.sigma_closed, rtol=1e-12)
+    ref = core.closed_loop(second.modes, second.damping, sensor=5, actuator=5, F=cl.F, T=cl.T)
+    np.testing.assert_allclose(closed["customdata"], ref.sigma_closed, rtol=1e-9)
+    assert hidden.follow_tab(charts.LOOP_TAB) is False  # drawn: nothing due any more
