@@ -73,11 +73,30 @@ def _pairings(items: list[int]):
 
 def _assign(weight: np.ndarray, units: list[tuple[int, int]]) -> tuple[float, np.ndarray, np.ndarray]:
     """(total weight, mode rows, unit columns) of the best one-to-one assignment."""
-    from scipy.optimize import linear_sum_assignment  # 0.2 s to import: not for `modes`
+    a, b = np.asarray(units, dtype=int).reshape(-1, 2).T
+    w = weight[:, a] + weight[:, b]
+    rows, cols = _dominant(w)
+    if rows is None:
+        from scipy.optimize import linear_sum_assignment  # 0.2 s to import: not for `modes`
 
-    w = np.stack([weight[:, a] + weight[:, b] for a, b in units], axis=1)
-    rows, cols = linear_sum_assignment(-w)
+        rows, cols = linear_sum_assignment(-w)
     return float(w[rows, cols].sum()), rows, cols
+
+
+def _dominant(w: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """linear_sum_assignment(−w)'s answer when every column's largest weight is strictly its
+    largest and in a row of its own (then no other assignment weighs as much); else (None, None)."""
+    m = w.shape[1]
+    if m == 0 or m > w.shape[0]:
+        return None, None
+    cols = np.arange(m)
+    best = np.argmax(w, axis=0)
+    rest = w.copy()
+    rest[best, cols] = -np.inf
+    if np.unique(best).size < m or not np.all(w[best, cols] > rest.max(axis=0)):
+        return None, None
+    order = np.argsort(best)
+    return best[order], cols[order]
 
 
 def modal_poles(eig: Eigensystem) -> ModalPoles:
@@ -90,10 +109,10 @@ def modal_poles(eig: Eigensystem) -> ModalPoles:
     upper = np.nonzero(lam.imag > tol)[0]
     lower = np.nonzero(lam.imag < -tol)[0]
     real = sorted(np.nonzero(np.abs(lam.imag) <= tol)[0].tolist(), key=lambda i: -lam[i].real)
-    partner = {}  # each upper pole's conjugate: the lower pole nearest to it
-    for i in upper:
-        partner[i] = int(lower[np.argmin(np.abs(lam[lower] - np.conj(lam[i])))]) if lower.size else i
-    pairs = [(int(i), partner[i]) for i in upper]
+    partner = upper  # each upper pole's conjugate: the lower pole nearest to it
+    if lower.size:
+        partner = lower[np.argmin(np.abs(lam[lower][None, :] - np.conj(lam[upper])[:, None]), axis=1)]
+    pairs = list(zip(upper.tolist(), partner.tolist()))
     if len(real) % 2:  # rounding put one pole of a pair off the axis: keep the count even
         real = real[:-1]
     m = len(real) // 2
@@ -117,12 +136,11 @@ def modal_poles(eig: Eigensystem) -> ModalPoles:
         units = pairs + split
         rows = np.concatenate([rows_c, free])
         cols = np.concatenate([cols_c, len(pairs) + np.arange(len(free))])
+    a, b = np.asarray(units, dtype=int).reshape(-1, 2)[cols].T
+    swap = ~(lam[a].real >= lam[b].real) & (cols >= len(pairs))  # a real pair: its worst pole first
     mode_poles = np.empty(n, dtype=complex)
     partners = np.empty(n, dtype=complex)
-    for row, col in zip(rows, cols):
-        a, b = units[col]
-        a, b = (a, b) if lam[a].real >= lam[b].real or col < len(pairs) else (b, a)
-        mode_poles[row], partners[row] = lam[a], lam[b]
+    mode_poles[rows], partners[rows] = lam[np.where(swap, b, a)], lam[np.where(swap, a, b)]
     poles = lam[np.lexsort((lam.imag, np.abs(lam)))]
     return ModalPoles(poles=poles, mode_poles=mode_poles, mode_partner_poles=partners)
 
