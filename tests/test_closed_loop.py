@@ -56,3 +56,28 @@ def test_collocated_tip_velocity_feedback_damps_every_mode(damping):
     assert np.all(cl.sigma_closed[~over] >= cl.sigma_open[~over] - 1e-9)
     assert np.all(cl.damped.mode_poles[over].imag == 0) and np.all(cl.damped.mode_partner_poles[over].imag == 0)
     assert np.all(cl.damped.mode_poles[over].real >= cl.damped.mode_partner_poles[over].real)
+
+
+def test_dominant_assignment_is_linear_sum_assignments_or_none():
+    """The shortcut of modal_poles' assignment: where it answers, linear_sum_assignment agrees;
+    a tie or two columns wanting one row leave it to linear_sum_assignment."""
+    from scipy.optimize import linear_sum_assignment
+
+    from beamavc_core.closed_loop import _dominant
+
+    rng = np.random.default_rng(7)
+    answered = 0
+    for n, m in ((6, 6), (9, 5), (40, 40)):
+        for _ in range(30):
+            w = rng.random((n, m)) * 0.3
+            w[rng.permutation(n)[:m], np.arange(m)] += rng.random(m) * 1.2
+            rows, cols = _dominant(w)
+            if rows is not None:
+                answered += 1
+                expected = linear_sum_assignment(-w)
+                assert np.array_equal(rows, expected[0]) and np.array_equal(cols, expected[1])
+    assert answered > 20
+    tie = np.array([[1.0, 0.2], [1.0, 0.9]])
+    assert _dominant(tie) == (None, None)
+    crowded = np.array([[1.0, 0.9], [0.1, 0.2]])
+    assert _dominant(crowded) == (None, None)
