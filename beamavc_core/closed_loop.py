@@ -99,6 +99,21 @@ def _dominant(w: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
     return best[order], cols[order]
 
 
+def _owners(w: np.ndarray) -> np.ndarray | None:
+    """The row owning each column when every row takes at most two columns (linear_sum_assignment
+    of w's rows each repeated twice, up to which copy): each column's strictly largest weight, if
+    no row is then the largest of more than two; else None."""
+    if w.shape[1] == 0 or w.shape[1] > 2 * w.shape[0]:
+        return None
+    best = np.argmax(w, axis=0)
+    cols = np.arange(w.shape[1])
+    rest = w.copy()
+    rest[best, cols] = -np.inf
+    if np.bincount(best, minlength=w.shape[0]).max() > 2 or not np.all(w[best, cols] > rest.max(axis=0)):
+        return None
+    return best
+
+
 def modal_poles(eig: Eigensystem) -> ModalPoles:
     """Eigenvalues of a scaled-modal state matrix, each mode given its own two poles."""
     lam, X = eig.lam, eig.X
@@ -124,11 +139,14 @@ def modal_poles(eig: Eigensystem) -> ModalPoles:
     else:  # many real pairs: the complex pairs first, then the real poles two per free mode
         rows_c, cols_c = _assign(weight, pairs)[1:] if pairs else (np.zeros(0, int), np.zeros(0, int))
         free = np.setdiff1d(np.arange(n), rows_c)
-        from scipy.optimize import linear_sum_assignment
+        owner = _owners(weight[free][:, real])
+        if owner is None:
+            from scipy.optimize import linear_sum_assignment
 
-        r2, c2 = linear_sum_assignment(-np.repeat(weight[free][:, real], 2, axis=0))
-        owner = np.full(len(real), -1)
-        owner[c2] = free[r2 // 2]
+            r2, c2 = linear_sum_assignment(-np.repeat(weight[free][:, real], 2, axis=0))
+            owner = np.full(len(real), -1)
+            owner[c2] = r2 // 2
+        owner = np.where(owner >= 0, free[owner], -1)
         owned = {int(k): [] for k in free}  # each free mode's real poles, in the order of `real`
         for i, k in zip(real, owner.tolist()):
             owned[k].append(i)

@@ -81,3 +81,25 @@ def test_dominant_assignment_is_linear_sum_assignments_or_none():
     assert _dominant(tie) == (None, None)
     crowded = np.array([[1.0, 0.9], [0.1, 0.2]])
     assert _dominant(crowded) == (None, None)
+
+
+def test_owners_of_real_poles_are_linear_sum_assignments_or_none():
+    """Two real poles per free mode: where the shortcut answers, linear_sum_assignment of the
+    rows repeated twice gives every column the same owner; three columns wanting one row: None."""
+    from scipy.optimize import linear_sum_assignment
+
+    from beamavc_core.closed_loop import _owners
+
+    rng = np.random.default_rng(11)
+    answered = 0
+    for m in (2, 5, 30):
+        for _ in range(30):
+            w = rng.random((m, 2 * m)) * 0.3
+            w[np.repeat(rng.permutation(m), 2), rng.permutation(2 * m)] += 0.5 + rng.random(2 * m)
+            owner = _owners(w)
+            if owner is not None:
+                answered += 1
+                rows, cols = linear_sum_assignment(-np.repeat(w, 2, axis=0))
+                assert np.array_equal(owner[cols], rows // 2)
+    assert answered > 20
+    assert _owners(np.array([[1.0, 1.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])) is None
