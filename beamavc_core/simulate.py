@@ -184,7 +184,8 @@ class ClosedFormResponse:
         return self._coefs[velocities]
 
     def _result(self, t: np.ndarray, blocks, velocities: bool = True) -> SimulationResult:
-        """Fill the outputs block by block: blocks yields (slice, coefficient scale, E, particular).
+        """Fill the outputs block by block: blocks yields (slice, coefficient scale, E, particular,
+        live samples of each rate or None; `real_product`).
 
         Re(coef E) is one real product; the rows of E.imag that are 0 (real rates) are left out,
         and the velocity outputs too unless `velocities`."""
@@ -193,10 +194,9 @@ class ClosedFormResponse:
         osc = self._rate.imag != 0
         out = np.empty((t.size, coefs.shape[0]))
         with np.errstate(over="ignore", invalid="ignore"):
-            for sl, scale, E, part in blocks:
+            for sl, scale, E, part, live in blocks:
                 coef = coefs if scale is None else coefs * scale
-                out[sl] = (np.concatenate([E.real, E.imag[osc]]).T
-                           @ np.concatenate([coef.real, -coef.imag[:, osc]], axis=1).T)
+                out[sl] = real_product(E, coef, osc, live)
                 if self._forcing is not None:
                     out[sl] += np.outer(part.real, part_out.real) - np.outer(part.imag, part_out.imag)
         vel = out[:, n:2 * n] if velocities else None
@@ -215,7 +215,7 @@ class ClosedFormResponse:
                 tb = t[i:i + _BLOCK]
                 with np.errstate(over="ignore", invalid="ignore"):
                     E, f = np.exp(np.outer(self._rate, tb)), np.exp(self._sf * tb)
-                yield slice(i, i + tb.size), None, E, f
+                yield slice(i, i + tb.size), None, E, f, None
         return self._result(t, blocks())
 
     def evaluate_grid(self, dt_s: float, count: int, velocities: bool = True) -> SimulationResult:
@@ -225,7 +225,7 @@ class ClosedFormResponse:
         t = dt * np.arange(count)
         size = min(_BLOCK, count)
         with np.errstate(over="ignore", invalid="ignore"):  # a diverging loop: _truncate stops it
-            E0 = grid_exponentials(self._rate, dt, size)
+            E0, live = grid_exponentials(self._rate, dt, size)
             f0 = np.exp(self._sf * t[:size])
             jump = np.exp(self._rate * t[1] * size if count > 1 else 0)
             fjump = np.exp(self._sf * dt * size)
@@ -235,22 +235,60 @@ class ClosedFormResponse:
             for i in range(0, count, size):
                 nb = min(size, count - i)
                 with np.errstate(over="ignore", invalid="ignore"):
-                    block = slice(i, i + nb), scale, E0[:, :nb], f0[:nb] * fscale
+                    block = slice(i, i + nb), scale, E0[:, :nb], f0[:nb] * fscale, np.minimum(live, nb)
                     scale, fscale = scale * jump, fscale * fjump
                 yield block
         return self._result(t, blocks(), v.flag("velocities", velocities))
 
 
-def grid_exponentials(rate: np.ndarray, dt: float, count: int) -> np.ndarray:
-    """e^{rate·k·dt} for k = 0 … count − 1, (K, count): e^{rate·i·B·dt} · e^{rate·j·dt} (k = i B + j)
-    from two tables of about √count columns, a product instead of an exponential per entry
-    (about 15× faster; the same accuracy as the exponentials, whose arguments carry |rate·t|·ε)."""
+SEGMENTS = 8  # `real_product`: at most this many time segments, each without the rates already 0
+_PRUNE_ABOVE = 2e7  # … only for products of more multiplications (below, the bookkeeping costs more)
+_PRUNE_SAVING = 0.8  # … and only if that leaves less than this fraction of the work
+
+
+def real_product(E: np.ndarray, coef: np.ndarray, osc: np.ndarray, live: np.ndarray | None = None) -> np.ndarray:
+    """Re(coef E)ᵀ (times × outputs) for E (rates × times), coef (outputs × rates) as one real
+    product, without E.imag's rows that are 0 (osc False: real rates).
+
+    live: how many leading samples of each rate may be nonzero (`grid_exponentials`: a fast
+    decaying rate's e^{λt} is 0 after a few samples). The rates' real rows are then sorted by
+    it and each of up to SEGMENTS time segments multiplies only the rows still live (the terms
+    left out are exact zeros)."""
+    k, nb = E.shape
+    weight = 1 + osc  # real rows of the product per rate
+    if live is None or nb * weight.sum() * coef.shape[0] < _PRUNE_ABOVE:
+        return np.concatenate([E.real, E.imag[osc]]).T @ np.concatenate([coef.real, -coef.imag[:, osc]], axis=1).T
+    src = np.concatenate([np.arange(k), np.nonzero(osc)[0]])
+    imag = np.arange(src.size) >= k
+    order = np.argsort(-live[src], kind="stable")
+    src, imag, alive = src[order], imag[order], live[src[order]]
+    ends = np.unique(np.concatenate([[nb], alive[(np.arange(1, SEGMENTS) * src.size) // SEGMENTS]]))
+    ends = ends[(ends > 0) & (ends <= nb)]
+    starts = np.concatenate([[0], ends[:-1]])
+    rows = [int(np.count_nonzero(alive > t0)) for t0 in starts]
+    if sum((t1 - t0) * r for t0, t1, r in zip(starts, ends, rows)) >= _PRUNE_SAVING * nb * src.size:
+        return real_product(E, coef, osc)
+    S, C = np.empty((src.size, nb)), np.empty((src.size, coef.shape[0]))
+    S[~imag], S[imag] = E.real[src[~imag]], E.imag[src[imag]]
+    C[~imag], C[imag] = coef.real.T[src[~imag]], -coef.imag.T[src[imag]]
+    out = np.empty((nb, coef.shape[0]))
+    for t0, t1, r in zip(starts, ends, rows):
+        out[t0:t1] = S[:r, t0:t1].T @ C[:r]
+    return out
+
+
+def grid_exponentials(rate: np.ndarray, dt: float, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """(E, live): E = e^{rate·k·dt} for k = 0 … count − 1, (K, count), from two tables of about
+    √count columns, e^{rate·i·B·dt} · e^{rate·j·dt} (k = i B + j), a product instead of an
+    exponential per entry (about 15× faster; the same accuracy as the exponentials, whose
+    arguments carry |rate·t|·ε); below NEGLIGIBLE it is 0, in each row from sample live[i] on."""
     width = max(1, math.isqrt(max(count - 1, 0)) + 1)
     fine = np.exp(np.outer(rate, dt * np.arange(width)))
     coarse = np.exp(np.outer(rate, dt * width * np.arange(-(-count // width))))
     E = (coarse[:, :, None] * fine[:, None, :]).reshape(rate.size, -1)[:, :count]
-    E[np.outer(rate.real, dt * np.arange(count)) < _NEGLIGIBLE_LOG] = 0.0
-    return E
+    negligible = np.outer(rate.real, dt * np.arange(count)) < _NEGLIGIBLE_LOG  # from a sample on, per rate
+    E[negligible] = 0.0
+    return E, np.where(negligible.any(axis=1), np.argmax(negligible, axis=1), count)
 
 
 def flush_negligible(a: np.ndarray) -> np.ndarray:

@@ -174,3 +174,44 @@ def test_newmark_grid_at_n_50_equals_stepped_newmark(damping):
     np.testing.assert_allclose(fast.y_m, ref.y_m[::10], atol=1e-9 * np.abs(ref.y_m).max())
     np.testing.assert_allclose(fast.control_force_n, ref.control_force_n[::10],
                                atol=1e-9 * np.abs(ref.control_force_n).max())
+
+
+def test_grid_at_n_200_leaves_out_only_zeros(damping):
+    """At N = 200 most modes' e^{λt} are 0 after a few samples: the grid's product leaves them
+    out segment by segment (real_product with live); equal to evaluate()'s exponential per
+    entry and product of every term, and grid_exponentials' rows are 0 from live on."""
+    from beamavc_core import design_pd
+    from beamavc_core.simulate import grid_exponentials
+
+    md = modal_analysis(build_model(n=200))
+    des = design_pd(md, sensor=199, actuator=199, mode=0, sigma_per_s=5.0)
+    for method in ("exact", "newmark"):
+        resp = closed_form_response(md, damping, Scenario(), sensor=199, actuator=199, F=des.F, T=des.T,
+                                    method=method)
+        E, live = grid_exponentials(resp._rate, 1e-3, 1001)
+        assert live.min() < 100 and all(not E[i, live[i]:].any() for i in range(E.shape[0]))
+        fast = resp.evaluate_grid(1e-3, 1001, velocities=False)
+        idx = np.array([0, 1, 19, 20, 21, 64, 127, 128, 500, 999, 1000])
+        one_by_one = resp.evaluate(1e-3 * idx)
+        np.testing.assert_allclose(fast.y_m[idx], one_by_one.y_m, rtol=0, atol=1e-12 * np.abs(fast.y_m).max())
+        np.testing.assert_allclose(fast.control_force_n[idx], one_by_one.control_force_n, rtol=0,
+                                   atol=1e-12 * np.abs(fast.control_force_n).max())
+
+
+def test_real_product_by_segments_equals_the_whole_product(monkeypatch):
+    """Rows 0 from live[i] on (any live, complex and real rates): the same product by segments."""
+    import importlib
+
+    sim = importlib.import_module("beamavc_core.simulate")  # the package's `simulate` is the function
+    rng = np.random.default_rng(5)
+    k, nb, outputs = 60, 300, 9
+    E = rng.normal(size=(k, nb)) + 1j * rng.normal(size=(k, nb))
+    osc = rng.random(k) < 0.7
+    E[~osc] = E[~osc].real
+    live = rng.choice([0, 1, 5, 40, 299, 300], size=k)
+    E[np.arange(nb)[None, :] >= live[:, None]] = 0.0
+    coef = rng.normal(size=(outputs, k)) + 1j * rng.normal(size=(outputs, k))
+    whole = (coef @ E).real.T
+    monkeypatch.setattr(sim, "_PRUNE_ABOVE", 0)
+    np.testing.assert_allclose(sim.real_product(E, coef, osc, live), whole, rtol=0, atol=1e-13 * np.abs(whole).max())
+    np.testing.assert_allclose(sim.real_product(E, coef, osc), whole, rtol=0, atol=1e-13 * np.abs(whole).max())
