@@ -52,7 +52,12 @@ def characteristic(modes: ModalResult, damping: Rayleigh | None, *, sensor: int,
                    F: float, T: float, delay_s: float, s):
     """(χ(s), χ'(s), |L(s)|) of the delayed PD loop at complex s (arrays)."""
     modes, damping = v.modal(modes), v.rayleigh(damping)
-    res, c, w2 = _modal_terms(modes, damping, sensor, actuator)
+    return _characteristic(_modal_terms(modes, damping, sensor, actuator), F, T, delay_s, s)
+
+
+def _characteristic(terms, F: float, T: float, delay_s: float, s):
+    """`characteristic` from the loop's `_modal_terms` (validated once by the caller)."""
+    res, c, w2 = terms
     s = np.asarray(s, dtype=complex)
     den = s[..., None] ** 2 + c * s[..., None] + w2
     H = np.sum(res / den, axis=-1)
@@ -152,11 +157,12 @@ def newton_roots(modes, damping, *, sensor, actuator, F, T, delay_s, seeds, step
     """Newton on χ from many seeds at once; (roots, converged mask)."""
     s = np.array(seeds, dtype=complex)
     kw = {"sensor": sensor, "actuator": actuator, "F": F, "T": T, "delay_s": delay_s}
+    terms = _modal_terms(v.modal(modes), v.rayleigh(damping), sensor, actuator)
     active = np.arange(s.size)  # seeds still moving: a settled one (or a non-finite step) stops
     with np.errstate(all="ignore"):
         for _ in range(steps):
             z = s[active]
-            chi, dchi, _ = characteristic(modes, damping, s=z, **kw)
+            chi, dchi, _ = _characteristic(terms, F, T, delay_s, z)
             step = chi / dchi
             limit = 0.5 * np.abs(z) + 1.0  # no jumps across the plane
             step = np.where(np.abs(step) > limit, step / np.abs(step) * limit, step)
@@ -361,7 +367,8 @@ def simulate_delayed(modes: ModalResult, damping: Rayleigh | None, scenario: Sce
         powers = np.cumprod(np.vstack([np.ones(2 * n), np.repeat(rho[None, :], L, axis=0)]), axis=0)  # ρ^k
         pw, ends = powers[steps], powers[L - steps]  # ρ^j (j = 1 … L) and ρ^(L − l): to the block's end
         Hu, Hp = (_lower_toeplitz((powers[:L] @ (c * g)).real, steps, L) for g in (bu, bp))  # readings per input
-        shown = _lower_toeplitz(powers, steps[every - 1::every], L)  # ρ^(j − l) to the block's samples
+        shown = np.ascontiguousarray(  # ρ^(j − l) to the block's samples, (2N, samples, steps): a product each
+            _lower_toeplitz(powers, steps[every - 1::every], L).transpose(2, 0, 1))
     # u_{B+j} = (1 − frac) s_{B+j−m} + frac s_{B+j−m−1}: the readings inside the block (j' ≥ 1)
     A = np.zeros((L, L))
     for shift, weight in ((m, 1.0 - frac), (m + 1, frac)):
@@ -392,7 +399,7 @@ def simulate_delayed(modes: ModalResult, damping: Rayleigh | None, scenario: Sce
             hist[j] = free + Hu @ W
             u[j] = U
             drive = bu[None, :] * W[:, None] + bp[None, :] * Q[:, None]
-            samples.append(pw[every - 1::every] * xi + np.einsum("ajn,jn->an", shown, drive))
+            samples.append(pw[every - 1::every] * xi + (shown @ drive.T[:, :, None])[:, :, 0].T)
             xi = powers[L] * xi + np.sum(ends * drive, axis=0)
             if not np.all(np.isfinite(xi)):
                 break
