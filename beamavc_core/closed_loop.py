@@ -116,9 +116,9 @@ def _owners(w: np.ndarray) -> np.ndarray | None:
 
 def modal_poles(eig: Eigensystem) -> ModalPoles:
     """Eigenvalues of a scaled-modal state matrix, each mode given its own two poles."""
-    lam, X = eig.lam, eig.X
+    lam = eig.lam
     n = len(lam) // 2
-    weight = np.abs(X[:n]) ** 2 + np.abs(X[n:]) ** 2
+    weight = eig.magnitude[:n] ** 2 + eig.magnitude[n:] ** 2  # |X| shared with simulate.coordinates
     weight /= weight.sum(axis=0)
     tol = 1e-12 * np.abs(lam)
     upper = np.nonzero(lam.imag > tol)[0]

@@ -81,28 +81,30 @@ def coordinates(eig, modes: ModalResult, damping: Rayleigh | None, k: np.ndarray
             a, b, c, d = X[i, i], X[i, n + i], X[n + i, i], X[n + i, n + i]
             det = a * d - b * c
             xi = np.concatenate([(d * z[:n] - b * z[n:]) / det, (a * z[n:] - c * z[:n]) / det])
-            return xi if _fits(X, xi, z) else eig.coordinates(z)
+            return xi if _fits(z - X @ xi, eig.magnitude, xi) else eig.coordinates(z)
         L = lam[:, None]
-        P = L * (L + 2.0 * sig) + w * w
+        shifted = L + 2.0 * sig
+        P = L * shifted + w * w
         rows, home = np.arange(lam.size), np.argmin(np.abs(P), axis=1)
         scale = P[rows, home][:, None] / P
         scale[rows, home] = 1.0
         kx, kv = k[:n], k[n:]
-        left = np.concatenate([(kx * (L + 2.0 * sig) - kv * w) * scale, (kx * w + kv * L) * scale], axis=1)
+        left = np.concatenate([(kx * shifted - kv * w) * scale, (kx * w + kv * L) * scale], axis=1)
         left /= np.einsum("ij,ji->i", left, X)[:, None]
         xi = left @ z
         for _ in range(REFINEMENTS):
-            if _fits(X, xi, z):
+            residual = z - X @ xi
+            if _fits(residual, eig.magnitude, xi):
                 return xi
-            xi = xi + left @ (z - X @ xi)
+            xi = xi + left @ residual
     return eig.coordinates(z)
 
 
-def _fits(X: np.ndarray, xi: np.ndarray, z: np.ndarray) -> bool:
-    """‖X ξ − z‖∞ ≤ COORDINATE_TOL · max(|X| |ξ|) (so ξ is as good as an LU solve's)."""
+def _fits(residual: np.ndarray, magnitude: np.ndarray, xi: np.ndarray) -> bool:
+    """‖z − X ξ‖∞ ≤ COORDINATE_TOL · max(|X| |ξ|) (so ξ is as good as an LU solve's); magnitude = |X|."""
     with np.errstate(all="ignore"):
-        return bool(np.max(np.abs(X @ xi - z), initial=0.0) <= COORDINATE_TOL * np.max(np.abs(X) @ np.abs(xi),
-                                                                                     initial=0.0))
+        return bool(np.max(np.abs(residual), initial=0.0) <= COORDINATE_TOL * np.max(magnitude @ np.abs(xi),
+                                                                                    initial=0.0))
 
 
 def _outputs(Y: np.ndarray, W: np.ndarray, ku: np.ndarray, velocities: bool = True):

@@ -89,6 +89,11 @@ class Eigensystem:
     X: np.ndarray
 
     @cached_property
+    def magnitude(self) -> np.ndarray:
+        """|X| (the scale `simulate.coordinates` checks its answer against)."""
+        return np.abs(self.X)
+
+    @cached_property
     def _lu(self):
         return sla.lu_factor(self.X, check_finite=False)
 
