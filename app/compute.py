@@ -70,8 +70,11 @@ def _scenario(p: Params) -> core.Scenario:
 
 
 def _padded(a, n: int, keep: int, width: int) -> np.ndarray:
-    """First n rows of a, padded to keep rows by holding the last one (zeros if none)."""
+    """First n rows of a, padded to keep rows by holding the last one (zeros if none); a itself
+    (no copy: results are never changed) if nothing is padded."""
     a = np.asarray(a, dtype=float)[:n].reshape(n, width)
+    if keep == n:
+        return a
     hold = a[-1:] if n else np.zeros((1, width))
     return np.concatenate([a, np.repeat(hold, keep - n, axis=0)]).reshape(keep, width)
 

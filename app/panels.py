@@ -102,6 +102,7 @@ class Panels:
                               self.height, self.youngs, self.density, self.gravity) + self.real.inputs
         self.view_inputs = (self.tab, self.shown_mode, self.auto_exaggeration, self.exaggeration, self.speed)
         self.shown_tab = ""
+        self._structure_shown: tuple | None = None  # (N, beam, joints) of the sag and frequency readouts
         self.on_state = lambda state: None  # set by the Laboratory: apply a loaded lab state
 
     def _beam_tab(self, gui) -> None:
@@ -370,9 +371,12 @@ class Panels:
 
     def show(self, snap: Snapshot, view: ViewParams) -> None:
         """All readouts that depend only on the snapshot (no input is written)."""
-        self.static_md.content = plots.static_md(snap)
+        p = snap.params
+        if (p.n, p.beam, p.stiffness) != self._structure_shown:  # not when σ, r, q, … change
+            self.static_md.content = plots.static_md(snap)
+            self.freq_md.content = plots.frequency_table_md(snap)
+            self._structure_shown = (p.n, p.beam, p.stiffness)
         self.show_mode(snap, view)
-        self.freq_md.content = plots.frequency_table_md(snap)
         self.design_md.content = plots.design_md(snap)
         force = plots.force_md(snap)
         self.verdict_md.content = plots.verdict_md(snap) + (f"  \n{force}" if "⚠" in force else "")
