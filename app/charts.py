@@ -56,6 +56,11 @@ def fmt(x, digits: int = 4) -> str:
     return f"{x:.{digits}g}".replace("-", "−")
 
 
+def _fmts(values: np.ndarray) -> list[str]:
+    """`fmt` of each value (one list comprehension: a pole map formats thousands)."""
+    return [f"{x:.4g}".replace("-", "−") if math.isfinite(x) else "—" for x in values.tolist()]
+
+
 def clean(a, digits: int | None = None) -> list:
     """Floats (nested lists) with NaN/inf → None, so no NaN or inf reaches the browser;
     `digits` significant digits keep a large figure's JSON small."""
@@ -234,8 +239,8 @@ def pole_map(open_loop, closed, undamped, target: complex | None) -> Figure:
         all_y.append(y)
         colour, symbol, filled = SERIES[name]
         label = [name if name == "target μ" else f"mode {to_paper(k)}" for k in idx]
-        text = [f"{label[i]}<br>s = {fmt(s.real)} + {fmt(abs(s.imag))} i (1/s)"
-                f"<br>{fmt(abs(s.imag) / (2 * math.pi))} Hz" for i, s in enumerate(p)]
+        text = [f"{mark}<br>s = {re} + {im} i (1/s)<br>{hz} Hz" for mark, re, im, hz in
+                zip(label, _fmts(p.real), _fmts(np.abs(p.imag)), _fmts(np.abs(p.imag) / (2 * math.pi)))]
         traces.append(_trace("scatter",
             x=clean(x), y=clean(y), mode="markers", name=name, text=text,
             hovertemplate="%{text}<extra>" + LONG_NAMES.get(name, name) + "</extra>",
