@@ -29,8 +29,8 @@ from .modal import ModalResult
 from .receptance import frequency_grid
 from .scenario import Scenario
 from .simulate import SimulationResult, _truncate, coordinates, simulate, time_grid
-from .state import (feedback_vectors, force_input, gains, loop_eigensystem, open_loop_matrix, output_maps,
-                    state_from_physical)
+from .state import (feedback_vectors, force_input, gains, initial_state, loop_eigensystem, open_loop_matrix,
+                    output_maps)
 
 PADE_ORDER = 6
 MAX_PADE_ORDER = 18
@@ -358,8 +358,7 @@ def simulate_delayed(modes: ModalResult, damping: Rayleigh | None, scenario: Sce
     b, k = feedback_vectors(modes, r, q, F, T)
     bu = gam * coordinates(eig, modes, damping, none, b)
     bp = gam * coordinates(eig, modes, damping, none, force_input(modes, scenario.force_vector(modes)))
-    y0, v0 = scenario.initial_state(modes)
-    xi = coordinates(eig, modes, damping, none, state_from_physical(modes, y0, v0))
+    xi = coordinates(eig, modes, damping, none, initial_state(modes, scenario))
     c = k @ X0  # the sensor reading kᵀz = −(F y_r + T ẏ_r) = c·ξ
     L = every * max(1, round(min(256.0, np.sqrt(BLOCK_WORK * every / (2 * n))) / every))
     steps = np.arange(1, L + 1)

@@ -17,8 +17,7 @@ from . import defaults as D
 from .damping import Rayleigh, modal_decay
 from .modal import ModalResult
 from .scenario import Scenario
-from .state import (feedback_vectors, force_input, loop_eigensystem, loop_inputs, output_maps,
-                    state_from_physical)
+from .state import feedback_vectors, force_input, initial_state, loop_eigensystem, loop_inputs, output_maps
 
 METHODS, MAX_SAMPLES = D.METHODS, D.MAX_SAMPLES
 _BLOCK = 4096
@@ -140,8 +139,7 @@ class ClosedFormResponse:
         eig = loop_eigensystem(modes, damping, sensor, actuator, F, T)
         lam, X = eig.lam, eig.X
         self.growth_rate = float(np.max(lam.real))
-        y0, v0 = scenario.initial_state(modes)
-        z0 = state_from_physical(modes, y0, v0)
+        z0 = initial_state(modes, scenario)
         if self.method == "newmark":
             h = v.real("dt_s", dt_s, low=D.DT_RANGE_S[0], high=D.DT_RANGE_S[1])
             rho = (1.0 + h * lam / 2.0) / (1.0 - h * lam / 2.0)
@@ -357,8 +355,7 @@ def newmark_stepping(modes, damping, scenario, *, sensor, actuator, F, T, avc=Tr
     cx, cv = hw * bq / det, bq / det  # z1's response to u1 = 1
     gain = 1.0 - (kx @ cx + kv @ cv)
     fq, p_time = V.T @ scenario.force_vector(modes) * (h / 2.0), scenario.force_at(t)
-    y0, v0 = scenario.initial_state(modes)
-    z0 = state_from_physical(modes, y0, v0)
+    z0 = initial_state(modes, scenario)
     x, vel = z0[:n].copy(), z0[n:].copy()
     sat = (lambda u: u) if limit is None else (lambda u: min(max(u, -limit), limit))
     u = sat(float(kx @ x + kv @ vel))

@@ -62,11 +62,14 @@ def closed_loop_matrix(modes, damping, sensor, actuator, F, T) -> np.ndarray:
     return open_loop_matrix(modes, damping) + np.outer(b, k)
 
 
+@lru_cache(maxsize=16)
 def output_maps(modes: ModalResult) -> tuple[np.ndarray, np.ndarray]:
-    """(Y, W): y = Y z [m], ẏ = W z [m/s]."""
+    """(Y, W): y = Y z [m], ẏ = W z [m/s] (cached, read-only: every loop on these modes shares them)."""
     n, V = modes.n, modes.shapes
     Y = np.hstack([V / modes.omega_rad_s, np.zeros((n, n))])
     W = np.hstack([np.zeros((n, n)), V])
+    for a in (Y, W):
+        a.setflags(write=False)
     return Y, W
 
 
@@ -79,6 +82,15 @@ def state_from_physical(modes: ModalResult, y_m: np.ndarray, v_m_s: np.ndarray) 
     """z for given displacements and velocities (η = Vᵀ M y)."""
     VtM = modes.shapes.T @ modes.model.M
     return np.concatenate([modes.omega_rad_s * (VtM @ y_m), VtM @ v_m_s])
+
+
+@lru_cache(maxsize=16)
+def initial_state(modes: ModalResult, scenario) -> np.ndarray:
+    """z just after t = 0 of a Scenario (its initial_state), cached and read-only: the static
+    solve and Vᵀ M (O(N³)) are the same for every loop on these modes."""
+    z = state_from_physical(modes, *scenario.initial_state(modes))
+    z.setflags(write=False)
+    return z
 
 
 @dataclass(frozen=True, eq=False)
