@@ -215,3 +215,21 @@ def test_real_product_by_segments_equals_the_whole_product(monkeypatch):
     monkeypatch.setattr(sim, "_PRUNE_ABOVE", 0)
     np.testing.assert_allclose(sim.real_product(E, coef, osc, live), whole, rtol=0, atol=1e-13 * np.abs(whole).max())
     np.testing.assert_allclose(sim.real_product(E, coef, osc), whole, rtol=0, atol=1e-13 * np.abs(whole).max())
+
+
+def test_initial_state_is_shared_and_read_only():
+    """A released tip load's z0 = [ω∘η, 0] with η = Ω⁻² Vᵀ p (Vᵀ K V = Ω², modal statics), one
+    read-only array for every loop on these modes and scenario; a kick's z0 = [0, Vᵀ p]."""
+    from beamavc_core.state import initial_state
+
+    md = modal_analysis(build_model(n=12))
+    p = np.zeros(12)
+    p[-1] = 9.81
+    z = initial_state(md, Scenario())
+    eta = md.shapes.T @ p / md.omega_rad_s ** 2
+    np.testing.assert_allclose(z, np.concatenate([md.omega_rad_s * eta, np.zeros(12)]), rtol=0,
+                               atol=1e-10 * np.abs(z).max())
+    assert initial_state(md, Scenario()) is z and not z.flags.writeable
+    kick = initial_state(md, Scenario("impulse", 11, 9.81))
+    np.testing.assert_allclose(kick, np.concatenate([np.zeros(12), md.shapes.T @ p]), rtol=0,
+                               atol=1e-12 * np.abs(kick).max())
