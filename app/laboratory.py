@@ -446,12 +446,12 @@ class Laboratory:
         with self._atomic():  # one wake-up of viser's sender for all readouts and charts (was one each)
             self.panels.status.content = ""
             self.panels.show(snap, self.view)
-        if snap.motion.end_s < self.t_s:
-            self.t_s = 0.0
-        self.snapshot, self._dirty = snap, True
-        self.explore.follow(snap)
-        self.real_beam.follow(snap)
-        self.robust.follow(snap)
+            if snap.motion.end_s < self.t_s:
+                self.t_s = 0.0
+            self.snapshot, self._dirty = snap, True
+            self.explore.follow(snap)
+            self.real_beam.follow(snap)
+            self.robust.follow(snap)
         if snap.params == self._play_when:
             self._play_when, self.t_s, self.playing = None, 0.0, True
 
