@@ -83,33 +83,31 @@ def _assign(weight: np.ndarray, units: list[tuple[int, int]]) -> tuple[float, np
     return float(w[rows, cols].sum()), rows, cols
 
 
+def _strict_best(w: np.ndarray) -> np.ndarray | None:
+    """Each column's row of largest weight, or None if some column's largest is not strictly so."""
+    best, cols = np.argmax(w, axis=0), np.arange(w.shape[1])
+    rest = w.copy()
+    rest[best, cols] = -np.inf
+    return best if np.all(w[best, cols] > rest.max(axis=0)) else None
+
+
 def _dominant(w: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
     """linear_sum_assignment(−w)'s answer when every column's largest weight is strictly its
     largest and in a row of its own (then no other assignment weighs as much); else (None, None)."""
     m = w.shape[1]
-    if m == 0 or m > w.shape[0]:
-        return None, None
-    cols = np.arange(m)
-    best = np.argmax(w, axis=0)
-    rest = w.copy()
-    rest[best, cols] = -np.inf
-    if np.unique(best).size < m or not np.all(w[best, cols] > rest.max(axis=0)):
+    best = _strict_best(w) if 0 < m <= w.shape[0] else None
+    if best is None or np.unique(best).size < m:
         return None, None
     order = np.argsort(best)
-    return best[order], cols[order]
+    return best[order], np.arange(m)[order]
 
 
 def _owners(w: np.ndarray) -> np.ndarray | None:
     """The row owning each column when every row takes at most two columns (linear_sum_assignment
     of w's rows each repeated twice, up to which copy): each column's strictly largest weight, if
     no row is then the largest of more than two; else None."""
-    if w.shape[1] == 0 or w.shape[1] > 2 * w.shape[0]:
-        return None
-    best = np.argmax(w, axis=0)
-    cols = np.arange(w.shape[1])
-    rest = w.copy()
-    rest[best, cols] = -np.inf
-    if np.bincount(best, minlength=w.shape[0]).max() > 2 or not np.all(w[best, cols] > rest.max(axis=0)):
+    best = _strict_best(w) if 0 < w.shape[1] <= 2 * w.shape[0] else None
+    if best is None or np.bincount(best, minlength=w.shape[0]).max() > 2:
         return None
     return best
 
