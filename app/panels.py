@@ -102,6 +102,7 @@ class Panels:
                               self.height, self.youngs, self.density, self.gravity) + self.real.inputs
         self.view_inputs = (self.tab, self.shown_mode, self.auto_exaggeration, self.exaggeration, self.speed)
         self.shown_tab = ""
+        self._structure_shown: tuple | None = None  # (N, beam, joints) of the sag and frequency readouts
         self.on_state = lambda state: None  # set by the Laboratory: apply a loaded lab state
 
     def _beam_tab(self, gui) -> None:
@@ -184,6 +185,7 @@ class Panels:
                                                hint="Derivative gain T: force per m/s of sensor velocity.")
             with gui.add_folder("Decay per mode", expand_by_default=False):
                 self.decay_plot = charts.add_decay_plot(gui)
+                self.loop_charts = charts.LoopCharts(self.pole_map, self.decay_plot)
                 self.pole_md = gui.add_markdown("")
                 self.estimate_md = gui.add_markdown("")
 
@@ -369,9 +371,12 @@ class Panels:
 
     def show(self, snap: Snapshot, view: ViewParams) -> None:
         """All readouts that depend only on the snapshot (no input is written)."""
-        self.static_md.content = plots.static_md(snap)
+        p = snap.params
+        if (p.n, p.beam, p.stiffness) != self._structure_shown:  # not when σ, r, q, … change
+            self.static_md.content = plots.static_md(snap)
+            self.freq_md.content = plots.frequency_table_md(snap)
+            self._structure_shown = (p.n, p.beam, p.stiffness)
         self.show_mode(snap, view)
-        self.freq_md.content = plots.frequency_table_md(snap)
         self.design_md.content = plots.design_md(snap)
         force = plots.force_md(snap)
         self.verdict_md.content = plots.verdict_md(snap) + (f"  \n{force}" if "⚠" in force else "")
@@ -379,7 +384,7 @@ class Panels:
         self.force_md.content = force
         self.pole_md.content = plots.pole_table_md(snap)
         self.estimate_md.content = plots.estimate_md(snap)
-        charts.show_loop(self.pole_map, self.decay_plot, snap)
+        self.loop_charts.show(snap)
         # the axes span the whole run before Play: time 0 … end, y ± the run's largest value
         x = {"time": False, "range": (0.0, float(snap.motion.end_s) or 1.0)}
         for handle, half in zip((self.tip_plot, self.force_plot), plots.trace_limits(snap)):

@@ -73,27 +73,59 @@ def _pairings(items: list[int]):
 
 def _assign(weight: np.ndarray, units: list[tuple[int, int]]) -> tuple[float, np.ndarray, np.ndarray]:
     """(total weight, mode rows, unit columns) of the best one-to-one assignment."""
-    from scipy.optimize import linear_sum_assignment  # 0.2 s to import: not for `modes`
+    a, b = np.asarray(units, dtype=int).reshape(-1, 2).T
+    w = weight[:, a] + weight[:, b]
+    rows, cols = _dominant(w)
+    if rows is None:
+        from scipy.optimize import linear_sum_assignment  # 0.2 s to import: not for `modes`
 
-    w = np.stack([weight[:, a] + weight[:, b] for a, b in units], axis=1)
-    rows, cols = linear_sum_assignment(-w)
+        rows, cols = linear_sum_assignment(-w)
     return float(w[rows, cols].sum()), rows, cols
+
+
+def _strict_best(w: np.ndarray) -> np.ndarray | None:
+    """Each column's row of largest weight, or None if some column's largest is not strictly so."""
+    best, cols = np.argmax(w, axis=0), np.arange(w.shape[1])
+    rest = w.copy()
+    rest[best, cols] = -np.inf
+    return best if np.all(w[best, cols] > rest.max(axis=0)) else None
+
+
+def _dominant(w: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """linear_sum_assignment(−w)'s answer when every column's largest weight is strictly its
+    largest and in a row of its own (then no other assignment weighs as much); else (None, None)."""
+    m = w.shape[1]
+    best = _strict_best(w) if 0 < m <= w.shape[0] else None
+    if best is None or np.unique(best).size < m:
+        return None, None
+    order = np.argsort(best)
+    return best[order], np.arange(m)[order]
+
+
+def _owners(w: np.ndarray) -> np.ndarray | None:
+    """The row owning each column when every row takes at most two columns (linear_sum_assignment
+    of w's rows each repeated twice, up to which copy): each column's strictly largest weight, if
+    no row is then the largest of more than two; else None."""
+    best = _strict_best(w) if 0 < w.shape[1] <= 2 * w.shape[0] else None
+    if best is None or np.bincount(best, minlength=w.shape[0]).max() > 2:
+        return None
+    return best
 
 
 def modal_poles(eig: Eigensystem) -> ModalPoles:
     """Eigenvalues of a scaled-modal state matrix, each mode given its own two poles."""
-    lam, X = eig.lam, eig.X
+    lam = eig.lam
     n = len(lam) // 2
-    weight = np.abs(X[:n]) ** 2 + np.abs(X[n:]) ** 2
+    weight = eig.magnitude[:n] ** 2 + eig.magnitude[n:] ** 2  # |X| shared with simulate.coordinates
     weight /= weight.sum(axis=0)
     tol = 1e-12 * np.abs(lam)
     upper = np.nonzero(lam.imag > tol)[0]
     lower = np.nonzero(lam.imag < -tol)[0]
     real = sorted(np.nonzero(np.abs(lam.imag) <= tol)[0].tolist(), key=lambda i: -lam[i].real)
-    partner = {}  # each upper pole's conjugate: the lower pole nearest to it
-    for i in upper:
-        partner[i] = int(lower[np.argmin(np.abs(lam[lower] - np.conj(lam[i])))]) if lower.size else i
-    pairs = [(int(i), partner[i]) for i in upper]
+    partner = upper  # each upper pole's conjugate: the lower pole nearest to it
+    if lower.size:
+        partner = lower[np.argmin(np.abs(lam[lower][None, :] - np.conj(lam[upper])[:, None]), axis=1)]
+    pairs = list(zip(upper.tolist(), partner.tolist()))
     if len(real) % 2:  # rounding put one pole of a pair off the axis: keep the count even
         real = real[:-1]
     m = len(real) // 2
@@ -105,11 +137,14 @@ def modal_poles(eig: Eigensystem) -> ModalPoles:
     else:  # many real pairs: the complex pairs first, then the real poles two per free mode
         rows_c, cols_c = _assign(weight, pairs)[1:] if pairs else (np.zeros(0, int), np.zeros(0, int))
         free = np.setdiff1d(np.arange(n), rows_c)
-        from scipy.optimize import linear_sum_assignment
+        owner = _owners(weight[free][:, real])
+        if owner is None:
+            from scipy.optimize import linear_sum_assignment
 
-        r2, c2 = linear_sum_assignment(-np.repeat(weight[free][:, real], 2, axis=0))
-        owner = np.full(len(real), -1)
-        owner[c2] = free[r2 // 2]
+            r2, c2 = linear_sum_assignment(-np.repeat(weight[free][:, real], 2, axis=0))
+            owner = np.full(len(real), -1)
+            owner[c2] = r2 // 2
+        owner = np.where(owner >= 0, free[owner], -1)
         owned = {int(k): [] for k in free}  # each free mode's real poles, in the order of `real`
         for i, k in zip(real, owner.tolist()):
             owned[k].append(i)
@@ -117,12 +152,11 @@ def modal_poles(eig: Eigensystem) -> ModalPoles:
         units = pairs + split
         rows = np.concatenate([rows_c, free])
         cols = np.concatenate([cols_c, len(pairs) + np.arange(len(free))])
+    a, b = np.asarray(units, dtype=int).reshape(-1, 2)[cols].T
+    swap = ~(lam[a].real >= lam[b].real) & (cols >= len(pairs))  # a real pair: its worst pole first
     mode_poles = np.empty(n, dtype=complex)
     partners = np.empty(n, dtype=complex)
-    for row, col in zip(rows, cols):
-        a, b = units[col]
-        a, b = (a, b) if lam[a].real >= lam[b].real or col < len(pairs) else (b, a)
-        mode_poles[row], partners[row] = lam[a], lam[b]
+    mode_poles[rows], partners[rows] = lam[np.where(swap, b, a)], lam[np.where(swap, a, b)]
     poles = lam[np.lexsort((lam.imag, np.abs(lam)))]
     return ModalPoles(poles=poles, mode_poles=mode_poles, mode_partner_poles=partners)
 
