@@ -186,6 +186,47 @@ def _first_order(p, mode, a, b, res, F, T, work):
     return np.where(np.isfinite(delta), delta, np.nan)
 
 
+def _crowd_pairs(start, mode, moves, a, b, res, F, T):
+    """(i, j, t): real starts i, j (neighbours among the moving real starts `moves`, in the order
+    of Re from the right) whose two roots become one conjugate pair, at start[i] + t (Im t > 0).
+
+    Two neighbouring real poles p_i, p_j with residues of opposite sign merge into a complex pair
+    (Rayleigh damping: the slow roots crowding towards −1/β, 1e-9 … 2e-2 apart relative). Near
+    them f = 1 + R H ≈ A + r_i/(s − p_i) + r_j/(s − p_j), r = R K_n / (p − the mode's other root),
+    A: 1 + R × the other modes' terms at the midpoint; its roots p_i + t solve
+    A t² + (r_i + r_j − A g) t − r_i g = 0 (g = p_j − p_i), a pair where the discriminant is
+    negative. Pairs are taken greedily from the right (the dense end): (i, i+1) unless i is
+    already taken."""
+    idx = np.nonzero(moves)[0]
+    idx = idx[np.argsort(start[idx].real)[::-1]]
+    p = start[idx].real
+    n_mode = mode[idx]
+    other = np.where(np.abs(a[n_mode] - p) <= np.abs(b[n_mode] - p), b[n_mode], a[n_mode]).real
+    r = (F + T * p) * res[n_mode] / (p - other)
+    mid = 0.5 * (p[:-1] + p[1:])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # P_m(mid), real: (mid − Re a)(mid − Re b) − Im a Im b
+        inv = np.subtract.outer(mid, a.real)
+        inv *= np.subtract.outer(mid, b.real)
+        inv -= a.imag * b.imag
+        np.divide(1.0, inv, out=inv)
+        k = np.arange(mid.size)
+        inv[k, n_mode[:-1]] = 0.0
+        inv[k, n_mode[1:]] = 0.0
+        A = 1.0 + (F + T * mid) * (inv @ res)
+        g = p[1:] - p[:-1]
+        ri, rj = r[:-1], r[1:]
+        B = ri + rj - A * g
+        disc = B * B + 4.0 * A * ri * g
+        t = (-B + 1j * np.abs(np.sqrt(np.maximum(-disc, 0.0)) / A).real * A) / (2.0 * A)
+    pair = (disc < 0) & np.isfinite(t) & (t.imag > 0)
+    # greedy: in each run of pairable neighbours (q, q+1), (q+1, q+2), … the 1st, 3rd, … are taken
+    q = np.arange(pair.size)
+    first = pair & ~np.concatenate([[False], pair[:-1]])
+    take = pair & ((q - np.maximum.accumulate(np.where(first, q, 0))) % 2 == 0)
+    return idx[:-1][take], idx[1:][take], t[take]
+
+
 def _repulsion(zl, live, roots, work):
     """(Σ_{j≠i} 1/(z_i − ζ_j), 1 / min_j |z_i − ζ_j|²) for the iterates zl = roots[live] against
     all roots ζ; work: 4 real buffers, at least (L, roots.size) each (`_work("pull", …)`).
@@ -251,6 +292,14 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
         delta = _first_order(start[near], mode[near], a, b, res, F, T, newton_work)
         small = np.abs(delta) <= START_CAP * gap[near]  # False where NaN
         z[near[small]] += delta[small]
+    if symmetric and np.count_nonzero(moves) > 1:  # moving real starts that pair up: one iterate per pair
+        i, j, t = _crowd_pairs(start, mode, moves, a, b, res, F, T)
+        z[i], conj[i] = start[i] + t, True
+        keep = np.ones(m, dtype=bool)
+        keep[j] = False
+        z, conj = z[keep], conj[keep]
+        m = z.size
+        rows = np.arange(m)
     live = rows
     close2 = np.zeros(m)  # 1 / (distance to the nearest other root)² at each iterate's last Aberth step
     alone = np.zeros(m, dtype=bool)  # isolated iterates: Newton steps without the repulsion
