@@ -83,13 +83,19 @@ def test_random_loops_match_lapack(n, damped):
         check_against_lapack(w, sigma, md.shapes[r], md.shapes[q], F, T)
 
 
-def refined_undamped(s, w, res, F, T, steps=4):
-    """Newton on 1 + (F + T s) Σ res / (s² + ω²) = 0 from the roots s (M,), in extended precision."""
+def refined(s, w, res, F, T, sigma=None, steps=4):
+    """Newton on 1 + (F + T s) Σ res / ((s − a)(s − b)) = 0 from the roots s (M,), in extended
+    precision; a, b = −σ ± √(σ² − ω²) there too (the slower real root as ω²/b: no cancellation
+    next to the crowd of slow roots); σ = 0 unless given."""
     ld = np.clongdouble
-    s, w2, res, F, T = s.astype(ld), w.astype(ld) ** 2, res.astype(ld), ld(F), ld(T)
+    sigma = np.zeros_like(w) if sigma is None else sigma
+    s, w2, sg, res, F, T = s.astype(ld), w.astype(ld) ** 2, sigma.astype(ld), res.astype(ld), ld(F), ld(T)
+    root = np.sqrt((sg * sg - w2).astype(ld))
+    b = -sg - root
+    a = np.where(root.imag == 0, w2 / b, -sg + root)
     for _ in range(steps):
-        P = s[:, None] ** 2 + w2
-        H, dH = (res / P).sum(axis=1), -(res * 2 * s[:, None] / P ** 2).sum(axis=1)
+        P = (s[:, None] - a) * (s[:, None] - b)
+        H, dH = (res / P).sum(axis=1), -(res * (2 * s[:, None] - a - b) / P ** 2).sum(axis=1)
         s = s - (1 + (F + T * s) * H) / (T * H + (F + T * s) * dH)
     return s.astype(complex)
 
@@ -103,7 +109,7 @@ def test_design_pole_is_more_accurate_than_lapack(n):
     lam = check_against_lapack(w, sigma, md.shapes[n - 1], md.shapes[0], des.F, des.T)
     target = complex(-5.0, w[0])
     got = lam[np.argmin(np.abs(lam - target))]
-    s = refined_undamped(np.array([got]), w, res, des.F, des.T)[0]
+    s = refined(np.array([got]), w, res, des.F, des.T)[0]
     assert abs(got - s) <= 1e-14 * abs(s)
     assert abs(got - target) <= 1e-9 * abs(target)  # the design put it there
 
@@ -437,5 +443,65 @@ def test_roots_from_first_order_starts_freeze_converged(n, r, q, F, T):
     extended-precision refinement."""
     md, w, sigma = beam(n, False)
     lam = check_against_lapack(w, sigma, md.shapes[r], md.shapes[q], F, T)
-    best = refined_undamped(lam, w, md.shapes[r] * md.shapes[q], F, T)
+    best = refined(lam, w, md.shapes[r] * md.shapes[q], F, T)
     assert np.max(np.abs(lam - best) / np.abs(best)) <= 1e-14
+
+
+def test_crowd_pairs_start_near_their_conjugate_pairs(monkeypatch):
+    """Rayleigh damping, the tip/root design at N = 200: the slow roots crowding towards −1/β
+    merge pairwise into conjugate pairs; `_crowd_pairs` finds those pairs from the 2-pole model,
+    each start nearer a closed-loop pole than its two poles' gap (at the dense end 0.15 of it;
+    a REAL_SHIFT start was 1–1.5 gaps off), and from those starts
+    the loop takes fewer sweeps than from REAL_SHIFT starts (6 before), with the same poles
+    (LAPACK), all within 1e-13 of an extended-precision refinement."""
+    n = 200
+    md, w, sigma = beam(n, True)
+    des = design_pd(md, sensor=n - 1, actuator=0, mode=0, sigma_per_s=5.0)
+    v_r, v_q = md.shapes[n - 1], md.shapes[0]
+    res = v_r * v_q
+    a, b = secular.open_loop_roots(w, sigma)
+    over = a.imag == 0
+    start = np.concatenate([a[over], b[over]])
+    mode = np.concatenate([np.nonzero(over)[0]] * 2)
+    moves = np.zeros(start.size, dtype=bool)
+    moves[:over.sum()] = True  # the slow roots
+    i, j, t = secular._crowd_pairs(start, mode, moves, a, b, res, des.F, des.T)
+    assert i.size >= 80 and np.intersect1d(i, j).size == 0 and np.unique(i).size == i.size
+    sweeps, lam = {}, {}
+    for paired in (True, False):
+        if not paired:
+            monkeypatch.setattr(secular, "_crowd_pairs", lambda *args: (np.zeros(0, int), np.zeros(0, int),
+                                                                         np.zeros(0, complex)))
+        calls = []
+        inner = secular._newton
+        monkeypatch.setattr(secular, "_newton", lambda z, *args, inner=inner: calls.append(z.size) or inner(z, *args))
+        lam[paired] = check_against_lapack(w, sigma, v_r, v_q, des.F, des.T)
+        monkeypatch.setattr(secular, "_newton", inner)
+        sweeps[paired] = len(calls)
+    assert sweeps[True] < sweeps[False]
+    np.testing.assert_allclose(np.sort_complex(lam[True]), np.sort_complex(lam[False]), rtol=1e-13)
+    got = start[i] + t
+    near = np.abs(got[:, None] - lam[True][None, :]).min(axis=1)
+    assert np.all(near < np.abs(start[j] - start[i]))  # 0.94 at most
+    best = refined(lam[True], w, res, des.F, des.T, sigma)
+    assert np.max(np.abs(lam[True] - best) / np.abs(best)) <= 1e-13
+
+
+def test_crowd_pairs_none_where_the_model_has_real_roots():
+    """Neighbouring real poles with residues of one sign keep a real root between them (the
+    2-pole model's discriminant is positive): no pair; zero gain: no pair either."""
+    a = np.array([-1.0, -1.001, -1.002])
+    b = np.array([-50.0, -60.0, -70.0])
+    start, mode, moves = a.copy(), np.arange(3), np.ones(3, dtype=bool)
+    for size in (1e-3, 0.05):  # residues r = R K / (p − b) of 2e-5 and 1e-3 against gaps of 1e-3
+        res = np.full(3, size)
+        for F, T in ((1.0, 0.0), (0.0, 0.0)):
+            assert secular._crowd_pairs(start, mode, moves, a, b, res, F, T)[0].size == 0
+    alternating = np.array([1.0, -1.0, 1.0])
+    assert secular._crowd_pairs(start, mode, moves, a, b, 1e-3 * alternating, 1.0, 0.0)[0].size == 0  # too weak
+    i, j, t = secular._crowd_pairs(start, mode, moves, a, b, 0.05 * alternating, 1.0, 0.0)
+    assert i.size == 1 and (i[0], j[0]) == (0, 1)  # greedy from the right: (−1, −1.001), −1.002 left alone
+    # the pair's start solves the 2-pole model: A + r_0/(s − p_0) + r_1/(s − p_1) = 0
+    s0, r = start[0] + t[0], 0.05 * alternating[:2] / (a[:2] - b[:2])
+    A = 1.0 + 0.05 / ((0.5 * (a[0] + a[1]) - a[2]) * (0.5 * (a[0] + a[1]) - b[2]))
+    assert abs(A + r[0] / (s0 - a[0]) + r[1] / (s0 - a[1])) <= 1e-12 * abs(r[0] / (s0 - a[0]))
