@@ -8,7 +8,8 @@ b = [0; V[q]] and k = −[F V[r]/ω; T V[r]]. The determinant lemma gives
 
 a real monic polynomial of degree 2N. Its roots are found by Aberth–Ehrlich iteration started at
 the open-loop roots moved by their first-order shift where it is small against their gap, one
-iterate per underdamped mode standing for a conjugate pair (`aberth`);
+iterate per underdamped mode standing for a conjugate pair, and one per pair of neighbouring
+real poles that merge into a conjugate pair by a 2-pole model (`aberth`, `_crowd_pairs`);
 each iterate evaluates the factor of its home mode h (the smallest |P_m|)
 g_h = P_h + R (K_h + P_h S_h), R = F + T s, S_h = Σ_{m≠h} K_m / P_m, which has no cancellation as
 s → a_h (a mode with K_h = 0 keeps its open-loop root exactly). Iterates whose Aberth correction
@@ -256,7 +257,10 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
     begin REAL_SHIFT × the gap to their nearest neighbour off the axis, alternately up and down:
     where the slow roots of overdamped modes crowd (Rayleigh damping, towards −1/β) neighbouring
     real poles pair up into complex roots about a gap apart, and starts a tiny distance off the
-    axis took ~90 sweeps to get there (6 from a quarter gap, N = 200). The other symmetric starts
+    axis took ~90 sweeps to get there (6 from a quarter gap, N = 200). Symmetric: neighbouring
+    moving real starts whose 2-pole model has complex roots (`_crowd_pairs`) begin instead as
+    one iterate for that conjugate pair, at the model's root (within 0.15–0.94 of their gap:
+    4 sweeps at N = 200, not 6). The other symmetric starts
     take their first-order move (`_first_order`) where it is below START_CAP × the gap: one sweep
     fewer for modes that move a fair part of their gap (a tip/root design, N = 200: 3 sweeps, not 4)."""
     n = a.size
