@@ -66,13 +66,18 @@ clock = time.perf_counter  # time.process_time with --cpu-time
 
 def timed(fns, repeat, budget_s=15.0):
     """Median time of each of fns, called in turn (one round each, `repeat` rounds within the
-    budget): on a shared machine, load changes hit all of them alike."""
+    budget): on a shared machine, load changes hit all of them alike. Each round starts one
+    later in the list: the one called right after LAPACK (which flushes the caches) took ~1.35×
+    as long (the same solver as baseline and today, undamped N = 200)."""
     times = [[] for _ in fns]
+    rounds = 0
     while len(times[0]) < repeat and sum(map(sum, times)) < budget_s:
-        for fn, kept in zip(fns, times):
+        for k in range(len(fns)):
+            i = (k + rounds) % len(fns)
             t0 = clock()
-            fn()
-            kept.append(clock() - t0)
+            fns[i]()
+            times[i].append(clock() - t0)
+        rounds += 1
     return [statistics.median(kept) for kept in times]
 
 
