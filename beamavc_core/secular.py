@@ -50,6 +50,8 @@ LOOP_ACC = 1e-15       # `aberth` (one loop) freezes instead after a step s from
 START_CAP = 0.5        # symmetric starts take their first-order move δ where it (and |R K_h / P_h'|) ≤ START_CAP × gap
 ALONE = 1e-3           # plain Newton once the Aberth correction and the step / that distance are below this
                        # (larger: fewer repulsion sums, less accurate poles: 1e-2 → 4e-15, 3e-2 → 3e-13 worst)
+PAIR_REACH = 2.0       # `_crowd_pairs` trusts its 2-pole model where the root is within this many gaps of
+                       # the pair (beyond it a random loop at N = 200 took 26 sweeps from those starts, not 13)
 RESIDUAL_TOL = 1e-12   # |g_h| relative to its terms' size and to |s g_h'|
 VECTOR_TOL = 1e-11     # ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖), its bound
 DISTINCT_TOL = 1e-11   # two roots closer than this (relative) count as one root found twice
@@ -220,7 +222,7 @@ def _crowd_pairs(start, mode, moves, a, b, res, F, T):
         B = ri + rj - A * g
         disc = B * B + 4.0 * A * ri * g
         t = (-B + 1j * np.abs(np.sqrt(np.maximum(-disc, 0.0)) / A).real * A) / (2.0 * A)
-    pair = (disc < 0) & np.isfinite(t) & (t.imag > 0)
+    pair = (disc < 0) & np.isfinite(t) & (t.imag > 0) & (np.abs(t) <= PAIR_REACH * np.abs(g))
     # greedy: in each run of pairable neighbours (q, q+1), (q+1, q+2), … the 1st, 3rd, … are taken
     q = np.arange(pair.size)
     first = pair & ~np.concatenate([[False], pair[:-1]])

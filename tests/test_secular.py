@@ -487,9 +487,10 @@ def test_crowd_pairs_start_near_their_conjugate_pairs(monkeypatch):
     assert np.max(np.abs(lam[True] - best) / np.abs(best)) <= 1e-13
 
 
-def test_crowd_pairs_none_where_the_model_has_real_roots():
+def test_crowd_pairs_none_where_the_model_has_real_roots(monkeypatch):
     """Neighbouring real poles with residues of one sign keep a real root between them (the
-    2-pole model's discriminant is positive): no pair; zero gain: no pair either."""
+    2-pole model's discriminant is positive): no pair; zero gain: no pair either; nor where the
+    model's root lies more than PAIR_REACH gaps from the pair."""
     a = np.array([-1.0, -1.001, -1.002])
     b = np.array([-50.0, -60.0, -70.0])
     start, mode, moves = a.copy(), np.arange(3), np.ones(3, dtype=bool)
@@ -505,3 +506,8 @@ def test_crowd_pairs_none_where_the_model_has_real_roots():
     s0, r = start[0] + t[0], 0.05 * alternating[:2] / (a[:2] - b[:2])
     A = 1.0 + 0.05 / ((0.5 * (a[0] + a[1]) - a[2]) * (0.5 * (a[0] + a[1]) - b[2]))
     assert abs(A + r[0] / (s0 - a[0]) + r[1] / (s0 - a[1])) <= 1e-12 * abs(r[0] / (s0 - a[0]))
+    res = np.array([0.05, -0.05, 0.0])
+    assert secular._crowd_pairs(start, mode, moves, a, b, res, 10.0, 0.0)[0].size == 0
+    monkeypatch.setattr(secular, "PAIR_REACH", np.inf)
+    i, j, t = secular._crowd_pairs(start, mode, moves, a, b, res, 10.0, 0.0)
+    assert i.size == 1 and np.abs(t[0]) > 3.0 * np.abs(a[1] - a[0])  # 3.2 gaps away
