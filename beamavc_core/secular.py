@@ -8,7 +8,8 @@ b = [0; V[q]] and k = −[F V[r]/ω; T V[r]]. The determinant lemma gives
 
 a real monic polynomial of degree 2N. Its roots are found by Aberth–Ehrlich iteration started at
 the open-loop roots moved by their first-order shift where it is small against their gap, one
-iterate per underdamped mode standing for a conjugate pair (`aberth`);
+iterate per underdamped mode standing for a conjugate pair, and one per pair of neighbouring
+real poles that merge into a conjugate pair by a 2-pole model (`aberth`, `_crowd_pairs`);
 each iterate evaluates the factor of its home mode h (the smallest |P_m|)
 g_h = P_h + R (K_h + P_h S_h), R = F + T s, S_h = Σ_{m≠h} K_m / P_m, which has no cancellation as
 s → a_h (a mode with K_h = 0 keeps its open-loop root exactly). Iterates whose Aberth correction
@@ -49,6 +50,8 @@ LOOP_ACC = 1e-15       # `aberth` (one loop) freezes instead after a step s from
 START_CAP = 0.5        # symmetric starts take their first-order move δ where it (and |R K_h / P_h'|) ≤ START_CAP × gap
 ALONE = 1e-3           # plain Newton once the Aberth correction and the step / that distance are below this
                        # (larger: fewer repulsion sums, less accurate poles: 1e-2 → 4e-15, 3e-2 → 3e-13 worst)
+PAIR_REACH = 2.0       # `_crowd_pairs` trusts its 2-pole model where the root is within this many gaps of
+                       # the pair (beyond it a random loop at N = 200 took 26 sweeps from those starts, not 13)
 RESIDUAL_TOL = 1e-12   # |g_h| relative to its terms' size and to |s g_h'|
 VECTOR_TOL = 1e-11     # ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖), its bound
 DISTINCT_TOL = 1e-11   # two roots closer than this (relative) count as one root found twice
@@ -186,6 +189,47 @@ def _first_order(p, mode, a, b, res, F, T, work):
     return np.where(np.isfinite(delta), delta, np.nan)
 
 
+def _crowd_pairs(start, mode, moves, a, b, res, F, T):
+    """(i, j, t): real starts i, j (neighbours among the moving real starts `moves`, in the order
+    of Re from the right) whose two roots become one conjugate pair, at start[i] + t (Im t > 0).
+
+    Two neighbouring real poles p_i, p_j with residues of opposite sign merge into a complex pair
+    (Rayleigh damping: the slow roots crowding towards −1/β, 1e-9 … 2e-2 apart relative). Near
+    them f = 1 + R H ≈ A + r_i/(s − p_i) + r_j/(s − p_j), r = R K_n / (p − the mode's other root),
+    A: 1 + R × the other modes' terms at the midpoint; its roots p_i + t solve
+    A t² + (r_i + r_j − A g) t − r_i g = 0 (g = p_j − p_i), a pair where the discriminant is
+    negative. Pairs are taken greedily from the right (the dense end): (i, i+1) unless i is
+    already taken."""
+    idx = np.nonzero(moves)[0]
+    idx = idx[np.argsort(start[idx].real)[::-1]]
+    p = start[idx].real
+    n_mode = mode[idx]
+    other = np.where(np.abs(a[n_mode] - p) <= np.abs(b[n_mode] - p), b[n_mode], a[n_mode]).real
+    r = (F + T * p) * res[n_mode] / (p - other)
+    mid = 0.5 * (p[:-1] + p[1:])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # P_m(mid), real: (mid − Re a)(mid − Re b) − Im a Im b
+        inv = np.subtract.outer(mid, a.real)
+        inv *= np.subtract.outer(mid, b.real)
+        inv -= a.imag * b.imag
+        np.divide(1.0, inv, out=inv)
+        k = np.arange(mid.size)
+        inv[k, n_mode[:-1]] = 0.0
+        inv[k, n_mode[1:]] = 0.0
+        A = 1.0 + (F + T * mid) * (inv @ res)
+        g = p[1:] - p[:-1]
+        ri, rj = r[:-1], r[1:]
+        B = ri + rj - A * g
+        disc = B * B + 4.0 * A * ri * g
+        t = (-B + 1j * np.abs(np.sqrt(np.maximum(-disc, 0.0)) / A).real * A) / (2.0 * A)
+    pair = (disc < 0) & np.isfinite(t) & (t.imag > 0) & (np.abs(t) <= PAIR_REACH * np.abs(g))
+    # greedy: in each run of pairable neighbours (q, q+1), (q+1, q+2), … the 1st, 3rd, … are taken
+    q = np.arange(pair.size)
+    first = pair & ~np.concatenate([[False], pair[:-1]])
+    take = pair & ((q - np.maximum.accumulate(np.where(first, q, 0))) % 2 == 0)
+    return idx[:-1][take], idx[1:][take], t[take]
+
+
 def _repulsion(zl, live, roots, work):
     """(Σ_{j≠i} 1/(z_i − ζ_j), 1 / min_j |z_i − ζ_j|²) for the iterates zl = roots[live] against
     all roots ζ; work: 4 real buffers, at least (L, roots.size) each (`_work("pull", …)`).
@@ -215,7 +259,10 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
     begin REAL_SHIFT × the gap to their nearest neighbour off the axis, alternately up and down:
     where the slow roots of overdamped modes crowd (Rayleigh damping, towards −1/β) neighbouring
     real poles pair up into complex roots about a gap apart, and starts a tiny distance off the
-    axis took ~90 sweeps to get there (6 from a quarter gap, N = 200). The other symmetric starts
+    axis took ~90 sweeps to get there (6 from a quarter gap, N = 200). Symmetric: neighbouring
+    moving real starts whose 2-pole model has complex roots (`_crowd_pairs`) begin instead as
+    one iterate for that conjugate pair, at the model's root (within 0.15–0.94 of their gap:
+    4 sweeps at N = 200, not 6). The other symmetric starts
     take their first-order move (`_first_order`) where it is below START_CAP × the gap: one sweep
     fewer for modes that move a fair part of their gap (a tip/root design, N = 200: 3 sweeps, not 4)."""
     n = a.size
@@ -251,6 +298,14 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
         delta = _first_order(start[near], mode[near], a, b, res, F, T, newton_work)
         small = np.abs(delta) <= START_CAP * gap[near]  # False where NaN
         z[near[small]] += delta[small]
+    if symmetric and np.count_nonzero(moves) > 1:  # moving real starts that pair up: one iterate per pair
+        i, j, t = _crowd_pairs(start, mode, moves, a, b, res, F, T)
+        z[i], conj[i] = start[i] + t, True
+        keep = np.ones(m, dtype=bool)
+        keep[j] = False
+        z, conj = z[keep], conj[keep]
+        m = z.size
+        rows = np.arange(m)
     live = rows
     close2 = np.zeros(m)  # 1 / (distance to the nearest other root)² at each iterate's last Aberth step
     alone = np.zeros(m, dtype=bool)  # isolated iterates: Newton steps without the repulsion
