@@ -24,6 +24,11 @@ STILL_BUDGET_S = FRAME_S / 4  # per frame, for laboratories that are not moving 
 CAMERA_SHIFT_M = (0.2, 0.06)  # (right, up) of the view's centre from the beams' midpoint
 SWITCH_INTERVAL_S = 0.001  # the GIL's switch interval (Python's default is 5 ms; see Labs)
 TRIM_S = 5.0  # at most this often, after a browser left: collect its laboratory, return the heap to the OS
+# A built laboratory's objects live as long as its browser, and Python's collector scans every old
+# object each time the old generation grew by a quarter: while a class joined, 100 laboratories cost
+# ~5 full scans of up to 170 ms each, every thread (the frame loop too) stopped meanwhile. So a built
+# laboratory is frozen out of the scans (`gc.freeze`: O(1)); the trim below, after browsers left,
+# unfreezes, collects the closed ones and freezes what lives.
 
 
 M_MMAP_THRESHOLD, M_ARENA_MAX = -3, -8  # glibc's mallopt parameters (malloc.h)
@@ -120,6 +125,8 @@ class Labs:
                 self.by_client[client.client_id] = lab
         if left:  # the browser closed while its laboratory was being built
             lab.close()
+            self._left = True
+        gc.freeze()
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         with self._lock:
@@ -151,7 +158,9 @@ class Labs:
             turn = self._frame(now, turn)
             if self._left and now - trimmed > TRIM_S:  # closed laboratories are reference cycles
                 self._left, trimmed = False, now
+                gc.unfreeze()  # the laboratories frozen when built (see TRIM_S) are scanned again, once
                 gc.collect()
+                gc.freeze()
                 if _TRIM is not None:
                     _TRIM(0)
             due += FRAME_S
