@@ -71,8 +71,6 @@ class Labs:
         self._left = False  # a laboratory closed since the last trim
         self._behind_until = 0.0  # until then joins are admitted more slowly (a frame came late)
         self._building = 0  # laboratories under construction (joins wait while BUILDING_MAX are)
-        self._idle = threading.Event()  # clear while a frame is drawn: builds wait (viserfix.yield_to)
-        self._idle.set()
         # Every socket write of viser's event loop (and every wake of it) lets go of the GIL; getting it
         # back waits until a busy thread (a laboratory being built, a recomputation) is asked to yield,
         # after the switch interval. At Python's 5 ms that capped the loop at ~200 sends a second while
@@ -112,12 +110,10 @@ class Labs:
         inlet = getattr(connection, "inlet", None)
         with self._lock:
             self._building += 1
-        viserfix.yield_to(self._idle)
         try:
             lab = Laboratory(client.gui, client.scene, client.atomic, self.scheduler, client.send_file_download,
                              name=str(client.client_id))
         finally:
-            viserfix.yield_to(None)  # viser's callback threads run other callbacks next
             with self._lock:
                 self._building -= 1
         if inlet is not None:
@@ -181,20 +177,16 @@ class Labs:
             labs = list(self.by_client.values())
         moving = [lab.moving for lab in labs]
         still = [lab for lab, m in zip(labs, moving) if not m]
-        self._idle.clear()  # laboratories being built wait for this frame (viserfix.yield_to)
-        try:
-            with viserfix.one_wakeup():  # one wake of viser's event loop per frame, not one per laboratory
-                for lab, m in zip(labs, moving):
-                    if m:
-                        self._tick(lab, now)
-                turn %= max(len(still), 1)
-                for k, lab in enumerate(still[turn:] + still[:turn]):
-                    if k and time.monotonic() - now > STILL_BUDGET_S:
-                        break
+        with viserfix.one_wakeup():  # one wake of viser's event loop per frame, not one per laboratory
+            for lab, m in zip(labs, moving):
+                if m:
                     self._tick(lab, now)
-                    turn += 1
-        finally:
-            self._idle.set()
+            turn %= max(len(still), 1)
+            for k, lab in enumerate(still[turn:] + still[:turn]):
+                if k and time.monotonic() - now > STILL_BUDGET_S:
+                    break
+                self._tick(lab, now)
+                turn += 1
         return turn
 
     @staticmethod

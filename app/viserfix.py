@@ -20,8 +20,6 @@
 - Every GUI and scene handle gets a `uuid.uuid4()`: one `os.urandom` system call each (~150 per
   laboratory), each letting go of the GIL and waiting to get it back while a class joins. Here
   the random bytes come from a pool filled by one call per IDS_PER_CALL ids (still uuid4s).
-  A thread building a laboratory (`yield_to`) also waits there while a frame is being drawn:
-  the frame loop then shares the GIL with one thread fewer (a GUI element is ~0.1 ms of building).
 
 - `_prepare_for_serialization` (viser's message → dict, on its event loop for every message to
   every browser: 60 % of the loop's time while a class joins) runs a dozen type checks on each
@@ -60,22 +58,11 @@ _root_server = _gui_api.GuiApi._root_server
 _prepare = _wire._prepare_for_serialization
 _NUMBERS = (float, int, bool)
 IDS_PER_CALL = 256
-YIELD_S = 1 / 30  # longest wait of a building thread for one frame (a frame takes a few ms)
-_ids = threading.local()  # .pool: random bytes for uuid4s still unused, .at: where the next one starts,
-# .idle: set while no frame is being drawn (this thread waits for it; see yield_to)
-
-
-def yield_to(idle: threading.Event | None) -> None:
-    """From now on this thread's new GUI elements wait (up to YIELD_S each) while `idle` is clear;
-    None: never. For a thread building a laboratory; it holds no lock a frame needs while it waits."""
-    _ids.idle = idle
+_ids = threading.local()  # .pool: random bytes for uuid4s still unused, .at: where the next one starts
 
 
 def make_uuid() -> str:
     """A random uuid4 string (viser's `_make_uuid`) from this thread's pool of os.urandom bytes."""
-    idle = getattr(_ids, "idle", None)
-    if idle is not None and not idle.is_set():
-        idle.wait(YIELD_S)
     at = getattr(_ids, "at", IDS_PER_CALL * 16)
     if at >= IDS_PER_CALL * 16:
         _ids.pool, at = os.urandom(IDS_PER_CALL * 16), 0
