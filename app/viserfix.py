@@ -26,6 +26,16 @@
   string, number and None it meets: here those leaves return at once (`serialize_leaf`), the
   same values viser would make; everything else goes to viser's own function.
 
+- `AssignablePropsBase._cast_value_recursive` (every property write) builds four
+  `npt.NDArray[...]` aliases to compare the hint with, each a trip through `typing`: here they
+  are built once (`cast_value`, otherwise viser's function).
+
+- A GUI element's first properties are sent as it is created, then each write (a markdown's
+  text, a value, a label…) is one more `GuiUpdateMessage`: a quarter of the ~250 messages of a
+  laboratory's first screen. While the element's create message still waits in a browser's own
+  buffer (always so while its laboratory is built: one atomic block), a write is folded into it
+  (`folding_push`): the browser gets the same element, in one message.
+
 And `set_figure`: a Plotly figure shown in many browsers (the same shared result) is turned
 into JSON once, not once per browser.
 """
@@ -33,6 +43,7 @@ into JSON once, not once per browser.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import json
 import os
@@ -41,6 +52,8 @@ import typing
 import uuid
 from pathlib import Path
 
+import numpy as np
+import numpy.typing as npt
 from viser import _assignable_props_api as _props
 from viser import _gui_api, _gui_handles, _messages
 from viser.infra import _messages as _wire
@@ -54,6 +67,7 @@ FIGURES_KEPT = 16  # serialized figures remembered (with their figure, so an id 
 _figures = LRU(FIGURES_KEPT)  # (figure id, config) -> (figure, its JSON)
 _batch = threading.local()  # .buffers: the message buffers to wake at the end of one_wakeup
 _atomic_end = AsyncMessageBuffer.atomic_end
+_push = AsyncMessageBuffer.push
 _root_server = _gui_api.GuiApi._root_server
 _prepare = _wire._prepare_for_serialization
 _NUMBERS = (float, int, bool)
@@ -80,6 +94,60 @@ def serialize_leaf(value, annotation, binary_buffers=None):
     elif kind in _NUMBERS and (annotation is kind or annotation is typing.Any):
         return value
     return _prepare(value, annotation, binary_buffers)
+
+
+_F16, _F32, _F64, _U8 = (npt.NDArray[t] for t in (np.float16, np.float32, np.float64, np.uint8))
+
+
+def cast_value(self, hint, value, prop_name: str):
+    """viser's `_cast_value_recursive` with the array hints built once."""
+    for alias, dtype in ((_F16, np.float16), (_F32, np.float32), (_F64, np.float64)):
+        if hint == alias:
+            return np.asarray(value).astype(dtype)
+    if hint == _U8 and "color" in prop_name:
+        return _props.colors_to_uint8(value)
+    if isinstance(value, np.ndarray):
+        return value
+    args = getattr(hint, "__args__", None)
+    if (isinstance(value, tuple) and getattr(hint, "__origin__", None) is tuple and args is not None
+            and len(args) == 2 and args[1] is ...):
+        return tuple(cast_value(self, args[0], item, prop_name) for item in value)
+    return value
+
+
+@functools.cache
+def _field_names(cls) -> frozenset:
+    return frozenset(f.name for f in dataclasses.fields(cls))
+
+
+def _fold(buffer: AsyncMessageBuffer, update: _messages.GuiUpdateMessage) -> bool:
+    """Write `update` into its element's create message if that still waits in `buffer`
+    (caller holds the buffer's lock); False if it cannot (sent, removed, or a key it lacks)."""
+    at = buffer.id_from_redundancy_key.get(f"gui:{update.uuid}:create-or-remove")
+    create = buffer.message_from_id.get(at) if at is not None else None
+    if create is None or create.lifecycle_phase != "create" or not dataclasses.is_dataclass(create):
+        return False
+    props = getattr(create, "props", None)
+    fields = _field_names(type(create))
+    prop_fields = _field_names(type(props)) if dataclasses.is_dataclass(props) else frozenset()
+    targets = [props if k in prop_fields else create if k in fields and k not in ("uuid", "props") else None
+               for k in update.updates]
+    if any(t is None for t in targets):
+        return False
+    for target, (k, v) in zip(targets, update.updates.items()):
+        setattr(target, k, v)
+    return True
+
+
+def folding_push(self, message) -> None:
+    """viser's push, but a GUI element's update goes into its create message while that waits
+    in this browser's own buffer (one laboratory's; a shared one's buffer keeps every message)."""
+    if type(message) is _messages.GuiUpdateMessage and not self.persistent_messages \
+            and message.excluded_self_client is None:
+        with self.buffer_lock:
+            if _fold(self, message):
+                return
+    _push(self, message)
 
 
 def _kept_root_server(self):
@@ -158,12 +226,14 @@ def one_wakeup():
 
 def install() -> None:
     """Idempotent: per-class hints, plotly.min.js deferred, batched wake-ups, pooled ids, kept root
-    server, quick leaves in serialization."""
+    server, quick leaves in serialization, casts without typing, updates folded into waiting creates."""
     _props.AssignablePropsBase._prop_hints = property(_prop_hints)
+    _props.AssignablePropsBase._cast_value_recursive = cast_value
     _wire._prepare_for_serialization = serialize_leaf
     _gui_api._make_uuid = _gui_handles._make_uuid = make_uuid
     _gui_api.GuiApi._root_server = _kept_root_server
     AsyncMessageBuffer.atomic_end = _batched_atomic_end
+    AsyncMessageBuffer.push = folding_push
     if not getattr(_gui_api.GuiApi.add_plotly, "installed", False):
         _gui_api.GuiApi.add_plotly = _deferred_plotly_js(_gui_api.GuiApi.add_plotly)
 

@@ -4,15 +4,22 @@ while the server falls behind), and every joiner still gets its whole GUI."""
 from __future__ import annotations
 
 import asyncio
+import re
 import sys
 import time
 
+import numpy as np
+import numpy.typing as npt
 import pytest
+import viser
+from viser import _messages
+from viser.infra._async_message_buffer import AsyncMessageBuffer
 
-from app import listen
+from app import listen, viserfix
 from app.listen import Edge
 from app.server import SWITCH_INTERVAL_S, Labs
 
+from .test_hostile import first_drawn
 from .viser_client import LAST, ViserClient
 
 
@@ -104,3 +111,99 @@ def test_a_class_joining_at_once_is_paced_and_every_browser_gets_its_whole_gui()
     finally:
         labs.close()
         server.stop()
+
+
+def test_a_write_while_its_element_waits_unsent_goes_into_its_create_message():
+    """viserfix.folding_push: the browser gets the element as written, in one message; once sent,
+    or for a key the create lacks, or on a buffer shared by all browsers, a write is its own update."""
+    loop = asyncio.new_event_loop()
+    try:
+        own = AsyncMessageBuffer(loop, persistent_messages=False)
+        shared = AsyncMessageBuffer(loop, persistent_messages=True)
+        for buffer in (own, shared):
+            buffer.push(_messages.GuiMarkdownMessage(uuid="m", container_uuid="root", props=_messages.GuiMarkdownProps(
+                order=1.0, _markdown="", visible=True)))
+            buffer.push(_messages.GuiCheckboxMessage(uuid="c", value=False, container_uuid="root",
+                                                     props=_messages.GuiCheckboxProps(order=2.0, label="x", hint=None,
+                                                                                      visible=True, disabled=False)))
+            buffer.push(_messages.GuiUpdateMessage("m", {"_markdown": "text"}))
+            buffer.push(_messages.GuiUpdateMessage("c", {"value": True, "label": "y"}))
+        markdown, checkbox = own.message_from_id.values()
+        assert markdown.props._markdown == "text" and (checkbox.value, checkbox.props.label) == (True, "y")
+        assert [type(m).__name__ for m in shared.message_from_id.values()] == [
+            "GuiMarkdownMessage", "GuiCheckboxMessage", "GuiUpdateMessage", "GuiUpdateMessage"]
+        assert shared.message_from_id[0].props._markdown == ""  # the shared replay keeps every write
+        own.push(_messages.GuiUpdateMessage("m", {"no_such_prop": 1}))
+        with own.buffer_lock:
+            own.pop_message_locked(0)  # the markdown is sent
+        own.push(_messages.GuiUpdateMessage("m", {"_markdown": "later"}))
+        assert [type(m).__name__ for m in own.message_from_id.values()] == [
+            "GuiCheckboxMessage", "GuiUpdateMessage", "GuiUpdateMessage"]
+    finally:
+        loop.close()
+
+
+_UUID = re.compile(r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}")
+
+
+def _canonical(value):
+    """A GUI value with every uuid replaced (each browser's elements have their own)."""
+    if isinstance(value, str):
+        return _UUID.sub("<id>", value)
+    if isinstance(value, dict):
+        return tuple(sorted((k, _canonical(v)) for k, v in value.items()))
+    if isinstance(value, (list, tuple)):
+        return tuple(_canonical(v) for v in value)
+    return value
+
+
+def test_folded_writes_leave_a_browsers_first_screen_as_it_was():
+    """A browser's whole GUI (every element's kind, label, value and properties) is the same with
+    writes folded into creates as with each write sent on its own, in fewer messages."""
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    labs = Labs(server, shared=False)
+    url = f"ws://127.0.0.1:{server.get_port()}"
+
+    async def screen():
+        c = ViserClient(url)
+        try:
+            await c.connect(timeout_s=60)
+            await c.wait_for_gui(LAST, timeout_s=120)
+            await c.wait_for_gui("Load a design file", timeout_s=120)  # the Explore folder is built last
+            deadline = time.monotonic() + 120
+            while not first_drawn(c) and time.monotonic() < deadline:
+                await asyncio.sleep(0.05)
+            assert first_drawn(c)
+            first = min(g.props["order"] for g in c.gui.values())  # viser counts orders across browsers
+            return sorted((_canonical((g.kind, g.label, g.value, {**g.props, "order": g.props["order"] - first}))
+                           for g in c.gui.values()), key=repr), c.stats.by_type.get("GuiUpdateMessage", 0)
+        finally:
+            await c.close()
+    try:
+        folded, folded_updates = asyncio.run(screen())
+        AsyncMessageBuffer.push = viserfix._push
+        try:
+            plain, plain_updates = asyncio.run(screen())
+        finally:
+            viserfix.install()
+    finally:
+        labs.close()
+        server.stop()
+    assert len(folded) > 100 and folded == plain
+    assert folded_updates < plain_updates
+
+
+def test_property_casts_are_viser_s_own():
+    """viserfix.cast_value (built array hints): arrays to the hinted dtype, colors to uint8 (0…1 floats
+    scaled to 0…255), tuples of arrays element by element, anything else as it came."""
+    f32 = viserfix.cast_value(None, npt.NDArray[np.float32], [1, 2], "points")
+    assert f32.dtype == np.float32 and f32.tolist() == [1.0, 2.0]
+    assert viserfix.cast_value(None, npt.NDArray[np.float64], (3,), "x").dtype == np.float64
+    assert viserfix.cast_value(None, npt.NDArray[np.float16], [0.5], "x").dtype == np.float16
+    assert viserfix.cast_value(None, npt.NDArray[np.uint8], np.array([0.0, 1.0]), "colors").tolist() == [0, 255]
+    raw = np.array([0.0, 1.0])
+    assert viserfix.cast_value(None, npt.NDArray[np.uint8], raw, "mask") is raw  # only colors are scaled
+    pair = viserfix.cast_value(None, tuple[npt.NDArray[np.float32], ...], ([1], [2, 3]), "points")
+    assert [a.dtype for a in pair] == [np.float32, np.float32] and pair[1].tolist() == [2.0, 3.0]
+    assert viserfix.cast_value(None, tuple[float, ...], (1, 2), "x") == (1, 2)
+    assert viserfix.cast_value(None, str, "text", "label") == "text"
