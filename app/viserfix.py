@@ -30,6 +30,10 @@
   `npt.NDArray[...]` aliases to compare the hint with, each a trip through `typing`: here they
   are built once (`cast_value`, otherwise viser's function).
 
+- `_compute_precision_digits_covering` (each number input and slider: its value, bounds and
+  step) puts every plain number through numpy: here a float or int goes straight to viser's
+  digit count (`precision_digits`).
+
 - A GUI element's first properties are sent as it is created, then each write (a markdown's
   text, a value, a label…) is one more `GuiUpdateMessage`: a quarter of the ~250 messages of a
   laboratory's first screen. While the element's create message still waits in a browser's own
@@ -46,10 +50,10 @@ import contextlib
 import dataclasses
 import functools
 import json
+import math
 import os
 import threading
 import typing
-import uuid
 from pathlib import Path
 
 import numpy as np
@@ -68,6 +72,7 @@ _figures = LRU(FIGURES_KEPT)  # (figure id, config) -> (figure, its JSON)
 _batch = threading.local()  # .buffers: the message buffers to wake at the end of one_wakeup
 _atomic_end = AsyncMessageBuffer.atomic_end
 _push = AsyncMessageBuffer.push
+_digits, _covering = _gui_api._compute_precision_digits, _gui_api._compute_precision_digits_covering
 _root_server = _gui_api.GuiApi._root_server
 _prepare = _wire._prepare_for_serialization
 _NUMBERS = (float, int, bool)
@@ -81,7 +86,10 @@ def make_uuid() -> str:
     if at >= IDS_PER_CALL * 16:
         _ids.pool, at = os.urandom(IDS_PER_CALL * 16), 0
     _ids.at = at + 16
-    return str(uuid.UUID(bytes=_ids.pool[at:at + 16], version=4))
+    b = bytearray(_ids.pool[at:at + 16])
+    b[6], b[8] = b[6] & 0x0F | 0x40, b[8] & 0x3F | 0x80  # version 4, RFC 4122 variant (as uuid.UUID sets them)
+    h = b.hex()
+    return f"{h[:8]}-{h[8:12]}-{h[12:16]}-{h[16:20]}-{h[20:]}"
 
 
 def serialize_leaf(value, annotation, binary_buffers=None):
@@ -113,6 +121,18 @@ def cast_value(self, hint, value, prop_name: str):
             and len(args) == 2 and args[1] is ...):
         return tuple(cast_value(self, args[0], item, prop_name) for item in value)
     return value
+
+
+def precision_digits(*values) -> int:
+    """viser's `_compute_precision_digits_covering`, a float or int counted without numpy."""
+    digits = 0
+    for value in values:
+        if type(value) in (float, int):
+            if math.isfinite(value):
+                digits = max(digits, _digits(float(value)))
+        elif value is not None:
+            digits = max(digits, _covering(value))
+    return digits
 
 
 @functools.cache
@@ -226,9 +246,11 @@ def one_wakeup():
 
 def install() -> None:
     """Idempotent: per-class hints, plotly.min.js deferred, batched wake-ups, pooled ids, kept root
-    server, quick leaves in serialization, casts without typing, updates folded into waiting creates."""
+    server, quick leaves in serialization, casts without typing, digits without numpy, updates folded
+    into waiting creates."""
     _props.AssignablePropsBase._prop_hints = property(_prop_hints)
     _props.AssignablePropsBase._cast_value_recursive = cast_value
+    _gui_api._compute_precision_digits_covering = precision_digits
     _wire._prepare_for_serialization = serialize_leaf
     _gui_api._make_uuid = _gui_handles._make_uuid = make_uuid
     _gui_api.GuiApi._root_server = _kept_root_server

@@ -207,3 +207,10 @@ def test_property_casts_are_viser_s_own():
     assert [a.dtype for a in pair] == [np.float32, np.float32] and pair[1].tolist() == [2.0, 3.0]
     assert viserfix.cast_value(None, tuple[float, ...], (1, 2), "x") == (1, 2)
     assert viserfix.cast_value(None, str, "text", "label") == "text"
+
+
+@pytest.mark.parametrize("values", [(0.5, 1.0, 2.0), (3, None, 0.125), (float("nan"), 0.25), (float("inf"), 7),
+                                    ((0.5, 0.25), 1e-9), (np.array([0.001, 2.0]), 1), (np.float32(0.1),), ()])
+def test_precision_digits_are_viser_s_own(values):
+    """viserfix.precision_digits (plain numbers without numpy) counts what viser's function counts."""
+    assert viserfix.precision_digits(*values) == viserfix._covering(*values)

@@ -168,7 +168,8 @@ def test_gui_ids_are_distinct_uuid4s_from_one_system_call_per_pool(server, monke
     handles = [server.gui.add_markdown(f"{k}") for k in range(20)]  # viser's own handles draw from the pool
     ids += [h._impl.uuid for h in handles]
     assert len(set(ids)) == len(ids)
-    assert all(uuid.UUID(i).version == 4 and uuid.UUID(i).variant == uuid.RFC_4122 for i in ids)
+    assert all(uuid.UUID(i).version == 4 and uuid.UUID(i).variant == uuid.RFC_4122 and str(uuid.UUID(i)) == i
+               for i in ids)
     assert len(calls) <= 4 and all(n == 16 * viserfix.IDS_PER_CALL for n in calls)
     for h in handles:
         h.remove()
