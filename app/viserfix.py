@@ -94,13 +94,19 @@ def make_uuid() -> str:
 
 def serialize_leaf(value, annotation, binary_buffers=None):
     """viser's `_prepare_for_serialization`, answered at once for a str or None (not annotated as a
-    number) and for a float, int or bool annotated as its own type or Any: viser returns those as they are."""
+    number) and for a float, int or bool annotated as its own type or Any: viser returns those as they are;
+    a plain tuple annotated Any or tuple, and a dataclass annotated as its own class (a GUI element's
+    props), are taken apart here the way viser does it (each item or field as Any)."""
     kind = type(value)
     if kind is str or value is None:
         if annotation not in _NUMBERS:
             return value
     elif kind in _NUMBERS and (annotation is kind or annotation is typing.Any):
         return value
+    elif kind is tuple and (annotation is typing.Any or annotation is tuple):
+        return tuple([serialize_leaf(v, typing.Any, binary_buffers) for v in value])
+    elif annotation is kind and hasattr(kind, "__dataclass_fields__"):
+        return {k: serialize_leaf(v, typing.Any, binary_buffers) for k, v in vars(value).items()}
     return _prepare(value, annotation, binary_buffers)
 
 
