@@ -4,6 +4,7 @@ while the server falls behind), and every joiner still gets its whole GUI."""
 from __future__ import annotations
 
 import asyncio
+import gc
 import re
 import sys
 import time
@@ -105,6 +106,7 @@ def test_a_class_joining_at_once_is_paced_and_every_browser_gets_its_whole_gui()
         guis = asyncio.run(storm())
         assert len(times) == k
         assert all(g == guis[0] for g in guis) and len(guis[0]) > 100
+        assert gc.get_freeze_count() > 0  # built laboratories are out of the collector's full scans
         for i in range(k):
             for j in range(i + 1, k):  # admissions in [times[i], times[j]]: never more than tokens allow
                 assert j - i + 1 <= listen.JOIN_BURST + listen.JOINS_PER_S * (times[j] - times[i]) + 0.01
