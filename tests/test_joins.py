@@ -149,7 +149,10 @@ _UUID = re.compile(r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12
 
 
 def _canonical(value):
-    """A GUI value with every uuid replaced (each browser's elements have their own)."""
+    """A GUI value with every uuid replaced (each browser's elements have their own), arrays as
+    their dtype and values (where their bytes sat in a websocket frame differs)."""
+    if isinstance(value, np.ndarray):
+        return value.dtype.str, tuple(value.ravel().tolist())
     if isinstance(value, str):
         return _UUID.sub("<id>", value)
     if isinstance(value, dict):
@@ -167,7 +170,7 @@ def test_folded_writes_leave_a_browsers_first_screen_as_it_was():
     url = f"ws://127.0.0.1:{server.get_port()}"
 
     async def screen():
-        c = ViserClient(url)
+        c = ViserClient(url, scan=True)
         try:
             await c.connect(timeout_s=60)
             await c.wait_for_gui(LAST, timeout_s=120)
