@@ -40,12 +40,20 @@
   buffer (always so while its laboratory is built: one atomic block), a write is folded into it
   (`folding_push`): the browser gets the same element, in one message.
 
+- viser sets a buffer's `message_event` (an `asyncio.Event`) from whichever thread pushes a
+  message, then wakes it again on the event loop (`call_soon_threadsafe`, at once or when the
+  atomic block ends). The first `set` walks the Event's waiters from a foreign thread while the
+  loop adds and removes them: "deque mutated during iteration", seen in a frame while a class
+  joined. Here the event is a `LoopEvent`, whose `set` off the loop's thread does nothing (the
+  wake-up on the loop follows).
+
 And `set_figure`: a Plotly figure shown in many browsers (the same shared result) is turned
 into JSON once, not once per browser.
 """
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import dataclasses
 import functools
@@ -72,6 +80,7 @@ _figures = LRU(FIGURES_KEPT)  # (figure id, config) -> (figure, its JSON)
 _batch = threading.local()  # .buffers: the message buffers to wake at the end of one_wakeup
 _atomic_end = AsyncMessageBuffer.atomic_end
 _push = AsyncMessageBuffer.push
+_buffer_init = AsyncMessageBuffer.__init__
 _digits, _covering = _gui_api._compute_precision_digits, _gui_api._compute_precision_digits_covering
 _root_server = _gui_api.GuiApi._root_server
 _prepare = _wire._prepare_for_serialization
@@ -229,6 +238,19 @@ def _batched_atomic_end(self) -> None:
         buffers.append(self)
 
 
+class LoopEvent(asyncio.Event):
+    """An asyncio.Event set only on a running event loop's thread (see the module docstring)."""
+
+    def set(self) -> None:
+        if asyncio._get_running_loop() is not None:
+            super().set()
+
+
+def _buffer_with_loop_event(self, *args, **kwargs) -> None:
+    _buffer_init(self, *args, **kwargs)
+    self.message_event = LoopEvent()
+
+
 def _wake(buffers) -> None:
     for buffer in buffers:
         buffer.message_event.set()
@@ -253,7 +275,7 @@ def one_wakeup():
 def install() -> None:
     """Idempotent: per-class hints, plotly.min.js deferred, batched wake-ups, pooled ids, kept root
     server, quick leaves in serialization, casts without typing, digits without numpy, updates folded
-    into waiting creates."""
+    into waiting creates, message events set on the loop only."""
     _props.AssignablePropsBase._prop_hints = property(_prop_hints)
     _props.AssignablePropsBase._cast_value_recursive = cast_value
     _gui_api._compute_precision_digits_covering = precision_digits
@@ -262,6 +284,7 @@ def install() -> None:
     _gui_api.GuiApi._root_server = _kept_root_server
     AsyncMessageBuffer.atomic_end = _batched_atomic_end
     AsyncMessageBuffer.push = folding_push
+    AsyncMessageBuffer.__init__ = _buffer_with_loop_event
     if not getattr(_gui_api.GuiApi.add_plotly, "installed", False):
         _gui_api.GuiApi.add_plotly = _deferred_plotly_js(_gui_api.GuiApi.add_plotly)
 

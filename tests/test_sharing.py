@@ -4,6 +4,7 @@ plotly.min.js only when a chart is first shown, and one wake of viser's event lo
 
 from __future__ import annotations
 
+import asyncio
 import dataclasses
 import os
 import threading
@@ -12,6 +13,8 @@ import uuid
 
 import numpy as np
 import pytest
+from viser._messages import GuiUpdateMessage
+from viser.infra._async_message_buffer import AsyncMessageBuffer
 
 import beamavc_core as core
 from app import charts, viserfix
@@ -19,7 +22,7 @@ from app.compute import compute, compute_fresh
 from app.lru import LRU
 from app.params import Params
 
-from .polling import wait_until
+from .polling import DEADLINE_S, wait_until
 
 
 def test_equal_params_share_one_result_equal_to_a_fresh_one():
@@ -213,3 +216,32 @@ def test_quick_leaves_serialize_every_message_as_viser_does(server, monkeypatch)
         lab.close()
     finally:
         scheduler.close()
+
+
+def test_message_events_are_set_on_the_event_loop_only():
+    """viser sets a buffer's message event from the pushing thread, then again on its loop: the
+    first walked the Event's waiters off the loop (a race). Now only the loop's set wakes them, and
+    a push from another thread still does."""
+    viserfix.install()
+    loop = asyncio.new_event_loop()
+    thread = threading.Thread(target=loop.run_forever, daemon=True)
+    thread.start()
+    try:
+        buffer = AsyncMessageBuffer(loop, persistent_messages=False)
+        event = buffer.message_event
+        assert isinstance(event, viserfix.LoopEvent)
+        waiter = asyncio.run_coroutine_threadsafe(event.wait(), loop)
+        assert wait_until(lambda: len(event._waiters) == 1, what="the waiter parked")
+        event.set()  # off the loop: the waiters are left alone
+        assert not event.is_set() and not waiter.done()
+        loop.call_soon_threadsafe(event.set)
+        assert waiter.result(timeout=DEADLINE_S) is True
+        loop.call_soon_threadsafe(event.clear)
+        assert wait_until(lambda: not event.is_set(), what="the event cleared")
+        again = asyncio.run_coroutine_threadsafe(event.wait(), loop)
+        buffer.push(GuiUpdateMessage(uuid="nobody", updates={"value": 1.0}))  # viser's push, this thread
+        assert again.result(timeout=DEADLINE_S) is True
+    finally:
+        loop.call_soon_threadsafe(loop.stop)
+        thread.join(DEADLINE_S)
+        loop.close()
