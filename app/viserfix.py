@@ -168,15 +168,30 @@ def install() -> None:
         _gui_api.GuiApi.add_plotly = _deferred_plotly_js(_gui_api.GuiApi.add_plotly)
 
 
+def figure_json(figure, config) -> str:
+    """The JSON viser's `GuiPlotlyHandle.figure` setter makes: Plotly's compact JSON, or with a
+    `config` that JSON loaded, `config` merged in and dumped again; here by one `json.dumps` of the
+    figure's dict (Plotly's encoder: its arrays, NaN and ±inf as null)."""
+    from _plotly_utils.utils import PlotlyJSONEncoder
+
+    if config is None:
+        return figure.to_json()
+    fig_dict = figure.to_dict()
+    for trace in fig_dict.get("data", []):
+        trace.pop("uid", None)
+    if config is not None:
+        fig_dict["config"] = {**fig_dict.get("config", {}), **config}
+    return json.dumps(fig_dict, cls=PlotlyJSONEncoder)
+
+
 def set_figure(handle, figure) -> None:
-    """`handle.figure = figure`, reusing the JSON viser made for this very figure object and
-    config (the figure is shared and never changed after it was built)."""
+    """`handle.figure = figure` with its JSON from `figure_json`, reused for this very figure object
+    and config (the figure is shared and never changed after it was built)."""
     key = (id(figure), json.dumps(handle._config, sort_keys=True))
     hit = _figures.peek(key)
     if hit is None or hit[0] is not figure:
-        handle.figure = figure
-        _figures.put(key, (figure, handle._plotly_json_str))
-        return
+        hit = (figure, figure_json(figure, handle._config))
+        _figures.put(key, hit)
     handle._figure = figure  # what viser's setter does, with its JSON
     handle._plotly_json_str = hit[1]
 

@@ -103,6 +103,24 @@ def test_shared_figure_json_is_what_viser_makes(server):
     assert again.figure is fig
 
 
+@pytest.mark.parametrize("n", [6, 50])
+def test_figure_json_is_byte_for_byte_what_viser_makes(server, n):
+    """viserfix's one-dumps JSON against viser's setter (dumps, loads, dumps): both loop charts, and a
+    figure with NaN, ±inf, numpy arrays, '<>/' and non-ASCII text, a config of its own merged."""
+    import plotly.graph_objects as go
+
+    gui = server.gui
+    odd = go.Figure(go.Scatter(x=np.array([0.0, 1e-300, 2.5e16]), y=[np.nan, np.inf, -np.inf], name="<b>σ/ω</b>"),
+                    layout={"title": {"text": "a < b > c / d — NaN Infinity"}})
+    odd.update_layout(xaxis_range=[np.float64(0.1), 3])
+    snap = compute(Params(n=n, sensor=n - 1, actuator=n - 1, load_element=n - 1))
+    for name, fig in zip(("pole-map", "decay", "pole-map"), (*charts.loop_figures(snap), odd)):
+        own = charts.add(gui, name)
+        own.figure = fig  # viser's own setter
+        assert viserfix.figure_json(fig, own._config) == own._plotly_json_str
+    assert viserfix.figure_json(odd, None) == odd.to_json()
+
+
 def test_type_hints_are_looked_up_once_per_props_class(server):
     viserfix.install()
     a, b = server.gui.add_markdown("a"), server.gui.add_markdown("b")
