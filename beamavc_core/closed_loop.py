@@ -232,6 +232,8 @@ def closed_loop(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, ac
     """All poles of the PD loop u = −(F y_r + T ẏ_r) at coordinate q, damped and undamped."""
     r, q, F, T = loop_inputs(modes, damping, sensor, actuator, F, T)
     damped = modal_poles(loop_eigensystem(modes, damping, r, q, F, T))
-    undamped = damped if damping is None else modal_poles(loop_eigensystem(modes, None, r, q, F, T))
+    undamped = damped  # zero damping (None, or α = β = 0: every σ_n exactly 0) is the same solve
+    if np.any(modal_decay(modes.omega_rad_s, damping)):
+        undamped = modal_poles(loop_eigensystem(modes, None, r, q, F, T))
     return ClosedLoop(sensor=r, actuator=q, F=F, T=T, damped=damped,
                       undamped=undamped, open_loop_mode_poles=open_loop_poles(modes, damping))

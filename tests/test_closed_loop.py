@@ -27,6 +27,35 @@ def test_all_poles_equal_physical_eigenvalues(n, r, q, F, T, damping):
         assert np.all(np.diff(np.abs(ours)) >= -1e-9 * np.abs(ours[1:]))  # sorted by |s|
 
 
+@pytest.mark.parametrize("n", [10, 40])
+def test_zero_damping_skips_the_undamped_solve_with_the_same_poles(n, monkeypatch):
+    """α = β = 0: the undamped loop is the damped one (one solve), its poles those of the undamped
+    solve and of the physical eigenvalues; with damping both solves run."""
+    import importlib
+
+    from beamavc_core import Rayleigh, state
+
+    cl_module = importlib.import_module("beamavc_core.closed_loop")
+
+    md = modal_analysis(build_model(n=n))
+    args = dict(sensor=n - 1, actuator=n - 1, F=30.0, T=2.0)
+    state.loop_eigensystem.cache_clear()
+    calls = []
+    monkeypatch.setattr(cl_module, "loop_eigensystem",
+                        lambda *a: calls.append(a[1]) or state.loop_eigensystem(*a))
+    cl = closed_loop(md, Rayleigh(0.0, 0.0), **args)
+    assert len(calls) == 1 and cl.undamped is cl.damped
+    alone = cl_module.modal_poles(state.loop_eigensystem(md, None, n - 1, n - 1, 30.0, 2.0))
+    np.testing.assert_array_equal(cl.undamped.mode_poles, alone.mode_poles)
+    np.testing.assert_array_equal(cl.undamped.poles, alone.poles)
+    K, _ = loop_matrices(md.model, None, n - 1, n - 1, 30.0, 2.0)
+    _, C = loop_matrices(md.model, Rayleigh(0.0, 0.0), n - 1, n - 1, 30.0, 2.0)
+    ref = np.linalg.eigvals(physical_state_matrix(md.model, K, C))
+    np.testing.assert_allclose(np.sort_complex(cl.poles_undamped), np.sort_complex(ref), rtol=1e-7, atol=1e-9)
+    calls.clear()
+    assert closed_loop(md, Rayleigh(), **args).undamped is not None and calls == [Rayleigh(), None]
+
+
 def test_paper_design_spillover(paper5, damping):
     """The paper's F = 66.8, T = 20.7: mode 2 grows even with Rayleigh damping; 2 and 4 without."""
     cl = closed_loop(paper5, damping, sensor=4, actuator=0, F=66.8, T=20.7)
