@@ -444,26 +444,91 @@ ROWS_SWEEPS = 80  # aberth_rows: the crowd of slow overdamped roots converges on
 COMPLETE_SWEEPS = ROWS_SWEEPS  # AbscissaPlan's completion of the loops its local roots do not settle (0: none)
 
 
+def _rows_newton(z, res, F, T, a, b, work):
+    """Newton corrections p/p' at iterates z (M,) of the loops res (M, N), F, T (M,), through each
+    iterate's home factor g_h as `_newton`, in real arithmetic on contiguous real arrays (complex
+    passes cost several times more); work: 6 real buffers, at least (M, N) each."""
+    m, n = res.shape
+    X, Y, U, W, mag, tmp = (w[:m] for w in work)
+    rows = np.arange(m)
+    zr, zi = z.real[:, None], z.imag[:, None]
+    np.subtract(zr, a.real, out=X)  # P_m(z) = (z − a_m)(z − b_m) = (X + iY)(U + iW)
+    np.subtract(zi, a.imag, out=Y)
+    np.subtract(zr, b.real, out=U)
+    np.subtract(zi, b.imag, out=W)
+    np.multiply(X, U, out=tmp)
+    np.multiply(Y, W, out=mag)
+    np.subtract(tmp, mag, out=tmp)  # Re P
+    np.multiply(X, W, out=X)
+    np.multiply(Y, U, out=Y)
+    np.add(X, Y, out=Y)  # Im P
+    Pr, Pi = tmp, Y
+    np.multiply(Pr, Pr, out=mag)
+    np.multiply(Pi, Pi, out=X)
+    mag += X
+    mag[np.isnan(mag)] = np.inf
+    home = np.argmin(mag, axis=1)
+    mag[rows, home] = np.inf
+    np.divide(1.0, mag, out=mag)
+    cr = np.multiply(Pr, mag, out=Pr)  # 1/P_m = cr + i ci, the home column 0
+    ci = np.multiply(Pi, mag, out=Pi)
+    np.negative(ci, out=ci)
+    c = -(a.real + b.real)  # 2σ: P_m'(z) = 2z + c_m
+    np.multiply(cr, cr, out=X)
+    np.multiply(ci, ci, out=U)
+    np.subtract(X, U, out=X)  # Re 1/P²
+    np.multiply(cr, ci, out=U)
+    U *= 2.0  # Im 1/P²
+    np.multiply(res, c, out=W)
+
+    def dot(x, y):
+        return np.einsum("ij,ij->i", x, y)
+
+    S = dot(res, cr) + 1j * dot(res, ci)
+    dS = -(2.0 * z * (dot(res, X) + 1j * dot(res, U)) + dot(W, X) + 1j * dot(W, U))
+    L = 2.0 * z * (cr.sum(axis=1) + 1j * ci.sum(axis=1)) + cr @ c + 1j * (ci @ c)
+    ah, bh = a[home], b[home]
+    Ph, dPh = (z - ah) * (z - bh), 2.0 * z - (ah + bh)
+    R = F + T * z
+    base = res[rows, home] + Ph * S
+    g = Ph + R * base
+    dg = dPh + T * base + R * (dPh * S + Ph * dS)
+    return g / (dg + L * g)
+
+
 def aberth_rows(z, a, b, res, F, T, live=None, sweeps: int = ROWS_SWEEPS):
     """Aberth–Ehrlich sweeps on many loops at once, from given starts: row i of z (C, 2N) holds
     iterates of all 2N roots of loop res[i] (C, N), F[i], T[i] (C,); only the iterates where
     live (C, 2N) is True move (default: all), the others are roots held fixed. Each iterate
-    freezes by itself (FREEZE, STEP_TOL). Returns the new rows, NaN where one did not converge."""
+    freezes by itself (FREEZE, STEP_TOL). Returns the new rows, NaN where one did not converge.
+    The buffers of the first sweep serve the later ones (fresh temporaries cost page faults)."""
     z = z.copy()
     c, m = z.shape
     live = np.ones((c, m), dtype=bool) if live is None else live
     cell, idx = np.nonzero(live)
+    n = res.shape[1]
+    work = [np.empty((cell.size, n)) for _ in range(6)]
+    dr, di, d2 = (np.empty((cell.size, m)) for _ in range(3))
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for _ in range(sweeps):
+            k = cell.size
             zi = z[cell, idx]
-            _, g, dg, L, *_ = _factor(zi, res[cell], F[cell], T[cell], a, b)
-            newton = g / (dg + L * g)
-            diff = zi[:, None] - z[cell]
-            diff[np.arange(zi.size), idx] = np.inf
-            step = newton / (1.0 - newton * (1.0 / diff).sum(axis=1))
+            newton = _rows_newton(zi, res[cell], F[cell], T[cell], a, b, work)
+            # Σ_j 1/(z_i − z_j) and min_j |z_i − z_j| over the other roots of the iterate's own loop
+            x, y, q = dr[:k], di[:k], d2[:k]
+            np.take(np.ascontiguousarray(z.real), cell, axis=0, out=x)
+            np.subtract(zi.real[:, None], x, out=x)
+            np.take(np.ascontiguousarray(z.imag), cell, axis=0, out=y)
+            np.subtract(zi.imag[:, None], y, out=y)
+            np.multiply(x, x, out=q)
+            q += y * y
+            q[np.arange(k), idx] = np.inf
+            np.divide(1.0, q, out=q)
+            pull = np.einsum("ij,ij->i", x, q) - 1j * np.einsum("ij,ij->i", y, q)
+            step = newton / (1.0 - newton * pull)
             step = np.where(np.isfinite(step), step, newton)
             z[cell, idx] = zi - step
-            dmin = np.sqrt((diff.real ** 2 + diff.imag ** 2).min(axis=1))
+            dmin = 1.0 / np.sqrt(q.max(axis=1))
             keep = (np.abs(step) > FREEZE * dmin) & (np.abs(step) > STEP_TOL * np.abs(zi))
             keep |= ~np.isfinite(step)
             cell, idx = cell[keep], idx[keep]
