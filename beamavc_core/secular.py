@@ -486,7 +486,10 @@ def _rows_newton(z, res, F, T, a, b, work):
 
     S = dot(res, cr) + 1j * dot(res, ci)
     dS = -(2.0 * z * (dot(res, X) + 1j * dot(res, U)) + dot(W, X) + 1j * dot(W, U))
-    L = 2.0 * z * (cr.sum(axis=1) + 1j * ci.sum(axis=1)) + cr @ c + 1j * (ci @ c)
+    # einsum, not matmul: BLAS rounds a row differently with the batch around it (a map must not
+    # depend on how its loops are shared out)
+    L = 2.0 * z * (cr.sum(axis=1) + 1j * ci.sum(axis=1)) + (np.einsum("ij,j->i", cr, c)
+                                                         + 1j * np.einsum("ij,j->i", ci, c))
     ah, bh = a[home], b[home]
     Ph, dPh = (z - ah) * (z - bh), 2.0 * z - (ah + bh)
     R = F + T * z

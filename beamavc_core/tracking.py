@@ -28,16 +28,29 @@ def lands_at(pole, mu: complex):
     return np.abs(pole - mu) <= 1e-6 * abs(mu)
 
 
-def _g(s, k, d, res, other, c, w2, F, T):
-    """g(s, k) = P_d + k R (K_d + P_d S_d), ∂g/∂s and ∂g/∂k for many loops (rows, mode d[i])."""
+def _g(s, k, d, res, cres, c, w2, F, T):
+    """g(s, k) = P_d + k R (K_d + P_d S_d), ∂g/∂s and ∂g/∂k for many loops (rows, mode d[i]);
+    cres = res · c. S_d = Σ_{n≠d} K_n / P_n in real arithmetic (P_n has real coefficients:
+    complex passes cost several times more), mode d's term excluded, no copy of res."""
     rows = np.arange(s.size)
-    P = s[:, None] * s[:, None] + c * s[:, None] + w2
-    dP = 2.0 * s[:, None] + c
-    Pd, dPd = P[rows, d].copy(), dP[rows, d]
-    P[rows, d] = 1.0  # its term is excluded (other[i, d[i]] = 0)
-    inv = 1.0 / P
-    S = np.sum(other * inv, axis=1)
-    dS = -np.sum(other * dP * inv * inv, axis=1)
+    sr, si = s.real[:, None], s.imag[:, None]
+    D = np.add.outer(2.0 * s.real, c)  # Re P_n' = 2 Re s + c_n
+    Pi = D * si
+    Pr = np.add.outer(s.real * s.real - s.imag * s.imag, w2)
+    Pr += c * sr
+    mag = Pr * Pr
+    mag += Pi * Pi
+    mag[rows, d] = np.inf  # its term is excluded: 1/P_d → 0
+    np.divide(1.0, mag, out=mag)
+    cr, ci = np.multiply(Pr, mag, out=Pr), np.multiply(Pi, mag, out=Pi)  # 1/P_n = cr − i ci
+    X = cr * cr
+    X -= ci * ci  # Re 1/P²
+    U = np.multiply(cr, ci, out=D)
+    U *= -2.0  # Im 1/P²
+    S = np.einsum("ij,ij->i", res, cr) - 1j * np.einsum("ij,ij->i", res, ci)
+    dS = -(2.0 * s * (np.einsum("ij,ij->i", res, X) + 1j * np.einsum("ij,ij->i", res, U))
+           + np.einsum("ij,ij->i", cres, X) + 1j * np.einsum("ij,ij->i", cres, U))
+    Pd, dPd = s * s + c[d] * s + w2[d], 2.0 * s + c[d]
     R = F + T * s
     inner = res[rows, d] + Pd * S
     return Pd + k * R * inner, dPd + k * (T * inner + R * (dPd * S + Pd * dS)), R * inner
@@ -54,8 +67,7 @@ def track_poles(res: np.ndarray, c: np.ndarray, w2: np.ndarray, F: np.ndarray, T
     p = res.shape[0]
     d = np.broadcast_to(np.asarray(mode, dtype=int), (p,)).copy()
     rows = np.arange(p)
-    other = res.copy()
-    other[rows, d] = 0.0
+    cres = res * c
     s0 = -c[d] / 2.0 + 1j * np.sqrt((w2[d] - c[d] ** 2 / 4.0).astype(complex))
     scale = np.abs(s0) + 1.0
     tol = 1e-13 * scale
@@ -70,7 +82,9 @@ def track_poles(res: np.ndarray, c: np.ndarray, w2: np.ndarray, F: np.ndarray, T
             if not a.size:
                 return out
             h[a] = np.minimum(h[a], 1.0 - k[a])
-            _, dgs, dgk = _g(s[a], k[a], d[a], res[a], other[a], c, w2, F[a], T[a])
+            every = a.size == p and a[0] == 0 and a[-1] == p - 1  # all loops, in order: no gathers
+            ra, ca = (res, cres) if every else (res[a], cres[a])
+            _, dgs, dgk = _g(s[a], k[a], d[a], ra, ca, c, w2, F[a], T[a])
             pred = s[a] - dgk / dgs * h[a]
             z, conv = pred.copy(), np.zeros(a.size, dtype=bool)
             for _ in range(6):
@@ -78,7 +92,8 @@ def track_poles(res: np.ndarray, c: np.ndarray, w2: np.ndarray, F: np.ndarray, T
                 if not live.size:
                     break
                 al = a[live]
-                g, dgs, _ = _g(z[live], k[al] + h[al], d[al], res[al], other[al], c, w2, F[al], T[al])
+                rl, cl = (ra, ca) if live.size == a.size else (ra[live], ca[live])
+                g, dgs, _ = _g(z[live], k[al] + h[al], d[al], rl, cl, c, w2, F[al], T[al])
                 dz = g / dgs
                 z[live] -= dz
                 conv[live] = np.abs(dz) <= tol[al]
