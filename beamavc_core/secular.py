@@ -655,13 +655,17 @@ class AbscissaPlan:
         cc, jj = np.divmod(np.arange(C * J), J)
         p, e, kh = self.p[jj], (self.p - self.other)[jj], res[cc, self.mode[jj]]
         Fc, Tc = F[cc], T[cc]
-        delta = np.zeros(C * J, dtype=complex)
-        done = np.zeros(C * J, dtype=bool)
-        live = np.arange(C * J)
         with np.errstate(all="ignore"):
-            for _ in range(12):
-                first = live.size == C * J
-                d, Sl = (delta, S) if first else (delta[live], S[live])
+            # Newton on g(p + δ) from δ = 0, where the series is S_0 alone (the first-order move)
+            R = Fc + Tc * p
+            step = R * kh / (e + Tc * kh + R * (e * S[:, 0]))
+            delta = -step
+            done = np.abs(step) <= 4e-16 * np.abs(p)
+            live = np.nonzero(~done & np.isfinite(step))[0]
+            for _ in range(11):
+                if not live.size:
+                    break
+                d, Sl = delta[live], S[live]
                 Sv, dS = Sl[:, K - 1], np.zeros(live.size, dtype=complex)
                 for k in range(K - 2, -1, -1):
                     dS = dS * d + Sv
@@ -676,8 +680,6 @@ class AbscissaPlan:
                 done[live[conv]] = True
                 far = np.abs(d) > SERIES_DISC * self.d_series[jj[live]]
                 live = live[~conv & ~far & np.isfinite(step)]
-                if not live.size:
-                    break
         delta, done = delta.reshape(C, J), done.reshape(C, J)
         settled = done & (np.abs(delta) <= SERIES_DISC * self.d_series) & np.isfinite(delta)
         crowd = np.ones(C, dtype=bool)  # the circle holds the crowd's roots (Rouché)
