@@ -82,7 +82,7 @@ def track_poles(res: np.ndarray, c: np.ndarray, w2: np.ndarray, F: np.ndarray, T
             if not a.size:
                 return out
             h[a] = np.minimum(h[a], 1.0 - k[a])
-            every = a.size == p and a[0] == 0 and a[-1] == p - 1  # all loops, in order: no gathers
+            every = a.size == p and bool(np.all(a == rows))  # all loops, in order: no gathers
             ra, ca = (res, cres) if every else (res[a], cres[a])
             _, dgs, dgk = _g(s[a], k[a], d[a], ra, ca, c, w2, F[a], T[a])
             pred = s[a] - dgk / dgs * h[a]

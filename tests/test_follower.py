@@ -4,7 +4,7 @@ dense eq. 28 eigenvalues followed as the gains grow (tests/test_attribution.py).
 import numpy as np
 import pytest
 
-from beamavc_core import DesignError, build_model, design_pd, modal_analysis, placement_map
+from beamavc_core import DesignError, Rayleigh, build_model, design_pd, modal_analysis, placement_map
 from beamavc_core.design import solve_gains
 from beamavc_core.receptance import receptance
 
@@ -81,3 +81,30 @@ def test_map_cells_equal_one_by_one_designs(case):
                 assert not pm.feasible[r, q], (r, q)
                 continue
             assert pm.feasible[r, q] and pm.F[r, q] == pytest.approx(des.F, rel=1e-9), (r, q)
+
+
+def test_loops_followed_together_end_where_each_alone_ends(monkeypatch):
+    """track_poles follows many loops in lockstep, each with its own accepted and rejected steps
+    (the order of the active loops changes): on the batches of a map (N = 70, where a mix-up of
+    rows once changed 312 cells) the ends do not depend on the loops' order, and a few equal the
+    loop followed alone (test_map_cells_equal_one_by_one_designs checks against dense poles)."""
+    from beamavc_core import placement, tracking
+
+    md = modal_analysis(build_model(n=70))
+    batches = []
+
+    def landing(*args):
+        batches.append(args)
+        return tracking.landing(*args)
+
+    monkeypatch.setattr(placement, "landing", landing)
+    placement_map(md, Rayleigh(), mode=0, sigma_per_s=5.0, workers=1)
+    for res, c, w2, F, T, *_ in batches:
+        res, F, T = (np.repeat(x, 2, axis=0) for x in (res, F, T))  # each loop: mode 0 and its rival 1
+        mode = np.arange(res.shape[0]) % 2
+        ends = tracking.track_poles(res, c, w2, F, T, mode)
+        back = tracking.track_poles(res[::-1], c, w2, F[::-1], T[::-1], mode[::-1])[::-1]
+        np.testing.assert_allclose(back, ends, rtol=1e-12)
+        for i in (0, 1, res.shape[0] - 1):
+            alone = tracking.track_poles(res[i:i + 1], c, w2, F[i:i + 1], T[i:i + 1], mode[i])[0]
+            assert alone == pytest.approx(ends[i], rel=1e-12)
