@@ -503,8 +503,9 @@ def aberth_rows(z, a, b, res, F, T, live=None, sweeps: int = ROWS_SWEEPS):
     """Aberth–Ehrlich sweeps on many loops at once, from given starts: row i of z (C, 2N) holds
     iterates of all 2N roots of loop res[i] (C, N), F[i], T[i] (C,); only the iterates where
     live (C, 2N) is True move (default: all), the others are roots held fixed. Each iterate
-    freezes by itself (FREEZE, STEP_TOL). Returns the new rows, NaN where one did not converge.
-    The buffers of the first sweep serve the later ones (fresh temporaries cost page faults)."""
+    freezes by itself (FREEZE, STEP_TOL); isolated iterates go on with plain Newton steps (ALONE,
+    as `aberth`). Returns the new rows, NaN where one did not converge. The buffers of the first
+    sweep serve the later ones (fresh temporaries cost page faults)."""
     z = z.copy()
     c, m = z.shape
     live = np.ones((c, m), dtype=bool) if live is None else live
@@ -512,29 +513,37 @@ def aberth_rows(z, a, b, res, F, T, live=None, sweeps: int = ROWS_SWEEPS):
     n = res.shape[1]
     work = [np.empty((cell.size, n)) for _ in range(6)]
     dr, di, d2 = (np.empty((cell.size, m)) for _ in range(3))
+    dmin = np.full(cell.size, np.inf)  # distance to the nearest other root at the last Aberth step
+    alone = np.zeros(cell.size, dtype=bool)  # isolated iterates: Newton steps without the repulsion
+    zr, zim = np.ascontiguousarray(z.real), np.ascontiguousarray(z.imag)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for _ in range(sweeps):
-            k = cell.size
             zi = z[cell, idx]
-            newton = _rows_newton(zi, res[cell], F[cell], T[cell], a, b, work)
-            # Σ_j 1/(z_i − z_j) and min_j |z_i − z_j| over the other roots of the iterate's own loop
-            x, y, q = dr[:k], di[:k], d2[:k]
-            np.take(np.ascontiguousarray(z.real), cell, axis=0, out=x)
-            np.subtract(zi.real[:, None], x, out=x)
-            np.take(np.ascontiguousarray(z.imag), cell, axis=0, out=y)
-            np.subtract(zi.imag[:, None], y, out=y)
-            np.multiply(x, x, out=q)
-            q += y * y
-            q[np.arange(k), idx] = np.inf
-            np.divide(1.0, q, out=q)
-            pull = np.einsum("ij,ij->i", x, q) - 1j * np.einsum("ij,ij->i", y, q)
-            step = newton / (1.0 - newton * pull)
-            step = np.where(np.isfinite(step), step, newton)
+            step = _rows_newton(zi, res[cell], F[cell], T[cell], a, b, work)
+            crowd = np.nonzero(~alone)[0]
+            if crowd.size:
+                # Σ_j 1/(z_i − z_j) and min_j |z_i − z_j| over the other roots of the iterate's own loop
+                k, cc = crowd.size, cell[crowd]
+                x, y, q = dr[:k], di[:k], d2[:k]
+                np.take(zr, cc, axis=0, out=x)
+                np.subtract(zi.real[crowd, None], x, out=x)
+                np.take(zim, cc, axis=0, out=y)
+                np.subtract(zi.imag[crowd, None], y, out=y)
+                np.multiply(x, x, out=q)
+                q += y * y
+                q[np.arange(k), idx[crowd]] = np.inf
+                np.divide(1.0, q, out=q)
+                newton = step[crowd]
+                correction = newton * (np.einsum("ij,ij->i", x, q) - 1j * np.einsum("ij,ij->i", y, q))
+                aberth = newton / (1.0 - correction)
+                step[crowd] = np.where(np.isfinite(aberth), aberth, newton)
+                dmin[crowd] = 1.0 / np.sqrt(q.max(axis=1))
+                alone[crowd] = (np.abs(correction) <= ALONE) & (np.abs(step[crowd]) <= ALONE * dmin[crowd])
             z[cell, idx] = zi - step
-            dmin = 1.0 / np.sqrt(q.max(axis=1))
+            zr[cell, idx], zim[cell, idx] = z[cell, idx].real, z[cell, idx].imag
             keep = (np.abs(step) > FREEZE * dmin) & (np.abs(step) > STEP_TOL * np.abs(zi))
             keep |= ~np.isfinite(step)
-            cell, idx = cell[keep], idx[keep]
+            cell, idx, dmin, alone = cell[keep], idx[keep], dmin[keep], alone[keep]
             if not cell.size:
                 return z
     z[np.unique(cell)] = np.nan
