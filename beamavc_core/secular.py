@@ -23,8 +23,9 @@ iterates, then the caller uses LAPACK; `FALLBACKS` counts those.
 
 `AbscissaPlan` serves the many loops of a placement map or a stability region on one A0: the
 rightmost pole and the stability verdict from one local root per open-loop root; where those do
-not settle, all 2N roots by `aberth_rows` (many loops at once, given starts, some roots held
-fixed), accepted when `roots_checked` passes them.
+not settle, the roots outside a circle that Rouché shows to hold the crowd of slow roots, else all
+2N roots, by `aberth_rows` (many loops at once, given starts, some roots held fixed), accepted when
+they pass the checks.
 """
 from __future__ import annotations
 
@@ -643,11 +644,13 @@ class AbscissaPlan:
         shift = np.where(self.p.imag == 0, REAL_SHIFT, 1e-3) * np.minimum(self.d, np.abs(self.p))
         start = self.p + shift * np.exp(1j * side * np.linspace(0.3, 2.8, J))
         self.start = np.concatenate([start, np.conj(start[self.pair])])
+        self.inside_cols = np.concatenate([self.inside, np.zeros(self.pair.size, dtype=bool)])  # of 2N
 
     def abscissa(self, res: np.ndarray, F: np.ndarray, T: np.ndarray, complete: bool = True):
         """(max Re of all poles (C,), stable (C,): no pole grows (`stability.stable`), ok (C,))
         of the loops res (C, N), F, T (C,). Where the local roots do not all settle in their
-        discs or the circle's count fails, complete: all 2N roots by `aberth_rows` (the settled
+        discs but the circle's count holds, the roots outside the circle (`_outside`: the rightmost
+        are among them); where that fails too, complete: all 2N roots by `aberth_rows` (the settled
         ones held, the others from the open-loop roots), kept if they pass `roots_checked`.
         ok False: neither way worked — compute those loops another way."""
         C, J, K = res.shape[0], self.J, SERIES_TERMS
@@ -711,6 +714,14 @@ class AbscissaPlan:
         ok &= np.all(settled | self.inside, axis=1) & crowd
         if self.circle is not None:
             ok &= centre + radius < np.minimum(out, 0.0)
+        redo = np.nonzero(~ok & crowd)[0] if self.circle is not None else np.zeros(0, dtype=int)
+        if redo.size:  # Rouché counts the crowd's roots: only those outside the circle by Aberth
+            lam, fine = self._outside(settled[redo], roots[redo], res[redo], F[redo], T[redo])
+            outer = lam[:, ~self.inside_cols]
+            sa = outer.real.max(axis=1)
+            fine &= centre + radius < np.minimum(sa, 0.0)
+            done = redo[fine]
+            out[done], stable[done], ok[done] = sa[fine], stability.stable(outer[fine]), True
         redo = np.nonzero(~ok)[0] if complete else np.zeros(0, dtype=int)
         if redo.size:  # all 2N roots: the settled ones held, the others by Aberth (the crowd's too)
             live = ~settled[redo] | self.inside
@@ -722,6 +733,50 @@ class AbscissaPlan:
             done = redo[fine]
             out[done], stable[done], ok[done] = lam[fine].real.max(axis=1), stability.stable(lam[fine]), True
         return out, stable, ok
+
+    def _outside(self, settled, roots, res, F, T):
+        """The roots outside the circle (C, 2N; the crowd's columns hold its open-loop roots) of
+        loops res (C, N), F, T (C,) whose crowd Rouché counts: the settled local roots held, the
+        others by `aberth_rows`; and per loop whether they pass `_outside_checked`."""
+        J = self.J
+        live = ~settled & ~self.inside
+        start = np.where(live, self.start[:J], np.where(self.inside, self.p, roots))
+        z = np.concatenate([start, np.where(live[:, self.pair], self.start[J:], np.conj(start[:, self.pair]))], axis=1)
+        live = np.concatenate([live, live[:, self.pair]], axis=1)
+        lam, fine = np.empty_like(z), np.empty(z.shape[0], dtype=bool)
+        rows = max(1, CHECK_VALUES // (z.shape[1] * res.shape[1]))  # bounds aberth_rows' memory
+        for lo in range(0, z.shape[0], rows):
+            sl = slice(lo, lo + rows)
+            lam[sl] = aberth_rows(z[sl], self.a, self.b, res[sl], F[sl], T[sl], live[sl], COMPLETE_SWEEPS)
+            fine[sl] = self._outside_checked(lam[sl], live[sl], res[sl], F[sl], T[sl])
+        return lam, fine
+
+    def _outside_checked(self, z, live, res, F, T) -> np.ndarray:
+        """Per loop, whether z (C, 2N) holds all the roots outside the circle: the live ones
+        finite, outside it, with a small residual (RESIDUAL_TOL); all outside columns distinct
+        (DISTINCT_TOL) and in conjugate pairs. With the crowd's count (Rouché) inside, that is
+        every root; the traces of `roots_checked` need the crowd's roots and are not checked."""
+        centre, radius = self.circle[:2]
+        zo = z[:, ~self.inside_cols]
+        ok = np.all(np.isfinite(zo), axis=1)
+        if not ok.any():
+            return ok
+        with np.errstate(all="ignore"):
+            ok &= np.all(~live | (np.abs(z - centre) > radius), axis=1)
+            m = zo.shape[1]
+            rows = max(1, CHECK_VALUES // (m * m))
+            for lo in range(0, zo.shape[0], rows):
+                zs = zo[lo:lo + rows]
+                d2 = np.abs(zs[:, :, None] - zs[:, None, :]) ** 2
+                d2[:, np.arange(m), np.arange(m)] = np.inf
+                ok[lo:lo + rows] &= np.all(DISTINCT_TOL ** 2 * np.abs(zs) ** 2 < d2.min(axis=2), axis=1)
+            cell, col = np.nonzero(live & ok[:, None])
+            if cell.size:
+                _, g, _, _, _, _, _, size = _factor(z[cell, col], res[cell], F[cell], T[cell], self.a, self.b)
+                ok[cell[~(np.abs(g) <= RESIDUAL_TOL * size)]] = False
+        for i in np.nonzero(ok)[0]:
+            ok[i] = pair_conjugates(zo[i]) is not None
+        return ok
 
     def _complete(self, z, live, res, F, T):
         """All 2N roots (C, 2N) of loops res (C, N), F, T (C,) by `aberth_rows` from z, moving the

@@ -18,9 +18,11 @@ from beamavc_core import (
     design_pd,
     modal_analysis,
     secular,
+    stability,
     state,
 )
 from beamavc_core.damping import modal_decay
+from beamavc_core.design import solve_gains
 
 POLE_RTOL = 1e-10
 
@@ -323,3 +325,46 @@ def test_batched_aberth_and_its_checks_against_lapack():
     lost[2, upper] = lost[2, upper].real
     for bad in (moved, twice, lost):
         assert secular.roots_checked(bad, a, b, w, sig, res, F, T).sum() == 2
+
+
+def test_roots_outside_the_crowd_give_lapacks_abscissa(monkeypatch):
+    """Loops whose local roots do not settle but whose crowd of slow roots Rouché counts (N = 100,
+    mode 2's designs near the clamp) get their abscissa from the roots outside the circle alone:
+    it equals the rightmost of LAPACK's poles; the check refuses a set with one root moved, one
+    found twice or one inside the circle."""
+    md = modal_analysis(build_model(n=100))
+    w, sig = md.omega_rad_s, modal_decay(md.omega_rad_s, Rayleigh())
+    V = md.shapes
+    mu = complex(-20.0, w[1])
+    H = (V / (mu * mu + 2.0 * sig * mu + w ** 2)) @ V.T
+    F, T = (x.real for x in solve_gains(H, mu))
+    r, q = np.repeat(np.arange(10), 50), np.tile(np.arange(0, 100, 2), 10)
+    plan = secular.AbscissaPlan(w, sig)
+    seen = []
+    outside = secular.AbscissaPlan._outside
+
+    def spy(self, settled, roots, res, F, T):
+        lam, fine = outside(self, settled, roots, res, F, T)
+        seen.append((res, F, T, lam, fine))
+        return lam, fine
+
+    monkeypatch.setattr(secular.AbscissaPlan, "_outside", spy)
+    sa, st, ok = plan.abscissa(V[r] * V[q], F[r, q], T[r, q], complete=False)
+    assert len(seen) == 1 and seen[0][4].sum() >= 5
+    res, Fo, To, lam, fine = seen[0]
+    rows = [np.nonzero(np.all(V[r] * V[q] == x, axis=1))[0][0] for x in res[fine][:10]]
+    assert ok[rows].all()
+    for i in rows:
+        ref = sla.eigvals(dense(w, sig, V[r[i]], V[q[i]], F[r[i], q[i]], T[r[i], q[i]]))
+        assert sa[i] == pytest.approx(ref.real.max(), rel=1e-8)
+        assert st[i] == (not stability.growing(ref).any())
+    lam0, res0, Fo, To = lam[fine][:1], res[fine][:1], Fo[fine], To[fine]
+    live = np.ones(lam0.shape, dtype=bool) & ~plan.inside_cols
+    assert plan._outside_checked(lam0, live, res0, Fo[:1], To[:1]).all()
+    moved, twice, inside = lam0.copy(), lam0.copy(), lam0.copy()
+    col = np.nonzero(~plan.inside_cols)[0]
+    moved[0, col[0]] *= 1 + 1e-6
+    twice[0, col[0]] = twice[0, col[1]]
+    inside[0, col[0]] = plan.circle[0]
+    for bad in (moved, twice, inside):
+        assert not plan._outside_checked(bad, live, res0, Fo[:1], To[:1]).any()
