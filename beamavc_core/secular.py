@@ -438,6 +438,7 @@ SERIES_DISC = 0.02     # the series is used for |δ| ≤ SERIES_DISC × its radi
 DISC = 0.45            # a root counts for its slot within DISC × the distance to the nearest other root
 ROUCHE_POINTS = 128    # samples of the circle around the crowded slow roots
 ROUCHE_MAX = 0.5       # |R H| on that circle below this: it holds as many roots as open-loop ones
+WIND_STEP = 0.5        # … or 1 + R H's winding number 0, each step between samples below this × its |1 + R H|
 BATCH_VALUES = 4_000_000  # bounds the memory of one abscissa call (loops × slots × terms)
 
 
@@ -697,8 +698,15 @@ class AbscissaPlan:
         crowd = np.ones(C, dtype=bool)  # the circle holds the crowd's roots (Rouché)
         if self.circle is not None:
             centre, radius, s, invP = self.circle
-            H = res @ invP.T  # (C, points)
-            crowd = np.abs((F[:, None] + T[:, None] * s) * H).max(axis=1) <= ROUCHE_MAX
+            RH = (F[:, None] + T[:, None] * s) * (res @ invP.T)  # (C, points)
+            crowd = np.abs(RH).max(axis=1) <= ROUCHE_MAX
+            # or 1 + RH winds round 0 zero times (the roots inside: as many as open-loop ones),
+            # sampled finely: each step of it within WIND_STEP of its distance to 0
+            f = 1.0 + RH
+            step = np.roll(f, -1, axis=1)
+            with np.errstate(all="ignore"):
+                fine = np.all(np.abs(step - f) <= WIND_STEP * np.minimum(np.abs(f), np.abs(step)), axis=1)
+                crowd |= fine & (np.abs(np.angle(step / f).sum(axis=1)) < np.pi)
         redo = ~settled & ~self.inside & crowd[:, None]
         if redo.any():  # the exact factor (all N terms) where the series is not accurate enough
             c_idx, j_idx = np.nonzero(redo)

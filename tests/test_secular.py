@@ -328,10 +328,11 @@ def test_batched_aberth_and_its_checks_against_lapack():
 
 
 def test_roots_outside_the_crowd_give_lapacks_abscissa(monkeypatch):
-    """Loops whose local roots do not settle but whose crowd of slow roots Rouché counts (N = 100,
-    mode 2's designs near the clamp) get their abscissa from the roots outside the circle alone:
-    it equals the rightmost of LAPACK's poles; the check refuses a set with one root moved, one
-    found twice or one inside the circle."""
+    """Loops whose local roots do not settle but whose crowd of slow roots is counted (Rouché, or
+    1 + RH's winding number; N = 100, mode 2's designs near the clamp) get their abscissa from
+    the roots outside the circle alone: it equals the rightmost of LAPACK's poles and of the
+    single-loop solver's; the check refuses a set with one root moved, one found twice or one
+    inside the circle."""
     md = modal_analysis(build_model(n=100))
     w, sig = md.omega_rad_s, modal_decay(md.omega_rad_s, Rayleigh())
     V = md.shapes
@@ -352,12 +353,18 @@ def test_roots_outside_the_crowd_give_lapacks_abscissa(monkeypatch):
     sa, st, ok = plan.abscissa(V[r] * V[q], F[r, q], T[r, q], complete=False)
     assert len(seen) == 1 and seen[0][4].sum() >= 5
     res, Fo, To, lam, fine = seen[0]
-    rows = [np.nonzero(np.all(V[r] * V[q] == x, axis=1))[0][0] for x in res[fine][:10]]
+    rows = [np.nonzero(np.all(V[r] * V[q] == x, axis=1))[0][0] for x in res[fine][:20]]
     assert ok[rows].all()
+    centre, radius, s, invP = plan.circle
+    RH = (F[r[rows], q[rows]][:, None] + T[r[rows], q[rows]][:, None] * s) * ((V[r] * V[q])[rows] @ invP.T)
+    assert np.abs(RH).max(axis=1).max() > secular.ROUCHE_MAX  # counted by the winding number, not Rouché
     for i in rows:
         ref = sla.eigvals(dense(w, sig, V[r[i]], V[q[i]], F[r[i], q[i]], T[r[i], q[i]]))
-        assert sa[i] == pytest.approx(ref.real.max(), rel=1e-8)
+        # LAPACK's poles are good to rounding of the largest (|λ| ~ 3e8 here: ~1e-8 absolute)
+        assert sa[i] == pytest.approx(ref.real.max(), abs=100 * np.finfo(float).eps * np.abs(ref).max())
         assert st[i] == (not stability.growing(ref).any())
+        eig = state.structured_eigensystem(md, Rayleigh(), r[i], q[i], F[r[i], q[i]], T[r[i], q[i]])
+        assert sa[i] == pytest.approx(eig.lam.real.max(), rel=1e-12)  # the checked single-loop solver
     lam0, res0, Fo, To = lam[fine][:1], res[fine][:1], Fo[fine], To[fine]
     live = np.ones(lam0.shape, dtype=bool) & ~plan.inside_cols
     assert plan._outside_checked(lam0, live, res0, Fo[:1], To[:1]).all()
