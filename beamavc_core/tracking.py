@@ -71,7 +71,7 @@ def track_poles(res: np.ndarray, c: np.ndarray, w2: np.ndarray, F: np.ndarray, T
     s0 = -c[d] / 2.0 + 1j * np.sqrt((w2[d] - c[d] ** 2 / 4.0).astype(complex))
     scale = np.abs(s0) + 1.0
     tol = 1e-13 * scale
-    s, k, h = s0.copy(), np.zeros(p), np.full(p, min(max_step, 1.0 / 32.0))
+    s, k, h = s0.copy(), np.zeros(p), np.full(p, max_step)  # the error control halves it where needed
     out = np.full(p, complex("nan"))
     active = rows.copy()
     with np.errstate(all="ignore"):
