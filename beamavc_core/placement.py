@@ -148,8 +148,9 @@ def placement_map(modes: ModalResult, damping: Rayleigh | None, *, mode: int, si
     in the calling thread; `workers` threads share the batches. An exception raised by
     `progress` cancels the batches not yet started and propagates once the running ones end
     (no worker thread outlives the call). Without a scenario the spectral abscissa comes from
-    `secular.AbscissaPlan` (which, below WARM_MIN_N modes, also completes the loops whose local
-    roots do not settle); the loops left are solved by `warm`.
+    `secular.AbscissaPlan` (where the local roots do not settle: from the roots outside the
+    counted crowd of slow roots, else, below WARM_MIN_N modes, from all 2N); the loops left
+    are solved by `warm`.
     """
     d, sigma, omega, design_damping = design_target(modes, damping, mode, sigma_per_s, omega_rad_s,
                                                     design_on)
