@@ -27,8 +27,9 @@ A failure means a second try with 2N independent iterates, then the caller uses 
 
 `AbscissaPlan` serves the many loops of a placement map or a stability region on one A0: the
 rightmost pole and the stability verdict from one local root per open-loop root; where those do
-not settle, all 2N roots by `aberth_rows` (many loops at once, given starts, some roots held
-fixed), accepted when `roots_checked` passes them.
+not settle, the roots outside a circle that Rouché shows to hold the crowd of slow roots, else all
+2N roots, by `aberth_rows` (many loops at once, given starts, some roots held fixed), accepted when
+they pass the checks.
 """
 from __future__ import annotations
 
@@ -527,6 +528,7 @@ SERIES_DISC = 0.02     # the series is used for |δ| ≤ SERIES_DISC × its radi
 DISC = 0.45            # a root counts for its slot within DISC × the distance to the nearest other root
 ROUCHE_POINTS = 128    # samples of the circle around the crowded slow roots
 ROUCHE_MAX = 0.5       # |R H| on that circle below this: it holds as many roots as open-loop ones
+WIND_STEP = 0.5        # … or 1 + R H's winding number 0, each step between samples below this × its |1 + R H|
 BATCH_VALUES = 4_000_000  # bounds the memory of one abscissa call (loops × slots × terms)
 
 
@@ -534,29 +536,106 @@ ROWS_SWEEPS = 80  # aberth_rows: the crowd of slow overdamped roots converges on
 COMPLETE_SWEEPS = ROWS_SWEEPS  # AbscissaPlan's completion of the loops its local roots do not settle (0: none)
 
 
+def _rows_newton(z, res, F, T, a, b, work):
+    """Newton corrections p/p' at iterates z (M,) of the loops res (M, N), F, T (M,), through each
+    iterate's home factor g_h as `_newton`, in real arithmetic on contiguous real arrays (complex
+    passes cost several times more); work: 6 real buffers, at least (M, N) each."""
+    m, n = res.shape
+    X, Y, U, W, mag, tmp = (w[:m] for w in work)
+    rows = np.arange(m)
+    zr, zi = z.real[:, None], z.imag[:, None]
+    np.subtract(zr, a.real, out=X)  # P_m(z) = (z − a_m)(z − b_m) = (X + iY)(U + iW)
+    np.subtract(zi, a.imag, out=Y)
+    np.subtract(zr, b.real, out=U)
+    np.subtract(zi, b.imag, out=W)
+    np.multiply(X, U, out=tmp)
+    np.multiply(Y, W, out=mag)
+    np.subtract(tmp, mag, out=tmp)  # Re P
+    np.multiply(X, W, out=X)
+    np.multiply(Y, U, out=Y)
+    np.add(X, Y, out=Y)  # Im P
+    Pr, Pi = tmp, Y
+    np.multiply(Pr, Pr, out=mag)
+    np.multiply(Pi, Pi, out=X)
+    mag += X
+    mag[np.isnan(mag)] = np.inf
+    home = np.argmin(mag, axis=1)
+    mag[rows, home] = np.inf
+    np.divide(1.0, mag, out=mag)
+    cr = np.multiply(Pr, mag, out=Pr)  # 1/P_m = cr + i ci, the home column 0
+    ci = np.multiply(Pi, mag, out=Pi)
+    np.negative(ci, out=ci)
+    c = -(a.real + b.real)  # 2σ: P_m'(z) = 2z + c_m
+    np.multiply(cr, cr, out=X)
+    np.multiply(ci, ci, out=U)
+    np.subtract(X, U, out=X)  # Re 1/P²
+    np.multiply(cr, ci, out=U)
+    U *= 2.0  # Im 1/P²
+    np.multiply(res, c, out=W)
+
+    def dot(x, y):
+        return np.einsum("ij,ij->i", x, y)
+
+    S = dot(res, cr) + 1j * dot(res, ci)
+    dS = -(2.0 * z * (dot(res, X) + 1j * dot(res, U)) + dot(W, X) + 1j * dot(W, U))
+    # einsum, not matmul: BLAS rounds a row differently with the batch around it (a map must not
+    # depend on how its loops are shared out)
+    L = 2.0 * z * (cr.sum(axis=1) + 1j * ci.sum(axis=1)) + (np.einsum("ij,j->i", cr, c)
+                                                         + 1j * np.einsum("ij,j->i", ci, c))
+    ah, bh = a[home], b[home]
+    Ph, dPh = (z - ah) * (z - bh), 2.0 * z - (ah + bh)
+    R = F + T * z
+    base = res[rows, home] + Ph * S
+    g = Ph + R * base
+    dg = dPh + T * base + R * (dPh * S + Ph * dS)
+    return g / (dg + L * g)
+
+
 def aberth_rows(z, a, b, res, F, T, live=None, sweeps: int = ROWS_SWEEPS):
     """Aberth–Ehrlich sweeps on many loops at once, from given starts: row i of z (C, 2N) holds
     iterates of all 2N roots of loop res[i] (C, N), F[i], T[i] (C,); only the iterates where
     live (C, 2N) is True move (default: all), the others are roots held fixed. Each iterate
-    freezes by itself (FREEZE, STEP_TOL). Returns the new rows, NaN where one did not converge."""
+    freezes by itself (FREEZE, STEP_TOL); isolated iterates go on with plain Newton steps (ALONE,
+    as `aberth`). Returns the new rows, NaN where one did not converge. The buffers of the first
+    sweep serve the later ones (fresh temporaries cost page faults)."""
     z = z.copy()
     c, m = z.shape
     live = np.ones((c, m), dtype=bool) if live is None else live
     cell, idx = np.nonzero(live)
+    n = res.shape[1]
+    work = [np.empty((cell.size, n)) for _ in range(6)]
+    dr, di, d2 = (np.empty((cell.size, m)) for _ in range(3))
+    dmin = np.full(cell.size, np.inf)  # distance to the nearest other root at the last Aberth step
+    alone = np.zeros(cell.size, dtype=bool)  # isolated iterates: Newton steps without the repulsion
+    zr, zim = np.ascontiguousarray(z.real), np.ascontiguousarray(z.imag)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for _ in range(sweeps):
             zi = z[cell, idx]
-            _, g, dg, L, *_ = _factor(zi, res[cell], F[cell], T[cell], a, b)
-            newton = g / (dg + L * g)
-            diff = zi[:, None] - z[cell]
-            diff[np.arange(zi.size), idx] = np.inf
-            step = newton / (1.0 - newton * (1.0 / diff).sum(axis=1))
-            step = np.where(np.isfinite(step), step, newton)
+            step = _rows_newton(zi, res[cell], F[cell], T[cell], a, b, work)
+            crowd = np.nonzero(~alone)[0]
+            if crowd.size:
+                # Σ_j 1/(z_i − z_j) and min_j |z_i − z_j| over the other roots of the iterate's own loop
+                k, cc = crowd.size, cell[crowd]
+                x, y, q = dr[:k], di[:k], d2[:k]
+                np.take(zr, cc, axis=0, out=x)
+                np.subtract(zi.real[crowd, None], x, out=x)
+                np.take(zim, cc, axis=0, out=y)
+                np.subtract(zi.imag[crowd, None], y, out=y)
+                np.multiply(x, x, out=q)
+                q += y * y
+                q[np.arange(k), idx[crowd]] = np.inf
+                np.divide(1.0, q, out=q)
+                newton = step[crowd]
+                correction = newton * (np.einsum("ij,ij->i", x, q) - 1j * np.einsum("ij,ij->i", y, q))
+                aberth = newton / (1.0 - correction)
+                step[crowd] = np.where(np.isfinite(aberth), aberth, newton)
+                dmin[crowd] = 1.0 / np.sqrt(q.max(axis=1))
+                alone[crowd] = (np.abs(correction) <= ALONE) & (np.abs(step[crowd]) <= ALONE * dmin[crowd])
             z[cell, idx] = zi - step
-            dmin = np.sqrt((diff.real ** 2 + diff.imag ** 2).min(axis=1))
+            zr[cell, idx], zim[cell, idx] = z[cell, idx].real, z[cell, idx].imag
             keep = (np.abs(step) > FREEZE * dmin) & (np.abs(step) > STEP_TOL * np.abs(zi))
             keep |= ~np.isfinite(step)
-            cell, idx = cell[keep], idx[keep]
+            cell, idx, dmin, alone = cell[keep], idx[keep], dmin[keep], alone[keep]
             if not cell.size:
                 return z
     z[np.unique(cell)] = np.nan
@@ -648,11 +727,13 @@ class AbscissaPlan:
         shift = np.where(self.p.imag == 0, REAL_SHIFT, 1e-3) * np.minimum(self.d, np.abs(self.p))
         start = self.p + shift * np.exp(1j * side * np.linspace(0.3, 2.8, J))
         self.start = np.concatenate([start, np.conj(start[self.pair])])
+        self.inside_cols = np.concatenate([self.inside, np.zeros(self.pair.size, dtype=bool)])  # of 2N
 
     def abscissa(self, res: np.ndarray, F: np.ndarray, T: np.ndarray, complete: bool = True):
         """(max Re of all poles (C,), stable (C,): no pole grows (`stability.stable`), ok (C,))
         of the loops res (C, N), F, T (C,). Where the local roots do not all settle in their
-        discs or the circle's count fails, complete: all 2N roots by `aberth_rows` (the settled
+        discs but the circle's count holds, the roots outside the circle (`_outside`: the rightmost
+        are among them); where that fails too, complete: all 2N roots by `aberth_rows` (the settled
         ones held, the others from the open-loop roots), kept if they pass `roots_checked`.
         ok False: neither way worked — compute those loops another way."""
         C, J, K = res.shape[0], self.J, SERIES_TERMS
@@ -669,13 +750,17 @@ class AbscissaPlan:
         cc, jj = np.divmod(np.arange(C * J), J)
         p, e, kh = self.p[jj], (self.p - self.other)[jj], res[cc, self.mode[jj]]
         Fc, Tc = F[cc], T[cc]
-        delta = np.zeros(C * J, dtype=complex)
-        done = np.zeros(C * J, dtype=bool)
-        live = np.arange(C * J)
         with np.errstate(all="ignore"):
-            for _ in range(12):
-                first = live.size == C * J
-                d, Sl = (delta, S) if first else (delta[live], S[live])
+            # Newton on g(p + δ) from δ = 0, where the series is S_0 alone (the first-order move)
+            R = Fc + Tc * p
+            step = R * kh / (e + Tc * kh + R * (e * S[:, 0]))
+            delta = -step
+            done = np.abs(step) <= 4e-16 * np.abs(p)
+            live = np.nonzero(~done & np.isfinite(step))[0]
+            for _ in range(11):
+                if not live.size:
+                    break
+                d, Sl = delta[live], S[live]
                 Sv, dS = Sl[:, K - 1], np.zeros(live.size, dtype=complex)
                 for k in range(K - 2, -1, -1):
                     dS = dS * d + Sv
@@ -690,15 +775,20 @@ class AbscissaPlan:
                 done[live[conv]] = True
                 far = np.abs(d) > SERIES_DISC * self.d_series[jj[live]]
                 live = live[~conv & ~far & np.isfinite(step)]
-                if not live.size:
-                    break
         delta, done = delta.reshape(C, J), done.reshape(C, J)
         settled = done & (np.abs(delta) <= SERIES_DISC * self.d_series) & np.isfinite(delta)
         crowd = np.ones(C, dtype=bool)  # the circle holds the crowd's roots (Rouché)
         if self.circle is not None:
             centre, radius, s, invP = self.circle
-            H = res @ invP.T  # (C, points)
-            crowd = np.abs((F[:, None] + T[:, None] * s) * H).max(axis=1) <= ROUCHE_MAX
+            RH = (F[:, None] + T[:, None] * s) * (res @ invP.T)  # (C, points)
+            crowd = np.abs(RH).max(axis=1) <= ROUCHE_MAX
+            # or 1 + RH winds round 0 zero times (the roots inside: as many as open-loop ones),
+            # sampled finely: each step of it within WIND_STEP of its distance to 0
+            f = 1.0 + RH
+            step = np.roll(f, -1, axis=1)
+            with np.errstate(all="ignore"):
+                fine = np.all(np.abs(step - f) <= WIND_STEP * np.minimum(np.abs(f), np.abs(step)), axis=1)
+                crowd |= fine & (np.abs(np.angle(step / f).sum(axis=1)) < np.pi)
         redo = ~settled & ~self.inside & crowd[:, None]
         if redo.any():  # the exact factor (all N terms) where the series is not accurate enough
             c_idx, j_idx = np.nonzero(redo)
@@ -714,6 +804,14 @@ class AbscissaPlan:
         ok &= np.all(settled | self.inside, axis=1) & crowd
         if self.circle is not None:
             ok &= centre + radius < np.minimum(out, 0.0)
+        redo = np.nonzero(~ok & crowd)[0] if self.circle is not None else np.zeros(0, dtype=int)
+        if redo.size:  # Rouché counts the crowd's roots: only those outside the circle by Aberth
+            lam, fine = self._outside(settled[redo], roots[redo], res[redo], F[redo], T[redo])
+            outer = lam[:, ~self.inside_cols]
+            sa = outer.real.max(axis=1)
+            fine &= centre + radius < np.minimum(sa, 0.0)
+            done = redo[fine]
+            out[done], stable[done], ok[done] = sa[fine], stability.stable(outer[fine]), True
         redo = np.nonzero(~ok)[0] if complete else np.zeros(0, dtype=int)
         if redo.size:  # all 2N roots: the settled ones held, the others by Aberth (the crowd's too)
             live = ~settled[redo] | self.inside
@@ -725,6 +823,50 @@ class AbscissaPlan:
             done = redo[fine]
             out[done], stable[done], ok[done] = lam[fine].real.max(axis=1), stability.stable(lam[fine]), True
         return out, stable, ok
+
+    def _outside(self, settled, roots, res, F, T):
+        """The roots outside the circle (C, 2N; the crowd's columns hold its open-loop roots) of
+        loops res (C, N), F, T (C,) whose crowd Rouché counts: the settled local roots held, the
+        others by `aberth_rows`; and per loop whether they pass `_outside_checked`."""
+        J = self.J
+        live = ~settled & ~self.inside
+        start = np.where(live, self.start[:J], np.where(self.inside, self.p, roots))
+        z = np.concatenate([start, np.where(live[:, self.pair], self.start[J:], np.conj(start[:, self.pair]))], axis=1)
+        live = np.concatenate([live, live[:, self.pair]], axis=1)
+        lam, fine = np.empty_like(z), np.empty(z.shape[0], dtype=bool)
+        rows = max(1, CHECK_VALUES // (z.shape[1] * res.shape[1]))  # bounds aberth_rows' memory
+        for lo in range(0, z.shape[0], rows):
+            sl = slice(lo, lo + rows)
+            lam[sl] = aberth_rows(z[sl], self.a, self.b, res[sl], F[sl], T[sl], live[sl], COMPLETE_SWEEPS)
+            fine[sl] = self._outside_checked(lam[sl], live[sl], res[sl], F[sl], T[sl])
+        return lam, fine
+
+    def _outside_checked(self, z, live, res, F, T) -> np.ndarray:
+        """Per loop, whether z (C, 2N) holds all the roots outside the circle: the live ones
+        finite, outside it, with a small residual (RESIDUAL_TOL); all outside columns distinct
+        (DISTINCT_TOL) and in conjugate pairs. With the crowd's count (Rouché) inside, that is
+        every root; the traces of `roots_checked` need the crowd's roots and are not checked."""
+        centre, radius = self.circle[:2]
+        zo = z[:, ~self.inside_cols]
+        ok = np.all(np.isfinite(zo), axis=1)
+        if not ok.any():
+            return ok
+        with np.errstate(all="ignore"):
+            ok &= np.all(~live | (np.abs(z - centre) > radius), axis=1)
+            m = zo.shape[1]
+            rows = max(1, CHECK_VALUES // (m * m))
+            for lo in range(0, zo.shape[0], rows):
+                zs = zo[lo:lo + rows]
+                d2 = np.abs(zs[:, :, None] - zs[:, None, :]) ** 2
+                d2[:, np.arange(m), np.arange(m)] = np.inf
+                ok[lo:lo + rows] &= np.all(DISTINCT_TOL ** 2 * np.abs(zs) ** 2 < d2.min(axis=2), axis=1)
+            cell, col = np.nonzero(live & ok[:, None])
+            if cell.size:
+                _, g, _, _, _, _, _, size = _factor(z[cell, col], res[cell], F[cell], T[cell], self.a, self.b)
+                ok[cell[~(np.abs(g) <= RESIDUAL_TOL * size)]] = False
+        for i in np.nonzero(ok)[0]:
+            ok[i] = pair_conjugates(zo[i]) is not None
+        return ok
 
     def _complete(self, z, live, res, F, T):
         """All 2N roots (C, 2N) of loops res (C, N), F, T (C,) by `aberth_rows` from z, moving the
