@@ -18,12 +18,13 @@ import numpy as np
 import pytest
 
 import beamavc_core as core
+from app import lane
 from app.lane import LaneDied
 from app.scheduler import HEAVY, Cancelled, Scheduler, cause
 from beamavc_core import Beam, Rayleigh, build_model, modal_analysis
 from beamavc_core.placement import placement_map
 
-from .polling import wait_until
+from .polling import DEADLINE_S, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 LONG_N = 80  # a map of several seconds: Cancel and the kill below land in its middle
@@ -86,7 +87,10 @@ def test_map_through_the_lane_is_the_in_process_map_with_the_same_progress(sched
     assert run.progress == reference_progress and len(run.progress) > 1
 
 
-def test_cancel_stops_the_childs_work_and_the_next_job_runs(sched):
+def test_cancel_stops_the_childs_work_and_the_next_job_runs(sched, monkeypatch):
+    # a child that has not stopped CANCEL_WAIT_S after Cancel is replaced: on a loaded machine the
+    # niced child may take longer than 2 s to reach its next progress call, so wait as long as any wait
+    monkeypatch.setattr(lane, "CANCEL_WAIT_S", DEADLINE_S)
     a, kw = args(LONG_N)
     run = Run(sched, lambda job: job.compute(placement_map, *a, progress=True, **kw),
               on_progress=lambda r: r.q.cancel())  # Cancel at the first progress
