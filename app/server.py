@@ -8,6 +8,7 @@ import gc
 import sys
 import threading
 import time
+import weakref
 
 import viser
 
@@ -28,7 +29,9 @@ TRIM_S = 5.0  # at most this often, after a browser left: collect its laboratory
 # object each time the old generation grew by a quarter: while a class joined, 100 laboratories cost
 # ~5 full scans of up to 170 ms each, every thread (the frame loop too) stopped meanwhile. So a built
 # laboratory is frozen out of the scans (`gc.freeze`: O(1)); the trim below, after browsers left,
-# unfreezes, collects the closed ones and freezes what lives.
+# unfreezes, collects the closed ones and freezes what lives. A closed laboratory still held then (a
+# job running on) would stay frozen once let go: it is looked for again at the next trims.
+TRIM_TRIES = 12  # … at most this many (a minute), so a laboratory leaked elsewhere costs no scans for good
 
 
 M_MMAP_THRESHOLD, M_ARENA_MAX = -3, -8  # glibc's mallopt parameters (malloc.h)
@@ -68,7 +71,8 @@ class Labs:
         self._lock = threading.Lock()
         self.scheduler = Scheduler(WORKERS, HEAVY_WORKERS)
         self._stop = threading.Event()
-        self._left = False  # a laboratory closed since the last trim
+        self._left = False  # a laboratory closed since the last trim (or one not freed by it)
+        self._unfreed: list[tuple[weakref.ref, int]] = []  # closed laboratories not yet freed, trims left
         self._behind_until = 0.0  # until then joins are admitted more slowly (a frame came late)
         self._building = 0  # laboratories under construction (joins wait while BUILDING_MAX are)
         # Every socket write of viser's event loop (and every wake of it) lets go of the GIL; getting it
@@ -124,8 +128,7 @@ class Labs:
             if not left:
                 self.by_client[client.client_id] = lab
         if left:  # the browser closed while its laboratory was being built
-            lab.close()
-            self._left = True
+            self._close(lab)
         gc.freeze()
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
@@ -134,7 +137,13 @@ class Labs:
             if lab is None:
                 self._gone.add(client.client_id)
         if lab is not None:
-            lab.close()
+            self._close(lab)
+
+    def _close(self, lab: Laboratory) -> None:
+        """Close a browser's laboratory; the trim that collects it is due."""
+        lab.close()
+        with self._lock:
+            self._unfreed.append((weakref.ref(lab), TRIM_TRIES))
             self._left = True
 
     def _left_shared(self, client: viser.ClientHandle) -> None:
@@ -161,6 +170,9 @@ class Labs:
                 gc.unfreeze()  # the laboratories frozen when built (see TRIM_S) are scanned again, once
                 gc.collect()
                 gc.freeze()
+                with self._lock:  # those still held are looked for again after TRIM_S
+                    self._unfreed = [(ref, n - 1) for ref, n in self._unfreed if ref() is not None and n > 1]
+                    self._left = self._left or bool(self._unfreed)
                 if _TRIM is not None:
                     _TRIM(0)
             due += FRAME_S
