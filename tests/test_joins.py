@@ -83,6 +83,15 @@ def test_a_class_joining_at_once_is_paced_and_every_browser_gets_its_whole_gui()
         attach(inlet)
     edge.on_inlet = admitted
     url = f"ws://127.0.0.1:{edge.port}"
+    frozen_seen = []
+
+    def frozen() -> bool:
+        """Every built laboratory in the permanent generation (gc.freeze): in none the collector scans."""
+        scanned = {id(o) for o in gc.get_objects()}
+        built = list(labs.by_client.values())
+        if len(built) == k and not any(id(lab) in scanned for lab in built):
+            frozen_seen.append(True)
+        return bool(frozen_seen)
 
     async def storm():
         clients = [ViserClient(url) for _ in range(k)]
@@ -97,6 +106,8 @@ def test_a_class_joining_at_once_is_paced_and_every_browser_gets_its_whole_gui()
             deadline = time.monotonic() + 120  # the tabs built after the panel's last control may still be coming
             while len({tuple(g) for g in kinds()}) > 1 and time.monotonic() < deadline:
                 await asyncio.sleep(0.05)
+            while not frozen() and time.monotonic() < deadline:  # the last one is frozen as its build ends
+                await asyncio.sleep(0.05)
             return kinds()
         finally:
             for c in clients:
@@ -106,7 +117,7 @@ def test_a_class_joining_at_once_is_paced_and_every_browser_gets_its_whole_gui()
         guis = asyncio.run(storm())
         assert len(times) == k
         assert all(g == guis[0] for g in guis) and len(guis[0]) > 100
-        assert gc.get_freeze_count() > 0  # built laboratories are out of the collector's full scans
+        assert frozen_seen  # built laboratories are out of the collector's full scans
         for i in range(k):
             for j in range(i + 1, k):  # admissions in [times[i], times[j]]: never more than tokens allow
                 assert j - i + 1 <= listen.JOIN_BURST + listen.JOINS_PER_S * (times[j] - times[i]) + 0.01
