@@ -44,8 +44,8 @@
   message, then wakes it again on the event loop (`call_soon_threadsafe`, at once or when the
   atomic block ends). The first `set` walks the Event's waiters from a foreign thread while the
   loop adds and removes them: "deque mutated during iteration", seen in a frame while a class
-  joined. Here the event is a `LoopEvent`, whose `set` off the loop's thread does nothing (the
-  wake-up on the loop follows).
+  joined. Here the event is a `LoopEvent`, whose `set` off its loop's thread (also on a thread
+  running another loop) does nothing (the wake-up on the loop follows).
 
 And `set_figure`: a Plotly figure shown in many browsers (the same shared result) is turned
 into JSON once, not once per browser.
@@ -239,16 +239,20 @@ def _batched_atomic_end(self) -> None:
 
 
 class LoopEvent(asyncio.Event):
-    """An asyncio.Event set only on a running event loop's thread (see the module docstring)."""
+    """An asyncio.Event set only on its own event loop's thread (see the module docstring)."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop):
+        super().__init__()
+        self._home = loop
 
     def set(self) -> None:
-        if asyncio._get_running_loop() is not None:
+        if asyncio._get_running_loop() is self._home:
             super().set()
 
 
 def _buffer_with_loop_event(self, *args, **kwargs) -> None:
     _buffer_init(self, *args, **kwargs)
-    self.message_event = LoopEvent()
+    self.message_event = LoopEvent(self.event_loop)
 
 
 def _wake(buffers) -> None:

@@ -263,3 +263,20 @@ def test_message_events_are_set_on_the_event_loop_only():
         loop.call_soon_threadsafe(loop.stop)
         thread.join(DEADLINE_S)
         loop.close()
+
+
+def test_a_message_event_is_not_set_from_a_thread_running_another_event_loop():
+    """Off the buffer's own loop is off it, also where another loop runs (its waiters are the buffer loop's)."""
+    viserfix.install()
+    loop = asyncio.new_event_loop()
+    try:
+        buffer = AsyncMessageBuffer(loop, persistent_messages=False)
+
+        async def elsewhere():
+            buffer.message_event.set()
+        asyncio.run(elsewhere())
+        assert not buffer.message_event.is_set()
+        loop.run_until_complete(elsewhere())  # on its own loop it is set
+        assert buffer.message_event.is_set()
+    finally:
+        loop.close()
