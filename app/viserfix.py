@@ -304,8 +304,7 @@ def figure_json(figure, config) -> str:
     fig_dict = figure.to_dict()
     for trace in fig_dict.get("data", []):
         trace.pop("uid", None)
-    if config is not None:
-        fig_dict["config"] = {**fig_dict.get("config", {}), **config}
+    fig_dict["config"] = {**fig_dict.get("config", {}), **config}
     return json.dumps(fig_dict, cls=PlotlyJSONEncoder)
 
 
