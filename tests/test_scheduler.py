@@ -7,13 +7,15 @@ from __future__ import annotations
 
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
 import beamavc_core as core
+from app import lane
 from app.scheduler import HEAVY, Cancelled, Scheduler
 
-from .polling import wait_until
+from .polling import DEADLINE_S, wait_until
 
 
 def until(predicate, timeout_s: float = 20.0) -> bool:
@@ -247,3 +249,47 @@ def test_heavy_jobs_do_not_count_against_recomputations(sched):
     q.submit("recompute", lambda _: done.set())
     assert until(done.is_set)
     release.set()
+
+
+def wait_for_file(started: str, release: str) -> str:
+    """In the lane's child: mark `started`, then wait (no progress calls: Cancel cannot stop it) for `release`."""
+    Path(started).touch()
+    deadline = time.monotonic() + DEADLINE_S
+    while not Path(release).exists() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return "done"
+
+
+def test_a_cancelled_jobs_compute_neither_starts_nor_returns(sched, tmp_path, monkeypatch):
+    """Cancelled before `job.compute`: nothing is sent to the child (which, unable to stop a call
+    without progress, would be replaced after CANCEL_WAIT_S); cancelled while the child computes
+    something it cannot stop: its result is not handed to the job, which stops there."""
+    monkeypatch.setattr(lane, "CANCEL_WAIT_S", DEADLINE_S)  # the child is not replaced while the test waits
+    sched.lane.start()
+    pid, seen, q = sched.lane.pid, [], sched.queue("t", lambda key, exc: seen.append(exc))
+    started, release = tmp_path / "started", tmp_path / "release"
+
+    def before(job):
+        job.cancel()
+        try:
+            seen.append(job.compute(wait_for_file, str(started), str(release)))
+        except Cancelled:
+            seen.append("cancelled")
+            raise
+    q.submit("before", before, lane=HEAVY)
+    assert q.wait_idle(DEADLINE_S) and seen == ["cancelled"] and not started.exists()
+    assert sched.lane.pid == pid  # the child was not replaced: it never got the call
+
+    def during(job):
+        try:
+            seen.append(job.compute(wait_for_file, str(started), str(release)))
+        except Cancelled:
+            seen.append("cancelled")
+            raise
+    seen.clear()
+    q.submit("during", during, lane=HEAVY)
+    until(started.exists)
+    q.cancel()
+    release.touch()
+    assert q.wait_idle(DEADLINE_S) and seen == ["cancelled"]
+    assert sched.lane.pid == pid
