@@ -14,33 +14,11 @@ from beamavc_core.plant import plant_for
 
 from .judged import Judged, judge
 from .lru import LRU
+from .motion import Motion, Track, exact_track, sampled_track
 from .params import BEAM_FIELDS, Params, gui_words, problems
 
-TRACE_SAMPLES = 1001  # samples of the 1 s traces (the frame loop interpolates)
+TRACE_SAMPLES = 1001  # samples of the 1 s traces
 MEMO_SIZE = 8  # recent results shared by every laboratory (a class opening the first screen computes it once)
-
-
-@dataclasses.dataclass(frozen=True)
-class Motion:
-    """A sampled response: AVC on and off on a common time grid."""
-
-    t_s: np.ndarray
-    y_on: np.ndarray
-    y_off: np.ndarray
-    force_on: np.ndarray
-    end_s: float
-    message: str
-    peak_m: float  # the largest displacement of either beam (for the exaggeration)
-    peak_force_n: float
-
-    def at(self, t: float) -> tuple[np.ndarray, np.ndarray, float]:
-        """Linear interpolation of (y_on, y_off, control force) at time t (uniform t_s)."""
-        t = min(max(t, 0.0), self.end_s)
-        step = self.t_s[1] - self.t_s[0]
-        k = min(max(int(t / step), 0), len(self.t_s) - 2)
-        w = (t - self.t_s[k]) / step
-        lerp = lambda a: a[k] + w * (a[k + 1] - a[k])  # noqa: E731
-        return lerp(self.y_on), lerp(self.y_off), float(lerp(self.force_on))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,16 +47,6 @@ def _scenario(p: Params) -> core.Scenario:
     return core.Scenario(kind=p.scenario, element=p.load_element, force_n=p.force_n, frequency_hz=freq)
 
 
-def _padded(a, n: int, keep: int, width: int) -> np.ndarray:
-    """First n rows of a, padded to keep rows by holding the last one (zeros if none); a itself
-    (no copy: results are never changed) if nothing is padded."""
-    a = np.asarray(a, dtype=float)[:n].reshape(n, width)
-    if keep == n:
-        return a
-    hold = a[-1:] if n else np.zeros((1, width))
-    return np.concatenate([a, np.repeat(hold, keep - n, axis=0)]).reshape(keep, width)
-
-
 def _trace_grid(p: Params) -> tuple[float, int]:
     """(step [s], count) of the trace times: a whole number of Newmark steps apart."""
     steps = max(1, round(p.duration_s / (TRACE_SAMPLES - 1) / p.newmark_dt_s))
@@ -91,9 +59,10 @@ def trace_times(p: Params) -> np.ndarray:
     return step * np.arange(count)
 
 
-def _evaluate(p: Params, modes, damping, F: float, T: float, avc: bool, plant=None):
-    """The closed-form response at the trace times (Newmark: exactly its steps there), on the
-    design model or on `plant` (its coordinates).
+def _evaluate(p: Params, modes, damping, F: float, T: float, avc: bool, plant=None) -> tuple[np.ndarray, Track]:
+    """The response at the trace times (Newmark: exactly its steps there), on the design model or on
+    `plant`, seen at the design coordinates: the closed form's tip and force at each, its positions
+    at any time.
 
     With an actuator force limit (AVC on) Newmark is stepped and sampled at the trace times.
     """
@@ -106,10 +75,11 @@ def _evaluate(p: Params, modes, damping, F: float, T: float, avc: bool, plant=No
         res = core.simulate(modes, damping, scenario, sensor=r, actuator=q, F=F, T=T,
                             avc=True, duration_s=float(t[-1]), dt_s=p.newmark_dt_s, method="newmark",
                             force_limit_n=p.force_limit_n)
-        return t, _sampled(res, t, p.newmark_dt_s)
+        return t, sampled_track(_at_design(_sampled(res, t, p.newmark_dt_s), plant))
     resp = core.closed_form_response(modes, damping, scenario, sensor=r, actuator=q,
                                      F=F, T=T, avc=avc, method=p.method, dt_s=p.newmark_dt_s)
-    return t, resp.evaluate_grid(*_trace_grid(p), velocities=False)  # at exactly t; the traces need no ẏ
+    rows = None if plant is None or plant.stride == 1 else plant.at_design_coordinates(np.arange(modes.n))
+    return t, exact_track(resp, *_trace_grid(p), rows)  # at exactly t
 
 
 def _sampled(res, t: np.ndarray, dt_s: float):
@@ -163,35 +133,24 @@ def _uncontrolled_beam(p: Params):
     """AVC off on the real beam (p neutral as for `_uncontrolled`), at the design coordinates."""
     modes, _, _, damping, _ = _uncontrolled(p)
     plant = plant_for(modes, plant="beam")
-    _, off = _evaluate(p, modes, damping, 0.0, 0.0, avc=False, plant=plant)
-    return _at_design(off, plant)
+    return _evaluate(p, modes, damping, 0.0, 0.0, avc=False, plant=plant)[1]
 
 
 def _at_design(res, plant):
-    """A response on the plant's coordinates sampled at the design model's (the 3D view's N)."""
-    if plant.stride == 1:
+    """A response on the plant's coordinates (None: the model) sampled at the design model's (the 3D view's N)."""
+    if plant is None or plant.stride == 1:
         return res
     v = None if res.v_m_s is None else plant.at_design_coordinates(res.v_m_s)  # the traces need no ẏ
     return dataclasses.replace(res, y_m=plant.at_design_coordinates(res.y_m), v_m_s=v)
 
 
-def _motion(p: Params, modes, damping, off, F: float, T: float, judged: Judged | None = None) -> Motion:
+def _motion(p: Params, modes, damping, off: Track, F: float, T: float, judged: Judged | None = None) -> Motion:
     plant = None if judged is None or judged.plant.kind == "model" else judged.plant
     if judged is not None and (judged.controller.kind == "ppf" or p.delay_s > 0):
-        t, on = _evaluate_judged(p, damping, judged)
-    else:
-        t, on = _evaluate(p, modes, damping, F, T, avc=True, plant=plant)
-    if judged is not None:
-        on = _at_design(on, judged.plant)
-    n = min(len(on.t_s), len(off.t_s))
-    keep = max(n, 2)
-    message = on.message if on.diverged else off.message if off.diverged else ""
-    y_on, y_off = _padded(on.y_m, n, keep, p.n), _padded(off.y_m, n, keep, p.n)
-    force = _padded(on.control_force_n, n, keep, 1)[:, 0]
-    return Motion(t_s=t[:keep], y_on=y_on, y_off=y_off, force_on=force,
-                  end_s=float(t[n - 1]) if n else 0.0, message=message,
-                  peak_m=float(max(np.abs(y_on).max(), np.abs(y_off).max())),
-                  peak_force_n=float(np.abs(force).max()))
+        t, res = _evaluate_judged(p, damping, judged)
+        return Motion.of(t, sampled_track(_at_design(res, judged.plant)), off)
+    t, on = _evaluate(p, modes, damping, F, T, avc=True, plant=plant)
+    return Motion.of(t, on, off)
 
 
 _MEMO = LRU(MEMO_SIZE)

@@ -199,7 +199,7 @@ def trace_data(snap: Snapshot, t_now: float) -> tuple[tuple[np.ndarray, ...], tu
     step = max(1, math.ceil(k / MAX_TRACE_POINTS))
     idx = np.arange(0, k, step)
     t = m.t_s[idx]
-    tip = (t, finite(m.y_on[idx, -1] * 1e3), finite(m.y_off[idx, -1] * 1e3))
+    tip = (t, finite(m.tip_on[idx] * 1e3), finite(m.tip_off[idx] * 1e3))
     return tip, (t, finite(m.force_on[idx]))
 
 
@@ -221,7 +221,7 @@ def trace_limits(snap: Snapshot) -> tuple[float, float]:
     """The live traces' y-axis half-ranges, known before Play: the whole run's largest tip
     displacement (mm, AVC on or off) and control force (N), rounded up by `nice_up`."""
     m = snap.motion
-    tip = np.abs(finite(np.concatenate([m.y_on[:, -1], m.y_off[:, -1]]))) * 1e3
+    tip = np.abs(finite(np.concatenate([m.tip_on, m.tip_off]))) * 1e3
     return nice_up(float(tip.max(initial=0.0))), nice_up(float(np.abs(finite(m.force_on)).max(initial=0.0)))
 
 

@@ -8,7 +8,7 @@ actuator force limit the loop is nonlinear and Newmark is stepped (`newmark_step
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -23,11 +23,12 @@ METHODS, MAX_SAMPLES = D.METHODS, D.MAX_SAMPLES
 _BLOCK = 4096
 NEGLIGIBLE = 1e-200  # e^{λt} and output coefficients below this (relative) are 0: no subnormal numbers
 _NEGLIGIBLE_LOG = math.log(NEGLIGIBLE)
+BOUND_MARGIN = 1e-6  # `evaluate_grid(rows=…)`: bound_m·(1 + this) ≤ the limit covers the products' rounding
 
 
 @dataclass(frozen=True, eq=False)
 class SimulationResult:
-    """t_s [s] (n_t,), y_m [m] and v_m_s [m/s] (n_t, N), control_force_n [N] (n_t,);
+    """t_s [s] (n_t,), y_m [m] and v_m_s [m/s] (n_t, N, or the rows asked for), control_force_n [N] (n_t,);
     v_m_s is None when not asked for (ClosedFormResponse.evaluate_grid(…, velocities=False)).
 
     diverged: the response grew past the beam's length (the linear model's limit) and the
@@ -183,14 +184,18 @@ class ClosedFormResponse:
                                        outputs(self._zp[:, None])[:, 0])
         return self._coefs[velocities]
 
-    def _result(self, t: np.ndarray, blocks, velocities: bool = True) -> SimulationResult:
+    def _result(self, t: np.ndarray, blocks, velocities: bool = True, rows: np.ndarray | None = None
+                ) -> SimulationResult:
         """Fill the outputs block by block: blocks yields (slice, coefficient scale, E, particular,
         live samples of each rate or None; `real_product`).
 
         Re(coef E) is one real product; the rows of E.imag that are 0 (real rates) are left out,
-        and the velocity outputs too unless `velocities`."""
-        n = self.n
+        and the velocity outputs too unless `velocities`; only the coordinates `rows` if given."""
         coefs, part_out = self._coefficients(velocities)
+        n = self.n if rows is None else rows.size
+        if rows is not None:
+            keep = np.concatenate([rows, self.n + rows if velocities else rows[:0], [coefs.shape[0] - 1]])
+            coefs, part_out = coefs[keep], part_out[keep]
         osc = self._rate.imag != 0
         out = np.empty((t.size, coefs.shape[0]))
         with np.errstate(over="ignore", invalid="ignore"):
@@ -218,10 +223,23 @@ class ClosedFormResponse:
                 yield slice(i, i + tb.size), None, E, f, None
         return self._result(t, blocks())
 
-    def evaluate_grid(self, dt_s: float, count: int, velocities: bool = True) -> SimulationResult:
+    def evaluate_grid(self, dt_s: float, count: int, velocities: bool = True, rows=None) -> SimulationResult:
         """The response at 0, dt, …, (count − 1)·dt: one block of exponentials, then scaling;
-        without `velocities` v_m_s is None (half the work)."""
+        without `velocities` v_m_s is None (half the work).
+
+        rows: only these coordinates (0-based) in y_m and v_m_s, the work of rows.size outputs. It
+        stops where the whole response diverges, as without rows: when `bound_m` proves that no
+        coordinate leaves the beam's length, else from the whole grid."""
         dt = v.positive("dt_s", dt_s, high=1e5)
+        velocities = v.flag("velocities", velocities)
+        if rows is not None:
+            rows = np.asarray(rows, dtype=int).ravel()
+            if rows.size and (rows.min() < 0 or rows.max() >= self.n):
+                raise v.ParameterError(f"rows = {rows.tolist()} must be coordinates 0 … {self.n - 1}")
+            if not self.bound_m(dt * max(count - 1, 0)) * (1.0 + BOUND_MARGIN) <= self.limit_m:
+                whole = self.evaluate_grid(dt, count, velocities)
+                return replace(whole, y_m=whole.y_m[:, rows],
+                               v_m_s=None if whole.v_m_s is None else whole.v_m_s[:, rows])
         t = dt * np.arange(count)
         size = min(_BLOCK, count)
         with np.errstate(over="ignore", invalid="ignore"):  # a diverging loop: _truncate stops it
@@ -238,7 +256,42 @@ class ClosedFormResponse:
                     block = slice(i, i + nb), scale, E0[:, :nb], f0[:nb] * fscale, np.minimum(live, nb)
                     scale, fscale = scale * jump, fscale * fjump
                 yield block
-        return self._result(t, blocks(), v.flag("velocities", velocities))
+        return self._result(t, blocks(), velocities, rows)
+
+    def bound_m(self, end_s: float) -> float:
+        """An upper bound of every |y| on [0, end_s] [m] (inf if y or the force may not be finite), in
+        O(N²): max over the coordinates of Σ_i |c_i| max|e^{λ_i t}| + |particular| max|e^{s t}|."""
+        coefs, part_out = self._coefficients(False)
+        end = max(float(end_s), 0.0)
+        with np.errstate(over="ignore", invalid="ignore"):
+            size = np.abs(coefs) @ np.exp(np.maximum(self._rate.real, 0.0) * end)
+            if self._forcing is not None:
+                size = size + np.abs(part_out) * math.exp(min(max(self._sf.real, 0.0) * end, 700.0))
+        return float(np.max(size[:-1], initial=0.0)) if np.all(np.isfinite(size)) else math.inf
+
+    def positions(self, rows=None):
+        """t ↦ (y at the coordinates `rows` (all if None) [m], control force [N]) at one time t ≥ 0
+        [s], the same closed form as `evaluate`: K exponentials and one real matrix-vector
+        product (O(N²) per call; the matrix is made here, once)."""
+        coefs, part_out = self._coefficients(False)
+        if rows is not None:
+            keep = np.concatenate([np.asarray(rows, dtype=int).ravel(), [coefs.shape[0] - 1]])
+            coefs, part_out = coefs[keep], part_out[keep]
+        osc = self._rate.imag != 0
+        matrix = np.concatenate([coefs.real, -coefs.imag[:, osc]], axis=1)
+        rate, sf, forced = self._rate, self._sf, self._forcing is not None
+
+        def at(t_s: float) -> tuple[np.ndarray, float]:
+            t = float(t_s)
+            with np.errstate(over="ignore", invalid="ignore"):
+                e = np.exp(rate * t)
+                e[rate.real * t < _NEGLIGIBLE_LOG] = 0.0  # as grid_exponentials: no subnormal numbers
+                out = matrix @ np.concatenate([e.real, e.imag[osc]])
+                if forced:
+                    f = np.exp(sf * t)
+                    out += part_out.real * f.real - part_out.imag * f.imag
+            return out[:-1], float(out[-1])
+        return at
 
 
 SEGMENTS = 8  # `real_product`: at most this many time segments, each without the rates already 0

@@ -140,7 +140,9 @@ def test_newmark_traces_are_newmark_steps(lab):
                            duration_s=0.2, dt_s=1e-4)
     idx = np.rint(m.t_s / 1e-4).astype(int)
     np.testing.assert_allclose(m.t_s, idx * 1e-4, atol=1e-12)
-    np.testing.assert_allclose(m.y_on, ref.y_m[idx], atol=1e-9 * np.abs(ref.y_m).max())
+    np.testing.assert_allclose(m.tip_on, ref.y_m[idx, -1], atol=1e-9 * np.abs(ref.y_m).max())
+    y_on = np.array([m.at(t)[0] for t in m.t_s])  # the beam drawn at each step: Newmark's
+    np.testing.assert_allclose(y_on, ref.y_m[idx], atol=1e-9 * np.abs(ref.y_m).max())
 
 
 def test_mode_readout_and_table_match_modal_analysis(lab):
@@ -349,7 +351,7 @@ def test_drag_bends_the_beam_and_release_simulates_from_there(lab, frames):
     p = lab.snapshot.params
     assert p.scenario == "release" and p.load_element == 6
     assert p.force_n == pytest.approx((w_shown / factor) / unit[6], rel=1e-5)
-    np.testing.assert_allclose(lab.snapshot.motion.y_on[0], unit * p.force_n, rtol=1e-9)
+    np.testing.assert_allclose(lab.snapshot.motion.at(0.0)[0], unit * p.force_n, rtol=1e-9)
     assert lab.playing and lab._held is None
 
 
@@ -599,7 +601,7 @@ def test_live_traces_have_axis_titles_and_span_the_whole_run_before_play(lab):
     end = lab.snapshot.motion.end_s
     assert end == pytest.approx(3.0, abs=lab.snapshot.params.newmark_dt_s * 10)
     m = lab.snapshot.motion
-    largest = {"mm": 1e3 * max(np.abs(m.y_on[:, -1]).max(), np.abs(m.y_off[:, -1]).max()),
+    largest = {"mm": 1e3 * max(np.abs(m.tip_on).max(), np.abs(m.tip_off).max()),
                "N": np.abs(m.force_on).max()}
     for plot, unit in ((lab.panels.tip_plot, "mm"), (lab.panels.force_plot, "N")):
         assert plot.scales["x"] == {"time": False, "range": (0.0, end)}

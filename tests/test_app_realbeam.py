@@ -90,12 +90,13 @@ def test_plant_switch_to_beam_gives_compare_plants_verdict_and_dense_poles(lab):
     ratio = modes.omega_rad_s[0] / beam.modes.omega_rad_s[0]
     assert f"{ratio:.4g} ×" in gap
     # the 3D view's beams still have N elements: the beam sampled at the model's coordinates
-    assert snap.motion.y_on.shape[1] == 5
+    assert snap.motion.at(0.0)[0].shape == (5,)
     res = core.closed_form_response(beam.modes, damping, beam.scenario(core.Scenario("release", 4)),
                                     sensor=beam.coordinate(4), actuator=beam.coordinate(0), F=d.F, T=d.T,
                                     avc=False, method=snap.params.method,
                                     dt_s=snap.params.newmark_dt_s).evaluate(snap.motion.t_s[:50])
-    np.testing.assert_allclose(snap.motion.y_off[:50], beam.at_design_coordinates(res.y_m), rtol=1e-9,
+    y_off = np.array([snap.motion.at(t)[1] for t in snap.motion.t_s[:50]])
+    np.testing.assert_allclose(y_off, beam.at_design_coordinates(res.y_m), rtol=1e-9,
                                atol=1e-15)
 
 
@@ -155,7 +156,7 @@ def test_controller_switch_gives_controller_loop_poles(lab):
     assert not snap.loop.stable  # the rule (on the model, √3 too stiff) exceeds the softer beam's static limit
     for k in (0, 60, 120):
         y = (sla.expm(A * snap.motion.t_s[k]) @ x0)[:n]
-        np.testing.assert_allclose(snap.motion.y_on[k], beam.at_design_coordinates(y), rtol=1e-6,
+        np.testing.assert_allclose(snap.motion.at(snap.motion.t_s[k])[0], beam.at_design_coordinates(y), rtol=1e-6,
                                    atol=1e-9 * np.abs(y0).max())
     settle(lab)  # the table: the model's column is the PPF loop on the model
     on_model = controller_loop(modes, damping, controller=ppf(g, modes.omega_rad_s[0]), sensor=9, actuator=9)
@@ -210,7 +211,7 @@ def test_delayed_dvf_on_the_beam_has_exact_roots():
     snap = compute(Params(n=5, sensor=4, actuator=4, load_element=4, plant="beam", controller="dvf",
                           dvf_gain=2.0, delay_s=1e-3))
     beam = snap.judged.plant
-    assert beam.kind == "beam" and snap.motion.y_on.shape[1] == 5
+    assert beam.kind == "beam" and snap.motion.at(0.0)[0].shape == (5,)
     tip = beam.coordinate(4)
     kw = dict(sensor=tip, actuator=tip, F=0.0, T=2.0, delay_s=1e-3)
     assert np.max(relative_residual(beam.modes, core.Rayleigh(), s=snap.loop.damped.mode_poles, **kw)) <= 1e-8

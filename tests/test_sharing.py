@@ -30,7 +30,8 @@ def test_equal_params_share_one_result_equal_to_a_fresh_one():
     shared = compute(p)
     assert compute(dataclasses.replace(p)) is shared  # an equal, separately built Params
     fresh = compute_fresh(p)
-    np.testing.assert_array_equal(shared.motion.y_on, fresh.motion.y_on)
+    np.testing.assert_array_equal(shared.motion.tip_on, fresh.motion.tip_on)
+    np.testing.assert_array_equal(shared.motion.at(0.3)[0], fresh.motion.at(0.3)[0])
     np.testing.assert_array_equal(shared.modes.f_hz, fresh.modes.f_hz)
     ref = core.design_pd(core.modal_analysis(core.build_model(core.Beam(), 12)), sensor=11, actuator=11,
                          mode=0, sigma_per_s=6.0)  # the independent reference
