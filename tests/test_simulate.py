@@ -12,8 +12,9 @@ from .conftest import loop_matrices, physical_state_matrix
 F5, T5 = 66.8, 20.7
 
 
-def augmented_expm_reference(md, damping, scenario, r, q, F, T, avc, times):
-    """Exact y(t) from expm of the physical state augmented with the forcing's own ODE."""
+def augmented_expm_reference(md, damping, scenario, r, q, F, T, avc, times, velocities=False):
+    """Exact y(t) (and ẏ(t) beside it with `velocities`) from expm of the physical state augmented
+    with the forcing's own ODE."""
     n, m = md.n, md.model
     K, C = loop_matrices(m, damping, r, q, F if avc else 0.0, T if avc else 0.0)
     A = physical_state_matrix(m, K, C)
@@ -32,7 +33,7 @@ def augmented_expm_reference(md, damping, scenario, r, q, F, T, avc, times):
         x0 = np.concatenate([y0, v0, [0.0, 1.0]])
     else:
         Aa, x0 = A, np.concatenate([y0, v0])
-    return np.array([(sla.expm(Aa * t) @ x0)[:n] for t in times])
+    return np.array([(sla.expm(Aa * t) @ x0)[:2 * n if velocities else n] for t in times])
 
 
 @pytest.mark.parametrize("scenario", [Scenario(), Scenario("impulse", 2, 0.01), Scenario("step", 1, 3.0),
@@ -233,3 +234,71 @@ def test_initial_state_is_shared_and_read_only():
     kick = initial_state(md, Scenario("impulse", 11, 9.81))
     np.testing.assert_allclose(kick, np.concatenate([np.zeros(12), md.shapes.T @ p]), rtol=0,
                                atol=1e-12 * np.abs(kick).max())
+
+
+SCENARIOS = [Scenario(), Scenario("impulse", 2, 0.01), Scenario("step", 1, 3.0), Scenario("harmonic", 4, 1.0, 40.0)]
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_positions_at_one_time_equal_matrix_exponential(paper5, damping, scenario):
+    """A frame's positions between the trace samples: the exact solution there, and u = −(F y_r + T ẏ_r)."""
+    resp = closed_form_response(paper5, damping, scenario, sensor=4, actuator=0, F=F5, T=T5, method="exact")
+    times = np.array([0.0, 1.234e-4, 0.0137, 0.3333, 0.99])
+    ref = augmented_expm_reference(paper5, damping, scenario, 4, 0, F5, T5, True, times, velocities=True)
+    at = resp.positions()
+    for t, z in zip(times, ref):
+        y, u = at(t)
+        np.testing.assert_allclose(y, z[:5], rtol=0, atol=1e-9 * np.abs(ref[:, :5]).max() + 1e-15)
+        assert u == pytest.approx(-(F5 * z[4] + T5 * z[9]), abs=1e-9 * np.abs(F5 * ref[:, 4]).max() + 1e-12)
+    tip, _ = resp.positions(rows=[4, 1])(0.3333)
+    np.testing.assert_allclose(tip, at(0.3333)[0][[4, 1]], rtol=1e-14)
+
+
+def test_newmark_positions_at_whole_steps_are_newmark_steps(damping):
+    md = modal_analysis(build_model(n=50))
+    kw = dict(sensor=49, actuator=49, F=200.0, T=5.0)
+    ref = newmark_stepping(md, damping, Scenario("step", 20, 2.0), **kw, duration_s=0.05, dt_s=1e-4)
+    at = closed_form_response(md, damping, Scenario("step", 20, 2.0), **kw, method="newmark", dt_s=1e-4).positions()
+    for k in (0, 7, 250, 500):
+        y, u = at(k * 1e-4)
+        np.testing.assert_allclose(y, ref.y_m[k], rtol=0, atol=1e-9 * np.abs(ref.y_m).max())
+        assert u == pytest.approx(ref.control_force_n[k], abs=1e-9 * np.abs(ref.control_force_n).max())
+
+
+@pytest.mark.parametrize("method", ["exact", "newmark"])
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_grid_rows_equal_the_whole_grid(damping, scenario, method):
+    """Only the tip and the force evaluated: the same numbers as the whole grid's columns; the
+    bound covers every coordinate."""
+    md = modal_analysis(build_model(n=50))
+    sc = Scenario(scenario.kind, 30, scenario.force_n, scenario.frequency_hz)
+    resp = closed_form_response(md, damping, sc, sensor=49, actuator=49, F=300.0, T=6.0, method=method, dt_s=1e-4)
+    whole = resp.evaluate_grid(1e-3, 1001, velocities=False)
+    tip = resp.evaluate_grid(1e-3, 1001, velocities=False, rows=[49, 10])
+    np.testing.assert_array_equal(tip.t_s, whole.t_s)
+    np.testing.assert_allclose(tip.y_m, whole.y_m[:, [49, 10]], rtol=0, atol=1e-12 * np.abs(whole.y_m).max())
+    np.testing.assert_allclose(tip.control_force_n, whole.control_force_n, rtol=0,
+                               atol=1e-12 * np.abs(whole.control_force_n).max())
+    assert not tip.diverged and tip.v_m_s is None
+    assert np.abs(whole.y_m).max() <= resp.bound_m(1.0) <= 2.0 * np.abs(whole.y_m).max()
+    with_v = resp.evaluate_grid(1e-3, 11, rows=[49])
+    np.testing.assert_allclose(with_v.v_m_s[:, 0], resp.evaluate_grid(1e-3, 11).v_m_s[:, 49], rtol=1e-12)
+
+
+def test_grid_rows_stop_where_any_coordinate_diverges(paper5):
+    """A diverging loop: the bound cannot prove the run stays within the beam's length, so the rows
+    stop exactly where the whole grid stops (its largest coordinate, not theirs), with its message."""
+    resp = closed_form_response(paper5, None, Scenario(), sensor=4, actuator=0, F=F5, T=T5, method="exact")
+    whole = resp.evaluate_grid(1e-3, 20001, velocities=False)
+    rows = resp.evaluate_grid(1e-3, 20001, velocities=False, rows=[0])
+    assert whole.diverged and rows.diverged and rows.message == whole.message
+    assert resp.bound_m(20.0) > paper5.model.beam.length_m
+    np.testing.assert_array_equal(rows.t_s, whole.t_s)
+    np.testing.assert_array_equal(rows.y_m[:, 0], whole.y_m[:, 0])
+    assert np.abs(rows.y_m).max() < 0.99 * np.abs(whole.y_m).max()  # the root's row is not the largest
+
+
+def test_bad_grid_rows(paper5, damping):
+    resp = closed_form_response(paper5, damping, Scenario(), sensor=4, actuator=0, F=F5, T=T5)
+    with pytest.raises(ParameterError, match=r"rows = \[5\] must be coordinates 0 … 4"):
+        resp.evaluate_grid(1e-3, 10, rows=[5])
