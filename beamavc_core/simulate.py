@@ -190,7 +190,8 @@ class ClosedFormResponse:
         live samples of each rate or None; `real_product`).
 
         Re(coef E) is one real product; the rows of E.imag that are 0 (real rates) are left out,
-        and the velocity outputs too unless `velocities`; only the coordinates `rows` if given."""
+        and the velocity outputs too unless `velocities`. Only the coordinates `rows` if given: then
+        one complex product of their few rows (no real copy of E)."""
         coefs, part_out = self._coefficients(velocities)
         n = self.n if rows is None else rows.size
         if rows is not None:
@@ -201,7 +202,7 @@ class ClosedFormResponse:
         with np.errstate(over="ignore", invalid="ignore"):
             for sl, scale, E, part, live in blocks:
                 coef = coefs if scale is None else coefs * scale
-                out[sl] = real_product(E, coef, osc, live)
+                out[sl] = real_product(E, coef, osc, live) if rows is None else (coef @ E).real.T
                 if self._forcing is not None:
                     out[sl] += np.outer(part.real, part_out.real) - np.outer(part.imag, part_out.imag)
         vel = out[:, n:2 * n] if velocities else None
@@ -271,22 +272,26 @@ class ClosedFormResponse:
 
     def positions(self, rows=None):
         """t ↦ (y at the coordinates `rows` (all if None) [m], control force [N]) at one time t ≥ 0
-        [s], the same closed form as `evaluate`: K exponentials and one real matrix-vector
-        product (O(N²) per call; the matrix is made here, once)."""
+        [s], the same closed form as `evaluate`: exponentials of the rates not yet below NEGLIGIBLE
+        (the others are 0, as in `grid_exponentials`) and one real matrix-vector product with their
+        columns (O(N²) per call at most; the matrix is made here, once, slowest decay first)."""
         coefs, part_out = self._coefficients(False)
         if rows is not None:
             keep = np.concatenate([np.asarray(rows, dtype=int).ravel(), [coefs.shape[0] - 1]])
             coefs, part_out = coefs[keep], part_out[keep]
-        osc = self._rate.imag != 0
-        matrix = np.concatenate([coefs.real, -coefs.imag[:, osc]], axis=1)
-        rate, sf, forced = self._rate, self._sf, self._forcing is not None
+        order = np.argsort(-self._rate.real, kind="stable")
+        rate, coefs = self._rate[order], coefs[:, order]
+        osc = rate.imag != 0
+        decay, oscillating = -rate.real, np.concatenate([[0], np.cumsum(osc)])  # … among the first k rates
+        real_part, imag_part = np.ascontiguousarray(coefs.real), np.ascontiguousarray(-coefs.imag[:, osc])
+        sf, forced = self._sf, self._forcing is not None
 
         def at(t_s: float) -> tuple[np.ndarray, float]:
             t = float(t_s)
+            live = rate.size if t <= 0 else int(np.searchsorted(decay, -_NEGLIGIBLE_LOG / t, side="right"))
             with np.errstate(over="ignore", invalid="ignore"):
-                e = np.exp(rate * t)
-                e[rate.real * t < _NEGLIGIBLE_LOG] = 0.0  # as grid_exponentials: no subnormal numbers
-                out = matrix @ np.concatenate([e.real, e.imag[osc]])
+                e = np.exp(rate[:live] * t)
+                out = real_part[:, :live] @ e.real + imag_part[:, :oscillating[live]] @ e.imag[osc[:live]]
                 if forced:
                     f = np.exp(sf * t)
                     out += part_out.real * f.real - part_out.imag * f.imag

@@ -302,3 +302,19 @@ def test_bad_grid_rows(paper5, damping):
     resp = closed_form_response(paper5, damping, Scenario(), sensor=4, actuator=0, F=F5, T=T5)
     with pytest.raises(ParameterError, match=r"rows = \[5\] must be coordinates 0 … 4"):
         resp.evaluate_grid(1e-3, 10, rows=[5])
+
+
+@pytest.mark.parametrize("method", ["exact", "newmark"])
+def test_positions_leave_out_only_negligible_rates(damping, method):
+    """At N = 50 most exact rates are below NEGLIGIBLE after a few ms (left out of a frame's product):
+    the positions still equal `evaluate`, which keeps every rate."""
+    md = modal_analysis(build_model(n=50))
+    resp = closed_form_response(md, damping, Scenario("harmonic", 30, 1.0, 30.0), sensor=49, actuator=49, F=300.0,
+                                T=6.0, method=method, dt_s=1e-4)
+    times = np.array([0.0, 1e-3, 0.0123, 0.5, 0.9999])
+    ref = resp.evaluate(times)
+    at = resp.positions()
+    for k, t in enumerate(times):
+        y, u = at(t)
+        np.testing.assert_allclose(y, ref.y_m[k], rtol=0, atol=1e-12 * np.abs(ref.y_m).max())
+        assert u == pytest.approx(ref.control_force_n[k], abs=1e-12 * np.abs(ref.control_force_n).max())
