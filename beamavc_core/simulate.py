@@ -67,10 +67,9 @@ REFINEMENTS = 8  # … after at most this many refinement steps
 def coordinates(eig, modes: ModalResult, damping: Rayleigh | None, k: np.ndarray, z: np.ndarray) -> np.ndarray:
     """ξ with X ξ = z for the eigen-decomposition of A0 + b kᵀ in O(N²), checked (else eig's LU).
 
-    Without feedback (k = 0) X is 2×2 blocks, solved by Cramer's rule. Else each left eigenvector
-    is kᵀ(λI − A0)⁻¹ (A0's 2×2 blocks inverted by hand, each row scaled by its home mode's P_h(λ)
-    so that no term is infinite), ξ_i = w_iᵀz / w_iᵀx_i, refined by ξ += Wᵀ(z − X ξ) until it fits
-    (clustered roots' computed vectors are not quite biorthogonal)."""
+    Without feedback (k = 0) X is 2×2 blocks, solved by Cramer's rule. Else ξ_i = w_iᵀz / w_iᵀx_i
+    with the left eigenvectors w_i = kᵀ(λ_i I − A0)⁻¹ (`_LeftVectors`), refined by
+    ξ += Wᵀ(z − X ξ) until it fits (clustered roots' computed vectors are not quite biorthogonal)."""
     lam, X, n = eig.lam, eig.X, modes.n
     w, sig = modes.omega_rad_s, modal_decay(modes.omega_rad_s, damping)
     z = np.asarray(z, dtype=complex)
@@ -81,22 +80,72 @@ def coordinates(eig, modes: ModalResult, damping: Rayleigh | None, k: np.ndarray
             det = a * d - b * c
             xi = np.concatenate([(d * z[:n] - b * z[n:]) / det, (a * z[n:] - c * z[:n]) / det])
             return xi if _fits(z - X @ xi, eig.magnitude, xi) else eig.coordinates(z)
-        L = lam[:, None]
-        shifted = L + 2.0 * sig
-        P = L * shifted + w * w
-        rows, home = np.arange(lam.size), np.argmin(np.abs(P), axis=1)
-        scale = P[rows, home][:, None] / P
-        scale[rows, home] = 1.0
-        kx, kv = k[:n], k[n:]
-        left = np.concatenate([(kx * shifted - kv * w) * scale, (kx * w + kv * L) * scale], axis=1)
-        left /= np.einsum("ij,ji->i", left, X)[:, None]
-        xi = left @ z
+        left = _LeftVectors(lam, X, w, sig, k)
+        xi = left.apply(z)
         for _ in range(REFINEMENTS):
             residual = z - X @ xi
             if _fits(residual, eig.magnitude, xi):
                 return xi
-            xi = xi + left @ residual
+            xi += left.apply(residual)
     return eig.coordinates(z)
+
+
+def _span(idx: np.ndarray):
+    """idx as a slice when it is a run of consecutive indices (a view, not a copy, of X's columns)."""
+    return slice(int(idx[0]), int(idx[-1]) + 1) if idx.size and idx[-1] - idx[0] == idx.size - 1 else idx
+
+
+class _LeftVectors:
+    """The left eigenvectors of A0 + b kᵀ for `coordinates`, applied in O(N²) without forming them.
+
+    w_i = kᵀ(λ_i I − A0)⁻¹ has mode n's entries (λ kx_n + e_n, λ kv_n + f_n) / P_n(λ) (e = 2σ kx −
+    ω kv, f = ω kx), so w_iᵀv = λ_i Σ_n S_in α_n + Σ_n S_in β_n with α = kx v_x + kv v_v,
+    β = e v_x + f v_v: only S_in = P_h(λ_i) / P_n(λ_i) is stored, (2N, N), each row scaled by its
+    home mode's P_h (the smallest |P_n|) so that no term is infinite; the rows of real roots in
+    real arithmetic (a quarter of the complex work)."""
+
+    def __init__(self, lam, X, w, sig, k):
+        n = w.size
+        kx, kv = k[:n], k[n:]
+        self.cx, self.cv = np.stack([kx, 2.0 * sig * kx - w * kv]), np.stack([kv, w * kx])  # [α; β] parts
+        real = lam.imag == 0
+        self.rows = [_span(np.nonzero(real)[0]), _span(np.nonzero(~real)[0])]
+        self.lam = [lam[self.rows[0]].real, lam[self.rows[1]]]
+        self.S = [self._factor(rl, w, sig) for rl in self.lam]
+        self.norm = [self._norm(i, X) for i in (0, 1)]
+        self.size = lam.size
+
+    @staticmethod
+    def _factor(lam, w, sig):
+        """S_in = P_h(λ_i) / P_n(λ_i), exactly 1 at each row's home mode h."""
+        P = np.multiply.outer(lam, 2.0 * sig)
+        P += (lam * lam)[:, None]
+        P += w * w
+        rows, home = np.arange(lam.size), np.argmin(np.abs(P), axis=1)
+        S = np.divide(P[rows, home][:, None], P, out=P)
+        S[rows, home] = 1.0
+        return S
+
+    def _norm(self, part: int, X: np.ndarray) -> np.ndarray:
+        """w_iᵀ x_i (before normalisation) of the real (part 0) or complex (1) roots' rows; a real
+        root's vector is real (both solvers make it so; were it not, the check would fail)."""
+        n = self.cx.shape[1]
+        Xi = X[:, self.rows[part]]
+        prod = (Xi.real if part == 0 else Xi).reshape(2, n, -1) * self.S[part].T
+        a, b = self.cx @ prod[0] + self.cv @ prod[1]
+        return self.lam[part] * a + b
+
+    def apply(self, v: np.ndarray) -> np.ndarray:
+        """W v for a complex state v (2N,): ξ's update."""
+        n = self.cx.shape[1]
+        ab = (self.cx * v[:n] + self.cv * v[n:]).T  # (N, 2): α, β
+        out = np.empty(self.size, dtype=complex)
+        sr = self.S[0] @ np.concatenate([ab.real, ab.imag], axis=1)  # real rows: a real product
+        a, b = sr[:, 0] + 1j * sr[:, 2], sr[:, 1] + 1j * sr[:, 3]
+        out[self.rows[0]] = (self.lam[0] * a + b) / self.norm[0]
+        a, b = (self.S[1] @ ab).T
+        out[self.rows[1]] = (self.lam[1] * a + b) / self.norm[1]
+        return out
 
 
 def _fits(residual: np.ndarray, magnitude: np.ndarray, xi: np.ndarray) -> bool:

@@ -6,9 +6,10 @@ import importlib
 
 import numpy as np
 import pytest
+import scipy.linalg as sla
 
 import beamavc_core as core
-from beamavc_core.state import feedback_vectors, loop_eigensystem
+from beamavc_core.state import closed_loop_matrix, feedback_vectors, loop_eigensystem
 
 simulate = importlib.import_module("beamavc_core.simulate")  # the package exports a function of that name
 
@@ -47,3 +48,22 @@ def test_coordinates_fall_back_to_lu_when_the_check_fails(monkeypatch):
     np.testing.assert_allclose(simulate.coordinates(eig, modes, core.Rayleigh(), k, z),
                                np.linalg.solve(eig.X, z.astype(complex)), rtol=1e-12, atol=1e-12)
     assert len(calls) == 1
+
+
+@pytest.mark.parametrize("damped", [True, False])
+def test_coordinates_of_a_lapack_eigensystem_and_a_complex_state(damped, monkeypatch):
+    """LAPACK's layout (conjugate pairs side by side, real roots between them, not in runs) and a
+    complex z: the same answer as a dense solve, without the LU fallback."""
+    n = 60
+    rng = np.random.default_rng(7)
+    modes = core.modal_analysis(core.build_model(core.Beam(), n))
+    damping = core.Rayleigh() if damped else None
+    for r, q, F, T in [(n - 1, n - 1, 30.0, 2.0), (10, 45, -20.0, 0.5), (3, 3, 200.0, 8.0)]:
+        eig = core.state.Eigensystem(*sla.eig(closed_loop_matrix(modes, damping, r, q, F, T)))
+        _, k = feedback_vectors(modes, r, q, F, T)
+        z = rng.normal(size=2 * n) + 1j * rng.normal(size=2 * n)
+        reference = np.linalg.solve(eig.X, z)
+        with monkeypatch.context() as m:
+            m.setattr(type(eig), "coordinates", lambda self, z: pytest.fail("LU fallback used"))
+            xi = simulate.coordinates(eig, modes, damping, k, z)
+        np.testing.assert_allclose(xi, reference, rtol=0, atol=1e-10 * np.abs(reference).max())
