@@ -45,7 +45,12 @@ class SimulationResult:
 
 
 def _truncate(t, y, vel, u, limit_m, method, avc, growth) -> SimulationResult:
+    """The result up to the first sample where |y| exceeds limit_m or anything is not finite
+    (diverged). A bounded response (the usual case) is told by y's extremes, without |y|."""
     with np.errstate(invalid="ignore", over="ignore"):
+        if (y.size == 0 or (y.max() <= limit_m and y.min() >= -limit_m)) and np.isfinite(u).all() and (
+                vel is None or np.isfinite(vel.sum())):
+            return SimulationResult(t, y, vel, u, method, avc)
         peak = np.max(np.abs(y), axis=1, initial=0.0)
         bad = ~(peak <= limit_m) | ~np.isfinite(u)
         if vel is not None:
@@ -158,14 +163,22 @@ def _fits(residual: np.ndarray, magnitude: np.ndarray, xi: np.ndarray) -> bool:
 def _outputs(Y: np.ndarray, W: np.ndarray, ku: np.ndarray, velocities: bool = True):
     """Z ↦ [Y; W; kuᵀ] Z for complex Z (2N, K) (without the W rows unless `velocities`), using that
     Y = [V/ω, 0] and W = [0, V] (`state.output_maps`): real products with each half, a quarter of
-    the complex product's work."""
+    the complex product's work, and half that again for Z's real columns (real roots' vectors)."""
     n = Y.shape[0]
     maps = ((Y, slice(0, n)), (W, slice(n, 2 * n))) if velocities else ((Y, slice(0, n)),)
 
     def apply(Z: np.ndarray) -> np.ndarray:
-        Z = np.ascontiguousarray(Z, dtype=complex)
-        halves = [(M[:, half] @ Z[half].view(float)).view(complex) for M, half in maps]
-        return np.concatenate(halves + [(ku @ Z)[None]])
+        Z = np.asarray(Z, dtype=complex)
+        real = ~Z.imag.any(axis=0)
+        cols = [_span(np.nonzero(real)[0]), _span(np.nonzero(~real)[0])]
+        Zr, Zc = np.ascontiguousarray(Z.real[:, cols[0]]), np.ascontiguousarray(Z[:, cols[1]])
+        out = np.empty((len(maps) * n + 1, Z.shape[1]), dtype=complex)
+        for i, (M, half) in enumerate(maps):
+            rows = slice(i * n, (i + 1) * n)
+            out[rows, cols[0]] = M[:, half] @ Zr[half]
+            out[rows, cols[1]] = (M[:, half] @ Zc[half].view(float)).view(complex)
+        out[-1] = ku @ Z
+        return out
     return apply
 
 
