@@ -1,4 +1,6 @@
 """Time responses: closed forms against matrix exponentials and stepped Newmark."""
+import importlib
+
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -8,6 +10,8 @@ from beamavc_core.scenario import Scenario
 from beamavc_core.simulate import closed_form_response, newmark_stepping, simulate
 
 from .conftest import loop_matrices, physical_state_matrix
+
+sim = importlib.import_module("beamavc_core.simulate")  # the package exports a function of that name
 
 F5, T5 = 66.8, 20.7
 
@@ -233,3 +237,34 @@ def test_initial_state_is_shared_and_read_only():
     kick = initial_state(md, Scenario("impulse", 11, 9.81))
     np.testing.assert_allclose(kick, np.concatenate([np.zeros(12), md.shapes.T @ p]), rtol=0,
                                atol=1e-12 * np.abs(kick).max())
+
+
+@pytest.mark.parametrize("velocities", [True, False])
+def test_outputs_equal_the_dense_complex_product(velocities):
+    """_outputs' split products (real columns as real, in runs or scattered) against [Y; W; kuᵀ] Z."""
+    rng = np.random.default_rng(3)
+    n = 12
+    V, w = rng.normal(size=(n, n)), rng.uniform(1.0, 9.0, n)
+    Y, W = np.hstack([V / w, np.zeros((n, n))]), np.hstack([np.zeros((n, n)), V])
+    ku = rng.normal(size=2 * n)
+    Z = rng.normal(size=(2 * n, 9)) + 1j * rng.normal(size=(2 * n, 9))
+    for real in ([], [0, 1, 2], [1, 4, 8], list(range(9))):
+        Zk = Z.copy()
+        Zk[:, real] = Zk[:, real].real
+        dense = np.vstack([Y, W, ku[None]] if velocities else [Y, ku[None]]) @ Zk
+        np.testing.assert_allclose(sim._outputs(Y, W, ku, velocities)(Zk), dense, rtol=1e-13, atol=1e-13)
+
+
+@pytest.mark.parametrize("bad", ["high", "low", "nan_y", "inf_u", "nan_v"])
+def test_truncate_stops_at_the_first_bad_sample(bad):
+    """Either sign beyond the limit, or a non-finite value anywhere, stops the result there."""
+    t = np.arange(6.0)
+    y, vel, u = np.zeros((6, 3)), np.zeros((6, 3)), np.zeros(6)
+    kept = sim._truncate(t, y, vel, u, 1.0, "exact", True, None)
+    assert not kept.diverged and kept.y_m.shape == (6, 3)
+    {"high": lambda: y.__setitem__((3, 1), 1.5), "low": lambda: y.__setitem__((3, 2), -1.5),
+     "nan_y": lambda: y.__setitem__((3, 0), np.nan), "inf_u": lambda: u.__setitem__(3, np.inf),
+     "nan_v": lambda: vel.__setitem__((3, 1), np.nan)}[bad]()
+    y[5, 0] = 2.0  # a later bad sample too
+    cut = sim._truncate(t, y, vel, u, 1.0, "exact", True, 0.5)
+    assert cut.diverged and cut.y_m.shape == (3, 3) and cut.t_s[-1] == 2.0 and "+0.5 1/s" in cut.message
