@@ -112,19 +112,31 @@ def _owners(w: np.ndarray) -> np.ndarray | None:
     return best
 
 
+def _conjugates(lam: np.ndarray, upper: np.ndarray, lower: np.ndarray) -> np.ndarray:
+    """Each upper pole's conjugate: the lower pole nearest its mirror image (the first of equals).
+    Both solvers give exact conjugates, found by a sorted search in O(N log N); else all distances."""
+    order = np.argsort(lam[lower], kind="stable")  # complex: by Re, then Im; equals by position
+    ranked = lam[lower][order]
+    at = np.minimum(np.searchsorted(ranked, np.conj(lam[upper])), lower.size - 1)
+    if np.all(ranked[at] == np.conj(lam[upper])):
+        return lower[order[at]]
+    return lower[np.argmin(np.abs(lam[lower][None, :] - np.conj(lam[upper])[:, None]), axis=1)]
+
+
 def modal_poles(eig: Eigensystem) -> ModalPoles:
     """Eigenvalues of a scaled-modal state matrix, each mode given its own two poles."""
     lam = eig.lam
     n = len(lam) // 2
-    weight = eig.magnitude[:n] ** 2 + eig.magnitude[n:] ** 2  # |X| shared with simulate.coordinates
+    mag = eig.magnitude  # |X| shared with simulate.coordinates
+    weight = np.square(mag[:n])
+    weight += np.square(mag[n:])
     weight /= weight.sum(axis=0)
     tol = 1e-12 * np.abs(lam)
     upper = np.nonzero(lam.imag > tol)[0]
     lower = np.nonzero(lam.imag < -tol)[0]
-    real = sorted(np.nonzero(np.abs(lam.imag) <= tol)[0].tolist(), key=lambda i: -lam[i].real)
-    partner = upper  # each upper pole's conjugate: the lower pole nearest to it
-    if lower.size:
-        partner = lower[np.argmin(np.abs(lam[lower][None, :] - np.conj(lam[upper])[:, None]), axis=1)]
+    real = np.nonzero(np.abs(lam.imag) <= tol)[0]
+    real = real[np.argsort(-lam[real].real, kind="stable")].tolist()  # the rightmost first
+    partner = _conjugates(lam, upper, lower) if lower.size and upper.size else upper
     pairs = list(zip(upper.tolist(), partner.tolist()))
     if len(real) % 2:  # rounding put one pole of a pair off the axis: keep the count even
         real = real[:-1]

@@ -5,8 +5,9 @@ lemma). Multiplied by mode d's own denominator P_d(s) it is regular at k = 0, wh
 root is mode d's open-loop pole; predictor–corrector continuation in k then tells where
 that pole ends at k = 1. Steps adapt: a step is accepted only when Newton's corrector
 converges and lands within `rtol` of the step's own length from the Euler predictor (the
-local error), else it is halved. Many loops are followed in lockstep, each with its own
-steps and its own mode.
+local error), else it is halved. The predictor's direction comes from the corrector's last
+evaluation (one evaluation of g fewer per step; a rejected step keeps its direction). Many
+loops are followed in lockstep, each with its own steps and its own mode.
 
 `landing` adds the uniqueness check: the modes nearest in frequency are followed too, and if
 one of them also ends at μ, both are followed again with steps a hundred times finer; a
@@ -34,22 +35,24 @@ def _g(s, k, d, res, cres, c, w2, F, T):
     complex passes cost several times more), mode d's term excluded, no copy of res."""
     rows = np.arange(s.size)
     sr, si = s.real[:, None], s.imag[:, None]
-    D = np.add.outer(2.0 * s.real, c)  # Re P_n' = 2 Re s + c_n
-    Pi = D * si
-    Pr = np.add.outer(s.real * s.real - s.imag * s.imag, w2)
+    Q = np.empty((4, s.size, c.size))  # 1/P_n = Q0 − i Q1, 1/P_n² = Q2 + i Q3
+    D = np.add.outer(2.0 * s.real, c, out=Q[3])  # Re P_n' = 2 Re s + c_n
+    Pi = np.multiply(D, si, out=Q[1])
+    Pr = np.add.outer(s.real * s.real - s.imag * s.imag, w2, out=Q[0])
     Pr += c * sr
     mag = Pr * Pr
-    mag += Pi * Pi
+    tmp = Pi * Pi
+    mag += tmp
     mag[rows, d] = np.inf  # its term is excluded: 1/P_d → 0
     np.divide(1.0, mag, out=mag)
-    cr, ci = np.multiply(Pr, mag, out=Pr), np.multiply(Pi, mag, out=Pi)  # 1/P_n = cr − i ci
-    X = cr * cr
-    X -= ci * ci  # Re 1/P²
-    U = np.multiply(cr, ci, out=D)
-    U *= -2.0  # Im 1/P²
-    S = np.einsum("ij,ij->i", res, cr) - 1j * np.einsum("ij,ij->i", res, ci)
-    dS = -(2.0 * s * (np.einsum("ij,ij->i", res, X) + 1j * np.einsum("ij,ij->i", res, U))
-           + np.einsum("ij,ij->i", cres, X) + 1j * np.einsum("ij,ij->i", cres, U))
+    cr, ci = np.multiply(Pr, mag, out=Pr), np.multiply(Pi, mag, out=Pi)
+    X = np.multiply(cr, cr, out=Q[2])
+    X -= np.multiply(ci, ci, out=tmp)
+    U = np.multiply(cr, ci, out=Q[3])
+    U *= -2.0
+    sums, csums = np.einsum("ij,kij->ki", res, Q), np.einsum("ij,kij->ki", cres, Q[2:])
+    S = sums[0] - 1j * sums[1]
+    dS = -(2.0 * s * (sums[2] + 1j * sums[3]) + csums[0] + 1j * csums[1])
     Pd, dPd = s * s + c[d] * s + w2[d], 2.0 * s + c[d]
     R = F + T * s
     inner = res[rows, d] + Pd * S
@@ -75,6 +78,8 @@ def track_poles(res: np.ndarray, c: np.ndarray, w2: np.ndarray, F: np.ndarray, T
     out = np.full(p, complex("nan"))
     active = rows.copy()
     with np.errstate(all="ignore"):
+        _, dgs, dgk = _g(s, k, d, res, cres, c, w2, F, T)
+        lead = -dgk / dgs  # ds/dk at each loop's point: the Euler predictor's direction
         for _ in range(max_steps):
             done = k[active] >= 1.0
             out[active[done]] = s[active[done]]
@@ -84,23 +89,24 @@ def track_poles(res: np.ndarray, c: np.ndarray, w2: np.ndarray, F: np.ndarray, T
             h[a] = np.minimum(h[a], 1.0 - k[a])
             every = a.size == p and bool(np.all(a == rows))  # all loops, in order: no gathers
             ra, ca = (res, cres) if every else (res[a], cres[a])
-            _, dgs, dgk = _g(s[a], k[a], d[a], ra, ca, c, w2, F[a], T[a])
-            pred = s[a] - dgk / dgs * h[a]
-            z, conv = pred.copy(), np.zeros(a.size, dtype=bool)
+            pred = s[a] + lead[a] * h[a]
+            z, conv, ahead = pred.copy(), np.zeros(a.size, dtype=bool), np.full(a.size, complex("nan"))
             for _ in range(6):
                 live = np.nonzero(~conv)[0]
                 if not live.size:
                     break
                 al = a[live]
                 rl, cl = (ra, ca) if live.size == a.size else (ra[live], ca[live])
-                g, dgs, _ = _g(z[live], k[al] + h[al], d[al], rl, cl, c, w2, F[al], T[al])
+                g, dgs, dgk = _g(z[live], k[al] + h[al], d[al], rl, cl, c, w2, F[al], T[al])
                 dz = g / dgs
                 z[live] -= dz
+                ahead[live] = -dgk / dgs  # the direction at the new point, to within the last |dz| ≤ tol
                 conv[live] = np.abs(dz) <= tol[al]
             error = np.abs(z - pred)
             ok = conv & (error <= rtol * np.abs(pred - s[a]) + 1e-9 * scale[a]) & np.isfinite(z)
             acc, rej = a[ok], a[~ok]
             s[acc], k[acc], h[acc] = z[ok], k[acc] + h[acc], np.minimum(h[acc] * 1.5, max_step)
+            lead[acc] = ahead[ok]
             h[rej] /= 2.0
             active = np.concatenate([acc, rej[h[rej] >= 1e-12]])
     return out

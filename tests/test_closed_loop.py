@@ -132,3 +132,78 @@ def test_owners_of_real_poles_are_linear_sum_assignments_or_none():
                 assert np.array_equal(owner[cols], rows // 2)
     assert answered > 20
     assert _owners(np.array([[1.0, 1.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])) is None
+
+
+def _reference_modal_poles(lam, X):
+    """modal_poles by its definition, one step at a time: each upper pole's conjugate is the lower
+    pole nearest its mirror image; the units are those pairs and the real poles two by two; the
+    attribution maximises the summed participation |X|² (each column scaled to sum 1) one-to-one
+    (linear_sum_assignment) — over every pairing of up to four pairs of real poles, else the
+    complex pairs first and then two real poles per free mode."""
+    from itertools import permutations
+
+    from scipy.optimize import linear_sum_assignment
+
+    n = lam.size // 2
+    weight = np.abs(X[:n]) ** 2 + np.abs(X[n:]) ** 2
+    weight = weight / weight.sum(axis=0)
+    tol = 1e-12 * np.abs(lam)
+    upper = [i for i in range(2 * n) if lam[i].imag > tol[i]]
+    lower = [i for i in range(2 * n) if lam[i].imag < -tol[i]]
+    pairs = [(i, min(lower, key=lambda j: abs(lam[j] - np.conj(lam[i])))) for i in upper]
+    real = sorted((i for i in range(2 * n) if abs(lam[i].imag) <= tol[i]), key=lambda i: -lam[i].real)
+    real = real[:len(real) // 2 * 2]
+
+    def best(units):
+        w = np.array([[weight[k, a] + weight[k, b] for a, b in units] for k in range(n)]).reshape(n, len(units))
+        rows, cols = linear_sum_assignment(-w)
+        return w[rows, cols].sum(), {int(r): units[c] for r, c in zip(rows, cols)}
+
+    if len(real) <= 8:
+        splits = {tuple(sorted(tuple(sorted(p[2 * i:2 * i + 2])) for i in range(len(p) // 2)))
+                  for p in permutations(real)}
+        owner = max((best(pairs + [tuple(u) for u in s]) for s in sorted(splits)), key=lambda t: t[0])[1]
+    else:
+        owner = best(pairs)[1] if pairs else {}
+        free = [k for k in range(n) if k not in owner]
+        rows, cols = linear_sum_assignment(-np.repeat(weight[np.ix_(free, real)], 2, axis=0))
+        for k in free:
+            owner[k] = tuple(real[c] for r, c in sorted(zip(rows, cols), key=lambda t: t[1]) if r // 2 == free.index(k))
+    mode, partner = np.empty(n, complex), np.empty(n, complex)
+    for k, (a, b) in owner.items():
+        if abs(lam[a].imag) <= tol[a] and lam[b].real > lam[a].real:
+            a, b = b, a
+        mode[k], partner[k] = lam[a], lam[b]
+    return mode, partner
+
+
+@pytest.mark.parametrize("n", [5, 12, 45, 120])
+@pytest.mark.parametrize("damped", [True, False])
+def test_modal_poles_follow_their_definition(n, damped):
+    """Random loops (both solvers: the structured one from N = 40, LAPACK below, and LAPACK's
+    layout at every N; the poles nudged so that conjugates are not exact), high gains that split
+    pairs onto the real axis: the same attribution as the one-by-one definition."""
+    import scipy.linalg as sla
+
+    from beamavc_core import Rayleigh, state
+    from beamavc_core.closed_loop import modal_poles
+
+    rng = np.random.default_rng(n)
+    md = modal_analysis(build_model(__import__("beamavc_core").Beam(), n))
+    damping = Rayleigh() if damped else None
+    cases = [(n - 1, n - 1, 30.0, 2.0), (n - 1, n - 1, 5e3, 300.0)] + [
+        (int(rng.integers(n)), int(rng.integers(n)), float(rng.normal() * 10 ** rng.uniform(-1, 4)),
+         float(rng.normal() * 10 ** rng.uniform(-2, 2.5))) for _ in range(5)]
+    split = 0
+    for r, q, F, T in cases:
+        exact = state.loop_eigensystem(md, damping, r, q, F, T)
+        nudged = exact.lam * (1.0 + 1e-14 * rng.normal(size=exact.lam.size))  # inexact conjugates
+        for eig in (exact, state.Eigensystem(nudged, exact.X),
+                    state.Eigensystem(*sla.eig(state.closed_loop_matrix(md, damping, r, q, F, T)))):
+            got = modal_poles(eig)
+            mode, partner = _reference_modal_poles(eig.lam, eig.X)
+            np.testing.assert_array_equal(got.mode_poles, mode)
+            np.testing.assert_array_equal(got.mode_partner_poles, partner)
+            np.testing.assert_array_equal(got.poles, eig.lam[np.lexsort((eig.lam.imag, np.abs(eig.lam)))])
+            split += int(np.count_nonzero(mode.imag == 0))
+    assert split > 0

@@ -108,3 +108,29 @@ def test_loops_followed_together_end_where_each_alone_ends(monkeypatch):
         for i in (0, 1, res.shape[0] - 1):
             alone = tracking.track_poles(res[i:i + 1], c, w2, F[i:i + 1], T[i:i + 1], mode[i])[0]
             assert alone == pytest.approx(ends[i], rel=1e-12)
+
+
+def test_landing_is_right_where_coarse_steps_and_the_nearest_pole_are_wrong():
+    """WRONG_MODE's gains: the coarse follow of modes 2 and 3 (1-based) jumps onto mode 4's path
+    and the full-gain pole nearest each open-loop pole misnames modes 2–4, but the fine follow equals
+    the dense homotopy for every mode, and `landing` gives μ to mode 4 alone (mode 3: rival 4)."""
+    from beamavc_core import tracking
+    from beamavc_core.state import closed_loop_matrix
+
+    n, r, q, d, sigma, omega = WRONG_MODE
+    md = modal_analysis(build_model(n=n))
+    mu, F, T = formula_gains(md, r, q, d, sigma, omega)
+    ends = true_ends(md, r, q, F, T, steps=20000)
+    w, res = md.omega_rad_s, md.residue(r, q)
+    loops = (np.repeat(res[None], n, axis=0), np.zeros(n), w ** 2, np.full(n, F), np.full(n, T), np.arange(n))
+    coarse = tracking.track_poles(*loops)
+    fine = tracking.track_poles(*loops, rtol=tracking.STRICT_RTOL, max_step=tracking.STRICT_MAX_STEP)
+    wrong = lambda got: set(np.nonzero(np.abs(got - ends) > 1e-6 * np.abs(ends))[0].tolist())  # noqa: E731
+    assert wrong(coarse) == {1, 2} and set(np.nonzero(tracking.lands_at(coarse, mu))[0]) == {1, 2, 3}
+    lam = np.linalg.eigvals(closed_loop_matrix(md, None, r, q, F, T))
+    assert wrong(np.array([lam[np.argmin(np.abs(lam - 1j * wn))] for wn in w])) == {1, 2, 3}
+    np.testing.assert_allclose(fine, ends, rtol=1e-9)
+    for mode, lands, rival in ((2, False, 3), (3, True, -1)):
+        got = tracking.landing(res[None], np.zeros(n), w ** 2, np.array([F]), np.array([T]), mode, mu, w)
+        assert got.lands[0] == lands and got.rival[0] == rival and not got.ambiguous[0]
+        assert got.end[0] == pytest.approx(ends[mode], rel=1e-9)
