@@ -37,7 +37,7 @@ import threading
 
 import numpy as np
 
-from . import stability
+from . import stability, winding
 
 MAX_SWEEPS = 60
 SPLIT_AFTER = 6        # sweeps after which a conjugate pair near the real axis may split
@@ -530,6 +530,11 @@ ROUCHE_POINTS = 128    # samples of the circle around the crowded slow roots
 ROUCHE_MAX = 0.5       # |R H| on that circle below this: it holds as many roots as open-loop ones
 WIND_STEP = 0.5        # … or 1 + R H's winding number 0, each step between samples below this × its |1 + R H|
 BATCH_VALUES = 4_000_000  # bounds the memory of one abscissa call (loops × slots × terms)
+LINES = 6              # AbscissaPlan: lines Re s = α between the rightmost Re levels of the open-loop roots …
+LINE_RATIO = 2.0       # … where one level is at least this many times the one to its right (α: their geometric mean)
+LINE_MARGIN = 1.25     # a loop's line: the first with α < LINE_MARGIN × its rightmost settled Re (< 0) …
+LINE_TRIES = 2         # … or the next one left of it, if that count fails
+PAIR_IM = 1e-8         # a root kept for a line's count with |Im| above this × |z| stands for a conjugate pair
 
 
 ROWS_SWEEPS = 80  # aberth_rows: the crowd of slow overdamped roots converges only linearly, its few iterates cheaply
@@ -728,6 +733,12 @@ class AbscissaPlan:
         start = self.p + shift * np.exp(1j * side * np.linspace(0.3, 2.8, J))
         self.start = np.concatenate([start, np.conj(start[self.pair])])
         self.inside_cols = np.concatenate([self.inside, np.zeros(self.pair.size, dtype=bool)])  # of 2N
+        # lines Re s = α for `_right_of_line`: between the rightmost levels of Re of the open-loop roots
+        level = np.unique(np.round(-roots.real, 12))
+        level = level[level > 0][:LINES + 1]
+        self.lines = [-float(np.sqrt(lo * hi)) for lo, hi in zip(level[:-1], level[1:])
+                      if hi > LINE_RATIO * lo] if self.valid else []
+        self._lines = [None] * len(self.lines)
 
     def abscissa(self, res: np.ndarray, F: np.ndarray, T: np.ndarray, complete: bool = True):
         """(max Re of all poles (C,), stable (C,): no pole grows (`stability.stable`), ok (C,))
@@ -804,6 +815,11 @@ class AbscissaPlan:
         ok &= np.all(settled | self.inside, axis=1) & crowd
         if self.circle is not None:
             ok &= centre + radius < np.minimum(out, 0.0)
+        redo = np.nonzero(~ok)[0] if self.lines else np.zeros(0, dtype=int)
+        if redo.size:  # the settled roots right of a line, if the line's count (`winding`) finds no others
+            sa, st, fine = self._right_of_line(roots[redo], delta[redo], settled[redo], res[redo], F[redo], T[redo])
+            done = redo[fine]
+            out[done], stable[done], ok[done] = sa[fine], st[fine], True
         redo = np.nonzero(~ok & crowd)[0] if self.circle is not None else np.zeros(0, dtype=int)
         if redo.size:  # Rouché counts the crowd's roots: only those outside the circle by Aberth
             lam, fine = self._outside(settled[redo], roots[redo], res[redo], F[redo], T[redo])
@@ -823,6 +839,70 @@ class AbscissaPlan:
             done = redo[fine]
             out[done], stable[done], ok[done] = lam[fine].real.max(axis=1), stability.stable(lam[fine]), True
         return out, stable, ok
+
+    def _right_of_line(self, roots, delta, settled, res, F, T):
+        """(max Re, stable, certified) (C,) of loops res (C, N), F, T (C,) from their local roots
+        (C, J): the settled ones (each in its own disc, DISC: distinct), and those of the slots right
+        of the loop's line that did not settle, by Newton on the exact factor (`_exact`), kept where
+        distinct from the others (DISTINCT_TOL, conjugates too). The line Re s = α_i of `self.lines`:
+        the first with α_i < LINE_MARGIN × the rightmost settled Re, else (its count failing) the
+        next one left. Certified where `winding.HalfPlane.count` finds as many zeros right of the
+        line as there are roots kept there (a slot with Im > 0, or a kept root with Im > PAIR_IM |z|,
+        stands for a conjugate pair). Poles left of α_i < 0 do not grow."""
+        roots = roots.copy()
+        found = settled & np.isfinite(delta) & (np.abs(delta) <= DISC * self.d)
+        weight = np.where(found, np.where(self.p.imag > 0, 2, 1), 0)
+        best = np.where(found, roots.real, -np.inf).max(axis=1)
+        alphas = np.array(self.lines)
+        first = np.searchsorted(-alphas, -np.minimum(LINE_MARGIN * best, best), side="right")
+        edge = np.append(alphas, np.inf)[first]
+        cell, slot = np.nonzero(~found & (self.p.real > edge[:, None]))
+        if cell.size:  # unsettled slots right of the line: Newton on the exact factor from where they got to
+            z, conv = self._exact(self.p[slot] + np.where(np.isfinite(delta[cell, slot]), delta[cell, slot], 0.0),
+                                  res[cell], F[cell], T[cell])
+            size = np.abs(z)
+            pair, real = np.abs(z.imag) > PAIR_IM * size, np.abs(z.imag) <= REAL_TOL * size
+            conv &= pair | real
+            roots[cell[conv], slot[conv]] = np.where(pair[conv], z[conv], z[conv].real)
+            weight[cell[conv], slot[conv]] = np.where(pair[conv], 2, 1)
+            rows = np.unique(cell)
+            low = alphas[np.minimum(first[rows] + LINE_TRIES - 1, alphas.size - 1)]  # the leftmost line tried
+            near = np.where(roots[rows].real > low[:, None], weight[rows], 0)  # the roots a line may count
+            weight[rows] *= self._distinct_rows(roots[rows], near)[:, None]
+        re = np.where(weight > 0, roots.real, -np.inf)
+        sa, st, fine = re.max(axis=1), np.zeros(best.size, dtype=bool), np.zeros(best.size, dtype=bool)
+        for extra in range(LINE_TRIES):
+            for i in np.unique(first[~fine] + extra):
+                rows = np.nonzero(~fine & (first + extra == i))[0]
+                if i >= alphas.size or not rows.size:
+                    continue
+                right = (weight[rows] > 0) & (re[rows] > alphas[i])
+                zeros, counted = self._line(i).count(res[rows], F[rows], T[rows])
+                good = counted & (zeros == (right * weight[rows]).sum(axis=1)) & (zeros > 0)
+                st[rows] = ~np.any(right & stability.growing(roots[rows]), axis=1)
+                fine[rows[good]] = True
+        return sa, st, fine
+
+    @staticmethod
+    def _distinct_rows(roots, weight) -> np.ndarray:
+        """Per row of roots (C, J), whether the kept ones (weight > 0: the few a line may count) and
+        the conjugates of those of weight 2 are pairwise distinct (DISTINCT_TOL relative)."""
+        k = int(np.count_nonzero(weight > 0, axis=1).max())
+        top = np.argsort(np.where(weight > 0, -roots.real, np.inf), axis=1)[:, :k]
+        z = np.take_along_axis(roots, top, axis=1)
+        w = np.take_along_axis(weight, top, axis=1)
+        full = np.concatenate([np.where(w > 0, z, np.nan), np.where(w == 2, np.conj(z), np.nan)], axis=1)
+        with np.errstate(invalid="ignore"):
+            d2 = np.abs(full[:, :, None] - full[:, None, :]) ** 2
+            d2[:, np.arange(2 * k), np.arange(2 * k)] = np.inf
+            close = DISTINCT_TOL ** 2 * np.abs(full[:, :, None]) ** 2 >= d2
+        return ~np.any(close, axis=(1, 2))
+
+    def _line(self, i: int) -> winding.HalfPlane:
+        """The count along line i (made at its first use)."""
+        if self._lines[i] is None:
+            self._lines[i] = winding.HalfPlane(self.lines[i], self.a, self.b)
+        return self._lines[i]
 
     def _outside(self, settled, roots, res, F, T):
         """The roots outside the circle (C, 2N; the crowd's columns hold its open-loop roots) of

@@ -137,6 +137,7 @@ def test_warm_started_map_equals_one_by_one_designs(n, damping, monkeypatch):
     path's, and cells near the clamp equal design_pd + closed_loop one pair at a time and a dense
     solve of the physical-size matrix."""
     md = modal_analysis(build_model(n=n))
+    monkeypatch.setattr(secular, "LINES", 0)  # no counts right of a line (`AbscissaPlan._right_of_line`)
     monkeypatch.setattr(secular, "COMPLETE_SWEEPS", 0)
     before = secular.FALLBACKS
     ref = placement_map(md, damping, mode=0, sigma_per_s=5.0)
@@ -162,10 +163,12 @@ def test_warm_started_map_equals_one_by_one_designs(n, damping, monkeypatch):
 
 
 @pytest.mark.parametrize("n", [8, 30])
-def test_completed_cells_equal_one_by_one_designs(n, damping):
+def test_completed_cells_equal_one_by_one_designs(n, damping, monkeypatch):
     """The loops whose local roots AbscissaPlan cannot settle (large gains near the clamp) get all
-    2N roots by its completion: every such cell equals design_pd + closed_loop made one pair at a
-    time and a dense solve, and LAPACK solved fewer loops than there were such cells."""
+    2N roots by its completion (the counts right of a line off): every such cell equals design_pd
+    + closed_loop made one pair at a time and a dense solve, and LAPACK solved fewer loops than
+    there were such cells."""
+    monkeypatch.setattr(secular, "LINES", 0)
     md = modal_analysis(build_model(n=n))
     V, w = md.shapes, md.omega_rad_s
     before = secular.FALLBACKS

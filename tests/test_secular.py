@@ -17,6 +17,7 @@ from beamavc_core import (
     closed_loop,
     design_pd,
     modal_analysis,
+    placement_map,
     secular,
     stability,
     state,
@@ -520,7 +521,7 @@ def test_roots_outside_the_crowd_give_lapacks_abscissa(monkeypatch):
     1 + RH's winding number; N = 100, mode 2's designs near the clamp) get their abscissa from
     the roots outside the circle alone: it equals the rightmost of LAPACK's poles and of the
     single-loop solver's; the check refuses a set with one root moved, one found twice or one
-    inside the circle."""
+    inside the circle. The lines' counts (`_right_of_line`, tried first) are off here."""
     md = modal_analysis(build_model(n=100))
     w, sig = md.omega_rad_s, modal_decay(md.omega_rad_s, Rayleigh())
     V = md.shapes
@@ -529,6 +530,7 @@ def test_roots_outside_the_crowd_give_lapacks_abscissa(monkeypatch):
     F, T = (x.real for x in solve_gains(H, mu))
     r, q = np.repeat(np.arange(10), 50), np.tile(np.arange(0, 100, 2), 10)
     plan = secular.AbscissaPlan(w, sig)
+    plan.lines = []
     seen = []
     outside = secular.AbscissaPlan._outside
 
@@ -563,3 +565,40 @@ def test_roots_outside_the_crowd_give_lapacks_abscissa(monkeypatch):
     inside[0, col[0]] = plan.circle[0]
     for bad in (moved, twice, inside):
         assert not plan._outside_checked(bad, live, res0, Fo[:1], To[:1]).any()
+
+
+def test_counted_right_of_a_line_equals_lapack(monkeypatch):
+    """N = 8, σ = 500/s: loops whose local roots do not all settle get their abscissa from the
+    roots right of a line (`_right_of_line`, the line's count `winding.HalfPlane`): it equals
+    LAPACK's, with the stability verdict. There Newton from several unsettled slots ends on the
+    same pole (or its conjugate): the kept roots are refused as not distinct, where counting them
+    would match the line's count with a wrong abscissa."""
+    md = modal_analysis(build_model(n=8))
+    w, sig, V = md.omega_rad_s, modal_decay(md.omega_rad_s, Rayleigh()), md.shapes
+    pm = placement_map(md, Rayleigh(), mode=0, sigma_per_s=500.0)
+    r, q = np.nonzero(np.triu(pm.feasible))
+    res, F, T = V[r] * V[q], pm.F[r, q], pm.T[r, q]
+    plan = secular.AbscissaPlan(w, sig)
+    seen, refused = [], []
+    line, distinct = secular.AbscissaPlan._right_of_line, secular.AbscissaPlan._distinct_rows
+
+    def spy(self, *args):
+        out = line(self, *args)
+        seen.append(out[2])
+        return out
+
+    def spy_distinct(roots, weight):
+        out = distinct(roots, weight)
+        refused.append(np.count_nonzero(~out))
+        return out
+
+    monkeypatch.setattr(secular.AbscissaPlan, "_right_of_line", spy)
+    monkeypatch.setattr(secular.AbscissaPlan, "_distinct_rows", staticmethod(spy_distinct))
+    sa, st, ok = plan.abscissa(res, F, T, complete=False)
+    assert seen and seen[0].sum() >= 3 and sum(refused) >= 1
+    for i in np.nonzero(ok)[0]:
+        ref = sla.eigvals(dense(w, sig, V[r[i]], V[q[i]], F[i], T[i]))
+        assert sa[i] == pytest.approx(ref.real.max(), abs=100 * np.finfo(float).eps * np.abs(ref).max())
+        assert st[i] == (not stability.growing(ref).any())
+    z = np.array([[-1.0 + 2.0j, -3.0 + 0.0j, -1.0 - 2.0j]])
+    assert distinct(z, np.array([[2, 1, 0]]))[0] and not distinct(z, np.array([[2, 1, 2]]))[0]
