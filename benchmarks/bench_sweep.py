@@ -3,8 +3,8 @@
     python benchmarks/bench_sweep.py [--sizes 10 20 50 100] [--json PATH] [--threads K]
                                      [--baseline REV | --no-baseline]
 
-Mode 1, σ = 5/s, Rayleigh damping; workers = 1 and 2. Wall-clock and CPU (all threads) medians
-of the repeats, and the dense LAPACK solves (`secular.FALLBACKS`) per map. On a loaded machine
+Mode 1, σ = 5/s, Rayleigh damping; workers = 1 and 2, after one untimed map. Wall-clock and CPU
+(all threads) medians of the repeats, and the dense LAPACK solves (`secular.FALLBACKS`) per map. On a loaded machine
 compare the CPU columns. --threads K sets the BLAS threads before numpy
 is imported (default 1: faster here). Each size is also measured, right after, for the core of
 git revision REV (default: the merge base with main) in a subprocess, so old and new share the
@@ -39,6 +39,9 @@ from beamavc_core import Rayleigh, build_model, modal_analysis, placement_map, s
 
 def measure(n: int) -> list[dict]:
     modes = modal_analysis(build_model(n=n))
+    # untimed: the first map in a process pays one-time costs (scipy.optimize's import, ~0.5 s here,
+    # for secular.pair_conjugates; the solvers' buffers): in a median of 3 they showed at N = 50
+    placement_map(modes, Rayleigh(), mode=0, sigma_per_s=5.0, workers=1)
     rows = []
     for workers in (1, 2):
         times, cpu, before = [], [], secular.FALLBACKS
