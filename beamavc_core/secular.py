@@ -739,26 +739,44 @@ class AbscissaPlan:
         self.lines = [-float(np.sqrt(lo * hi)) for lo, hi in zip(level[:-1], level[1:])
                       if hi > LINE_RATIO * lo] if self.valid else []
         self._lines = [None] * len(self.lines)
+        self.near = np.nonzero(self.p.real > self.lines[-1])[0] if self.lines else np.zeros(0, dtype=int)
+        self.coef_near = np.ascontiguousarray(self.coef.reshape(n, SERIES_TERMS, 2, J)[..., self.near].reshape(n, -1))
 
     def abscissa(self, res: np.ndarray, F: np.ndarray, T: np.ndarray, complete: bool = True):
         """(max Re of all poles (C,), stable (C,): no pole grows (`stability.stable`), ok (C,))
-        of the loops res (C, N), F, T (C,). Where the local roots do not all settle in their
-        discs but the circle's count holds, the roots outside the circle (`_outside`: the rightmost
-        are among them); where that fails too, complete: all 2N roots by `aberth_rows` (the settled
-        ones held, the others from the open-loop roots), kept if they pass `roots_checked`.
-        ok False: neither way worked — compute those loops another way."""
-        C, J, K = res.shape[0], self.J, SERIES_TERMS
-        ok = np.full(C, self.valid)
+        of the loops res (C, N), F, T (C,). First from the local roots of the slots right of the
+        leftmost line alone (`_right_of_line`: a line's count finds no others); the loops left, from
+        the local roots of all slots (`_all_slots`)."""
+        C = res.shape[0]
         if not self.valid or C == 0:
-            return np.zeros(C), np.zeros(C, dtype=bool), ok & False
+            return np.zeros(C), np.zeros(C, dtype=bool), np.zeros(C, dtype=bool)
+        if not self.lines:
+            return self._all_slots(res, F, T, complete)
+        J, near = self.J, self.near
+        delta, done = self._local(res, F, T, near, self.coef_near)
+        full = np.full((C, J), complex("nan"))
+        full[:, near] = delta
+        settled = np.zeros((C, J), dtype=bool)
+        settled[:, near] = done & (np.abs(delta) <= SERIES_DISC * self.d_series[near]) & np.isfinite(delta)
+        out, stable, ok = self._right_of_line(self.p + full, full, settled, res, F, T)
+        rest = np.nonzero(~ok)[0]
+        if rest.size:
+            out[rest], stable[rest], ok[rest] = self._all_slots(res[rest], F[rest], T[rest], complete)
+        return out, stable, ok
+
+    def _local(self, res, F, T, cols, coef):
+        """(δ, converged) (C, len(cols)): Newton on g(p + δ) through the series of S from each slot
+        p of `cols`, for loops res (C, N), F, T (C,); coef: self.coef's columns of those slots."""
+        C, J, K = res.shape[0], cols.size, SERIES_TERMS
         if C > 1 and res.strides[0] == 0:  # one residue row broadcast (a stability region)
-            st = np.broadcast_to(res[:1] @ self.coef, (C, self.coef.shape[1]))
+            st = np.broadcast_to(res[:1] @ coef, (C, coef.shape[1]))
         else:
-            st = res @ self.coef  # (C, 2 J K)
+            st = res @ coef  # (C, 2 J K)
         st = st.reshape(C, K, 2, J)
         S = st[:, :, 0, :] + 1j * st[:, :, 1, :]  # (C, K, J): S_k per slot
         S = S.transpose(0, 2, 1).reshape(C * J, K)  # row c J + j: slot j of loop c
         cc, jj = np.divmod(np.arange(C * J), J)
+        jj = cols[jj]
         p, e, kh = self.p[jj], (self.p - self.other)[jj], res[cc, self.mode[jj]]
         Fc, Tc = F[cc], T[cc]
         with np.errstate(all="ignore"):
@@ -786,7 +804,18 @@ class AbscissaPlan:
                 done[live[conv]] = True
                 far = np.abs(d) > SERIES_DISC * self.d_series[jj[live]]
                 live = live[~conv & ~far & np.isfinite(step)]
-        delta, done = delta.reshape(C, J), done.reshape(C, J)
+        return delta.reshape(C, J), done.reshape(C, J)
+
+    def _all_slots(self, res: np.ndarray, F: np.ndarray, T: np.ndarray, complete: bool):
+        """`abscissa` from the local roots of all slots: where they all settle in their discs (and
+        the circle's count holds), those; else from the settled ones right of a line
+        (`_right_of_line`); else the roots outside the circle (`_outside`: the rightmost are among
+        them); where that fails too, complete: all 2N roots by `aberth_rows` (the settled ones held,
+        the others from the open-loop roots), kept if they pass `roots_checked`. ok False: no way
+        worked — compute those loops another way."""
+        C, J = res.shape[0], self.J
+        ok = np.full(C, self.valid)
+        delta, done = self._local(res, F, T, np.arange(J), self.coef)
         settled = done & (np.abs(delta) <= SERIES_DISC * self.d_series) & np.isfinite(delta)
         crowd = np.ones(C, dtype=bool)  # the circle holds the crowd's roots (Rouché)
         if self.circle is not None:

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from beamavc_core import (DesignError, ParameterError, Rayleigh, build_model, closed_loop, design_pd,
-                          modal_analysis, placement, placement_map, secular, state)
+                          modal_analysis, placement, placement_map, secular, stability, state)
 from beamavc_core.damping import modal_decay
 from beamavc_core.scenario import Scenario
 from beamavc_core.simulate import simulate
@@ -187,3 +187,21 @@ def test_completed_cells_equal_one_by_one_designs(n, damping, monkeypatch):
         lam = np.linalg.eigvals(state.closed_loop_matrix(md, damping, int(r), int(q), des.F, des.T))
         scale = np.finfo(float).eps * np.abs(lam).max()
         assert abs(pm.spectral_abscissa[r, q] - lam.real.max()) <= 1e-9 * abs(lam.real.max()) + 1e3 * scale
+
+
+@pytest.mark.parametrize("n", [8, 30])
+@pytest.mark.parametrize("d,sigma", [(0, 5.0), (1, 50.0), (0, 500.0)])
+def test_map_abscissa_equals_lapack_cell_by_cell(n, d, sigma):
+    """Every feasible cell's spectral abscissa and stability verdict equal those of LAPACK's poles
+    of the same loop, whichever way AbscissaPlan certified it (σ = 500/s: loops whose Newton starts
+    land twice on one pole, `AbscissaPlan._right_of_line`)."""
+    md = modal_analysis(build_model(n=n))
+    V, w = md.shapes, md.omega_rad_s
+    pm = placement_map(md, Rayleigh(), mode=d, sigma_per_s=sigma)
+    r, q = np.nonzero(pm.feasible)
+    kk = placement.feedback_rows(V, w, r, pm.F[r, q], pm.T[r, q])
+    lam = np.linalg.eigvals(placement.loop_stack(state.open_loop_matrix(md, Rayleigh()), V, q, kk))
+    ref = lam.real.max(axis=1)
+    tol = 1e-9 * np.abs(ref) + 1e3 * np.finfo(float).eps * np.abs(lam).max(axis=1)
+    assert np.all(np.abs(pm.spectral_abscissa[r, q] - ref) <= tol)
+    np.testing.assert_array_equal(pm.stable[r, q], ~np.any(stability.growing(lam), axis=1))
