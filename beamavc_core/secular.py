@@ -26,9 +26,10 @@ A failure means a second try with 2N independent iterates, then the caller uses 
 `FALLBACKS` counts those.
 
 `AbscissaPlan` serves the many loops of a placement map or a stability region on one A0: the
-rightmost pole and the stability verdict from one local root per open-loop root; where those do
-not settle, the roots outside a circle that Rouché shows to hold the crowd of slow roots, else all
-2N roots, by `aberth_rows` (many loops at once, given starts, some roots held fixed), accepted when
+rightmost pole and the stability verdict from the local roots (one per open-loop root) right of a
+line whose certified count (`winding`) finds no others; else from those of all open-loop roots;
+where those do not settle, the roots outside a polygon whose certified count holds the crowd of
+slow roots, else all 2N roots, by `aberth_rows` (many loops at once, given starts, some roots held fixed), accepted when
 they pass the checks.
 """
 from __future__ import annotations
@@ -526,9 +527,9 @@ def _distinct(lam, full) -> bool:
 SERIES_TERMS = 8       # Taylor terms of S_n(p + δ) around each open-loop root
 SERIES_DISC = 0.02     # the series is used for |δ| ≤ SERIES_DISC × its radius of convergence
 DISC = 0.45            # a root counts for its slot within DISC × the distance to the nearest other root
-ROUCHE_POINTS = 128    # samples of the circle around the crowded slow roots
-ROUCHE_MAX = 0.5       # |R H| on that circle below this: it holds as many roots as open-loop ones
-WIND_STEP = 0.5        # … or 1 + R H's winding number 0, each step between samples below this × its |1 + R H|
+ROUCHE_POINTS = 128    # corners of the polygon in the circle around the crowded slow roots: where
+                       # 1 + R H's winding number round it is 0 (certified, `winding.Polygon`) it
+                       # holds as many roots as open-loop ones (its inradius > 0.9997 × the circle's)
 BATCH_VALUES = 4_000_000  # bounds the memory of one abscissa call (loops × slots × terms)
 LINES = 6              # AbscissaPlan: lines Re s = α between the rightmost Re levels of the open-loop roots …
 LINE_RATIO = 2.0       # … where one level is at least this many times the one to its right (α: their geometric mean)
@@ -722,7 +723,7 @@ class AbscissaPlan:
             # the discs of the other slots must stay outside the circle
             if not np.any(~self.inside & (gap <= 1.05 * radius + DISC * self.d)):
                 s = centre + radius * np.exp(2j * np.pi * np.arange(ROUCHE_POINTS) / ROUCHE_POINTS)
-                self.circle = (centre, radius, s, 1.0 / ((s[:, None] - a) * (s[:, None] - b)))
+                self.circle = (centre, radius, winding.Polygon(s, a, b))
         if self.circle is None:
             self.inside = np.zeros(J, dtype=bool)
         self.omega, self.sigma = omega, sigma
@@ -817,18 +818,11 @@ class AbscissaPlan:
         ok = np.full(C, self.valid)
         delta, done = self._local(res, F, T, np.arange(J), self.coef)
         settled = done & (np.abs(delta) <= SERIES_DISC * self.d_series) & np.isfinite(delta)
-        crowd = np.ones(C, dtype=bool)  # the circle holds the crowd's roots (Rouché)
+        crowd = np.ones(C, dtype=bool)  # the polygon holds as many roots as open-loop ones
         if self.circle is not None:
-            centre, radius, s, invP = self.circle
-            RH = (F[:, None] + T[:, None] * s) * (res @ invP.T)  # (C, points)
-            crowd = np.abs(RH).max(axis=1) <= ROUCHE_MAX
-            # or 1 + RH winds round 0 zero times (the roots inside: as many as open-loop ones),
-            # sampled finely: each step of it within WIND_STEP of its distance to 0
-            f = 1.0 + RH
-            step = np.roll(f, -1, axis=1)
-            with np.errstate(all="ignore"):
-                fine = np.all(np.abs(step - f) <= WIND_STEP * np.minimum(np.abs(f), np.abs(step)), axis=1)
-                crowd |= fine & (np.abs(np.angle(step / f).sum(axis=1)) < np.pi)
+            centre, radius, polygon = self.circle
+            turns, counted = polygon.winding(res, F, T)
+            crowd = counted & (turns == 0)
         redo = ~settled & ~self.inside & crowd[:, None]
         if redo.any():  # the exact factor (all N terms) where the series is not accurate enough
             c_idx, j_idx = np.nonzero(redo)
@@ -850,7 +844,7 @@ class AbscissaPlan:
             done = redo[fine]
             out[done], stable[done], ok[done] = sa[fine], st[fine], True
         redo = np.nonzero(~ok & crowd)[0] if self.circle is not None else np.zeros(0, dtype=int)
-        if redo.size:  # Rouché counts the crowd's roots: only those outside the circle by Aberth
+        if redo.size:  # the polygon counts the crowd's roots: only those outside the circle by Aberth
             lam, fine = self._outside(settled[redo], roots[redo], res[redo], F[redo], T[redo])
             outer = lam[:, ~self.inside_cols]
             sa = outer.real.max(axis=1)
@@ -935,7 +929,7 @@ class AbscissaPlan:
 
     def _outside(self, settled, roots, res, F, T):
         """The roots outside the circle (C, 2N; the crowd's columns hold its open-loop roots) of
-        loops res (C, N), F, T (C,) whose crowd Rouché counts: the settled local roots held, the
+        loops res (C, N), F, T (C,) whose crowd the polygon counts: the settled local roots held, the
         others by `aberth_rows`; and per loop whether they pass `_outside_checked`."""
         J = self.J
         live = ~settled & ~self.inside
@@ -953,7 +947,7 @@ class AbscissaPlan:
     def _outside_checked(self, z, live, res, F, T) -> np.ndarray:
         """Per loop, whether z (C, 2N) holds all the roots outside the circle: the live ones
         finite, outside it, with a small residual (RESIDUAL_TOL); all outside columns distinct
-        (DISTINCT_TOL) and in conjugate pairs. With the crowd's count (Rouché) inside, that is
+        (DISTINCT_TOL) and in conjugate pairs. With the crowd's count (the polygon) inside, that is
         every root; the traces of `roots_checked` need the crowd's roots and are not checked."""
         centre, radius = self.circle[:2]
         zo = z[:, ~self.inside_cols]

@@ -1,4 +1,4 @@
-"""Certified counts of a PD loop's poles right of a vertical line, by the argument principle.
+"""Certified counts of a PD loop's poles right of a vertical line or in a polygon, by the argument principle.
 
 The loop's characteristic polynomial is p = Π_n P_n · f with f = 1 + R H, R = F + T s,
 H = Σ_n K_n / P_n, P_n = (s − a_n)(s − b_n) (`secular`). Round the half-plane Re s > α, p has as
@@ -11,7 +11,8 @@ less its rounding, f stays on that segment in a disc round that end's value that
 arg f changes there by the principal value of arg f(s_{k+1}) / f(s_k). Beyond the last sample
 Y ≥ 2 max |a_n|, |b_n|: |R H| ≤ 4 Σ|K_n| (|F|/Y² + |T|/Y) ≤ 1/2 keeps Re f > 0 up to ∞.
 The samples are common to all loops on one A0: ℓ_k = LINE_STEP × the distance to the nearest
-open-loop root, then geometric up to LINE_REACH × the largest |root|.
+open-loop root, then geometric up to LINE_REACH × the largest |root|. Round a closed polygon
+(`Polygon`) p has as many zeros as Π P_n plus f's winding number, certified the same way.
 """
 from __future__ import annotations
 
@@ -36,33 +37,26 @@ def segment_distance(x: np.ndarray, s0: np.ndarray, s1: np.ndarray) -> np.ndarra
     return np.abs(rel - t * e)
 
 
-class HalfPlane:
-    """The line Re s = alpha (< 0, away from the open-loop roots a, b (N,)) and what every loop's
-    count along it shares: the samples, 1/P_n there, and per segment the bounds on |H|, |H'|."""
+class Polyline:
+    """The path through the samples s (K+1,), away from the open-loop roots a, b (N,), and what
+    every loop's change of arg f along it shares: 1/P_n at the samples, and per segment the
+    bounds on |H|, |H'|."""
 
-    def __init__(self, alpha: float, a: np.ndarray, b: np.ndarray):
-        roots = np.concatenate([a, b])
-        top = LINE_REACH * max(np.abs(roots).max(), abs(alpha))
-        y = [0.0]
-        while y[-1] < top:
-            near = np.abs(alpha + 1j * y[-1] - roots).min()
-            y.append(y[-1] + LINE_STEP * max(near, 1e-3 * y[-1], 1e-9 * top))
-        s = alpha + 1j * np.array(y)
-        self.alpha, self.s, self.length = alpha, s, np.diff(np.array(y))
-        self.open_right = int(np.count_nonzero(roots.real > alpha))  # zeros of Π P_n right of the line
+    def __init__(self, s: np.ndarray, a: np.ndarray, b: np.ndarray):
+        self.s, self.a, self.b = s, a, b
+        self.length = np.abs(np.diff(s))
         invP = 1.0 / ((s[:, None] - a) * (s[:, None] - b))
         self.values = np.ascontiguousarray(np.concatenate([invP.real, invP.imag]).T)  # (N, 2(K+1))
         da, db = segment_distance(a, s[:-1], s[1:]), segment_distance(b, s[:-1], s[1:])
         # on segment k: |1/P_n| ≤ 1/(da db), |P_n'/P_n²| = |1/((s−a)(s−b)²) + 1/((s−a)²(s−b))| ≤ (da+db)/(da db)²
         self.bounds = np.ascontiguousarray(np.concatenate([1.0 / (da * db), (da + db) / (da * db) ** 2]).T)
-        self.smax = np.abs(s[1:])  # |s| on segment k is at most that of its upper end
-        self.top = float(y[-1])
-        self.a, self.b = a, b
+        self.smax = np.maximum(np.abs(s[1:]), np.abs(s[:-1]))  # |s| on a segment: at most at an end
 
-    def count(self, res: np.ndarray, F: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(zeros of the loops' p right of the line (C,), certified (C,)) for loops res (C, N), F, T (C,).
-        Segments whose bound fails are split in REFINE_SPLIT, up to REFINE_DEPTH times, for loops with
-        at most REFINE_MAX such segments (a root near the line fails at every depth)."""
+    def turn(self, res: np.ndarray, F: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(change of arg f along the path (C,), certified (C,), f at the samples (C, K+1)) for loops
+        res (C, N), F, T (C,). Segments whose bound fails are split in REFINE_SPLIT, up to
+        REFINE_DEPTH times, for loops with at most REFINE_MAX such segments (a root near the path
+        fails at every depth)."""
         k = self.s.size
         G = res @ self.values
         G = G[:, :k] + 1j * G[:, k:]  # H at the samples
@@ -78,13 +72,7 @@ class HalfPlane:
             part, good = self._refine(res[cell], F[cell], T[cell], self.s[seg], self.s[seg + 1], f[cell, seg])
             turn[cell, seg] = part
             ok[cell[~good]] = False
-        ok &= 4.0 * np.abs(res).sum(axis=1) * (np.abs(F) / self.top ** 2 + np.abs(T) / self.top) <= TAIL_MAX
-        with np.errstate(all="ignore"):
-            wind = (np.angle(f[:, -1]) - turn.sum(axis=1)) / np.pi
-        turns = np.round(wind)
-        ok &= np.abs(wind - turns) <= COUNT_SLACK
-        zeros = self.open_right + np.where(ok, turns, 0).astype(int)
-        return zeros, ok
+        return turn.sum(axis=1), ok, f
 
     def _refine(self, res, F, T, s0, s1, f0, depth: int = 0):
         """(change of arg f along [s0, s1] (P,), certified (P,)) for loops res (P, N), F, T (P,), each
@@ -104,7 +92,8 @@ class HalfPlane:
         with np.errstate(all="ignore"):
             h0 = np.sum(absres / (da * db), axis=2)
             h1 = np.sum(absres * (da + db) / (da * db) ** 2, axis=2)
-        fine = _certified(f[:, :-1], f[:, 1:], h0, h1, F[:, None], T[:, None], np.abs(pts[:, 1:]),
+        fine = _certified(f[:, :-1], f[:, 1:], h0, h1, F[:, None], T[:, None],
+                          np.maximum(np.abs(pts[:, 1:]), np.abs(pts[:, :-1])),
                           np.abs(pts[:, 1:] - pts[:, :-1]), n)
         with np.errstate(all="ignore"):
             turn = np.angle(f[:, 1:] / f[:, :-1])
@@ -118,6 +107,50 @@ class HalfPlane:
         elif cell.size:
             ok[cell] = False
         return turn.sum(axis=1), ok
+
+
+
+class HalfPlane(Polyline):
+    """The line Re s = alpha (< 0, away from the open-loop roots a, b (N,)) from y = 0 up: samples
+    LINE_STEP × the distance to the nearest root apart, to LINE_REACH × the largest |root|."""
+
+    def __init__(self, alpha: float, a: np.ndarray, b: np.ndarray):
+        roots = np.concatenate([a, b])
+        top = LINE_REACH * max(np.abs(roots).max(), abs(alpha))
+        y = [0.0]
+        while y[-1] < top:
+            near = np.abs(alpha + 1j * y[-1] - roots).min()
+            y.append(y[-1] + LINE_STEP * max(near, 1e-3 * y[-1], 1e-9 * top))
+        super().__init__(alpha + 1j * np.array(y), a, b)
+        self.alpha, self.top = alpha, float(y[-1])
+        self.open_right = int(np.count_nonzero(roots.real > alpha))  # zeros of Π P_n right of the line
+
+    def count(self, res: np.ndarray, F: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(zeros of the loops' p right of the line (C,), certified (C,)) for loops res (C, N), F, T (C,)."""
+        delta, ok, f = self.turn(res, F, T)
+        ok &= 4.0 * np.abs(res).sum(axis=1) * (np.abs(F) / self.top ** 2 + np.abs(T) / self.top) <= TAIL_MAX
+        with np.errstate(all="ignore"):
+            wind = (np.angle(f[:, -1]) - delta) / np.pi
+        turns = np.round(wind)
+        ok &= np.abs(wind - turns) <= COUNT_SLACK
+        return self.open_right + np.where(ok, turns, 0).astype(int), ok
+
+
+class Polygon(Polyline):
+    """The closed polygon through the points s (K,) (counter-clockwise, away from the open-loop
+    roots a, b (N,)): f's winding number round it, certified as along a line."""
+
+    def __init__(self, s: np.ndarray, a: np.ndarray, b: np.ndarray):
+        super().__init__(np.append(s, s[:1]), a, b)
+
+    def winding(self, res: np.ndarray, F: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(f's winding number round the polygon (C,), certified (C,)) for loops res (C, N), F, T (C,):
+        the polygon holds as many zeros of p as of Π P_n plus that."""
+        delta, ok, _ = self.turn(res, F, T)
+        wind = delta / (2.0 * np.pi)
+        turns = np.round(wind)
+        ok &= np.abs(wind - turns) <= COUNT_SLACK
+        return np.where(ok, turns, 0).astype(int), ok
 
 
 def _certified(f0, f1, h0, h1, F, T, smax, length, n: int) -> np.ndarray:

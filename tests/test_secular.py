@@ -517,8 +517,8 @@ def test_crowd_pairs_none_where_the_model_has_real_roots(monkeypatch):
 
 
 def test_roots_outside_the_crowd_give_lapacks_abscissa(monkeypatch):
-    """Loops whose local roots do not settle but whose crowd of slow roots is counted (Rouché, or
-    1 + RH's winding number; N = 100, mode 2's designs near the clamp) get their abscissa from
+    """Loops whose local roots do not settle but whose crowd of slow roots is counted (1 + RH's
+    certified winding number round the polygon; N = 100, mode 2's designs near the clamp) get their abscissa from
     the roots outside the circle alone: it equals the rightmost of LAPACK's poles and of the
     single-loop solver's; the check refuses a set with one root moved, one found twice or one
     inside the circle. The lines' counts (`_right_of_line`, tried first) are off here."""
@@ -545,9 +545,13 @@ def test_roots_outside_the_crowd_give_lapacks_abscissa(monkeypatch):
     res, Fo, To, lam, fine = seen[0]
     rows = [np.nonzero(np.all(V[r] * V[q] == x, axis=1))[0][0] for x in res[fine][:20]]
     assert ok[rows].all()
-    centre, radius, s, invP = plan.circle
-    RH = (F[r[rows], q[rows]][:, None] + T[r[rows], q[rows]][:, None] * s) * ((V[r] * V[q])[rows] @ invP.T)
-    assert np.abs(RH).max(axis=1).max() > secular.ROUCHE_MAX  # counted by the winding number, not Rouché
+    turns, counted = plan.circle[2].winding((V[r] * V[q])[rows], F[r[rows], q[rows]], T[r[rows], q[rows]])
+    assert counted.all() and not turns.any()  # the polygon's certified count: no root in or out
+    j = rows[0]
+    lam_in = sla.eigvals(dense(w, sig, V[r[j]], V[q[j]], F[r[j], q[j]], T[r[j], q[j]]))
+    a, b = secular.open_loop_roots(w, sig)
+    disc = np.abs(np.concatenate([a, b]) - plan.circle[0]) < plan.circle[1]
+    assert np.count_nonzero(np.abs(lam_in - plan.circle[0]) < plan.circle[1]) == np.count_nonzero(disc)
     for i in rows:
         ref = sla.eigvals(dense(w, sig, V[r[i]], V[q[i]], F[r[i], q[i]], T[r[i], q[i]]))
         # LAPACK's poles are good to rounding of the largest (|λ| ~ 3e8 here: ~1e-8 absolute)

@@ -64,3 +64,19 @@ def test_segment_distance_is_the_distance_to_the_segment():
     x = np.array([0.0, 3.0 + 4.0j, -1.0 + 1.0j, 1.0 - 2.0j])
     d = winding.segment_distance(x, np.array([0.0j]), np.array([2.0j]))
     np.testing.assert_allclose(d[0], [0.0, np.hypot(3.0, 2.0), 1.0, np.hypot(1.0, 2.0)])
+
+
+def test_polygon_counts_lapacks_poles_inside_and_refuses_one_on_its_edge():
+    """A 64-gon round a loop's rightmost pole (no open-loop root inside) holds the one pole LAPACK
+    finds inside: f's certified winding number is 1; a square with that pole on an edge is refused."""
+    a, b, res, F, T, lam, _ = _loops(8, 5.0)
+    roots = np.concatenate([a, b])
+    for i in range(0, lam.shape[0], 5):
+        z = lam[i][np.argmax(lam[i].real)]
+        radius = 0.45 * min(np.abs(lam[i][lam[i] != z] - z).min(), np.abs(roots - z).min())
+        corners = z + radius * np.exp(2j * np.pi * np.arange(64) / 64)
+        turns, ok = winding.Polygon(corners, a, b).winding(res[i:i + 1], F[i:i + 1], T[i:i + 1])
+        assert ok[0] and turns[0] == np.count_nonzero(np.abs(lam[i] - z) < radius) == 1
+        h = 0.5 * radius  # a square whose last edge, from z + ih down to z − ih, passes through z
+        edge = winding.Polygon(z + h * np.array([-1j, 2.0 - 1j, 2.0 + 1j, 1j]), a, b)
+        assert not edge.winding(res[i:i + 1], F[i:i + 1], T[i:i + 1])[1][0]
