@@ -720,8 +720,10 @@ class AbscissaPlan:
             centre, radius = 0.5 * (lo + hi), 0.6 * (hi - lo) + 1e-3 * abs(0.5 * (lo + hi))
             gap = np.abs(self.p - centre)
             self.inside = gap < radius
-            # the discs of the other slots must stay outside the circle
-            if not np.any(~self.inside & (gap <= 1.05 * radius + DISC * self.d)):
+            # the discs of the other slots must stay outside the circle, the slots inside it in the polygon
+            inradius = np.cos(np.pi / ROUCHE_POINTS) * radius
+            if (not np.any(~self.inside & (gap <= 1.05 * radius + DISC * self.d))
+                    and np.all(gap[self.inside] < inradius)):
                 s = centre + radius * np.exp(2j * np.pi * np.arange(ROUCHE_POINTS) / ROUCHE_POINTS)
                 self.circle = (centre, radius, winding.Polygon(s, a, b))
         if self.circle is None:
