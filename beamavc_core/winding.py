@@ -62,10 +62,10 @@ class Polyline:
         G = G[:, :k] + 1j * G[:, k:]  # H at the samples
         f = 1.0 + (F[:, None] + T[:, None] * self.s) * G
         hb = np.abs(res) @ self.bounds
-        fine = _certified(f[:, :-1], f[:, 1:], hb[:, :k - 1], hb[:, k - 1:], F[:, None], T[:, None], self.smax,
+        fine = _certified(f, hb[:, :k - 1], hb[:, k - 1:], F[:, None], T[:, None], self.smax,
                           self.length, res.shape[1])
         with np.errstate(all="ignore"):
-            turn = np.angle(f[:, 1:] / f[:, :-1])
+            turn = np.angle(f[:, 1:] * np.conj(f[:, :-1]))  # arg of f(s_k+1) / f(s_k)
         ok = np.count_nonzero(~fine, axis=1) <= REFINE_MAX
         cell, seg = np.nonzero(~fine & ok[:, None])
         if cell.size:
@@ -92,11 +92,11 @@ class Polyline:
         with np.errstate(all="ignore"):
             h0 = np.sum(absres / (da * db), axis=2)
             h1 = np.sum(absres * (da + db) / (da * db) ** 2, axis=2)
-        fine = _certified(f[:, :-1], f[:, 1:], h0, h1, F[:, None], T[:, None],
+        fine = _certified(f, h0, h1, F[:, None], T[:, None],
                           np.maximum(np.abs(pts[:, 1:]), np.abs(pts[:, :-1])),
                           np.abs(pts[:, 1:] - pts[:, :-1]), n)
         with np.errstate(all="ignore"):
-            turn = np.angle(f[:, 1:] / f[:, :-1])
+            turn = np.angle(f[:, 1:] * np.conj(f[:, :-1]))  # arg of f(s_k+1) / f(s_k)
         ok = np.ones(p, dtype=bool)
         cell, piece = np.nonzero(~fine)
         if cell.size and depth + 1 < REFINE_DEPTH:
@@ -153,12 +153,13 @@ class Polygon(Polyline):
         return np.where(ok, turns, 0).astype(int), ok
 
 
-def _certified(f0, f1, h0, h1, F, T, smax, length, n: int) -> np.ndarray:
-    """Whether f, with |f'| ≤ |T| h0 + (|F| + |T| smax) h1 on a segment of that length whose ends
-    have the computed values f0, f1, stays in a disc round one end that excludes 0 (all broadcast);
+def _certified(f, h0, h1, F, T, smax, length, n: int) -> np.ndarray:
+    """Whether f, with |f'| ≤ |T| h0 + (|F| + |T| smax) h1 on each segment of that length between
+    the computed values f (…, K+1) (all broadcast), stays in a disc round one end that excludes 0;
     the rounding of f at an end: H by N products of a few eps each, then R H."""
     rmax = np.abs(F) + np.abs(T) * smax
     slope = np.abs(T) * h0 + rmax * h1
     err = 4.0 * (n + 8) * np.finfo(float).eps * (1.0 + rmax * h0)
+    mag = np.abs(f)
     with np.errstate(invalid="ignore"):
-        return slope * length < np.maximum(np.abs(f0), np.abs(f1)) - err
+        return slope * length < np.maximum(mag[..., :-1], mag[..., 1:]) - err
