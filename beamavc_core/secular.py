@@ -26,9 +26,10 @@ A failure means a second try with 2N independent iterates, then the caller uses 
 `FALLBACKS` counts those.
 
 `AbscissaPlan` serves the many loops of a placement map or a stability region on one A0: the
-rightmost pole and the stability verdict from one local root per open-loop root; where those do
-not settle, the roots outside a circle that Rouché shows to hold the crowd of slow roots, else all
-2N roots, by `aberth_rows` (many loops at once, given starts, some roots held fixed), accepted when
+rightmost pole and the stability verdict from the local roots (one per open-loop root) right of a
+line whose certified count (`winding`) finds no others; else from those of all open-loop roots;
+where those do not settle, the roots outside a polygon whose certified count holds the crowd of
+slow roots, else all 2N roots, by `aberth_rows` (many loops at once, given starts, some roots held fixed), accepted when
 they pass the checks.
 """
 from __future__ import annotations
@@ -37,7 +38,7 @@ import threading
 
 import numpy as np
 
-from . import stability
+from . import stability, winding
 
 MAX_SWEEPS = 60
 SPLIT_AFTER = 6        # sweeps after which a conjugate pair near the real axis may split
@@ -526,10 +527,15 @@ def _distinct(lam, full) -> bool:
 SERIES_TERMS = 8       # Taylor terms of S_n(p + δ) around each open-loop root
 SERIES_DISC = 0.02     # the series is used for |δ| ≤ SERIES_DISC × its radius of convergence
 DISC = 0.45            # a root counts for its slot within DISC × the distance to the nearest other root
-ROUCHE_POINTS = 128    # samples of the circle around the crowded slow roots
-ROUCHE_MAX = 0.5       # |R H| on that circle below this: it holds as many roots as open-loop ones
-WIND_STEP = 0.5        # … or 1 + R H's winding number 0, each step between samples below this × its |1 + R H|
+ROUCHE_POINTS = 128    # corners of the polygon in the circle around the crowded slow roots: where
+                       # 1 + R H's winding number round it is 0 (certified, `winding.Polygon`) it
+                       # holds as many roots as open-loop ones (its inradius > 0.9997 × the circle's)
 BATCH_VALUES = 4_000_000  # bounds the memory of one abscissa call (loops × slots × terms)
+LINES = 6              # AbscissaPlan: lines Re s = α between the rightmost Re levels of the open-loop roots …
+LINE_RATIO = 2.0       # … where one level is at least this many times the one to its right (α: their geometric mean)
+LINE_MARGIN = 1.25     # a loop's line: the first with α < LINE_MARGIN × its rightmost settled Re (< 0) …
+LINE_TRIES = 2         # … or the next one left of it, if that count fails
+PAIR_IM = 1e-8         # a root kept for a line's count with |Im| above this × |z| stands for a conjugate pair
 
 
 ROWS_SWEEPS = 80  # aberth_rows: the crowd of slow overdamped roots converges only linearly, its few iterates cheaply
@@ -714,10 +720,12 @@ class AbscissaPlan:
             centre, radius = 0.5 * (lo + hi), 0.6 * (hi - lo) + 1e-3 * abs(0.5 * (lo + hi))
             gap = np.abs(self.p - centre)
             self.inside = gap < radius
-            # the discs of the other slots must stay outside the circle
-            if not np.any(~self.inside & (gap <= 1.05 * radius + DISC * self.d)):
+            # the discs of the other slots must stay outside the circle, the slots inside it in the polygon
+            inradius = np.cos(np.pi / ROUCHE_POINTS) * radius
+            if (not np.any(~self.inside & (gap <= 1.05 * radius + DISC * self.d))
+                    and np.all(gap[self.inside] < inradius)):
                 s = centre + radius * np.exp(2j * np.pi * np.arange(ROUCHE_POINTS) / ROUCHE_POINTS)
-                self.circle = (centre, radius, s, 1.0 / ((s[:, None] - a) * (s[:, None] - b)))
+                self.circle = (centre, radius, winding.Polygon(s, a, b))
         if self.circle is None:
             self.inside = np.zeros(J, dtype=bool)
         self.omega, self.sigma = omega, sigma
@@ -728,26 +736,50 @@ class AbscissaPlan:
         start = self.p + shift * np.exp(1j * side * np.linspace(0.3, 2.8, J))
         self.start = np.concatenate([start, np.conj(start[self.pair])])
         self.inside_cols = np.concatenate([self.inside, np.zeros(self.pair.size, dtype=bool)])  # of 2N
+        # lines Re s = α for `_right_of_line`: between the rightmost levels of Re of the open-loop roots
+        level = np.unique(np.round(-roots.real, 12))
+        level = level[level > 0][:LINES + 1]
+        self.lines = [-float(np.sqrt(lo * hi)) for lo, hi in zip(level[:-1], level[1:])
+                      if hi > LINE_RATIO * lo] if self.valid else []
+        self._lines = [None] * len(self.lines)
+        self.near = np.nonzero(self.p.real > self.lines[-1])[0] if self.lines else np.zeros(0, dtype=int)
+        self.coef_near = np.ascontiguousarray(self.coef.reshape(n, SERIES_TERMS, 2, J)[..., self.near].reshape(n, -1))
 
     def abscissa(self, res: np.ndarray, F: np.ndarray, T: np.ndarray, complete: bool = True):
         """(max Re of all poles (C,), stable (C,): no pole grows (`stability.stable`), ok (C,))
-        of the loops res (C, N), F, T (C,). Where the local roots do not all settle in their
-        discs but the circle's count holds, the roots outside the circle (`_outside`: the rightmost
-        are among them); where that fails too, complete: all 2N roots by `aberth_rows` (the settled
-        ones held, the others from the open-loop roots), kept if they pass `roots_checked`.
-        ok False: neither way worked — compute those loops another way."""
-        C, J, K = res.shape[0], self.J, SERIES_TERMS
-        ok = np.full(C, self.valid)
+        of the loops res (C, N), F, T (C,). First from the local roots of the slots right of the
+        leftmost line alone (`_right_of_line`: a line's count finds no others); the loops left, from
+        the local roots of all slots (`_all_slots`)."""
+        C = res.shape[0]
         if not self.valid or C == 0:
-            return np.zeros(C), np.zeros(C, dtype=bool), ok & False
+            return np.zeros(C), np.zeros(C, dtype=bool), np.zeros(C, dtype=bool)
+        if not self.lines:
+            return self._all_slots(res, F, T, complete)
+        J, near = self.J, self.near
+        delta, done = self._local(res, F, T, near, self.coef_near)
+        full = np.full((C, J), complex("nan"))
+        full[:, near] = delta
+        settled = np.zeros((C, J), dtype=bool)
+        settled[:, near] = done & (np.abs(delta) <= SERIES_DISC * self.d_series[near]) & np.isfinite(delta)
+        out, stable, ok = self._right_of_line(self.p + full, full, settled, res, F, T)
+        rest = np.nonzero(~ok)[0]
+        if rest.size:
+            out[rest], stable[rest], ok[rest] = self._all_slots(res[rest], F[rest], T[rest], complete)
+        return out, stable, ok
+
+    def _local(self, res, F, T, cols, coef):
+        """(δ, converged) (C, len(cols)): Newton on g(p + δ) through the series of S from each slot
+        p of `cols`, for loops res (C, N), F, T (C,); coef: self.coef's columns of those slots."""
+        C, J, K = res.shape[0], cols.size, SERIES_TERMS
         if C > 1 and res.strides[0] == 0:  # one residue row broadcast (a stability region)
-            st = np.broadcast_to(res[:1] @ self.coef, (C, self.coef.shape[1]))
+            st = np.broadcast_to(res[:1] @ coef, (C, coef.shape[1]))
         else:
-            st = res @ self.coef  # (C, 2 J K)
+            st = res @ coef  # (C, 2 J K)
         st = st.reshape(C, K, 2, J)
         S = st[:, :, 0, :] + 1j * st[:, :, 1, :]  # (C, K, J): S_k per slot
         S = S.transpose(0, 2, 1).reshape(C * J, K)  # row c J + j: slot j of loop c
         cc, jj = np.divmod(np.arange(C * J), J)
+        jj = cols[jj]
         p, e, kh = self.p[jj], (self.p - self.other)[jj], res[cc, self.mode[jj]]
         Fc, Tc = F[cc], T[cc]
         with np.errstate(all="ignore"):
@@ -775,20 +807,24 @@ class AbscissaPlan:
                 done[live[conv]] = True
                 far = np.abs(d) > SERIES_DISC * self.d_series[jj[live]]
                 live = live[~conv & ~far & np.isfinite(step)]
-        delta, done = delta.reshape(C, J), done.reshape(C, J)
+        return delta.reshape(C, J), done.reshape(C, J)
+
+    def _all_slots(self, res: np.ndarray, F: np.ndarray, T: np.ndarray, complete: bool):
+        """`abscissa` from the local roots of all slots: where they all settle in their discs (and
+        the circle's count holds), those; else from the settled ones right of a line
+        (`_right_of_line`); else the roots outside the circle (`_outside`: the rightmost are among
+        them); where that fails too, complete: all 2N roots by `aberth_rows` (the settled ones held,
+        the others from the open-loop roots), kept if they pass `roots_checked`. ok False: no way
+        worked — compute those loops another way."""
+        C, J = res.shape[0], self.J
+        ok = np.full(C, self.valid)
+        delta, done = self._local(res, F, T, np.arange(J), self.coef)
         settled = done & (np.abs(delta) <= SERIES_DISC * self.d_series) & np.isfinite(delta)
-        crowd = np.ones(C, dtype=bool)  # the circle holds the crowd's roots (Rouché)
+        crowd = np.ones(C, dtype=bool)  # the polygon holds as many roots as open-loop ones
         if self.circle is not None:
-            centre, radius, s, invP = self.circle
-            RH = (F[:, None] + T[:, None] * s) * (res @ invP.T)  # (C, points)
-            crowd = np.abs(RH).max(axis=1) <= ROUCHE_MAX
-            # or 1 + RH winds round 0 zero times (the roots inside: as many as open-loop ones),
-            # sampled finely: each step of it within WIND_STEP of its distance to 0
-            f = 1.0 + RH
-            step = np.roll(f, -1, axis=1)
-            with np.errstate(all="ignore"):
-                fine = np.all(np.abs(step - f) <= WIND_STEP * np.minimum(np.abs(f), np.abs(step)), axis=1)
-                crowd |= fine & (np.abs(np.angle(step / f).sum(axis=1)) < np.pi)
+            centre, radius, polygon = self.circle
+            turns, counted = polygon.winding(res, F, T)
+            crowd = counted & (turns == 0)
         redo = ~settled & ~self.inside & crowd[:, None]
         if redo.any():  # the exact factor (all N terms) where the series is not accurate enough
             c_idx, j_idx = np.nonzero(redo)
@@ -804,8 +840,13 @@ class AbscissaPlan:
         ok &= np.all(settled | self.inside, axis=1) & crowd
         if self.circle is not None:
             ok &= centre + radius < np.minimum(out, 0.0)
+        redo = np.nonzero(~ok)[0] if self.lines else np.zeros(0, dtype=int)
+        if redo.size:  # the settled roots right of a line, if the line's count (`winding`) finds no others
+            sa, st, fine = self._right_of_line(roots[redo], delta[redo], settled[redo], res[redo], F[redo], T[redo])
+            done = redo[fine]
+            out[done], stable[done], ok[done] = sa[fine], st[fine], True
         redo = np.nonzero(~ok & crowd)[0] if self.circle is not None else np.zeros(0, dtype=int)
-        if redo.size:  # Rouché counts the crowd's roots: only those outside the circle by Aberth
+        if redo.size:  # the polygon counts the crowd's roots: only those outside the circle by Aberth
             lam, fine = self._outside(settled[redo], roots[redo], res[redo], F[redo], T[redo])
             outer = lam[:, ~self.inside_cols]
             sa = outer.real.max(axis=1)
@@ -824,9 +865,73 @@ class AbscissaPlan:
             out[done], stable[done], ok[done] = lam[fine].real.max(axis=1), stability.stable(lam[fine]), True
         return out, stable, ok
 
+    def _right_of_line(self, roots, delta, settled, res, F, T):
+        """(max Re, stable, certified) (C,) of loops res (C, N), F, T (C,) from their local roots
+        (C, J): the settled ones (each in its own disc, DISC: distinct), and those of the slots right
+        of the loop's line that did not settle, by Newton on the exact factor (`_exact`), kept where
+        distinct from the others (DISTINCT_TOL, conjugates too). The line Re s = α_i of `self.lines`:
+        the first with α_i < LINE_MARGIN × the rightmost settled Re, else (its count failing) the
+        next one left. Certified where `winding.HalfPlane.count` finds as many zeros right of the
+        line as there are roots kept there (a slot with Im > 0, or a kept root with Im > PAIR_IM |z|,
+        stands for a conjugate pair). Poles left of α_i < 0 do not grow."""
+        roots = roots.copy()
+        found = settled & np.isfinite(delta) & (np.abs(delta) <= DISC * self.d)
+        weight = np.where(found, np.where(self.p.imag > 0, 2, 1), 0)
+        best = np.where(found, roots.real, -np.inf).max(axis=1)
+        alphas = np.array(self.lines)
+        first = np.searchsorted(-alphas, -np.minimum(LINE_MARGIN * best, best), side="right")
+        edge = np.append(alphas, np.inf)[first]
+        cell, slot = np.nonzero(~found & (self.p.real > edge[:, None]))
+        if cell.size:  # unsettled slots right of the line: Newton on the exact factor from where they got to
+            z, conv = self._exact(self.p[slot] + np.where(np.isfinite(delta[cell, slot]), delta[cell, slot], 0.0),
+                                  res[cell], F[cell], T[cell])
+            size = np.abs(z)
+            pair, real = np.abs(z.imag) > PAIR_IM * size, np.abs(z.imag) <= REAL_TOL * size
+            conv &= pair | real
+            roots[cell[conv], slot[conv]] = np.where(pair[conv], z[conv], z[conv].real)
+            weight[cell[conv], slot[conv]] = np.where(pair[conv], 2, 1)
+            rows = np.unique(cell)
+            low = alphas[np.minimum(first[rows] + LINE_TRIES - 1, alphas.size - 1)]  # the leftmost line tried
+            near = np.where(roots[rows].real > low[:, None], weight[rows], 0)  # the roots a line may count
+            weight[rows] *= self._distinct_rows(roots[rows], near)[:, None]
+        re = np.where(weight > 0, roots.real, -np.inf)
+        sa, st, fine = re.max(axis=1), np.zeros(best.size, dtype=bool), np.zeros(best.size, dtype=bool)
+        for extra in range(LINE_TRIES):
+            for i in np.unique(first[~fine] + extra):
+                rows = np.nonzero(~fine & (first + extra == i))[0]
+                if i >= alphas.size or not rows.size:
+                    continue
+                right = (weight[rows] > 0) & (re[rows] > alphas[i])
+                zeros, counted = self._line(i).count(res[rows], F[rows], T[rows])
+                good = counted & (zeros == (right * weight[rows]).sum(axis=1)) & (zeros > 0)
+                st[rows] = ~np.any(right & stability.growing(roots[rows]), axis=1)
+                fine[rows[good]] = True
+        return sa, st, fine
+
+    @staticmethod
+    def _distinct_rows(roots, weight) -> np.ndarray:
+        """Per row of roots (C, J), whether the kept ones (weight > 0: the few a line may count) and
+        the conjugates of those of weight 2 are pairwise distinct (DISTINCT_TOL relative)."""
+        k = int(np.count_nonzero(weight > 0, axis=1).max())
+        top = np.argsort(np.where(weight > 0, -roots.real, np.inf), axis=1)[:, :k]
+        z = np.take_along_axis(roots, top, axis=1)
+        w = np.take_along_axis(weight, top, axis=1)
+        full = np.concatenate([np.where(w > 0, z, np.nan), np.where(w == 2, np.conj(z), np.nan)], axis=1)
+        with np.errstate(invalid="ignore"):
+            d2 = np.abs(full[:, :, None] - full[:, None, :]) ** 2
+            d2[:, np.arange(2 * k), np.arange(2 * k)] = np.inf
+            close = DISTINCT_TOL ** 2 * np.abs(full[:, :, None]) ** 2 >= d2
+        return ~np.any(close, axis=(1, 2))
+
+    def _line(self, i: int) -> winding.HalfPlane:
+        """The count along line i (made at its first use)."""
+        if self._lines[i] is None:
+            self._lines[i] = winding.HalfPlane(self.lines[i], self.a, self.b)
+        return self._lines[i]
+
     def _outside(self, settled, roots, res, F, T):
         """The roots outside the circle (C, 2N; the crowd's columns hold its open-loop roots) of
-        loops res (C, N), F, T (C,) whose crowd Rouché counts: the settled local roots held, the
+        loops res (C, N), F, T (C,) whose crowd the polygon counts: the settled local roots held, the
         others by `aberth_rows`; and per loop whether they pass `_outside_checked`."""
         J = self.J
         live = ~settled & ~self.inside
@@ -844,7 +949,7 @@ class AbscissaPlan:
     def _outside_checked(self, z, live, res, F, T) -> np.ndarray:
         """Per loop, whether z (C, 2N) holds all the roots outside the circle: the live ones
         finite, outside it, with a small residual (RESIDUAL_TOL); all outside columns distinct
-        (DISTINCT_TOL) and in conjugate pairs. With the crowd's count (Rouché) inside, that is
+        (DISTINCT_TOL) and in conjugate pairs. With the crowd's count (the polygon) inside, that is
         every root; the traces of `roots_checked` need the crowd's roots and are not checked."""
         centre, radius = self.circle[:2]
         zo = z[:, ~self.inside_cols]
