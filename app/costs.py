@@ -13,12 +13,11 @@ UPLOAD_MAX_BYTES = 2**20  # a design file is a few kB
 UPLOAD_MAX_PER_CONNECTION = 8 * 2**20  # declared bytes of every upload of one browser together
 UPLOAD_TIMEOUT_S = 60.0  # an upload not finished by then is dropped
 
-_MAP_S_PER_N3 = 5.3e-6  # placement map, structured: N(N+1)/2 designs, each O(N) continuation and
-_MAP_S_PER_N4 = 2.2e-8  # O(N) local roots; a sixth by warm-started chains, O(N²) (0.8 s at N = 50, 7.5 s at 100)
-_MAP_S_PER_N5 = 7e-10  # … and what grows faster beyond: N = 200 took over 300 s of CPU (one loaded run)
+_MAP_S_PER_N3 = 7e-7  # placement map: N(N+1)/2 designs, each loop's rightmost poles certified by a line's
+#   winding count (CPU, one worker, 2026-12-22: 0.12 s at N = 50, 0.54 s at 100, 3.8 s at 200)
 _PEAK_MAP_S_PER_N5 = 2e-8  # with the peak force (N ≤ 30): every loop's eigenvectors by LAPACK, ≈ N⁵
-_REGION_S_PER_POINT = 4e-3  # one grid point: all 2N poles and eigenvectors, mode labels (N = 30: 4.6 ms)
-_REGION_S_PER_POINT_N3 = 1.1e-8  # … and its O(N³) part (N = 100: 15 ms a point)
+_REGION_S_PER_POINT = 5e-4  # one grid point: all 2N poles and eigenvectors, mode labels …
+_REGION_S_PER_POINT_N = 4e-5  # … and its O(N) part (measured 0.43 ms a point at N = 10, 1.3 at 30, 3.0 at 100, 7.7 at 200)
 _CONTROLLERS_S_PER_N3 = 2.2e-6  # gain rules, both plants, margins: ~50 eigensystems of (2N)³ (17 s at N = 200)
 _CONTROLLERS_S = 0.5  # the real beam's FE model and its 20 modes, at any N
 BEAM_MAP_S = 2.0  # the N × stiffness map, N = 1…40: 80 designs, each judged on the real beam
@@ -30,12 +29,12 @@ def map_s(n: int, peak_force: bool) -> float:
     """Seconds for a placement map at N elements (with the peak-force map: LAPACK for every loop)."""
     if peak_force:
         return _PEAK_MAP_S_PER_N5 * n ** 5
-    return _MAP_S_PER_N3 * n ** 3 + _MAP_S_PER_N4 * n ** 4 + _MAP_S_PER_N5 * n ** 5
+    return _MAP_S_PER_N3 * n ** 3
 
 
 def region_s(n: int, points: int) -> float:
     """Seconds for a points × points stability region at N elements (eigenvectors included)."""
-    return points * points * (_REGION_S_PER_POINT + _REGION_S_PER_POINT_N3 * n ** 3)
+    return points * points * (_REGION_S_PER_POINT + _REGION_S_PER_POINT_N * n)
 
 
 def controllers_s(n: int) -> float:

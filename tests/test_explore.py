@@ -132,19 +132,20 @@ def test_export_and_load_round_trip(lab):
     assert "Not done" in lab.explore.io_md.content and lab.snapshot.params.n == 5
 
 
-def test_placement_map_refuses_large_n_in_words(lab):
-    """N = 200 is allowed, but its estimated time is above the heavy budget: refused in words."""
+def test_placement_map_and_region_at_n_200_run_and_a_costly_request_is_refused_in_words(lab, monkeypatch):
+    """N = 200 maps and regions fit the heavy budget now (they were capped at N = 60, then refused
+    above ≈ 110); a request whose estimate exceeds the budget is refused in words, nothing started."""
     lab.panels.n.value = 200
     drain(lab)
+    assert lab.explore._refusal("map", lab.snapshot) == "" == lab.explore._refusal("region", lab.snapshot)
+    assert costs.map_s(200, False) < costs.HEAVY_BUDGET_S > costs.region_s(200, 25)
+    monkeypatch.setattr(costs, "HEAVY_BUDGET_S", 0.5 * costs.map_s(200, False))
     click(lab.explore.map_button)
     drain(lab)
     assert lab.explore.map is None
     status = lab.panels.status.content
     assert f"would take about {costs.map_s(200, False):.0f} s" in status and "reduce N" in status
     assert not lab.explore.job_progress.visible
-    lab.panels.n.value = 100  # was refused by a cap at N = 60; now the estimate decides (below 20 s)
-    drain(lab)
-    assert lab.explore._refusal("map", lab.snapshot) == "" == lab.explore._refusal("region", lab.snapshot)
 
 
 def test_ranking_is_withdrawn_when_n_changes(lab):
