@@ -41,6 +41,7 @@ from . import stability
 
 MAX_SWEEPS = 60
 SPLIT_AFTER = 6        # sweeps after which a conjugate pair near the real axis may split
+ON_AXIS = 6            # sweeps after which real iterates still moving leave the real axis
 REAL_SHIFT = 0.25      # real starts that move begin this fraction of the gap to their neighbour off the axis
 MOVE_RATIO = 0.1       # … they move: first-order move above MOVE_RATIO × that gap
 FREEZE = 1e-6          # freeze after a step below FREEZE × the distance to the nearest other root
@@ -114,12 +115,13 @@ def _factor(z, res, F, T, a, b):
     return home, g, dg, L, Ph, S, inv, size
 
 
-_KINDS = dict(terms=(2, 2), pull=(0, 4), vectors=(1, 0))  # (complex, real) buffers of each kind
+_KINDS = dict(terms=(2, 2), pull=(0, 4), vectors=(1, 0), real_terms=(0, 3))  # (complex, real)
 
 
 def _work(kind: str, rows: int, cols: int) -> list:
     """This thread's buffers of one kind ("terms": 2 complex and 2 real arrays for `_terms`,
-    "pull": 4 real for `_repulsion`, "vectors": 1 complex for `eigenvectors`), at least
+    "pull": 4 real for `_repulsion`, "vectors": 1 complex for `eigenvectors`, "real_terms": 3
+    real for `_terms_real`), at least
     rows × cols. Fresh temporaries of this size cost more than the arithmetic on them (page
     faults), so they are kept."""
     kept = _buffers.__dict__.setdefault(kind, [])
@@ -159,10 +161,47 @@ def _terms(z, a, b, res, work):
     return home, (z - ah) * (z - bh), 2.0 * z - (ah + bh), np.conj(cinv @ res), dS, L, cinv, mag
 
 
+def _real_products(x, a, b, P, Q):
+    """P_m(x) (L, N) at real points x (L,) into P (Q: scratch): (x − Re a_m)(x − Re b_m) −
+    Im a_m Im b_m, real (a_m, b_m real or a conjugate pair), rounded as the complex product
+    (x − a_m)(x − b_m) is; returns (Re a, Re b, Im a Im b), contiguous."""
+    ar, br, ab = np.ascontiguousarray(a.real), np.ascontiguousarray(b.real), a.imag * b.imag
+    np.subtract(x[:, None], ar, out=P)
+    np.subtract(x[:, None], br, out=Q)
+    P *= Q
+    P -= ab
+    return ar, br, ab
+
+
+def _terms_real(x, a, b, res, work):
+    """`_terms` at real points x (L,), in real arithmetic: P_m(x) = (x − Re a_m)(x − Re b_m) −
+    Im a_m Im b_m is real (a_m, b_m real or a conjugate pair) and rounds as `_terms`' complex
+    product does; (home, P_h, P_h', S_h, S_h', Σ_{m≠h} P_m'/P_m, 1/P_m and 1/P_m² with the home
+    column 0), real, the last two in `work` (`_work("real_terms", …)`, its third buffer free)
+    until its next use."""
+    n = x.size
+    P, Q, mag = (w[:n] for w in work)
+    rows = np.arange(n)
+    ar, br, ab = _real_products(x, a, b, P, Q)
+    home = np.argmin(np.abs(P, out=mag), axis=1)
+    P[rows, home] = np.inf
+    inv = np.divide(1.0, P, out=P)
+    inv2 = np.multiply(inv, inv, out=Q)
+    apb = ar + br  # = −2σ
+    dS = -2.0 * x * (inv2 @ res)
+    L = 2.0 * x * (inv @ np.ones(apb.size))
+    if apb.any():  # damped
+        dS += inv2 @ (res * apb)
+        L -= inv @ apb
+    Ph = (x - ar[home]) * (x - br[home]) - ab[home]
+    return home, Ph, 2.0 * x - apb[home], inv @ res, dS, L, inv, inv2
+
+
 def _newton(z, a, b, res, F, T, work):
     """Newton corrections p/p' of p = Π_m P_m · (1 + R H) at iterates z (L,), through the factor
-    g_h of each iterate's home mode h: p/p' = g_h / (g_h' + g_h Σ_{m≠h} P_m'/P_m)."""
-    home, Ph, dPh, S, dS, L, _, _ = _terms(z, a, b, res, work)
+    g_h of each iterate's home mode h: p/p' = g_h / (g_h' + g_h Σ_{m≠h} P_m'/P_m); real z: in
+    real arithmetic (`_terms_real`, work: `_work("real_terms", …)`)."""
+    home, Ph, dPh, S, dS, L, _, _ = (_terms if z.dtype.kind == "c" else _terms_real)(z, a, b, res, work)
     R = F + T * z
     base = res[home] + Ph * S
     g = Ph + R * base
@@ -172,18 +211,25 @@ def _newton(z, a, b, res, F, T, work):
 
 def _first_order(p, mode, a, b, res, F, T, work):
     """The Newton steps δ (L,) of g_h from open-loop roots p (L,) of modes `mode` (L,) (P_h(p) = 0:
-    g_h = R K_h, g_h' = P_h'(1 + R S_h) + T K_h), NaN where undefined; work: `_work("terms", …)`."""
+    g_h = R K_h, g_h' = P_h'(1 + R S_h) + T K_h), NaN where undefined; work: `_work("terms", …)`,
+    real p: `_work("real_terms", …)` (real arithmetic)."""
     n = p.size
-    P, Q, mag, tmp = (w[:n] for w in work)
-    np.subtract(p[:, None], a, out=P)
-    np.subtract(p[:, None], b, out=Q)
-    P *= Q
-    np.multiply(P.real, P.real, out=mag)
-    np.multiply(P.imag, P.imag, out=tmp)
-    mag += tmp
-    mag[np.arange(n), mode] = np.inf
-    np.divide(1.0, mag, out=mag)
-    S = np.conj(np.multiply(P, mag, out=P) @ res)
+    if p.dtype.kind != "c":
+        P = work[0][:n]
+        _real_products(p, a, b, P, work[1][:n])
+        P[np.arange(n), mode] = np.inf
+        S = np.divide(1.0, P, out=P) @ res
+    else:
+        P, Q, mag, tmp = (w[:n] for w in work)
+        np.subtract(p[:, None], a, out=P)
+        np.subtract(p[:, None], b, out=Q)
+        P *= Q
+        np.multiply(P.real, P.real, out=mag)
+        np.multiply(P.imag, P.imag, out=tmp)
+        mag += tmp
+        mag[np.arange(n), mode] = np.inf
+        np.divide(1.0, mag, out=mag)
+        S = np.conj(np.multiply(P, mag, out=P) @ res)
     R, kh = F + T * p, res[mode]
     with np.errstate(all="ignore"):
         delta = -R * kh / ((2.0 * p - (a[mode] + b[mode])) * (1.0 + R * S) + T * kh)
@@ -209,10 +255,8 @@ def _crowd_pairs(start, mode, moves, a, b, res, F, T):
     r = (F + T * p) * res[n_mode] / (p - other)
     mid = 0.5 * (p[:-1] + p[1:])
     with np.errstate(divide="ignore", invalid="ignore"):
-        # P_m(mid), real: (mid − Re a)(mid − Re b) − Im a Im b
-        inv = np.subtract.outer(mid, a.real)
-        inv *= np.subtract.outer(mid, b.real)
-        inv -= a.imag * b.imag
+        inv = np.empty((mid.size, a.size))
+        _real_products(mid, a, b, inv, np.empty_like(inv))  # P_m(mid), real
         np.divide(1.0, inv, out=inv)
         k = np.arange(mid.size)
         inv[k, n_mode[:-1]] = 0.0
@@ -292,19 +336,25 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
         move = np.abs((F + T * start) * res[mode] / (a[mode] - b[mode]))
     moves = (start.imag == 0) & ~(move <= MOVE_RATIO * gap)
     shift = np.where(moves, REAL_SHIFT, 1e-7) * np.minimum(gap, np.abs(start))
-    z = np.where(res[mode] != 0.0, start + shift * np.exp(1j * side * np.linspace(0.3, 2.8, m)), start)
+    # symmetric: the other real starts stay on the axis, in real arithmetic, until ON_AXIS sweeps
+    axis = symmetric & (start.imag == 0) & ~moves
+    z = np.where((res[mode] != 0.0) & ~axis, start + shift * np.exp(1j * side * np.linspace(0.3, 2.8, m)), start)
     newton_work, pull_work = _work("terms", 2 * n, n), _work("pull", 2 * n, 2 * n)
+    real_work = _work("real_terms", 2 * n, n)
     if symmetric:  # the first-order move where it stays within START_CAP × the gap (moving real starts: above)
-        near = np.nonzero(~moves & (res[mode] != 0.0) & (move <= START_CAP * gap))[0]
-        delta = _first_order(start[near], mode[near], a, b, res, F, T, newton_work)
-        small = np.abs(delta) <= START_CAP * gap[near]  # False where NaN
-        z[near[small]] += delta[small]
+        for on, work in ((True, real_work), (False, newton_work)):  # real starts in real arithmetic
+            near = np.nonzero(~moves & (res[mode] != 0.0) & (move <= START_CAP * gap) & (axis == on))[0]
+            if near.size:
+                p = start[near].real if on else start[near]
+                delta = _first_order(p, mode[near], a, b, res, F, T, work)
+                small = np.abs(delta) <= START_CAP * gap[near]  # False where NaN
+                z[near[small]] += delta[small]
     if symmetric and np.count_nonzero(moves) > 1:  # moving real starts that pair up: one iterate per pair
         i, j, t = _crowd_pairs(start, mode, moves, a, b, res, F, T)
         z[i], conj[i] = start[i] + t, True
         keep = np.ones(m, dtype=bool)
         keep[j] = False
-        z, conj = z[keep], conj[keep]
+        z, conj, axis = z[keep], conj[keep], axis[keep]
         m = z.size
         rows = np.arange(m)
     live = rows
@@ -312,12 +362,17 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
     alone = np.zeros(m, dtype=bool)  # isolated iterates: Newton steps without the repulsion
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for sweep in range(max_sweeps):
-            zl = z[live]
-            w = _newton(zl, a, b, res, F, T, newton_work)
+            zl, on = z[live], axis[live]
+            w = np.empty(zl.size, dtype=complex)
+            if on.any():
+                w[on] = _newton(zl[on].real, a, b, res, F, T, real_work)
+            if not on.all():
+                w[~on] = _newton(zl[~on], a, b, res, F, T, newton_work)
             crowd = np.nonzero(~alone[live])[0]
             if crowd.size:
                 pull, close2[live[crowd]] = _repulsion(zl[crowd], live[crowd], np.concatenate([z, np.conj(z[conj])]),
                                                        pull_work)
+                pull.imag[on[crowd]] = 0.0  # iterates on the axis stay there
                 newton = w[crowd]
                 correction = newton * pull
                 aberth_step = newton / (1.0 - correction)
@@ -337,6 +392,12 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
                 # (a gain that overdamps a mode): from here on it is two independent iterates
                 split = live[keep & conj[live] & ~alone[live] & (z[live].imag ** 2 * near2 <= 0.25)]
             live = live[keep]
+            if sweep + 1 == ON_AXIS and axis[live].any():
+                # still moving on the axis: maybe a root off it (two real roots that merge); off it
+                # by a quarter of the distance to the nearest root, alternately up and down
+                off = live[axis[live]]
+                z[off] += 0.25j * (-1.0) ** np.arange(off.size) / np.sqrt(close2[off])
+                axis[off] = False
             if split.size:
                 nudge = 0.1 * np.abs(z[split].imag)
                 z = np.concatenate([z, np.conj(z[split]) - nudge])
@@ -344,6 +405,7 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
                 conj[split] = False
                 live = np.concatenate([live, np.arange(conj.size, z.size)])
                 conj = np.concatenate([conj, np.zeros(split.size, dtype=bool)])
+                axis = np.concatenate([axis, np.zeros(split.size, dtype=bool)])
                 close2 = np.concatenate([close2, close2[split]])
                 alone = np.concatenate([alone, alone[split]])
             if not live.size:
@@ -382,11 +444,40 @@ def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, out=None):
     product form), of S_h (N eps Σ|K_m/P_m|) and of forming x, and a, b against σ, ω (`drift`)
     add at most the rest of the bound.
     Each root keeps the scaling with the smaller bound (B fails where v_rh ≈ 0, A where v_qh ≈ 0).
-    ‖x‖ comes from Σ|c_m|²(ω_m² + |λ|²), |c_m|² = (|R v_rh|² or |P_h|²) v_qm² / |P_m|²."""
+    ‖x‖ comes from Σ|c_m|²(ω_m² + |λ|²), |c_m|² = (|R v_rh|² or |P_h|²) v_qm² / |P_m|².
+    Real roots (Im λ = 0 exactly) go in real arithmetic (`_terms_real`: the same values)."""
+    m = lam.size
+    X = np.empty((m, 2 * omega.size), dtype=complex) if out is None else out
+    real = lam.imag == 0
+    k = m - np.count_nonzero(real)
+    if not real[k:].all():  # the real roots last, as `_checked` orders them
+        order = np.argsort(real, kind="stable")
+        Xo, err, sec = eigenvectors(lam[order], omega, sigma, v_r, v_q, F, T, a, b)
+        X[order] = Xo.T
+        back = np.empty(m, dtype=int)
+        back[order] = np.arange(m)
+        return X.T, err[back], sec[back]
+    err, sec = np.empty(m), np.empty(m)
+    for part, lam_part in ((slice(0, k), lam[:k]), (slice(k, m), lam[k:].real)):
+        if lam_part.size:
+            err[part], sec[part] = _vectors(lam_part, omega, sigma, v_r, v_q, F, T, a, b, X[part])
+    return X.T, err, sec
+
+
+def _vectors(lam, omega, sigma, v_r, v_q, F, T, a, b, X):
+    """`eigenvectors` of roots lam (M,), all complex or all real (then in real arithmetic), into
+    the rows of X (M, 2N): (bound, secular residual)."""
     res = v_r * v_q
     m, n = lam.size, res.size
     rows = np.arange(m)
-    home, Ph, dPh, S, dS, _, cinv, rmag = _terms(lam, a, b, res, _work("terms", m, n))
+    if lam.dtype.kind == "c":
+        home, Ph, dPh, S, dS, _, cinv, rmag = _terms(lam, a, b, res, _work("terms", m, n))
+        coef = np.conjugate(cinv, out=_work("vectors", m, n)[0][:m])
+        kp = None
+    else:
+        work = _work("real_terms", m, n)
+        home, Ph, dPh, S, dS, _, coef, rmag = _terms_real(lam, a, b, res, work)
+        kp = np.abs(coef, out=work[2][:m]) @ np.abs(res)  # Σ_{m≠h} |K_m / P_m|
     R = F + T * lam
     kh = res[home]
     base = kh + Ph * S
@@ -398,7 +489,8 @@ def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, out=None):
     ds, dp = np.abs(a + b + 2.0 * sigma), np.abs(a * b - w2)
     drift = np.abs(lam) * np.sqrt(rmag @ (vq2 * ds ** 2)) + np.sqrt(rmag @ (vq2 * dp ** 2))
     drift_h = np.abs(lam) * ds[home] + dp[home]
-    kp = np.sqrt(rmag, out=rmag) @ np.abs(res)  # Σ_{m≠h} |K_m / P_m|
+    if kp is None:
+        kp = np.sqrt(rmag, out=rmag) @ np.abs(res)  # Σ_{m≠h} |K_m / P_m|
     # the terms' sizes, and the change of g over a rounding-sized move of s
     size = np.abs(Ph) + np.abs(R) * (np.abs(kh) + np.abs(Ph) * kp) + np.abs(lam) * np.abs(dg)
     norm_a = np.sqrt(2.0 * w2 + 4.0 * sigma ** 2).max()
@@ -420,15 +512,13 @@ def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, out=None):
         err_a = np.where(np.isfinite(err_a) & (x_a > 0), err_a, np.inf)
         use_a = err_a < err_b
         scale = np.where(use_a, x_a, x_b)
-        coef = np.conjugate(cinv, out=_work("vectors", m, n)[0][:m])
         coef *= (np.where(use_a, Ph, -R * v_r[home]) / scale)[:, None]
         coef *= v_q
         coef[rows, home] = np.where(use_a, v_q[home], c_b) / scale
-        X = np.empty((m, 2 * n), dtype=complex) if out is None else out
         np.multiply(coef, omega, out=X[:, :n])
         np.multiply(coef, lam[:, None], out=X[:, n:])
         secular = absg / size
-    return X.T, np.where(use_a, err_a, err_b), np.where(np.isfinite(secular), secular, np.inf)
+    return np.where(use_a, err_a, err_b), np.where(np.isfinite(secular), secular, np.inf)
 
 
 def _traces_agree(z, omega, sigma, res, F, T) -> np.ndarray:
@@ -493,7 +583,6 @@ def _checked(z, conj, omega, sigma, v_r, v_q, F, T, a, b):
         return None, None, "a root found twice"
     if not _traces_agree(full[None], omega, sigma, (v_r * v_q)[None], F, T)[0]:
         return None, None, "traces"
-    rows[up.size:lam.size].imag = 0.0
     np.conjugate(rows[:up.size], out=rows[lam.size:])
     return full, rows.T, None
 
