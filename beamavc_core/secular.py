@@ -173,6 +173,15 @@ def _real_products(x, a, b, P, Q):
     return ar, br, ab
 
 
+REAL_APART = 10_000     # real points × modes from which they go apart in real arithmetic (fewer: the
+                       # extra numpy calls cost more than the complex passes they save)
+
+
+def _apart(points: int, n: int) -> bool:
+    """Whether `points` real points of a loop with n modes go apart in real arithmetic."""
+    return points * n >= REAL_APART
+
+
 def _terms_real(x, a, b, res, work):
     """`_terms` at real points x (L,), in real arithmetic: P_m(x) = (x − Re a_m)(x − Re b_m) −
     Im a_m Im b_m is real (a_m, b_m real or a conjugate pair) and rounds as `_terms`' complex
@@ -275,20 +284,28 @@ def _crowd_pairs(start, mode, moves, a, b, res, F, T):
     return idx[:-1][take], idx[1:][take], t[take]
 
 
-def _repulsion(zl, live, roots, work):
+def _repulsion(zl, live, roots, work, real: int = 0):
     """(Σ_{j≠i} 1/(z_i − ζ_j), 1 / min_j |z_i − ζ_j|²) for the iterates zl = roots[live] against
     all roots ζ; work: 4 real buffers, at least (L, roots.size) each (`_work("pull", …)`).
-    Real and imaginary parts apart: contiguous real passes cost less than complex ones."""
+    Real and imaginary parts apart: contiguous real passes cost less than complex ones. The
+    first `real` iterates are real points: only the real part of their sum, from
+    |x_i − ζ_j|² = (x_i − Re ζ_j)² + (Im ζ_j)²."""
     n = zl.size
     dr, di, d2, tmp = (w[:n] for w in work)
+    ri = np.ascontiguousarray(roots.imag)
     np.subtract.outer(zl.real, np.ascontiguousarray(roots.real), out=dr)
-    np.subtract.outer(zl.imag, np.ascontiguousarray(roots.imag), out=di)
     np.multiply(dr, dr, out=d2)
-    np.multiply(di, di, out=tmp)
-    d2 += tmp
+    if real:
+        d2[:real] += ri * ri
+    if real < n:
+        np.subtract.outer(zl.imag[real:], ri, out=di[real:])
+        np.multiply(di[real:], di[real:], out=tmp[real:])
+        d2[real:] += tmp[real:]
     d2[np.arange(n), live] = np.inf
     np.divide(1.0, d2, out=d2)
-    pull = np.einsum("ij,ij->i", dr, d2) - 1j * np.einsum("ij,ij->i", di, d2)
+    pull = np.einsum("ij,ij->i", dr, d2).astype(complex)
+    if real < n:
+        pull[real:] -= 1j * np.einsum("ij,ij->i", di[real:], d2[real:])
     return pull, d2.max(axis=1)
 
 
@@ -342,11 +359,16 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
     newton_work, pull_work = _work("terms", 2 * n, n), _work("pull", 2 * n, 2 * n)
     real_work = _work("real_terms", 2 * n, n)
     if symmetric:  # the first-order move where it stays within START_CAP × the gap (moving real starts: above)
-        for on, work in ((True, real_work), (False, newton_work)):  # real starts in real arithmetic
-            near = np.nonzero(~moves & (res[mode] != 0.0) & (move <= START_CAP * gap) & (axis == on))[0]
+        fits = ~moves & (res[mode] != 0.0) & (move <= START_CAP * gap)
+        groups = [fits]
+        if _apart(np.count_nonzero(fits & axis), n):  # the real starts apart, in real arithmetic
+            groups = [fits & axis, fits & ~axis]
+        for group in groups:
+            near = np.nonzero(group)[0]
             if near.size:
+                on = bool(axis[near].all())
                 p = start[near].real if on else start[near]
-                delta = _first_order(p, mode[near], a, b, res, F, T, work)
+                delta = _first_order(p, mode[near], a, b, res, F, T, real_work if on else newton_work)
                 small = np.abs(delta) <= START_CAP * gap[near]  # False where NaN
                 z[near[small]] += delta[small]
     if symmetric and np.count_nonzero(moves) > 1:  # moving real starts that pair up: one iterate per pair
@@ -363,15 +385,22 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for sweep in range(max_sweeps):
             zl, on = z[live], axis[live]
-            w = np.empty(zl.size, dtype=complex)
-            if on.any():
+            if _apart(np.count_nonzero(on), n):
+                w = np.empty(zl.size, dtype=complex)
                 w[on] = _newton(zl[on].real, a, b, res, F, T, real_work)
-            if not on.all():
-                w[~on] = _newton(zl[~on], a, b, res, F, T, newton_work)
+                if not on.all():
+                    w[~on] = _newton(zl[~on], a, b, res, F, T, newton_work)
+            else:  # the same steps (real at real points), in one call
+                w = _newton(zl, a, b, res, F, T, newton_work)
             crowd = np.nonzero(~alone[live])[0]
             if crowd.size:
+                real = np.count_nonzero(on[crowd])
+                if _apart(real, 2 * n):  # the iterates on the axis first, their sums in real arithmetic
+                    crowd = np.concatenate([crowd[on[crowd]], crowd[~on[crowd]]])
+                else:
+                    real = 0
                 pull, close2[live[crowd]] = _repulsion(zl[crowd], live[crowd], np.concatenate([z, np.conj(z[conj])]),
-                                                       pull_work)
+                                                       pull_work, real)
                 pull.imag[on[crowd]] = 0.0  # iterates on the axis stay there
                 newton = w[crowd]
                 correction = newton * pull
@@ -450,6 +479,10 @@ def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, out=None):
     X = np.empty((m, 2 * omega.size), dtype=complex) if out is None else out
     real = lam.imag == 0
     k = m - np.count_nonzero(real)
+    if not _apart(m - k, omega.size):
+        err, sec = _vectors(lam, omega, sigma, v_r, v_q, F, T, a, b, X)
+        X.imag[real] = 0.0
+        return X.T, err, sec
     if not real[k:].all():  # the real roots last, as `_checked` orders them
         order = np.argsort(real, kind="stable")
         Xo, err, sec = eigenvectors(lam[order], omega, sigma, v_r, v_q, F, T, a, b)
