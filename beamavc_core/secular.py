@@ -163,8 +163,8 @@ def _terms(z, a, b, res, work):
 
 def _real_products(x, a, b, P, Q):
     """P_m(x) (L, N) at real points x (L,) into P (Q: scratch): (x − Re a_m)(x − Re b_m) −
-    Im a_m Im b_m, real (a_m, b_m real or a conjugate pair), rounded as the complex product
-    (x − a_m)(x − b_m) is; returns (Re a, Re b, Im a Im b), contiguous."""
+    Im a_m Im b_m, real (a_m, b_m real or a conjugate pair), a product form: relative rounding
+    of a few eps, as the complex product (x − a_m)(x − b_m); returns (Re a, Re b, Im a Im b)."""
     ar, br, ab = np.ascontiguousarray(a.real), np.ascontiguousarray(b.real), a.imag * b.imag
     np.subtract(x[:, None], ar, out=P)
     np.subtract(x[:, None], br, out=Q)
@@ -184,9 +184,10 @@ def _apart(points: int, n: int) -> bool:
 
 def _terms_real(x, a, b, res, work):
     """`_terms` at real points x (L,), in real arithmetic: P_m(x) = (x − Re a_m)(x − Re b_m) −
-    Im a_m Im b_m is real (a_m, b_m real or a conjugate pair) and rounds as `_terms`' complex
-    product does; (home, P_h, P_h', S_h, S_h', Σ_{m≠h} P_m'/P_m, 1/P_m and 1/P_m² with the home
-    column 0), real, the last two in `work` (`_work("real_terms", …)`, its third buffer free)
+    Im a_m Im b_m is real (a_m, b_m real or a conjugate pair), the real part of `_terms`' complex
+    product (whose imaginary part is rounding): the same values to rounding. (home, P_h, P_h',
+    S_h, S_h', Σ_{m≠h} P_m'/P_m, 1/P_m and 1/P_m² with the home column 0), real, the last two in
+    `work` (`_work("real_terms", …)`, its third buffer free)
     until its next use."""
     n = x.size
     P, Q, mag = (w[:n] for w in work)
@@ -423,9 +424,10 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
             live = live[keep]
             if sweep + 1 == ON_AXIS and axis[live].any():
                 # still moving on the axis: maybe a root off it (two real roots that merge); off it
-                # by a quarter of the distance to the nearest root, alternately up and down
+                # by 1e-3 of the distance to the nearest root, alternately up and down (a quarter of
+                # it sent some to a root found twice: ON_AXIS = 1, N = 50 Rayleigh)
                 off = live[axis[live]]
-                z[off] += 0.25j * (-1.0) ** np.arange(off.size) / np.sqrt(close2[off])
+                z[off] += 1e-3j * (-1.0) ** np.arange(off.size) / np.sqrt(close2[off])
                 axis[off] = False
             if split.size:
                 nudge = 0.1 * np.abs(z[split].imag)
@@ -474,7 +476,8 @@ def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, out=None):
     add at most the rest of the bound.
     Each root keeps the scaling with the smaller bound (B fails where v_rh ≈ 0, A where v_qh ≈ 0).
     ‖x‖ comes from Σ|c_m|²(ω_m² + |λ|²), |c_m|² = (|R v_rh|² or |P_h|²) v_qm² / |P_m|².
-    Real roots (Im λ = 0 exactly) go in real arithmetic (`_terms_real`: the same values)."""
+    Real roots (Im λ = 0 exactly) go apart in real arithmetic where that pays (`_apart`,
+    `_terms_real`: the same values to rounding); their vectors are real."""
     m = lam.size
     X = np.empty((m, 2 * omega.size), dtype=complex) if out is None else out
     real = lam.imag == 0

@@ -563,3 +563,53 @@ def test_roots_outside_the_crowd_give_lapacks_abscissa(monkeypatch):
     inside[0, col[0]] = plan.circle[0]
     for bad in (moved, twice, inside):
         assert not plan._outside_checked(bad, live, res0, Fo[:1], To[:1]).any()
+
+
+def test_real_terms_equal_the_complex_ones_at_real_points():
+    """`_terms_real` at real points (the slow crowd, the fast overdamped roots, between
+    underdamped modes, N = 200 Rayleigh) gives `_terms`' values: same home modes, P_h, P_h', S_h,
+    S_h', Σ P_m'/P_m, 1/P_m (conjugated there) and 1/|P_m|², to rounding."""
+    md, w, sigma = beam(200, True)
+    a, b = secular.open_loop_roots(w, sigma)
+    res = md.shapes[199] * md.shapes[0]
+    rng = np.random.default_rng(3)
+    x = np.concatenate([b.real[a.imag == 0], a.real[a.imag == 0], -sigma[:5]])
+    x *= 1 + 1e-6 * rng.standard_normal(x.size)
+    got = secular._terms_real(x, a, b, res, secular._work("real_terms", x.size, 200))
+    want = secular._terms(x.astype(complex), a, b, res, secular._work("terms", x.size, 200))
+    np.testing.assert_array_equal(got[0], want[0])
+    inv, inv2 = np.abs(got[6]), got[7]
+    # the sums S_h, S_h', Σ P_m'/P_m to rounding of their terms' sizes; the rest elementwise
+    dP = np.abs(2 * x[:, None] - a.real - b.real)  # |P_m'(x)|
+    scale = [None, None, inv @ np.abs(res), (inv2 * dP) @ np.abs(res), (inv * dP).sum(axis=1), None, None]
+    for g, c, size in zip(got[1:], want[1:], scale):  # the complex products' imaginary parts: rounding only
+        size = np.abs(c) if size is None else size
+        assert np.all(np.abs(g - c.real) <= 1e-13 * size)
+        assert np.all(np.abs(c.imag) <= 1e-13 * size)
+
+
+@pytest.mark.parametrize("n,damped", [(50, True), (200, True), (120, False)])
+def test_real_arithmetic_paths_give_the_same_spectrum(monkeypatch, n, damped):
+    """The real-arithmetic paths (iterates kept on the axis, their first-order starts and
+    repulsion sums, eigenvectors of real roots) taken everywhere (REAL_APART = 0), nowhere, and
+    with the real iterates sent off the axis after one sweep (ON_AXIS = 1): each agrees with
+    LAPACK (`check_against_lapack`: poles, vectors' residuals) from the first (symmetric) try,
+    the real roots' vectors are real and every run gives the same poles to 1e-13."""
+    md, w, sigma = beam(n, damped)
+    des = design_pd(md, sensor=n - 1, actuator=0, mode=0, sigma_per_s=5.0)
+    loops = [(n - 1, 0, des.F, des.T), (n // 3, n // 2, -2e4, 30.0)]
+    for r, q, F, T in loops:
+        runs = []
+        for apart, on_axis in ((0, secular.ON_AXIS), (10 ** 18, secular.ON_AXIS), (0, 1)):
+            monkeypatch.setattr(secular, "REAL_APART", apart)
+            monkeypatch.setattr(secular, "ON_AXIS", on_axis)
+            lam = check_against_lapack(w, sigma, md.shapes[r], md.shapes[q], F, T)
+            a, b = secular.open_loop_roots(w, sigma)
+            found = secular.aberth(a, b, md.shapes[r] * md.shapes[q], F, T)  # the first try, no second
+            assert secular._checked(*found, w, sigma, md.shapes[r], md.shapes[q], F, T, a, b)[2] is None
+            _, X, _ = secular.loop_spectrum(w, sigma, md.shapes[r], md.shapes[q], F, T)
+            np.testing.assert_array_equal(X[:, lam.imag == 0].imag, 0.0)
+            runs.append(lam)
+        for lam in runs[1:]:
+            got = matched(lam, runs[0])
+            assert np.all(np.abs(got - runs[0]) <= 1e-13 * np.abs(runs[0]))
