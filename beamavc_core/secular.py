@@ -15,7 +15,9 @@ g_h = P_h + R (K_h + P_h S_h), R = F + T s, S_h = Σ_{m≠h} K_m / P_m, which ha
 s → a_h (a mode with K_h = 0 keeps its open-loop root exactly). Iterates whose Aberth correction
 and step are small against the distance to their neighbours go on with plain Newton steps (no
 repulsion, O(N) less each), and those whose Newton error left (step² / that distance) is below
-LOOP_ACC |s| are frozen (deflated). Right eigenvectors are (λI − A0)⁻¹ b up to scale, in two
+LOOP_ACC |s| are frozen (deflated). Real starts that barely move stay on the real axis (until
+ON_AXIS sweeps), and they and the real roots' eigenvectors go in real arithmetic where there are
+enough of them to pay for the extra calls (`_apart`). Right eigenvectors are (λI − A0)⁻¹ b up to scale, in two
 scalings (one valid when v_qh = 0, one when v_rh = 0); the one with the smaller residual bound
 is kept.
 
