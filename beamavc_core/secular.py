@@ -306,6 +306,8 @@ def _repulsion(zl, live, roots, work, real: int = 0):
         d2[real:] += tmp[real:]
     d2[np.arange(n), live] = np.inf
     np.divide(1.0, d2, out=d2)
+    if not real:
+        return np.einsum("ij,ij->i", dr, d2) - 1j * np.einsum("ij,ij->i", di, d2), d2.max(axis=1)
     pull = np.einsum("ij,ij->i", dr, d2).astype(complex)
     if real < n:
         pull[real:] -= 1j * np.einsum("ij,ij->i", di[real:], d2[real:])
@@ -404,7 +406,8 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
                     real = 0
                 pull, close2[live[crowd]] = _repulsion(zl[crowd], live[crowd], np.concatenate([z, np.conj(z[conj])]),
                                                        pull_work, real)
-                pull.imag[on[crowd]] = 0.0  # iterates on the axis stay there
+                if real or axis.any():
+                    pull.imag[on[crowd]] = 0.0  # iterates on the axis stay there
                 newton = w[crowd]
                 correction = newton * pull
                 aberth_step = newton / (1.0 - correction)
@@ -486,7 +489,8 @@ def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, out=None):
     k = m - np.count_nonzero(real)
     if not _apart(m - k, omega.size):
         err, sec = _vectors(lam, omega, sigma, v_r, v_q, F, T, a, b, X)
-        X.imag[real] = 0.0
+        if k < m:
+            X.imag[real] = 0.0
         return X.T, err, sec
     if not real[k:].all():  # the real roots last, as `_checked` orders them
         order = np.argsort(real, kind="stable")
