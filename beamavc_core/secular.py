@@ -390,7 +390,8 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for sweep in range(max_sweeps):
             zl, on = z[live], axis[live]
-            if _apart(np.count_nonzero(on), n):
+            on_axis = int(np.count_nonzero(on))
+            if _apart(on_axis, n):
                 w = np.empty(zl.size, dtype=complex)
                 w[on] = _newton(zl[on].real, a, b, res, F, T, real_work)
                 if not on.all():
@@ -399,14 +400,14 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
                 w = _newton(zl, a, b, res, F, T, newton_work)
             crowd = np.nonzero(~alone[live])[0]
             if crowd.size:
-                real = np.count_nonzero(on[crowd])
-                if _apart(real, 2 * n):  # the iterates on the axis first, their sums in real arithmetic
+                real = np.count_nonzero(on[crowd]) if on_axis else 0
+                if real and _apart(real, 2 * n):  # the iterates on the axis first, their sums in real arithmetic
                     crowd = np.concatenate([crowd[on[crowd]], crowd[~on[crowd]]])
                 else:
                     real = 0
                 pull, close2[live[crowd]] = _repulsion(zl[crowd], live[crowd], np.concatenate([z, np.conj(z[conj])]),
                                                        pull_work, real)
-                if real or axis.any():
+                if on_axis:
                     pull.imag[on[crowd]] = 0.0  # iterates on the axis stay there
                 newton = w[crowd]
                 correction = newton * pull
@@ -427,7 +428,7 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
                 # (a gain that overdamps a mode): from here on it is two independent iterates
                 split = live[keep & conj[live] & ~alone[live] & (z[live].imag ** 2 * near2 <= 0.25)]
             live = live[keep]
-            if sweep + 1 == ON_AXIS and axis[live].any():
+            if sweep + 1 == ON_AXIS and on_axis and axis[live].any():
                 # still moving on the axis: maybe a root off it (two real roots that merge); off it
                 # by 1e-3 of the distance to the nearest root, alternately up and down (a quarter of
                 # it sent some to a root found twice: ON_AXIS = 1, N = 50 Rayleigh)
