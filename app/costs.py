@@ -17,7 +17,7 @@ _MAP_S_PER_N3 = 7e-7  # placement map: N(N+1)/2 designs, each loop's rightmost p
 #   winding count (CPU, one worker, 2026-12-22: 0.12 s at N = 50, 0.54 s at 100, 3.8 s at 200)
 _PEAK_MAP_S_PER_N5 = 2e-8  # with the peak force (N ≤ 30): every loop's eigenvectors by LAPACK, ≈ N⁵
 _REGION_S_PER_POINT = 5e-4  # one grid point: all 2N poles and eigenvectors, mode labels …
-_REGION_S_PER_POINT_N = 4e-5  # … and its O(N) part (measured 0.43 ms a point at N = 10, 1.3 at 30, 3.0 at 100, 7.7 at 200)
+_REGION_S_PER_POINT_N = 4e-5  # … and its O(N) part (0.43 ms a point at N = 10, 1.3 at 30, 3.0 at 100, 7.7 at 200)
 _CONTROLLERS_S_PER_N3 = 2.2e-6  # gain rules, both plants, margins: ~50 eigensystems of (2N)³ (17 s at N = 200)
 _CONTROLLERS_S = 0.5  # the real beam's FE model and its 20 modes, at any N
 BEAM_MAP_S = 2.0  # the N × stiffness map, N = 1…40: 80 designs, each judged on the real beam
