@@ -279,7 +279,7 @@ def _crowd_pairs(start, mode, moves, a, b, res, F, T):
         ri, rj = r[:-1], r[1:]
         B = ri + rj - A * g
         disc = B * B + 4.0 * A * ri * g
-        t = (-B + 1j * np.abs(np.sqrt(np.maximum(-disc, 0.0)) / A).real * A) / (2.0 * A)
+        t = -B / (2.0 * A) + 0.5j * np.sqrt(np.maximum(-disc, 0.0)) / np.abs(A)  # Im t ≥ 0
     pair = (disc < 0) & np.isfinite(t) & (t.imag > 0) & (np.abs(t) <= PAIR_REACH * np.abs(g))
     # greedy: in each run of pairable neighbours (q, q+1), (q+1, q+2), … the 1st, 3rd, … are taken
     q = np.arange(pair.size)
