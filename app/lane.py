@@ -6,13 +6,21 @@ sends fn (a module-level function: pickled by name) and its arguments to one lon
 (`python -m app.lane`, a fresh interpreter, never a fork of the threaded server; `os.nice(NICE)`)
 and waits on a socket, without the GIL, for its progress, its result (its warnings re-issued
 here) or its exception. The child's progress callback reports to `job.progress` and stops the
-work (Cancelled) once the job was cancelled; a cancelled call that does not stop within
-CANCEL_WAIT_S, or a child that died, gets a fresh child (started with the next call). The child
-leaves when the server's end of the socket closes (server stopped or killed), even mid-computation.
+work (Cancelled) once the job was cancelled. Calls without progress stop too: on Cancel the child's
+reader thread interrupts its main thread (`_thread.interrupt_main`), whose handler raises `_Stop`
+between two bytecodes of the call (never inside a progress report), so any call stops within the
+C call it is in. The server waits for that stop as long as the child is getting somewhere: a child
+that computed CANCEL_CPU_S of CPU since the Cancel without stopping (one endless C call), or did not
+stop within CANCEL_LIMIT_S however little CPU it got (frozen), is replaced, as is one that died (a
+fresh child starts with the next call). A niced child on a loaded machine gets little CPU, so its
+stop may take seconds of wall time: killing it would cost the next job a fresh child's imports.
+The child leaves when the server's end of the socket closes (server stopped or killed), even
+mid-computation.
 """
 
 from __future__ import annotations
 
+import _thread
 import ctypes
 import os
 import pickle
@@ -31,7 +39,8 @@ from .scheduler import Cancelled, cause
 
 NICE = 10  # the child's niceness: the server's threads win the cores
 POLL_S = 0.05  # how often a waiting job checks for Cancel
-CANCEL_WAIT_S = 2.0  # a cancelled computation that has not stopped by then: the child is replaced
+CANCEL_CPU_S = 2.0  # a cancelled call whose child computed this long (CPU s) without stopping: replaced
+CANCEL_LIMIT_S = 15.0  # … or that did not stop in this long (wall s), however little CPU it got
 STOP_WAIT_S = 0.3  # at close, the child gets this long to leave before it is killed
 
 
@@ -99,9 +108,9 @@ class Lane:
         while True:
             if cancelled_at is None and job.cancelled:
                 conn.send(("cancel", call))
-                cancelled_at = time.monotonic()
-            if cancelled_at is not None and time.monotonic() - cancelled_at > CANCEL_WAIT_S:
-                self._stop()  # it did not stop in time: the next call gets a fresh child
+                cancelled_at = time.monotonic(), _cpu_s(proc.pid)
+            if cancelled_at is not None and _stuck(proc.pid, *cancelled_at):
+                self._stop()  # it is not getting to a stop: the next call gets a fresh child
                 raise Cancelled(job.key)
             if proc.poll() is not None:
                 raise EOFError("the child exited")
@@ -154,6 +163,29 @@ class Lane:
         return proc.pid if proc is not None and proc.poll() is None else None
 
 
+def _cpu_s(pid: int) -> float | None:
+    """The CPU seconds a process has used (Linux's /proc), None where that cannot be read."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _stuck(pid: int, since: float, cpu0: float | None) -> bool:
+    """A cancelled call's child is to be replaced: CANCEL_CPU_S of CPU used since the Cancel (its
+    wall time where CPU time cannot be read), or CANCEL_LIMIT_S passed."""
+    waited = time.monotonic() - since
+    cpu = _cpu_s(pid)
+    spent = waited if cpu is None or cpu0 is None else cpu - cpu0
+    return spent > CANCEL_CPU_S or waited > CANCEL_LIMIT_S
+
+
+class _Stop(BaseException):
+    """Raised in the child's main thread inside a cancelled call (a BaseException: no `except
+    Exception` of the call's own swallows it)."""
+
+
 def _serve(fd: int) -> None:
     """The child: run calls one at a time; a reader thread takes Cancel and notices the server's end."""
     os.nice(NICE)
@@ -162,6 +194,13 @@ def _serve(fd: int) -> None:
     conn, calls, sending = Connection(fd), queue.Queue(), threading.Lock()
     trim = getattr(ctypes.CDLL(None), "malloc_trim", None)
     cancelled: set[int] = set()
+    stoppable = [None]  # the call whose fn runs now in the main thread, outside a progress report
+
+    def stop(signum, frame) -> None:  # the main thread, between two bytecodes
+        if stoppable[0] is not None and stoppable[0] in cancelled:
+            stoppable[0] = None  # once
+            raise _Stop
+    signal.signal(signal.SIGUSR1, stop)
 
     def read() -> None:
         try:
@@ -169,6 +208,7 @@ def _serve(fd: int) -> None:
                 msg = conn.recv()
                 if msg[0] == "cancel":
                     cancelled.add(msg[1])
+                    _thread.interrupt_main(signal.SIGUSR1)  # as if the signal arrived: stop() runs
                 else:
                     calls.put(msg)
         except (EOFError, OSError):
@@ -185,14 +225,24 @@ def _serve(fd: int) -> None:
         def report(fraction: float, call=call) -> None:
             if call in cancelled:
                 raise Cancelled(call)
+            stoppable[0] = None  # never half a message on the socket
             send("progress", call, float(fraction))
+            stoppable[0] = call
+            if call in cancelled:
+                raise Cancelled(call)
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")  # every one goes to the server, whose filters decide
                 fn, args, kwargs, progress = pickle.loads(payload)
-                result = fn(*args, **({**kwargs, "progress": report} if progress else kwargs))
+                stoppable[0] = call
+                try:
+                    if call in cancelled:  # before this point: its interrupt found nothing to stop
+                        raise Cancelled(call)
+                    result = fn(*args, **({**kwargs, "progress": report} if progress else kwargs))
+                finally:
+                    stoppable[0] = None
             send("done", call, result, [(str(w.message), w.category, w.filename, w.lineno) for w in caught])
-        except Cancelled:
+        except (Cancelled, _Stop):
             send("cancelled", call)
         except Exception as exc:  # fn's, or its arguments' or result's pickling
             send("error", call, *_travelling(exc))

@@ -5,11 +5,13 @@ outlives the server. Jobs run through a real Scheduler; waits poll conditions wi
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import signal
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 import warnings
 from pathlib import Path
@@ -24,9 +26,10 @@ from app.scheduler import HEAVY, Cancelled, Scheduler, cause
 from beamavc_core import Beam, Rayleigh, build_model, modal_analysis
 from beamavc_core.placement import placement_map
 
-from .polling import DEADLINE_S, wait_until
+from .polling import wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
+cpu_s = lane._cpu_s
 LONG_N = 80  # a map of several seconds: Cancel and the kill below land in its middle
 
 
@@ -87,10 +90,9 @@ def test_map_through_the_lane_is_the_in_process_map_with_the_same_progress(sched
     assert run.progress == reference_progress and len(run.progress) > 1
 
 
-def test_cancel_stops_the_childs_work_and_the_next_job_runs(sched, monkeypatch):
-    # a child that has not stopped CANCEL_WAIT_S after Cancel is replaced: on a loaded machine the
-    # niced child may take longer than 2 s to reach its next progress call, so wait as long as any wait
-    monkeypatch.setattr(lane, "CANCEL_WAIT_S", DEADLINE_S)
+def test_cancel_stops_the_childs_work_and_the_next_job_runs(sched):
+    # the lane's own patience: on a loaded machine the niced child may take seconds of wall time to
+    # stop, and it is not replaced while it gets little CPU (the old 2 s wall limit replaced it)
     a, kw = args(LONG_N)
     run = Run(sched, lambda job: job.compute(placement_map, *a, progress=True, **kw),
               on_progress=lambda r: r.q.cancel())  # Cancel at the first progress
@@ -101,6 +103,85 @@ def test_cancel_stops_the_childs_work_and_the_next_job_runs(sched, monkeypatch):
     # the child itself stopped at its next progress call (else it would have been replaced)
     assert sched.lane.pid == pid
     same(placement_map(*small, **small_kw), after.result)
+
+
+def cancel_when_busy(sched, run_in_child, spent_s: float = 0.2):
+    """Run run_in_child(job) as a heavy job, cancelled once the child has computed spent_s of it."""
+    assert Run(sched, lambda job: job.compute(len, ())).result == 0  # the child has started
+    pid = sched.lane.pid
+    start = cpu_s(pid)
+
+    def body(job):
+        def cancel():
+            wait_until(lambda: cpu_s(pid) > start + spent_s, what="the child to compute")
+            job.cancel()
+        threading.Thread(target=cancel, daemon=True).start()
+        return run_in_child(job)
+    return pid, Run(sched, body)
+
+
+def test_cancel_stops_a_call_without_progress_in_the_child(sched):
+    """No progress callback, no check point of its own: the child's interrupt stops it mid-map."""
+    a, kw = args(LONG_N)
+    pid, run = cancel_when_busy(sched, lambda job: job.compute(placement_map, *a, **kw))
+    assert run.cancelled and run.result is None and not run.errors  # stopped, not finished
+    assert sched.lane.pid == pid  # by itself: not replaced
+    assert Run(sched, lambda job: job.compute(len, (1, 2, 3))).result == 3
+
+
+def test_a_call_cancelled_before_it_starts_in_the_child_does_not_run(sched):
+    """Its Cancel may reach the child before the call (the interrupt then finds nothing to stop)."""
+    a, kw = args(LONG_N)
+
+    def body(job):
+        job.cancel()
+        return job.compute(placement_map, *a, **kw)
+    assert Run(sched, lambda job: job.compute(len, ())).result == 0
+    pid = sched.lane.pid
+    run = Run(sched, body)
+    assert run.cancelled and run.result is None and not run.errors and sched.lane.pid == pid
+    assert Run(sched, lambda job: job.compute(len, (1, 2, 3))).result == 3
+
+
+def test_a_child_stuck_in_one_c_call_is_replaced_after_its_cpu_budget(sched, monkeypatch):
+    """sum over a huge range is one C call: no bytecode between, so no interrupt lands."""
+    monkeypatch.setattr(lane, "CANCEL_CPU_S", 0.3)
+    monkeypatch.setattr(lane, "CANCEL_LIMIT_S", math.inf)  # only the CPU budget can end this wait
+    pid, run = cancel_when_busy(sched, lambda job: job.compute(sum, range(10**15)))
+    assert run.cancelled and not run.errors and sched.lane.pid is None and not alive(pid)
+    assert Run(sched, lambda job: job.compute(len, (1, 2, 3))).result == 3 and sched.lane.pid != pid
+
+
+def test_a_frozen_child_is_replaced_at_the_hard_limit(sched, monkeypatch):
+    """A child that gets no CPU at all after Cancel (stopped here with SIGSTOP) is replaced at CANCEL_LIMIT_S."""
+    monkeypatch.setattr(lane, "CANCEL_CPU_S", math.inf)  # only the wall-time limit can end this wait
+    monkeypatch.setattr(lane, "CANCEL_LIMIT_S", 0.5)
+    a, kw = args(LONG_N)
+
+    def freeze(r):
+        if not r.progress[1:]:
+            os.kill(sched.lane.pid, signal.SIGSTOP)
+            r.q.cancel()
+    sched.lane.start()
+    pid = sched.lane.pid
+    run = Run(sched, lambda job: job.compute(placement_map, *a, progress=True, **kw), on_progress=freeze)
+    assert run.cancelled and not run.errors and sched.lane.pid is None and not alive(pid)
+    assert Run(sched, lambda job: job.compute(len, (1, 2, 3))).result == 3
+
+
+def test_a_child_getting_no_cpu_is_not_stuck_before_the_hard_limit():
+    """The rule itself: wall time passed with no CPU spent (a niced child on a loaded machine) is
+    patience, not a reason to replace it; CPU spent or the hard limit passed is."""
+    sleeper = subprocess.Popen([sys.executable, "-c", "import sys; sys.stdin.read()"], stdin=subprocess.PIPE)
+    try:
+        wait_until(lambda: lane._cpu_s(sleeper.pid) is not None, what="the sleeper's /proc entry")
+        cpu = lane._cpu_s(sleeper.pid)
+        now = time.monotonic()
+        assert not lane._stuck(sleeper.pid, now - 5 * lane.CANCEL_CPU_S, cpu)
+        assert lane._stuck(sleeper.pid, now - 5 * lane.CANCEL_CPU_S, cpu - 2 * lane.CANCEL_CPU_S)
+        assert lane._stuck(sleeper.pid, now - 2 * lane.CANCEL_LIMIT_S, cpu)
+    finally:
+        sleeper.communicate()
 
 
 def test_a_killed_child_is_one_failure_message_and_the_next_job_succeeds(sched, capfd):
@@ -179,11 +260,6 @@ def test_the_child_leaves_when_the_server_is_killed_mid_job():
         server.kill()
         server.wait(60)
         server.stdout.close()
-
-
-def cpu_s(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def test_the_map_costs_the_child_cpu_and_the_waiting_thread_almost_none(sched):
