@@ -47,6 +47,7 @@ ROOT = Path(__file__).resolve().parent.parent
 TARGET_FPS = 30.0
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 MAX_CLIENTS = 64
+SIM_S = 1.0  # the memory probe's simulated time: its simulation CSV fits the app's download limit
 
 
 def free_port() -> int:
@@ -151,10 +152,10 @@ def stderr_summary(text: str) -> dict:
             "bytes": len(text)}
 
 
-async def open_lab(url: str, n: int = 50, scan: bool = False) -> ViserClient:
+async def open_lab(url: str, n: int = 50, scan: bool = False, duration_s: float = 5.0) -> ViserClient:
     c = await ViserClient(url, scan=scan).connect()
     await c.wait_for_gui(LAST, timeout_s=30)
-    await c.set(DURATION, 5.0)
+    await c.set(DURATION, duration_s)
     await c.set(SPEED, -2.0)
     await c.set(N_LABEL, n)
     return c
@@ -460,10 +461,19 @@ async def rss_after(server: Server, seconds: float) -> float:
     return server.status()["rss_mb"]
 
 
+def downloads(clients) -> tuple[int, int]:
+    """(files whose download started, requests the app refused with a message) over the clients."""
+    return (sum(c.stats.by_type.get("FileTransferStartDownload", 0) for c in clients),
+            sum(len(c.refusals) for c in clients))
+
+
 async def memory_probe(server: Server, browsers: int, rest_s: float) -> dict:
-    """Issue 13's memory probe: refused uploads, downloads, abrupt resets mid-download, 300 joins."""
+    """Issue 13's memory probe: refused uploads, downloads, abrupt resets mid-download, 300 joins.
+
+    Its labs simulate SIM_S (N = 50: a 7.9 MB simulation CSV; 5 s would be 40 MB, refused by the
+    app's 16 MB limit before anything is computed: until 2026-12-22 every probe's simulation was)."""
     out = {"idle_mb": await rss_after(server, 3.0)}
-    clients = [await open_lab(server.url, n=50) for _ in range(browsers)]
+    clients = [await open_lab(server.url, n=50, duration_s=SIM_S) for _ in range(browsers)]
     await wait_computed(clients, 50, 120)
     peak = server.status()["rss_mb"]
     for k, c in enumerate(clients):
@@ -479,19 +489,20 @@ async def memory_probe(server: Server, browsers: int, rest_s: float) -> dict:
         for label in ("Download design (JSON)", "Download modes (CSV)", "Download simulation (CSV)"):
             await c.click(label)
         peak = max(peak, server.status()["rss_mb"])
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and sum(c.stats.by_type.get("FileTransferStartDownload", 0)
-                                              for c in clients) < 3 * browsers:
+    deadline = time.monotonic() + 600  # the simulation files go one at a time through the heavy lane
+    while time.monotonic() < deadline and sum(downloads(clients)) < 3 * browsers:
         peak = max(peak, server.status()["rss_mb"])
         await asyncio.sleep(0.2)
-    out["downloads_received"] = sum(c.stats.by_type.get("FileTransferStartDownload", 0) for c in clients)
+    got, refused = downloads(clients)
+    out.update(downloads_asked=3 * browsers, downloads_received=got, downloads_refused=refused,
+               refusals=sorted(set().union(*(c.refusals for c in clients))))
     for c in clients:
         await c.close()
     out.update(peak_with_browsers_mb=peak, right_after_mb=server.status()["rss_mb"])
     out[f"after_{rest_s:g}s_mb"] = await rss_after(server, rest_s)
     t0 = time.monotonic()
     for _ in range(100):  # abrupt resets mid-download
-        c = await open_lab(server.url, n=50)
+        c = await open_lab(server.url, n=50, duration_s=SIM_S)
         await c.wait_for_gui("Load a design file", timeout_s=30)  # the Explore folder is built last
         await c.click("Download simulation (CSV)")
         c.ws.transport.abort()

@@ -111,6 +111,7 @@ class ViserClient:
         self.kept: list[dict] = []
         self.drag_owner: dict[str, str] = {}  # scene node name -> owner to echo in drag messages
         self.closed_reason: str | None = None
+        self.refusals: set[str] = set()  # distinct "**Not done:** …" texts the app showed (one may fill two markdowns)
         self._task: asyncio.Task | None = None
         self.counting = True
 
@@ -165,6 +166,8 @@ class ViserClient:
                     upd = m.get("updates", {})
                     if "value" in upd:
                         g.value = upd["value"]
+                    if str(upd.get("_markdown", "")).startswith(REFUSED):
+                        self.refusals.add(upd["_markdown"])
                     g.props.update({k: v for k, v in upd.items() if k != "value"})
             elif kind == "SetSceneNodeDragBindingsMessage":
                 self.drag_owner[m.get("name")] = m.get("owner", "")
@@ -240,4 +243,5 @@ class ViserClient:
 # Labels in app/panels.py
 N_LABEL, PLAY, SENSOR, SIGMA = "N elements", "▶ Play", "Sensor r", "Target σ (1/s)"
 DURATION, SPEED, ACTUATOR = "Duration (s)", "Playback speed (log₁₀)", "Actuator q"
+REFUSED = "**Not done:**"  # how the app's panels say a request was refused (app/explore.py, robust.py)
 LAST = "Gravity g (m/s²)"  # the last control app/panels.py creates: wait for it before using any
