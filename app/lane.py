@@ -41,7 +41,7 @@ NICE = 10  # the child's niceness: the server's threads win the cores
 POLL_S = 0.05  # how often a waiting job checks for Cancel
 CANCEL_CPU_S = 2.0  # a cancelled call whose child computed this long (CPU s) without stopping: replaced
 CANCEL_LIMIT_S = 15.0  # … or that did not stop in this long (wall s), however little CPU it got
-STOP_WAIT_S = 0.3  # at close, the child gets this long to leave before it is killed
+STOP_WAIT_S = 0.3  # a child to be stopped gets this long to leave before it is killed
 
 
 class LaneDied(RuntimeError):
@@ -148,8 +148,8 @@ class Lane:
             try:
                 proc.wait(STOP_WAIT_S)
             except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(STOP_WAIT_S)
+                proc.kill()  # certain, but on a loaded machine its end may take a while: reaped aside
+                threading.Thread(target=proc.wait, daemon=True, name="beamavc-lane-reaper").start()
 
     def close(self) -> None:
         """Stop the child; later calls raise Cancelled. Never waits for a running job."""

@@ -148,7 +148,8 @@ def test_a_child_stuck_in_one_c_call_is_replaced_after_its_cpu_budget(sched, mon
     monkeypatch.setattr(lane, "CANCEL_CPU_S", 0.3)
     monkeypatch.setattr(lane, "CANCEL_LIMIT_S", math.inf)  # only the CPU budget can end this wait
     pid, run = cancel_when_busy(sched, lambda job: job.compute(sum, range(10**15)))
-    assert run.cancelled and not run.errors and sched.lane.pid is None and not alive(pid)
+    assert run.cancelled and not run.errors and sched.lane.pid is None, run.errors
+    wait_until(lambda: not alive(pid), what=f"the stuck child {pid} to die")
     assert Run(sched, lambda job: job.compute(len, (1, 2, 3))).result == 3 and sched.lane.pid != pid
 
 
@@ -165,7 +166,8 @@ def test_a_frozen_child_is_replaced_at_the_hard_limit(sched, monkeypatch):
     sched.lane.start()
     pid = sched.lane.pid
     run = Run(sched, lambda job: job.compute(placement_map, *a, progress=True, **kw), on_progress=freeze)
-    assert run.cancelled and not run.errors and sched.lane.pid is None and not alive(pid)
+    assert run.cancelled and not run.errors and sched.lane.pid is None, run.errors
+    wait_until(lambda: not alive(pid), what=f"the frozen child {pid} to die")
     assert Run(sched, lambda job: job.compute(len, (1, 2, 3))).result == 3
 
 
@@ -219,7 +221,8 @@ def test_closing_the_scheduler_ends_the_child():
     s.lane.start()
     pid = s.lane.pid
     s.close()
-    assert s.lane.pid is None and not alive(pid)
+    assert s.lane.pid is None
+    wait_until(lambda: not alive(pid), what=f"the child {pid} to end")
 
 
 def alive(pid: int) -> bool:
@@ -270,13 +273,14 @@ def test_the_map_costs_the_child_cpu_and_the_waiting_thread_almost_none(sched):
     spent = {}
 
     def body(job):
-        child0, mine0 = cpu_s(pid), time.thread_time()
+        child0, mine0, wall0 = cpu_s(pid), time.thread_time(), time.monotonic()
         out = job.compute(placement_map, *a, **kw)
-        spent.update(child=cpu_s(pid) - child0, thread=time.thread_time() - mine0)
+        spent.update(child=cpu_s(pid) - child0, thread=time.thread_time() - mine0, wall=time.monotonic() - wall0)
         return out
     run = Run(sched, body)
     assert not run.errors and run.result is not None
-    assert spent["child"] > 0.2 and spent["thread"] < 0.1 * spent["child"], spent
+    # at most 1 % of a core while it waits (a starved child's map may take minutes of wall time)
+    assert spent["child"] > 0.2 and spent["thread"] < 0.01 * spent["wall"], spent
 
 
 def test_a_warning_in_the_child_is_issued_here(sched):
