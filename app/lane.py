@@ -40,7 +40,7 @@ from .scheduler import Cancelled, cause
 NICE = 10  # the child's niceness: the server's threads win the cores
 POLL_S = 0.05  # how often a waiting job checks for Cancel
 CANCEL_CPU_S = 2.0  # a cancelled call whose child computed this long (CPU s) without stopping: replaced
-CANCEL_LIMIT_S = 15.0  # … or that did not stop in this long (wall s), however little CPU it got
+CANCEL_LIMIT_S = 60.0  # … or that did not stop in this long (wall s), however little CPU it got (frozen)
 STOP_WAIT_S = 0.3  # a child to be stopped gets this long to leave before it is killed
 
 
