@@ -30,7 +30,7 @@ from .polling import wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 cpu_s = lane._cpu_s
-LONG_N = 80  # a map of several seconds: Cancel and the kill below land in its middle
+LONG_N = 200  # a map of several seconds (3.8 s of CPU, 2026-12-22): Cancel and the kill below land in its middle
 
 
 def args(n: int, scenario: bool = False) -> tuple[tuple, dict]:

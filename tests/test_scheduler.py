@@ -261,10 +261,9 @@ def wait_for_file(started: str, release: str) -> str:
 
 
 def test_a_cancelled_jobs_compute_neither_starts_nor_returns(sched, tmp_path, monkeypatch):
-    """Cancelled before `job.compute`: nothing is sent to the child (which, unable to stop a call
-    without progress, would be replaced after CANCEL_WAIT_S); cancelled while the child computes
-    something it cannot stop: its result is not handed to the job, which stops there."""
-    monkeypatch.setattr(lane, "CANCEL_WAIT_S", DEADLINE_S)  # the child is not replaced while the test waits
+    """Cancelled before `job.compute`: nothing is sent to the child; cancelled while the child
+    computes: no result is handed to the job, which stops there; the child is kept both times."""
+    monkeypatch.setattr(lane, "CANCEL_LIMIT_S", DEADLINE_S)  # the child is not replaced while the test waits
     sched.lane.start()
     pid, seen, q = sched.lane.pid, [], sched.queue("t", lambda key, exc: seen.append(exc))
     started, release = tmp_path / "started", tmp_path / "release"
