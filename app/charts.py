@@ -19,6 +19,7 @@ from beamavc_core.numbering import to_paper
 
 from . import viserfix
 from .lru import LRU
+from .plots import pole_table_md
 
 FONT_PX = 15
 TICK_PX = 14
@@ -555,22 +556,22 @@ def loop_figures(snap) -> tuple[Figure, Figure]:
     return figures
 
 
-LOOP_TAB = "Control"  # the tab holding the pole map and the decay chart
+LOOP_TAB = "Control"  # the tab holding the pole map, the decay chart and the pole table
 
 
 class LoopCharts:
-    """One laboratory's pole map and decay chart. While their tab is hidden a snapshot is only
-    remembered (`show`); back on it, `follow_tab` (a GUI callback: it only records) says a
-    drawing is due and `draw_due` (the laboratory's worker) draws the newest one."""
+    """One laboratory's pole map, decay chart and pole table (a markdown handle). While their tab
+    is hidden a snapshot is only remembered (`show`); back on it, `follow_tab` (a GUI callback: it
+    only records) says a drawing is due and `draw_due` (the laboratory's worker) draws the newest one."""
 
-    def __init__(self, pole_handle, decay_handle):
-        self._handles = (pole_handle, decay_handle)
+    def __init__(self, pole_handle, decay_handle, table_handle):
+        self._handles = (pole_handle, decay_handle, table_handle)
         self._lock = threading.Lock()  # the flags: held briefly, never while drawing
         self._draw_lock = threading.Lock()  # one drawing at a time, in the order asked
         self._shown, self._due = True, None  # tab shown; newest snapshot not drawn (or None)
 
     def show(self, snap) -> None:
-        """Both charts from one laboratory snapshot (app.compute.Snapshot), or remembered if hidden."""
+        """All three from one laboratory snapshot (app.compute.Snapshot), or remembered if hidden."""
         with self._draw_lock:
             with self._lock:
                 shown = self._shown
@@ -595,7 +596,8 @@ class LoopCharts:
                 _draw_loop(*self._handles, snap)
 
 
-def _draw_loop(pole_handle, decay_handle, snap) -> None:
+def _draw_loop(pole_handle, decay_handle, table_handle, snap) -> None:
     pole, decay_chart = loop_figures(snap)
     viserfix.set_figure(pole_handle, pole)
     viserfix.set_figure(decay_handle, decay_chart)
+    table_handle.content = pole_table_md(snap)

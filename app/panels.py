@@ -185,8 +185,8 @@ class Panels:
                                                hint="Derivative gain T: force per m/s of sensor velocity.")
             with gui.add_folder("Decay per mode", expand_by_default=False):
                 self.decay_plot = charts.add_decay_plot(gui)
-                self.loop_charts = charts.LoopCharts(self.pole_map, self.decay_plot)
                 self.pole_md = gui.add_markdown("")
+                self.loop_charts = charts.LoopCharts(self.pole_map, self.decay_plot, self.pole_md)
                 self.estimate_md = gui.add_markdown("")
 
     def _simulate_tab(self, gui) -> None:
@@ -382,9 +382,8 @@ class Panels:
         self.verdict_md.content = plots.verdict_md(snap) + (f"  \n{force}" if "⚠" in force else "")
         self.summary_md.content = plots.summary_md(snap)
         self.force_md.content = force
-        self.pole_md.content = plots.pole_table_md(snap)
         self.estimate_md.content = plots.estimate_md(snap)
-        self.loop_charts.show(snap)
+        self.loop_charts.show(snap)  # the pole map, decay chart and pole table: while shown only
         # the axes span the whole run before Play: time 0 … end, y ± the run's largest value
         x = {"time": False, "range": (0.0, float(snap.motion.end_s) or 1.0)}
         for handle, half in zip((self.tip_plot, self.force_plot), plots.trace_limits(snap)):

@@ -175,21 +175,31 @@ def short(x: float, digits: int = 3) -> str:
     return text.replace("-", "−")
 
 
+def shorts(values, digits: int = 3) -> list[str]:
+    """`short` of each value; the common case (10⁻³ ≤ |x| < 10^digits) inline: a table formats hundreds."""
+    spec, top = f".{digits}g", 10 ** digits
+    return [format(x, spec).replace("-", "−") if 1e-3 <= abs(x) < top else short(x, digits)
+            for x in np.asarray(values, dtype=float).tolist()]
+
+
+UNSTABLE_MARK = "\u00a0⚠"  # no break before it: the mode column stays narrow
+
+
 def pole_table_md(snap: Snapshot) -> str:
     """Per mode: decay σ open and closed (4 digits), closed-loop ξ and frequency, σ without damping.
     Narrow enough for the panel (no horizontal scroll); units in the header."""
     cl = snap.loop
     if cl is None:
         return ""
-    rows = ["| d | σ open (1/s) | σ closed (1/s) | ξ closed | f closed (Hz) | σ, no damping |",
-            "|---:|---:|---:|---:|---:|---:|"]
     unstable = set(cl.unstable_modes)  # each property computes its array: once, not per row
-    columns = zip(cl.sigma_open, cl.sigma_closed, cl.xi_closed, cl.omega_closed_rad_s, cl.sigma_closed_undamped)
-    for k, (s_open, s_closed, x_closed, w_closed, s_bare) in enumerate(columns):
-        warn = "\u00a0⚠" if k in unstable else ""  # no break: the mode column stays narrow
-        rows.append(f"| {gui_number(k)}{warn} | {short(s_open, 4)} | {short(s_closed, 4)} | {short(x_closed, 2)} | "
-                    f"{short(w_closed / (2 * math.pi))} | {short(s_bare, 4)} |")
-    return "\n".join(rows) + "\n\nσ < 0: the mode grows (⚠). ξ: damping ratio. *No damping*: this loop without α, β."
+    columns = zip(shorts(cl.sigma_open, 4), shorts(cl.sigma_closed, 4), shorts(cl.xi_closed, 2),
+                  shorts(np.asarray(cl.omega_closed_rad_s) / (2 * math.pi)), shorts(cl.sigma_closed_undamped, 4))
+    rows = [f"| {gui_number(k)}{UNSTABLE_MARK if k in unstable else ''} | {s_open} | {s_closed} | {x_closed} | "
+            f"{f_closed} | {s_bare} |"
+            for k, (s_open, s_closed, x_closed, f_closed, s_bare) in enumerate(columns)]
+    return "\n".join(["| d | σ open (1/s) | σ closed (1/s) | ξ closed | f closed (Hz) | σ, no damping |",
+                      "|---:|---:|---:|---:|---:|---:|", *rows]) + (
+        "\n\nσ < 0: the mode grows (⚠). ξ: damping ratio. *No damping*: this loop without α, β.")
 
 
 def trace_data(snap: Snapshot, t_now: float) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:

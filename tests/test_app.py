@@ -611,17 +611,17 @@ def test_live_traces_have_axis_titles_and_span_the_whole_run_before_play(lab):
 
 
 def test_loop_charts_of_a_hidden_tab_wait_until_it_is_shown(lab, monkeypatch):
-    """σ changed on another tab: the pole map and decay chart are built once the Control tab is
-    shown, by the worker (the tab's callback only records), then with the newest result (its
+    """σ changed on another tab: the pole map, decay chart and pole table are built once the Control
+    tab is shown, by the worker (the tab's callback only records), then with the newest result (its
     closed-loop decay rates, against closed_loop)."""
     lab.apply(Params(n=8, sensor=7, actuator=7, load_element=7), tab="Control")
     settle(lab)
-    shown = lab.panels.decay_plot.figure
+    shown, table = lab.panels.decay_plot.figure, lab.panels.pole_md.content
     lab.set_tab("Beam")
     for sigma in (6.0, 7.5):
         lab.panels.sigma.value = sigma
         settle(lab)
-    assert lab.panels.decay_plot.figure is shown  # nobody looks at it: not rebuilt
+    assert lab.panels.decay_plot.figure is shown and lab.panels.pole_md.content == table  # hidden: not rebuilt
     built_by, loop_figures = [], charts.loop_figures
     monkeypatch.setattr(charts, "loop_figures", lambda snap: built_by.append(threading.current_thread())
                         or loop_figures(snap))
@@ -634,6 +634,9 @@ def test_loop_charts_of_a_hidden_tab_wait_until_it_is_shown(lab, monkeypatch):
     series = {t.name: t for t in go.Figure(lab.panels.decay_plot.figure.to_dict()).data}
     np.testing.assert_allclose(series["closed loop"].customdata, cl.sigma_closed, rtol=1e-9)
     assert lab.panels.pole_map.figure is not shown
+    rows = [r for r in lab.panels.pole_md.content.splitlines()[2:] if r.startswith("|")]
+    np.testing.assert_allclose([float(r.split("|")[3].replace("\u2212", "-")) for r in rows], cl.sigma_closed,
+                               rtol=1e-3)
 
 
 def test_trace_axes_end_at_round_numbers():

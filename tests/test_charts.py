@@ -340,21 +340,23 @@ class _Handle:
 
 
 def test_loop_charts_are_each_laboratorys_own_and_wait_while_hidden():
-    """Two laboratories' charts: one hidden keeps its last figure and only records; shown again,
-    `draw_due` draws the newest snapshot (its decay rates, against closed_loop); the other,
-    shown all along, is drawn at once and never waits."""
+    """Two laboratories' charts and pole tables: one hidden keeps its last figure and table and only
+    records; shown again, `draw_due` draws the newest snapshot (its decay rates, against
+    closed_loop); the other, shown all along, is drawn at once and never waits."""
     from app.compute import compute
     from app.params import Params
 
     first, second = compute(Params(n=6, sensor=5, actuator=5, load_element=5)), compute(
         Params(n=6, sensor=5, actuator=5, load_element=5, sigma_per_s=7.0))
-    hidden, shown = charts.LoopCharts(_Handle(), _Handle()), charts.LoopCharts(_Handle(), _Handle())
+    hidden, shown = charts.LoopCharts(_Handle(), _Handle(), _Handle()), charts.LoopCharts(
+        _Handle(), _Handle(), _Handle())
     hidden.show(first)
-    before = hidden._handles[1].figure
+    before, table = hidden._handles[1].figure, hidden._handles[2].content
     assert hidden.follow_tab("Beam") is False and shown.follow_tab(charts.LOOP_TAB) is False
     hidden.show(second)
     shown.show(second)
     assert hidden._handles[1].figure is before and shown._handles[1].figure is charts.loop_figures(second)[1]
+    assert hidden._handles[2].content == table != shown._handles[2].content
     assert hidden.follow_tab(charts.LOOP_TAB) is True  # due: the GUI callback only records
     assert hidden._handles[1].figure is before
     hidden.draw_due()
@@ -364,4 +366,8 @@ def test_loop_charts_are_each_laboratorys_own_and_wait_while_hidden():
     np.testing.assert_allclose(closed["customdata"], cl.sigma_closed, rtol=1e-12)
     ref = core.closed_loop(second.modes, second.damping, sensor=5, actuator=5, F=cl.F, T=cl.T)
     np.testing.assert_allclose(closed["customdata"], ref.sigma_closed, rtol=1e-9)
+    rows = [r for r in hidden._handles[2].content.splitlines()[2:] if r.startswith("|")]
+    closed_column = [float(r.split("|")[3].replace("\u2212", "-")) for r in rows]
+    np.testing.assert_allclose(closed_column, ref.sigma_closed, rtol=1e-3)
+    assert hidden._handles[2].content == shown._handles[2].content
     assert hidden.follow_tab(charts.LOOP_TAB) is False  # drawn: nothing due any more
