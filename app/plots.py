@@ -176,10 +176,10 @@ def short(x: float, digits: int = 3) -> str:
 
 
 def shorts(values, digits: int = 3) -> list[str]:
-    """`short` of each value; the common case (10⁻³ ≤ |x| < 10^digits) inline: a table formats hundreds."""
+    """`short` of each value, its two common cases inline (a table formats hundreds)."""
     spec, top = f".{digits}g", 10 ** digits
-    return [format(x, spec).replace("-", "−") if 1e-3 <= abs(x) < top else short(x, digits)
-            for x in np.asarray(values, dtype=float).tolist()]
+    return [(format(x, spec) if 1e-3 <= (a := abs(x)) < top else format(x, ".0f") if top <= a < 1e6
+             else short(x, digits)).replace("-", "\u2212") for x in np.asarray(values, dtype=float).tolist()]
 
 
 UNSTABLE_MARK = "\u00a0⚠"  # no break before it: the mode column stays narrow

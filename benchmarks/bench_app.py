@@ -1,7 +1,7 @@
 """Server-side cost of a slider change (design, poles, 1 s AVC on/off traces, redraw) and of a frame.
 
     python benchmarks/bench_app.py [--json PATH] [--dense-too] [--kinds] [--baseline REV | --no-baseline]
-                                   [--frames-only]
+                                   [--frames-only] [--rounds K] [--callgrind [--changes M]]
 
 The switch rows (N = 50, collocated at the tip): the plant (model ↔ real beam) and the controller
 (PD ↔ DVF, PD ↔ PPF, their gains by the rule once computed) switched in the Real beam tab, each
@@ -11,17 +11,34 @@ critical delay, and a redrawn frame; beside them, in the same state and run, a �
 
 slider_delay: a σ change with a loop delay of 1 ms at N = 10 (the Real beam tab's delayed loop).
 --kinds: also one slider of each other kind (r, q, damping α, duration, N) at each N, and σ with
-the Control tab (its pole map and decay chart) shown; the other rows have the Beam tab shown.
+the Control tab (its pole map, decay chart and pole table) shown; the other rows have the Beam tab shown.
 --dense-too: also every slider change with LAPACK only (beamavc_core.state.DENSE, the switch the
 environment variable BEAMAVC_DENSE_EIG=1 sets), in the same run: old beside new.
-Every row is measured for this tree and, in a subprocess in the same run, for the app of git
-revision REV (default: the merge base with main), so old and new share the machine's load; the
-last column is old / new for the slider rows.
+
+Old beside new: the app of git revision REV (default: the merge base with main) runs in a
+subprocess (`--serve`), alive beside this one. Every row (REPEATS changes at one N, well under a
+second) is measured by both in turn, this tree and the baseline (who goes first alternates), so
+both meet the same load; the rows go round K times (--rounds, default 5) after one unreported
+warm-up round. A row's value is the median over the rounds of each round's median of its
+changes; `spread_ROW` is [min, max] over the rounds (`baseline_…` the same for the old app);
+`ratio_ROW` is the median of the K paired ratios old / new (the two measurements taken one after
+the other) and `ratio_spread_ROW` their [min, max]: a ratio is trustworthy when its spread is
+narrow and excludes 1. The `_cpu_` rows (CPU time of the whole process, all threads) are steadier
+than wall time on a loaded machine. The frame loop is stopped while measuring: the bench draws
+the frame after each change itself (the loop drew it a second time, in its own thread, at a
+random phase). The frame rows (CPU of the frame thread) are measured once.
+
+--callgrind: instead, the σ slider change counted in CPU instructions (valgrind's callgrind, all
+threads, insensitive to load): each app (this tree, the baseline) under callgrind, M changes
+(default 5) at each N after warm-up ones, counted from a zeroed count to a dump (client requests
+from a small helper library compiled with gcc and valgrind's headers); rows
+`slider_change_ginstr_N{n}` (10⁹ instructions per change) and their ratio old / new.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import json
 import os
@@ -178,76 +195,288 @@ def frame_costs(server, lab, n: int, frames: int = 600) -> dict:
             f"frame_bytes_N{n}": round(size / frames)}
 
 
-def baseline(rev: str, frames_only: bool, kinds: bool) -> dict:
-    """The rows for the app and core of git revision `rev` (exported to a temporary tree)."""
-    with tempfile.TemporaryDirectory(prefix="beamavc-baseline-") as tmp:
-        archive = subprocess.run(["git", "archive", rev, "app", "beamavc_core"], cwd=ROOT, check=True,
-                                 capture_output=True).stdout
-        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
-        out = Path(tmp) / "rows.json"
-        env = dict(os.environ, PYTHONPATH=tmp)
-        only = (["--frames-only"] if frames_only else []) + (["--kinds"] if kinds else [])
-        subprocess.run([sys.executable, __file__, *only, "--no-baseline", "--json", str(out)],
-                       cwd=tmp, env=env, check=True, stdout=subprocess.DEVNULL)
-        return json.loads(out.read_text())
+def row_specs(kinds: bool, dense_too: bool) -> list[str]:
+    """The rows of one round, in order: sigma:N[:dense], kind:KIND:N, delay, switch."""
+    specs = [f"sigma:{n}{suffix}" for n in SIZES for suffix in (("", ":dense") if dense_too else ("",))]
+    specs += [f"kind:{kind}:{n}" for kind in (KINDS if kinds else ()) for n in SIZES]
+    return specs + ["delay", "switch"]
+
+
+def run_row(lab, spec: str) -> dict:
+    """One row (ms, each a median of its changes); {} for a row the app predates."""
+    what, *rest = spec.split(":")
+    lab.set_tab("Control" if rest[:1] == ["sigma_control_tab"] else "Beam")
+    if what == "sigma":
+        n, dense = int(rest[0]), rest[1:] == ["dense"]
+        state.DENSE, default = dense, state.DENSE
+        state.loop_eigensystem.cache_clear()
+        try:
+            wall, cpu = slider_change_ms(lab, n)
+        finally:
+            state.DENSE = default
+        suffix = "_dense" if dense else ""
+        return {f"slider_change_ms_N{n}{suffix}": round(wall, 2), f"slider_change_cpu_ms_N{n}{suffix}": round(cpu, 2)}
+    if what == "kind":
+        kind, n = rest[0], int(rest[1])
+        wall, cpu = slider_change_ms(lab, n, KINDS[kind])
+        return {f"slider_{kind}_ms_N{n}": round(wall, 2), f"slider_{kind}_cpu_ms_N{n}": round(cpu, 2)}
+    if not hasattr(importlib.import_module("app.params"), "CONTROLLER_NAMES"):  # before the Real beam tab
+        return {}
+    if what == "delay":
+        wall, cpu = delayed_change_ms(lab)
+        return {"slider_delay_ms_N10": round(wall, 2), "slider_delay_cpu_ms_N10": round(cpu, 2)}
+    if what == "switch":
+        return switch_costs(lab)
+    raise ValueError(f"unknown row {spec!r}")
+
+
+class Bench:
+    """This process's server and shared laboratory; the frame loop stopped (the bench draws)."""
+
+    def __enter__(self) -> Bench:
+        self.server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+        self.labs = Labs(self.server, shared=True)
+        self.lab = self.labs.by_client[0]
+        self.lab.wait_idle(120)
+        stop, frames = getattr(self.labs, "_stop", None), getattr(self.labs, "_frames", None)
+        if stop is not None and frames is not None:
+            stop.set()
+            frames.join(10)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.labs.close()
+        self.server.stop()
+
+    def run(self, what: str) -> dict:
+        """`frames` (the frame rows) or one row of `row_specs`."""
+        if what == "frames":
+            return {k: v for n in (10, 50) for k, v in frame_costs(self.server, self.lab, n).items()}
+        return run_row(self.lab, what)
+
+
+def exported(rev: str, tmp: str) -> dict:
+    """The app and core of git revision `rev` exported into `tmp`; the environment that imports them."""
+    archive = subprocess.run(["git", "archive", rev, "app", "beamavc_core"], cwd=ROOT, check=True,
+                             capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+    return dict(os.environ, PYTHONPATH=tmp)
+
+
+class Baseline:
+    """The app of git revision `rev` in a subprocess (`--serve`), measuring when asked (`run`)."""
+
+    def __init__(self, rev: str):
+        self._tmp = tempfile.TemporaryDirectory(prefix="beamavc-baseline-")
+        env = exported(rev, self._tmp.name)
+        self._proc = subprocess.Popen([sys.executable, __file__, "--serve"], cwd=self._tmp.name, env=env,
+                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        self._read()  # ready
+
+    def run(self, what: str) -> dict:
+        self._proc.stdin.write(what + "\n")
+        self._proc.stdin.flush()
+        return self._read()
+
+    def _read(self) -> dict:
+        line = self._proc.stdout.readline()
+        if not line:
+            raise RuntimeError(f"the baseline stopped (exit code {self._proc.wait()})")
+        return json.loads(line)
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError):
+            self._proc.stdin.write("quit\n")
+            self._proc.stdin.close()
+        self._proc.wait(60)
+        self._tmp.cleanup()
+
+
+def serve(args) -> None:
+    """--serve (the baseline's side): a command a line on stdin (a row, frames, quit), a JSON line back."""
+    channel = os.fdopen(os.dup(1), "w")
+    os.dup2(os.open(os.devnull, os.O_WRONLY), 1)  # viser's banner and any print: not on the channel
+    with Bench() as bench:
+        print("{}", file=channel, flush=True)
+        for line in sys.stdin:
+            if line.strip() == "quit":
+                break
+            print(json.dumps(bench.run(line.strip())), file=channel, flush=True)
+
+
+def spread(values: list[float], digits: int = 2) -> list[float]:
+    return [round(min(values), digits), round(max(values), digits)]
+
+
+def summary(rounds: list[dict]) -> dict:
+    """Each row's median over the rounds, and `spread_ROW`: [min, max] of the rounds."""
+    out = {}
+    for key in rounds[0]:
+        values = [r[key] for r in rounds]
+        out[key] = round(statistics.median(values), 2)
+        out[f"spread_{key}"] = spread(values)
+    return out
+
+
+def ratios(old: list[dict], new: list[dict]) -> dict:
+    """`ratio_ROW`: the median of the paired rounds' old / new, `ratio_spread_ROW` their [min, max]."""
+    out = {}
+    for key in new[0]:
+        pairs = [o[key] / n[key] for o, n in zip(old, new) if key in o and n[key]]
+        if pairs:
+            out[f"ratio_{key}"] = round(statistics.median(pairs), 3)
+            out[f"ratio_spread_{key}"] = spread(pairs, 3)
+    return out
+
+
+def interleaved(args) -> dict:
+    """The rows of this tree and (unless --no-baseline) of the baseline: row by row, taking turns."""
+    rev = None if args.no_baseline else args.baseline or subprocess.run(
+        ["git", "merge-base", "HEAD", "main"], cwd=ROOT, check=True, capture_output=True, text=True).stdout.strip()
+    old = Baseline(rev) if rev else None
+    specs = [] if args.frames_only else row_specs(args.kinds, args.dense_too)
+    try:
+        with Bench() as bench:
+            sides = [("new", bench.run)] + ([("old", old.run)] if old is not None else [])
+            rounds = {name: [{} for _ in range(args.rounds)] for name, _ in sides}
+            turn = 0
+            for r in range(-1, args.rounds):  # round −1: warm-up, not kept
+                for spec in specs:
+                    turn += 1
+                    for name, run in sides if turn % 2 else sides[::-1]:  # who goes first alternates
+                        rows = run(spec)
+                        if r >= 0:
+                            rounds[name][r].update(rows)
+            frames = {name: run("frames") for name, run in sides}
+    finally:
+        if old is not None:
+            old.close()
+    results = {**(summary(rounds["new"]) if specs else {}), **frames["new"]}
+    if old is not None:
+        results["baseline_rev"] = rev[:12]
+        base = {**(summary(rounds["old"]) if specs and rounds["old"][0] else {}), **frames["old"]}
+        results.update({f"baseline_{k}": v for k, v in base.items()})
+        if specs:
+            results.update(ratios(rounds["old"], rounds["new"]))
+        results["rounds"] = args.rounds
+    return results
+
+
+CALLGRIND_HELPER = """#include <valgrind/callgrind.h>
+void bench_start(void) { CALLGRIND_START_INSTRUMENTATION; }
+void bench_zero(void) { CALLGRIND_ZERO_STATS; }
+void bench_dump(const char *name) { CALLGRIND_DUMP_STATS_AT(name); }
+"""
+WARM_CHANGES = 2  # σ changes at each N before the counted ones
+
+
+def counted_changes(helper: str, changes: int) -> None:
+    """--callgrind-child (under callgrind): at each N, WARM_CHANGES σ changes, then `changes` of
+    them between a zeroed count and a dump named after N."""
+    import ctypes
+
+    lib = ctypes.CDLL(helper)
+    with Bench() as bench:
+        lab = bench.lab
+        lib.bench_start()
+        for n in SIZES:
+            lab.panels.n.value = n
+            lab.wait_idle(600)
+            for k in range(WARM_CHANGES + changes):
+                if k == WARM_CHANGES:
+                    lib.bench_zero()
+                lab.panels.sigma.value = 4.0 + 0.5 * k
+                lab.wait_idle(600)
+                lab.draw(lab.snapshot, lab.view, time.monotonic())
+            lib.bench_dump(f"N{n}".encode())
+
+
+def dumped_instructions(directory: Path, prefix: str) -> dict:
+    """{N: instructions} of the dumps callgrind wrote for one side (its `desc: Trigger` names N)."""
+    counts = {}
+    for path in directory.glob(f"{prefix}.*"):
+        text = path.read_text(errors="replace")
+        trigger = next((line for line in text.splitlines() if line.startswith("desc: Trigger:")), "")
+        total = next((line for line in text.splitlines() if line.startswith(("totals:", "summary:"))), None)
+        if "Client Request: N" in trigger and total is not None:
+            counts[int(trigger.rsplit("N", 1)[1])] = int(total.split()[1])
+    return counts
+
+
+def callgrind(args) -> dict:
+    """--callgrind: this tree and the baseline, each under callgrind at once (counts ignore load)."""
+    rev = None if args.no_baseline else args.baseline or subprocess.run(
+        ["git", "merge-base", "HEAD", "main"], cwd=ROOT, check=True, capture_output=True, text=True).stdout.strip()
+    with tempfile.TemporaryDirectory(prefix="beamavc-callgrind-") as tmp:
+        out = Path(tmp)
+        helper = out / "helper.so"
+        (out / "helper.c").write_text(CALLGRIND_HELPER)
+        subprocess.run(["gcc", "-shared", "-fPIC", "-O1", "-o", str(helper), str(out / "helper.c")], check=True)
+        sides = {"new": (dict(os.environ), str(ROOT))}
+        if rev:
+            (out / "old").mkdir()
+            sides["old"] = (exported(rev, str(out / "old")), str(out / "old"))
+        procs = {}
+        for name, (env, cwd) in sides.items():
+            with open(out / f"{name}.log", "w") as log:
+                procs[name] = subprocess.Popen(
+                    ["valgrind", "--tool=callgrind", "--instr-atstart=no", f"--callgrind-out-file={out}/{name}.%p",
+                     sys.executable, __file__, "--callgrind-child", str(helper), "--changes", str(args.changes)],
+                    cwd=cwd, env=env, stdout=subprocess.DEVNULL, stderr=log)
+        for name, proc in procs.items():
+            if proc.wait() != 0:
+                tail = (out / f"{name}.log").read_text(errors="replace")[-2000:]
+                raise RuntimeError(f"the {name} side under callgrind failed (exit code {proc.returncode}):\n{tail}")
+        counts = {name: dumped_instructions(out, name) for name in sides}
+    results = {}
+    for n in SIZES:
+        results[f"slider_change_ginstr_N{n}"] = round(counts["new"][n] / args.changes / 1e9, 4)
+        if rev:
+            results[f"baseline_slider_change_ginstr_N{n}"] = round(counts["old"][n] / args.changes / 1e9, 4)
+            results[f"ratio_slider_change_ginstr_N{n}"] = round(counts["old"][n] / counts["new"][n], 3)
+    if rev:
+        results["baseline_rev"] = rev[:12]
+    results["changes"] = args.changes
+    return results
+
+
+def print_table(results: dict) -> None:
+    print(f"load {os.getloadavg()[0]:.2f}")
+    print(f"{'measurement':<36}{'value':>9}{'spread':>16}{'baseline':>10}{'spread':>16}{'old/new':>9}"
+          f"{'spread':>14}")
+    show = lambda v: "" if v is None else f"{v[0]}–{v[1]}" if isinstance(v, list) else v  # noqa: E731
+    for key, value in results.items():
+        if key.startswith(("baseline_", "spread_", "ratio_")) or key in ("rounds", "changes"):
+            continue
+        print(f"{key:<36}{show(value):>9}{show(results.get(f'spread_{key}')):>16}"
+              f"{show(results.get(f'baseline_{key}')):>10}{show(results.get(f'baseline_spread_{key}')):>16}"
+              f"{show(results.get(f'ratio_{key}')):>9}{show(results.get(f'ratio_spread_{key}')):>14}")
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--json", help="also write the results to this file")
     parser.add_argument("--dense-too", action="store_true", help="also measure the LAPACK-only path")
-    parser.add_argument("--baseline", help="git revision to compare the frame rows with (default: merge base "
-                                           "with main)")
+    parser.add_argument("--baseline", help="git revision to compare with (default: merge base with main)")
     parser.add_argument("--no-baseline", action="store_true", help="skip the comparison")
     parser.add_argument("--frames-only", action="store_true", help="only the frame rows")
     parser.add_argument("--kinds", action="store_true", help="also r, q, damping, duration and N slider rows")
+    parser.add_argument("--rounds", type=int, default=5, help="measurement rounds of each side (default 5)")
+    parser.add_argument("--callgrind", action="store_true", help="σ changes in CPU instructions (valgrind)")
+    parser.add_argument("--changes", type=int, default=5, help="--callgrind: σ changes counted per N (default 5)")
+    parser.add_argument("--serve", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--callgrind-child", metavar="HELPER", help=argparse.SUPPRESS)
     args = parser.parse_args()
-    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
-    labs = Labs(server, shared=True)
-    lab = labs.by_client[0]
-    lab.wait_idle(120)
-    results = {}
-    try:
-        if not args.frames_only:
-            paths = ((False, ""), (True, "_dense")) if args.dense_too else ((state.DENSE, ""),)
-            for n in SIZES:
-                for dense, suffix in paths:
-                    state.DENSE = dense
-                    state.loop_eigensystem.cache_clear()
-                    wall, cpu = slider_change_ms(lab, n)
-                    results[f"slider_change_ms_N{n}{suffix}"] = round(wall, 2)
-                    results[f"slider_change_cpu_ms_N{n}{suffix}"] = round(cpu, 2)
-            state.DENSE = paths[0][0]
-            for kind, change in KINDS.items() if args.kinds else ():
-                for n in SIZES:
-                    lab.set_tab("Control" if kind == "sigma_control_tab" else "Beam")
-                    wall, cpu = slider_change_ms(lab, n, change)
-                    results[f"slider_{kind}_ms_N{n}"] = round(wall, 2)
-                    results[f"slider_{kind}_cpu_ms_N{n}"] = round(cpu, 2)
-            lab.set_tab("Beam")
-            params_module = importlib.import_module("app.params")
-            if hasattr(params_module, "CONTROLLER_NAMES"):  # a baseline before the Real beam tab has none
-                wall, cpu = delayed_change_ms(lab)
-                results["slider_delay_ms_N10"], results["slider_delay_cpu_ms_N10"] = round(wall, 2), round(cpu, 2)
-                results.update(switch_costs(lab))
-        for n in (10, 50):
-            results.update(frame_costs(server, lab, n))
-    finally:
-        labs.close()
-        server.stop()
-    old = {}
-    if not args.no_baseline:
-        rev = args.baseline or subprocess.run(["git", "merge-base", "HEAD", "main"], cwd=ROOT, check=True,
-                                              capture_output=True, text=True).stdout.strip()
-        old = baseline(rev, args.frames_only, args.kinds)
-        results["baseline_rev"] = rev[:12]
-        results.update({f"baseline_{k}": v for k, v in old.items()})
-    print(f"load {os.getloadavg()[0]:.2f}")
-    print(f"{'measurement':<40}{'value':>10}{'baseline':>10}{'old/new':>9}")
-    for key, value in results.items():
-        if not key.startswith("baseline_"):
-            ratio = f"{old[key] / value:.2f}" if key.startswith("slider") and key in old and value else ""
-            print(f"{key:<40}{value:>10}{old.get(key, ''):>10}{ratio:>9}")
+    if args.rounds < 1 or args.changes < 1:
+        parser.error(f"--rounds {args.rounds} and --changes {args.changes} must be ≥ 1")
+    if args.serve:
+        serve(args)
+        return
+    if args.callgrind_child:
+        counted_changes(args.callgrind_child, args.changes)
+        return
+    results = callgrind(args) if args.callgrind else interleaved(args)
+    print_table(results)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=2)

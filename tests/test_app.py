@@ -320,6 +320,16 @@ def test_pure_helpers():
     assert len(tip[0]) <= plots.MAX_TRACE_POINTS + 1 and tip[0][-1] <= snap.motion.end_s
 
 
+def test_table_numbers_formatted_column_wise_as_one_by_one():
+    """`shorts` (a column at once, its common cases inline) gives `short`'s text for every value:
+    each decade from 10⁻¹⁰ to 10¹⁰ both signs, the case edges, 0, −0, NaN and ±inf."""
+    values = [s * m * 10.0 ** e for e in range(-10, 11) for m in (1.0, 1.2345, 9.9996) for s in (1, -1)]
+    values += [0.0, -0.0, 1e-3, 999.95, 9999.5, 1e6, 999999.5, math.nan, math.inf, -math.inf]
+    for digits in (2, 3, 4):
+        assert plots.shorts(values, digits) == [plots.short(x, digits) for x in values]
+    assert plots.shorts([-1234.5, 0.5, 2e-5], 3) == ["−1234", "0.5", "2e−5"]
+
+
 def test_drag_bends_the_beam_and_release_simulates_from_there(lab, frames):
     """Drag element 7 sideways: the beam holds the static shape of a point load there; letting
     go releases it — the simulation starts from K⁻¹ p with p at element 7."""
