@@ -397,7 +397,8 @@ def dumped_instructions(directory: Path, prefix: str) -> dict:
     for path in directory.glob(f"{prefix}.*"):
         text = path.read_text(errors="replace")
         trigger = next((line for line in text.splitlines() if line.startswith("desc: Trigger:")), "")
-        total = next((line for line in text.splitlines() if line.startswith(("totals:", "summary:"))), None)
+        # totals: the count since the zeroing (every thread); summary: since instrumentation began
+        total = next((line for line in text.splitlines() if line.startswith("totals:")), None)
         if "Client Request: N" in trigger and total is not None:
             counts[int(trigger.rsplit("N", 1)[1])] = int(total.split()[1])
     return counts
