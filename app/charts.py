@@ -221,32 +221,48 @@ def _range(u: np.ndarray, pad: float = 0.06, include=()) -> tuple[float, float]:
 
 
 # -- pole map ------------------------------------------------------------------
+POLE_AXIS = LogAxis(1.0)  # Re s and Im s (c = 1/s)
+_SETS = LRU(16)  # (chart, set name, values' bytes) -> its trace and points: the open-loop set stays
+# while σ, r, q change, and laboratories showing one result share the rest
+
+
+def _pole_set(name: str, poles) -> tuple[dict, np.ndarray, np.ndarray]:
+    """One set's trace of the pole map and its points in axis units (built once per values)."""
+    p = np.asarray(poles, dtype=complex).ravel()
+    return _SETS.get(("poles", name, p.tobytes()), lambda _: _build_pole_set(name, p))
+
+
+def _build_pole_set(name: str, p: np.ndarray) -> tuple[dict, np.ndarray, np.ndarray]:
+    keep = np.isfinite(p)
+    idx = np.nonzero(keep)[0]
+    p = p[keep]
+    x, y = POLE_AXIS.forward(p.real), POLE_AXIS.forward(np.abs(p.imag))
+    colour, symbol, filled = SERIES[name]
+    label = [name if name == "target μ" else f"mode {to_paper(k)}" for k in idx]
+    text = [f"{mark}<br>s = {re} + {im} i (1/s)<br>{hz} Hz" for mark, re, im, hz in
+            zip(label, _fmts(p.real), _fmts(np.abs(p.imag)), _fmts(np.abs(p.imag) / (2 * math.pi)))]
+    trace = _trace("scatter",
+        x=clean(x), y=clean(y), mode="markers", name=name, text=text,
+        hovertemplate="%{text}<extra>" + LONG_NAMES.get(name, name) + "</extra>",
+        marker={"symbol": symbol, "size": 13 if name == "target μ" else 11, "color": colour,
+                "line": {"width": 2.5, "color": colour}, "opacity": 1.0 if filled else 0.95})
+    return trace, x, y
+
+
 def pole_map(open_loop, closed, undamped, target: complex | None) -> Figure:
     """The poles of each set (index = mode, 0-based) in the upper half-plane, unstable half shaded.
 
     Re s and Im s on log-like axes (c = 1/s); hover gives the mode, s and the frequency.
     """
-    re_axis, im_axis = LogAxis(1.0), LogAxis(1.0)
+    re_axis = im_axis = POLE_AXIS
     sets = {"open loop": open_loop, "closed loop": closed, "no damping": undamped,
             "target μ": [] if target is None else [target]}
     traces, all_x, all_y = [], [], []
     for name, poles in sets.items():
-        p = np.asarray(poles, dtype=complex).ravel()
-        keep = np.isfinite(p)
-        idx = np.nonzero(keep)[0]
-        p = p[keep]
-        x, y = re_axis.forward(p.real), im_axis.forward(np.abs(p.imag))
+        trace, x, y = _pole_set(name, poles)
+        traces.append(trace)
         all_x.append(x)
         all_y.append(y)
-        colour, symbol, filled = SERIES[name]
-        label = [name if name == "target μ" else f"mode {to_paper(k)}" for k in idx]
-        text = [f"{mark}<br>s = {re} + {im} i (1/s)<br>{hz} Hz" for mark, re, im, hz in
-                zip(label, _fmts(p.real), _fmts(np.abs(p.imag)), _fmts(np.abs(p.imag) / (2 * math.pi)))]
-        traces.append(_trace("scatter",
-            x=clean(x), y=clean(y), mode="markers", name=name, text=text,
-            hovertemplate="%{text}<extra>" + LONG_NAMES.get(name, name) + "</extra>",
-            marker={"symbol": symbol, "size": 13 if name == "target μ" else 11, "color": colour,
-                    "line": {"width": 2.5, "color": colour}, "opacity": 1.0 if filled else 0.95}))
     x_lo, x_hi = _range(np.concatenate(all_x), include=(-0.5, 0.5))
     y_lo, y_hi = _range(np.concatenate(all_y), include=(0.0,))
     layout = _layout("Poles (upper half-plane)", "Re s (1/s)", "Im s (rad/s)")
@@ -263,23 +279,34 @@ def pole_map(open_loop, closed, undamped, target: complex | None) -> Figure:
 
 
 # -- per-mode decay ------------------------------------------------------------
+def _decay_set(name: str, sigma) -> tuple[dict, np.ndarray]:
+    """One set's trace of the decay chart and its points in axis units (built once per values)."""
+    s = np.asarray(sigma, dtype=float).ravel()
+    return _SETS.get(("decay", name, s.tobytes()), lambda _: _build_decay_set(name, s))
+
+
+def _build_decay_set(name: str, s: np.ndarray) -> tuple[dict, np.ndarray]:
+    u = POLE_AXIS.forward(s)
+    colour, symbol, _ = SERIES[name]
+    trace = _trace("scatter",
+        x=[to_paper(k) for k in range(s.size)], y=clean(u), customdata=clean(s), name=name,
+        mode="markers+lines" if s.size <= 40 else "lines", line={"color": colour, "width": 1},
+        marker={"symbol": symbol, "size": 10, "color": colour, "line": {"width": 2, "color": colour}},
+        hovertemplate="mode %{x}<br>σ = %{customdata:.4g} 1/s<extra>" + LONG_NAMES.get(name, name) + "</extra>")
+    return trace, u
+
+
 def decay(sigma_open, sigma_closed, sigma_undamped, target_sigma: float | None = None) -> Figure:
     """σ = −Re s per mode (1/s) for each set on a log-like axis; below 0 the mode grows."""
-    axis = LogAxis(1.0)
+    axis = POLE_AXIS
     series = {"open loop": sigma_open, "closed loop": sigma_closed, "no damping": sigma_undamped}
     traces, all_u = [], []
     for name, sigma in series.items():
         if sigma is None:
             continue
-        s = np.asarray(sigma, dtype=float)
-        u = axis.forward(s)
+        trace, u = _decay_set(name, sigma)
+        traces.append(trace)
         all_u.append(u)
-        colour, symbol, _ = SERIES[name]
-        traces.append(_trace("scatter",
-            x=[to_paper(k) for k in range(s.size)], y=clean(u), customdata=clean(s), name=name,
-            mode="markers+lines" if s.size <= 40 else "lines", line={"color": colour, "width": 1},
-            marker={"symbol": symbol, "size": 10, "color": colour, "line": {"width": 2, "color": colour}},
-            hovertemplate="mode %{x}<br>σ = %{customdata:.4g} 1/s<extra>" + LONG_NAMES.get(name, name) + "</extra>"))
     n = max((len(t["x"]) for t in traces), default=1)  # before the target line joins
     lo, hi = _range(np.concatenate(all_u) if all_u else np.zeros(1), include=(-0.3, 0.3))
     layout = _layout("Decay rate per mode", "mode number", "σ = −Re s (1/s)")
