@@ -1,7 +1,7 @@
 """Server-side cost of a slider change (design, poles, 1 s AVC on/off traces, redraw) and of a frame.
 
     python benchmarks/bench_app.py [--json PATH] [--dense-too] [--kinds] [--baseline REV | --no-baseline]
-                                   [--frames-only] [--rounds K] [--callgrind [--changes M]]
+                                   [--frames-only] [--rounds K] [--cpus LIST] [--callgrind [--changes M]]
 
 The switch rows (N = 50, collocated at the tip): the plant (model ↔ real beam) and the controller
 (PD ↔ DVF, PD ↔ PPF, their gains by the rule once computed) switched in the Real beam tab, each
@@ -15,24 +15,27 @@ the Control tab (its pole map, decay chart and pole table) shown; the other rows
 --dense-too: also every slider change with LAPACK only (beamavc_core.state.DENSE, the switch the
 environment variable BEAMAVC_DENSE_EIG=1 sets), in the same run: old beside new.
 
-Old beside new: the app of git revision REV (default: the merge base with main) runs in a
-subprocess (`--serve`), alive beside this one. Every row (REPEATS changes at one N, well under a
-second) is measured by both in turn, this tree and the baseline (who goes first alternates), so
-both meet the same load; the rows go round K times (--rounds, default 5) after one unreported
-warm-up round. A row's value is the median over the rounds of each round's median of its
-changes; `spread_ROW` is [min, max] over the rounds (`baseline_…` the same for the old app);
-`ratio_ROW` is the median of the K paired ratios old / new (the two measurements taken one after
-the other) and `ratio_spread_ROW` their [min, max]: a ratio is trustworthy when its spread is
-narrow and excludes 1. The `_cpu_` rows (CPU time of the whole process, all threads) are steadier
-than wall time on a loaded machine. The frame loop is stopped while measuring: the bench draws
-the frame after each change itself (the loop drew it a second time, in its own thread, at a
-random phase). The frame rows (CPU of the frame thread) are measured once.
+Old beside new: this tree's app and the app of git revision REV (default: the merge base with
+main) each run in a subprocess (`--serve`, alike but for the tree they import; the parent only
+asks and collects), both alive throughout, both with PYTHONHASHSEED=0 (and with --cpus pinned to
+the same CPUs). Every row (REPEATS changes at one N, well under a second) is measured by both in
+turn (who goes first alternates), so both meet the same load; the rows go round K times
+(--rounds, default 5) after one unreported warm-up round. A row's value is the median over the
+rounds of each round's median of its changes; `spread_ROW` is [min, max] over the rounds
+(`baseline_…` the same for the old app); `ratio_ROW` is the median of the K paired ratios
+old / new (the two measurements taken one after the other) and `ratio_spread_ROW` their
+[min, max]: a ratio is trustworthy when its spread is narrow and excludes 1; `--baseline HEAD`
+(this tree against its last commit) shows the spread of equal code. The `_cpu_` rows (CPU time
+of the whole process, all threads) are steadier than wall time on a loaded machine. The frame
+loop is stopped while measuring: the bench draws the frame after each change itself (the loop
+drew it a second time, in its own thread, at a random phase). The frame rows (CPU of the frame
+thread) are measured once.
 
 --callgrind: instead, the σ slider change counted in CPU instructions (valgrind's callgrind, all
 threads, insensitive to load): each app (this tree, the baseline) under callgrind, M changes
 (default 5) at each N after warm-up ones, counted from a zeroed count to a dump (client requests
 from a small helper library compiled with gcc and valgrind's headers); rows
-`slider_change_ginstr_N{n}` (10⁹ instructions per change) and their ratio old / new.
+`slider_change_minstr_N{n}` (10⁶ instructions per change) and their ratio old / new.
 """
 
 from __future__ import annotations
@@ -263,13 +266,14 @@ def exported(rev: str, tmp: str) -> dict:
     return dict(os.environ, PYTHONPATH=tmp)
 
 
-class Baseline:
-    """The app of git revision `rev` in a subprocess (`--serve`), measuring when asked (`run`)."""
+class Served:
+    """One side in a subprocess (`--serve`) importing the app from `tree` (the environment `env`),
+    measuring when asked (`run`). Both sides are such subprocesses: neither is the parent."""
 
-    def __init__(self, rev: str):
-        self._tmp = tempfile.TemporaryDirectory(prefix="beamavc-baseline-")
-        env = exported(rev, self._tmp.name)
-        self._proc = subprocess.Popen([sys.executable, __file__, "--serve"], cwd=self._tmp.name, env=env,
+    def __init__(self, name: str, tree: str, env: dict, cpus: str | None = None):
+        self.name = name
+        pin = ["--cpus", cpus] if cpus else []
+        self._proc = subprocess.Popen([sys.executable, __file__, "--serve", *pin], cwd=tree, env=env,
                                       stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         self._read()  # ready
 
@@ -281,7 +285,7 @@ class Baseline:
     def _read(self) -> dict:
         line = self._proc.stdout.readline()
         if not line:
-            raise RuntimeError(f"the baseline stopped (exit code {self._proc.wait()})")
+            raise RuntimeError(f"the {self.name} side stopped (exit code {self._proc.wait()})")
         return json.loads(line)
 
     def close(self) -> None:
@@ -289,11 +293,12 @@ class Baseline:
             self._proc.stdin.write("quit\n")
             self._proc.stdin.close()
         self._proc.wait(60)
-        self._tmp.cleanup()
 
 
 def serve(args) -> None:
-    """--serve (the baseline's side): a command a line on stdin (a row, frames, quit), a JSON line back."""
+    """--serve (one side): a command a line on stdin (a row, frames, quit), a JSON line back."""
+    if args.cpus:
+        os.sched_setaffinity(0, {int(c) for c in args.cpus.split(",")})
     channel = os.fdopen(os.dup(1), "w")
     os.dup2(os.open(os.devnull, os.O_WRONLY), 1)  # viser's banner and any print: not on the channel
     with Bench() as bench:
@@ -333,26 +338,26 @@ def interleaved(args) -> dict:
     """The rows of this tree and (unless --no-baseline) of the baseline: row by row, taking turns."""
     rev = None if args.no_baseline else args.baseline or subprocess.run(
         ["git", "merge-base", "HEAD", "main"], cwd=ROOT, check=True, capture_output=True, text=True).stdout.strip()
-    old = Baseline(rev) if rev else None
     specs = [] if args.frames_only else row_specs(args.kinds, args.dense_too)
-    try:
-        with Bench() as bench:
-            sides = [("new", bench.run)] + ([("old", old.run)] if old is not None else [])
-            rounds = {name: [{} for _ in range(args.rounds)] for name, _ in sides}
-            turn = 0
-            for r in range(-1, args.rounds):  # round −1: warm-up, not kept
-                for spec in specs:
-                    turn += 1
-                    for name, run in sides if turn % 2 else sides[::-1]:  # who goes first alternates
-                        rows = run(spec)
-                        if r >= 0:
-                            rounds[name][r].update(rows)
-            frames = {name: run("frames") for name, run in sides}
-    finally:
-        if old is not None:
-            old.close()
+    with tempfile.TemporaryDirectory(prefix="beamavc-baseline-") as tmp, contextlib.ExitStack() as stack:
+        same = {"PYTHONHASHSEED": "0"}  # the same dict and set orders on both sides
+        sides = [Served("new", str(ROOT), dict(os.environ, PYTHONPATH=str(ROOT), **same), args.cpus)]
+        if rev:
+            sides.append(Served("old", tmp, {**exported(rev, tmp), **same}, args.cpus))
+        for side in sides:
+            stack.callback(side.close)
+        rounds = {side.name: [{} for _ in range(args.rounds)] for side in sides}
+        turn = 0
+        for r in range(-1, args.rounds):  # round −1: warm-up, not kept
+            for spec in specs:
+                turn += 1
+                for side in sides if turn % 2 else sides[::-1]:  # who goes first alternates
+                    rows = side.run(spec)
+                    if r >= 0:
+                        rounds[side.name][r].update(rows)
+        frames = {side.name: side.run("frames") for side in sides}
     results = {**(summary(rounds["new"]) if specs else {}), **frames["new"]}
-    if old is not None:
+    if rev:
         results["baseline_rev"] = rev[:12]
         base = {**(summary(rounds["old"]) if specs and rounds["old"][0] else {}), **frames["old"]}
         results.update({f"baseline_{k}": v for k, v in base.items()})
@@ -431,10 +436,10 @@ def callgrind(args) -> dict:
         counts = {name: dumped_instructions(out, name) for name in sides}
     results = {}
     for n in SIZES:
-        results[f"slider_change_ginstr_N{n}"] = round(counts["new"][n] / args.changes / 1e9, 4)
+        results[f"slider_change_minstr_N{n}"] = round(counts["new"][n] / args.changes / 1e6, 2)
         if rev:
-            results[f"baseline_slider_change_ginstr_N{n}"] = round(counts["old"][n] / args.changes / 1e9, 4)
-            results[f"ratio_slider_change_ginstr_N{n}"] = round(counts["old"][n] / counts["new"][n], 3)
+            results[f"baseline_slider_change_minstr_N{n}"] = round(counts["old"][n] / args.changes / 1e6, 2)
+            results[f"ratio_slider_change_minstr_N{n}"] = round(counts["old"][n] / counts["new"][n], 3)
     if rev:
         results["baseline_rev"] = rev[:12]
     results["changes"] = args.changes
@@ -465,6 +470,7 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=5, help="measurement rounds of each side (default 5)")
     parser.add_argument("--callgrind", action="store_true", help="σ changes in CPU instructions (valgrind)")
     parser.add_argument("--changes", type=int, default=5, help="--callgrind: σ changes counted per N (default 5)")
+    parser.add_argument("--cpus", help="pin both sides to these CPUs (e.g. 0 or 0,1): the same cores' load")
     parser.add_argument("--serve", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--callgrind-child", metavar="HELPER", help=argparse.SUPPRESS)
     args = parser.parse_args()
