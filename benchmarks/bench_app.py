@@ -32,10 +32,11 @@ drew it a second time, in its own thread, at a random phase). The frame rows (CP
 thread) are measured once.
 
 --callgrind: instead, the σ slider change counted in CPU instructions (valgrind's callgrind, all
-threads, insensitive to load): each app (this tree, the baseline) under callgrind, M changes
-(default 5) at each N after warm-up ones, counted from a zeroed count to a dump (client requests
-from a small helper library compiled with gcc and valgrind's headers); rows
-`slider_change_minstr_N{n}` (10⁶ instructions per change) and their ratio old / new.
+threads, insensitive to load; ~15 min): each app (this tree, the baseline) under callgrind at
+once, M changes (default 5) at each N and tab after warm-up ones, counted from a zeroed count to
+a dump (client requests from a small helper library compiled with gcc and valgrind's headers);
+rows `slider_change_minstr_N{n}` (Beam tab) and `slider_sigma_control_tab_minstr_N{n}` (10⁶
+instructions per change) and their ratio old / new.
 """
 
 from __future__ import annotations
@@ -375,9 +376,12 @@ void bench_dump(const char *name) { CALLGRIND_DUMP_STATS_AT(name); }
 WARM_CHANGES = 2  # σ changes at each N before the counted ones
 
 
+CALLGRIND_TABS = {"Beam": "slider_change", "Control": "slider_sigma_control_tab"}  # tab shown: its row
+
+
 def counted_changes(helper: str, changes: int) -> None:
-    """--callgrind-child (under callgrind): at each N, WARM_CHANGES σ changes, then `changes` of
-    them between a zeroed count and a dump named after N."""
+    """--callgrind-child (under callgrind): at each N and with each of CALLGRIND_TABS shown,
+    WARM_CHANGES σ changes, then `changes` of them between a zeroed count and a dump named TAB:N."""
     import ctypes
 
     lib = ctypes.CDLL(helper)
@@ -387,25 +391,29 @@ def counted_changes(helper: str, changes: int) -> None:
         for n in SIZES:
             lab.panels.n.value = n
             lab.wait_idle(600)
-            for k in range(WARM_CHANGES + changes):
-                if k == WARM_CHANGES:
-                    lib.bench_zero()
-                lab.panels.sigma.value = 4.0 + 0.5 * k
+            for j, tab in enumerate(CALLGRIND_TABS):
+                lab.set_tab(tab)
                 lab.wait_idle(600)
-                lab.draw(lab.snapshot, lab.view, time.monotonic())
-            lib.bench_dump(f"N{n}".encode())
+                for k in range(WARM_CHANGES + changes):
+                    if k == WARM_CHANGES:
+                        lib.bench_zero()
+                    lab.panels.sigma.value = 4.0 + 0.5 * k + 0.25 * j
+                    lab.wait_idle(600)
+                    lab.draw(lab.snapshot, lab.view, time.monotonic())
+                lib.bench_dump(f"{tab}:N{n}".encode())
 
 
 def dumped_instructions(directory: Path, prefix: str) -> dict:
-    """{N: instructions} of the dumps callgrind wrote for one side (its `desc: Trigger` names N)."""
+    """{(tab, N): instructions} of the dumps callgrind wrote for one side (`desc: Trigger` names them)."""
     counts = {}
     for path in directory.glob(f"{prefix}.*"):
-        text = path.read_text(errors="replace")
-        trigger = next((line for line in text.splitlines() if line.startswith("desc: Trigger:")), "")
+        lines = path.read_text(errors="replace").splitlines()
+        trigger = next((line for line in lines if line.startswith("desc: Trigger: Client Request: ")), None)
         # totals: the count since the zeroing (every thread); summary: since instrumentation began
-        total = next((line for line in text.splitlines() if line.startswith("totals:")), None)
-        if "Client Request: N" in trigger and total is not None:
-            counts[int(trigger.rsplit("N", 1)[1])] = int(total.split()[1])
+        total = next((line for line in lines if line.startswith("totals:")), None)
+        if trigger is not None and total is not None:
+            tab, n = trigger.rsplit(" ", 1)[1].split(":N")
+            counts[tab, int(n)] = int(total.split()[1])
     return counts
 
 
@@ -418,10 +426,11 @@ def callgrind(args) -> dict:
         helper = out / "helper.so"
         (out / "helper.c").write_text(CALLGRIND_HELPER)
         subprocess.run(["gcc", "-shared", "-fPIC", "-O1", "-o", str(helper), str(out / "helper.c")], check=True)
-        sides = {"new": (dict(os.environ), str(ROOT))}
+        same = {"PYTHONHASHSEED": "0"}
+        sides = {"new": (dict(os.environ, PYTHONPATH=str(ROOT), **same), str(ROOT))}
         if rev:
             (out / "old").mkdir()
-            sides["old"] = (exported(rev, str(out / "old")), str(out / "old"))
+            sides["old"] = ({**exported(rev, str(out / "old")), **same}, str(out / "old"))
         procs = {}
         for name, (env, cwd) in sides.items():
             with open(out / f"{name}.log", "w") as log:
@@ -435,11 +444,11 @@ def callgrind(args) -> dict:
                 raise RuntimeError(f"the {name} side under callgrind failed (exit code {proc.returncode}):\n{tail}")
         counts = {name: dumped_instructions(out, name) for name in sides}
     results = {}
-    for n in SIZES:
-        results[f"slider_change_minstr_N{n}"] = round(counts["new"][n] / args.changes / 1e6, 2)
+    for (tab, n), row in ((key, f"{CALLGRIND_TABS[key[0]]}_minstr_N{key[1]}") for key in sorted(counts["new"])):
+        results[row] = round(counts["new"][tab, n] / args.changes / 1e6, 2)
         if rev:
-            results[f"baseline_slider_change_minstr_N{n}"] = round(counts["old"][n] / args.changes / 1e6, 2)
-            results[f"ratio_slider_change_minstr_N{n}"] = round(counts["old"][n] / counts["new"][n], 3)
+            results[f"baseline_{row}"] = round(counts["old"][tab, n] / args.changes / 1e6, 2)
+            results[f"ratio_{row}"] = round(counts["old"][tab, n] / counts["new"][tab, n], 3)
     if rev:
         results["baseline_rev"] = rev[:12]
     results["changes"] = args.changes
