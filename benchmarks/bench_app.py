@@ -25,7 +25,9 @@ rounds of each round's median of its changes; `spread_ROW` is [min, max] over th
 (`baseline_…` the same for the old app); `ratio_ROW` is the median of the K paired ratios
 old / new (the two measurements taken one after the other) and `ratio_spread_ROW` their
 [min, max]: a ratio is trustworthy when its spread is narrow and excludes 1; `--baseline HEAD`
-(this tree against its last commit) shows the spread of equal code. The `_cpu_` rows (CPU time
+(this tree against its last commit) shows the spread of equal code (on a loaded 2-core machine,
+unpinned: paired CPU ratios 0.86–0.89 for equal code, a side's own bias; with --cpus 0: 1.00 ± 0.05
+at N = 10 and 50). The `_cpu_` rows (CPU time
 of the whole process, all threads) are steadier than wall time on a loaded machine. The frame
 loop is stopped while measuring: the bench draws the frame after each change itself (the loop
 drew it a second time, in its own thread, at a random phase). The frame rows (CPU of the frame
@@ -34,7 +36,8 @@ thread) are measured once.
 --callgrind: instead, the σ slider change counted in CPU instructions (valgrind's callgrind, all
 threads, insensitive to load; ~15 min): each app (this tree, the baseline) under callgrind at
 once, M changes (default 5) at each N and tab after warm-up ones, counted from a zeroed count to
-a dump (client requests from a small helper library compiled with gcc and valgrind's headers);
+a dump with Python's collector paused (a full collection landing among a few changes is noise;
+the client requests come from a small helper library compiled with gcc and valgrind's headers);
 rows `slider_change_minstr_N{n}` (Beam tab) and `slider_sigma_control_tab_minstr_N{n}` (10⁶
 instructions per change) and their ratio old / new.
 """
@@ -43,6 +46,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import importlib
 import json
 import os
@@ -395,12 +399,15 @@ def counted_changes(helper: str, changes: int) -> None:
                 lab.set_tab(tab)
                 lab.wait_idle(600)
                 for k in range(WARM_CHANGES + changes):
-                    if k == WARM_CHANGES:
+                    if k == WARM_CHANGES:  # a full collection landing among a few changes is noise
+                        gc.collect()
+                        gc.disable()
                         lib.bench_zero()
                     lab.panels.sigma.value = 4.0 + 0.5 * k + 0.25 * j
                     lab.wait_idle(600)
                     lab.draw(lab.snapshot, lab.view, time.monotonic())
                 lib.bench_dump(f"{tab}:N{n}".encode())
+                gc.enable()
 
 
 def dumped_instructions(directory: Path, prefix: str) -> dict:
