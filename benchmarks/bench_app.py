@@ -24,14 +24,13 @@ turn (who goes first alternates), so both meet the same load; the rows go round 
 rounds of each round's median of its changes; `spread_ROW` is [min, max] over the rounds
 (`baseline_…` the same for the old app); `ratio_ROW` is the median of the K paired ratios
 old / new (the two measurements taken one after the other) and `ratio_spread_ROW` their
-[min, max]: a ratio is trustworthy when its spread is narrow and excludes 1; `--baseline HEAD`
-(this tree against its last commit) shows the spread of equal code (on a loaded 2-core machine,
-unpinned: paired CPU ratios 0.86–0.89 for equal code, a side's own bias; with --cpus 0: 1.00 ± 0.05
-at N = 10 and 50). The `_cpu_` rows (CPU time
-of the whole process, all threads) are steadier than wall time on a loaded machine. The frame
-loop is stopped while measuring: the bench draws the frame after each change itself (the loop
-drew it a second time, in its own thread, at a random phase). The frame rows (CPU of the frame
-thread) are measured once.
+[min, max]: a ratio is trustworthy when its spread is narrow and excludes 1. `--baseline HEAD`
+(this tree against its last commit) shows what equal code gives: on a 2-core machine at load 13,
+3 rounds, the CPU ratios at N = 10, 50, 200 were 0.86, 0.89, 1.06 unpinned (a side's own bias)
+and 1.00, 1.00, 1.11 with --cpus 0. The `_cpu_` rows (CPU time of the whole process, all
+threads) are steadier than wall time on a loaded machine. The frame loop is stopped while
+measuring: the bench draws the frame after each change itself (the loop drew it a second time,
+in its own thread, at a random phase). The frame rows (CPU of the frame thread) are measured once.
 
 --callgrind: instead, the σ slider change counted in CPU instructions (valgrind's callgrind, all
 threads, insensitive to load; ~15 min): each app (this tree, the baseline) under callgrind at
