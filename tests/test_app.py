@@ -322,6 +322,16 @@ def test_pure_helpers():
     assert len(tip[0]) <= plots.MAX_TRACE_POINTS + 1 and tip[0][-1] <= snap.motion.end_s
 
 
+def test_table_numbers_formatted_column_wise_as_one_by_one():
+    """`shorts` (a column at once, its common cases inline) gives `short`'s text for every value:
+    each decade from 10⁻¹⁰ to 10¹⁰ both signs, the case edges, 0, −0, NaN and ±inf."""
+    values = [s * m * 10.0 ** e for e in range(-10, 11) for m in (1.0, 1.2345, 9.9996) for s in (1, -1)]
+    values += [0.0, -0.0, 1e-3, 999.95, 9999.5, 1e6, 999999.5, math.nan, math.inf, -math.inf]
+    for digits in (2, 3, 4):
+        assert plots.shorts(values, digits) == [plots.short(x, digits) for x in values]
+    assert plots.shorts([-1234.5, 0.5, 2e-5], 3) == ["−1234", "0.5", "2e−5"]
+
+
 def test_drag_bends_the_beam_and_release_simulates_from_there(lab, frames):
     """Drag element 7 sideways: the beam holds the static shape of a point load there; letting
     go releases it — the simulation starts from K⁻¹ p with p at element 7."""
@@ -613,17 +623,17 @@ def test_live_traces_have_axis_titles_and_span_the_whole_run_before_play(lab):
 
 
 def test_loop_charts_of_a_hidden_tab_wait_until_it_is_shown(lab, monkeypatch):
-    """σ changed on another tab: the pole map and decay chart are built once the Control tab is
-    shown, by the worker (the tab's callback only records), then with the newest result (its
+    """σ changed on another tab: the pole map, decay chart and pole table are built once the Control
+    tab is shown, by the worker (the tab's callback only records), then with the newest result (its
     closed-loop decay rates, against closed_loop)."""
     lab.apply(Params(n=8, sensor=7, actuator=7, load_element=7), tab="Control")
     settle(lab)
-    shown = lab.panels.decay_plot.figure
+    shown, table = lab.panels.decay_plot.figure, lab.panels.pole_md.content
     lab.set_tab("Beam")
     for sigma in (6.0, 7.5):
         lab.panels.sigma.value = sigma
         settle(lab)
-    assert lab.panels.decay_plot.figure is shown  # nobody looks at it: not rebuilt
+    assert lab.panels.decay_plot.figure is shown and lab.panels.pole_md.content == table  # hidden: not rebuilt
     built_by, loop_figures = [], charts.loop_figures
     monkeypatch.setattr(charts, "loop_figures", lambda snap: built_by.append(threading.current_thread())
                         or loop_figures(snap))
@@ -636,6 +646,9 @@ def test_loop_charts_of_a_hidden_tab_wait_until_it_is_shown(lab, monkeypatch):
     series = {t.name: t for t in go.Figure(lab.panels.decay_plot.figure.to_dict()).data}
     np.testing.assert_allclose(series["closed loop"].customdata, cl.sigma_closed, rtol=1e-9)
     assert lab.panels.pole_map.figure is not shown
+    rows = [r for r in lab.panels.pole_md.content.splitlines()[2:] if r.startswith("|")]
+    np.testing.assert_allclose([float(r.split("|")[3].replace("\u2212", "-")) for r in rows], cl.sigma_closed,
+                               rtol=1e-3)
 
 
 def test_trace_axes_end_at_round_numbers():
