@@ -125,6 +125,9 @@ class Lane:
                         job.progress(rest[0])
                     except Cancelled:
                         pass  # sent to the child at the top of the loop
+                    except BaseException:  # the job fails here: the child must not compute on for nobody
+                        conn.send(("cancel", call))
+                        raise
             elif kind == "done":
                 result, caught = rest
                 for message, category, filename, lineno in caught:  # as if raised here: this filter decides

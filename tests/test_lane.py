@@ -120,6 +120,28 @@ def cancel_when_busy(sched, run_in_child, spent_s: float = 0.2):
     return pid, Run(sched, body)
 
 
+def report_then_wait(release: str, progress) -> str:
+    """In the child: one progress report, then wait (no more reports) until `release` exists."""
+    progress(0.5)
+    while not Path(release).exists():
+        time.sleep(0.01)
+    return "released"
+
+
+def test_a_progress_callback_that_raises_stops_the_childs_call(sched, tmp_path):
+    """The job fails in the server (review R1): its call in the child is cancelled, not left to run on
+    in front of the next job (which, here, would wait for a file nobody writes)."""
+    release = tmp_path / "release"
+
+    def fail(run):
+        raise RuntimeError("a GUI write failed")
+    run = Run(sched, lambda job: job.compute(report_then_wait, str(release), progress=True), on_progress=fail)
+    assert [str(e) for e in run.errors] == ["a GUI write failed"] and run.progress == [0.5]
+    pid = sched.lane.pid
+    after = Run(sched, lambda job: job.compute(len, (1, 2)))
+    assert after.result == 2 and not after.errors and not release.exists() and sched.lane.pid == pid
+
+
 def test_cancel_stops_a_call_without_progress_in_the_child(sched):
     """No progress callback, no check point of its own: the child's interrupt stops it mid-map."""
     a, kw = args(LONG_N)
