@@ -71,8 +71,8 @@ class Job:
     def compute(self, fn: Callable, *args, progress: bool = False, **kwargs):
         """fn(*args, **kwargs) in the scheduler's child process (`lane.Lane.run`; fn module-level,
         arguments and result picklable), given progress=<this job's progress> if progress.
-        Cancelled if the job was cancelled before (nothing is sent) or while it ran (a call
-        without progress cannot stop early: its result is dropped)."""
+        Cancelled if the job was cancelled before (nothing is sent) or while it ran (the child's
+        call is interrupted, or the child replaced if it does not stop: `lane.Lane.run`)."""
         self.check()
         result = self._child.run(self, fn, *args, progress=progress, **kwargs)
         self.check()
