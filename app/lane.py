@@ -77,6 +77,9 @@ class Lane:
                                           pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL,
                                           stdout=subprocess.DEVNULL, env=env)
         self._conn = Connection(mine.detach())
+        if self.closed:  # closed while it started (close does not wait for the lock): no orphan
+            self._stop()
+            raise Cancelled("lane closed")
         return self._conn
 
     def run(self, job, fn, *args, progress: bool = False, **kwargs):
@@ -112,9 +115,9 @@ class Lane:
             if cancelled_at is not None and _stuck(proc.pid, *cancelled_at):
                 self._stop()  # it is not getting to a stop: the next call gets a fresh child
                 raise Cancelled(job.key)
-            if proc.poll() is not None:
-                raise EOFError("the child exited")
             if not conn.poll(POLL_S):
+                if proc.poll() is not None:  # only with nothing left to read: a result sent first is taken
+                    raise EOFError("the child exited")
                 continue
             kind, at, *rest = conn.recv()
             if at != call:  # the end of an earlier, cancelled call
@@ -224,6 +227,7 @@ def _serve(fd: int) -> None:
 
     while True:
         _, call, payload = calls.get()
+        cancelled.difference_update([c for c in list(cancelled) if c < call])  # Cancels after their call ended
 
         def report(fraction: float, call=call) -> None:
             if call in cancelled:

@@ -349,3 +349,25 @@ def test_a_killed_child_is_a_message_in_the_laboratory_and_the_next_map_is_made(
                        omega_rad_s=snap.params.omega_rad_s, design_on=snap.params.design_on, workers=1),
          lab.explore.map)
     assert lane.pid not in (None, killed[0])
+
+
+class _Waiting:
+    """A job nobody cancels, for `Lane._wait` alone."""
+    cancelled = False
+    key = "t"
+
+    def progress(self, fraction: float) -> None:
+        pass
+
+
+def test_a_result_sent_before_the_child_exited_is_taken():
+    # the exit is seen first only when nothing is left to read (review R7: a finished call's result was lost)
+    import multiprocessing
+
+    ours, theirs = multiprocessing.Pipe()
+    theirs.send(("done", 7, "the result", []))
+    exited = subprocess.Popen([sys.executable, "-c", "pass"])
+    exited.wait()
+    assert lane.Lane()._wait(_Waiting(), ours, exited, 7) == "the result"
+    with pytest.raises(EOFError):  # … and then the exit, with nothing more to read
+        lane.Lane()._wait(_Waiting(), ours, exited, 8)
