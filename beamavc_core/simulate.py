@@ -229,7 +229,8 @@ class ClosedFormResponse:
                     "undamped loop: the response grows linearly forever; add damping or move it")
             zp = X @ (gain * fm)
         xi0 = coordinates(eig, modes, damping, ku, z0 - zp.real)
-        keep = lam.imag >= 0
+        keep = np.nonzero(lam.imag >= 0)[0]
+        keep = keep[np.argsort(-self._rate.real[keep], kind="stable")]  # slowest decay first (`real_product`)
         wgt = np.where(lam.imag > 0, 2.0, 1.0)[keep] * xi0[keep]
         self._Xk, self._wgt, self._zp = X[:, keep], wgt, zp
         self._rate = self._rate[keep]
@@ -246,27 +247,29 @@ class ClosedFormResponse:
                                        outputs(self._zp[:, None])[:, 0])
         return self._coefs[velocities]
 
-    def _result(self, t: np.ndarray, blocks, velocities: bool = True, rows: np.ndarray | None = None
-                ) -> SimulationResult:
-        """Fill the outputs block by block: blocks yields (slice, coefficient scale, E, particular,
-        live samples of each rate or None; `real_product`).
-
-        Re(coef E) is one real product; the rows of E.imag that are 0 (real rates) are left out,
-        and the velocity outputs too unless `velocities`. Only the coordinates `rows` if given: then
-        one complex product of their few rows (no real copy of E)."""
+    def _selected(self, velocities: bool, rows) -> tuple[np.ndarray, np.ndarray]:
+        """`_coefficients` of every output row, or only of the coordinates `rows` (their velocities
+        too with `velocities`) and the force."""
         coefs, part_out = self._coefficients(velocities)
+        if rows is None:
+            return coefs, part_out
+        rows = np.asarray(rows, dtype=int).ravel()
+        keep = np.concatenate([rows, self.n + rows if velocities else rows[:0], [coefs.shape[0] - 1]])
+        return coefs[keep], part_out[keep]
+
+    def _result(self, t: np.ndarray, fill, velocities: bool = True, rows: np.ndarray | None = None
+                ) -> SimulationResult:
+        """The outputs at t: fill(coefs, osc, out) writes the eigen-coordinates' sums Re(coefs E)ᵀ
+        into out (times × output rows); the particular solution is added here. Only the
+        coordinates `rows` if given, and the velocity outputs only with `velocities`."""
+        coefs, part_out = self._selected(velocities, rows)
         n = self.n if rows is None else rows.size
-        if rows is not None:
-            keep = np.concatenate([rows, self.n + rows if velocities else rows[:0], [coefs.shape[0] - 1]])
-            coefs, part_out = coefs[keep], part_out[keep]
-        osc = self._rate.imag != 0
         out = np.empty((t.size, coefs.shape[0]))
         with np.errstate(over="ignore", invalid="ignore"):
-            for sl, scale, E, part, live in blocks:
-                coef = coefs if scale is None else coefs * scale
-                out[sl] = real_product(E, coef, osc, live) if rows is None else (coef @ E).real.T
-                if self._forcing is not None:
-                    out[sl] += np.outer(part.real, part_out.real) - np.outer(part.imag, part_out.imag)
+            fill(coefs, self._rate.imag != 0, out)
+            if self._forcing is not None:
+                part = np.exp(self._sf * t)
+                out += np.outer(part.real, part_out.real) - np.outer(part.imag, part_out.imag)
         vel = out[:, n:2 * n] if velocities else None
         return _truncate(t, out[:, :n], vel, out[:, -1], self.limit_m, self.method, self.avc, self.growth_rate)
 
@@ -278,13 +281,11 @@ class ClosedFormResponse:
         """The response at any times t_s [s] (t ≥ 0); stops where it diverges."""
         t = v.finite_array("t_s", t_s).ravel()
 
-        def blocks():
+        def fill(coefs, osc, out):
             for i in range(0, t.size, _BLOCK):
-                tb = t[i:i + _BLOCK]
-                with np.errstate(over="ignore", invalid="ignore"):
-                    E, f = np.exp(np.outer(self._rate, tb)), np.exp(self._sf * tb)
-                yield slice(i, i + tb.size), None, E, f, None
-        return self._result(t, blocks())
+                E = np.exp(np.outer(self._rate, t[i:i + _BLOCK]))
+                out[i:i + E.shape[1]] = real_product(E, coefs, osc)
+        return self._result(t, fill)
 
     def evaluate_grid(self, dt_s: float, count: int, velocities: bool = True, rows=None) -> SimulationResult:
         """The response at 0, dt, …, (count − 1)·dt: one block of exponentials, then scaling;
@@ -304,22 +305,22 @@ class ClosedFormResponse:
                 return replace(whole, y_m=whole.y_m[:, rows],
                                v_m_s=None if whole.v_m_s is None else whole.v_m_s[:, rows])
         t = dt * np.arange(count)
+        if rows is not None and rows.size + 1 + velocities * rows.size < grid_width(count):
+            def fill(coefs, osc, out):  # few rows: without E
+                out[:] = grid_sums(self._rate, dt, count, coefs)
+            return self._result(t, fill, velocities, rows)
         size = min(_BLOCK, count)
         with np.errstate(over="ignore", invalid="ignore"):  # a diverging loop: _truncate stops it
             E0, live = grid_exponentials(self._rate, dt, size)
-            f0 = np.exp(self._sf * t[:size])
             jump = np.exp(self._rate * t[1] * size if count > 1 else 0)
-            fjump = np.exp(self._sf * dt * size)
 
-        def blocks():
-            scale, fscale = np.ones_like(self._rate), 1.0 + 0j
+        def fill(coefs, osc, out):
+            scale = np.ones_like(self._rate)
             for i in range(0, count, size):
                 nb = min(size, count - i)
-                with np.errstate(over="ignore", invalid="ignore"):
-                    block = slice(i, i + nb), scale, E0[:, :nb], f0[:nb] * fscale, np.minimum(live, nb)
-                    scale, fscale = scale * jump, fscale * fjump
-                yield block
-        return self._result(t, blocks(), velocities, rows)
+                out[i:i + nb] = real_product(E0[:, :nb], coefs * scale, osc, np.minimum(live, nb))
+                scale = scale * jump
+        return self._result(t, fill, velocities, rows)
 
     def bound_m(self, end_s: float) -> float:
         """An upper bound of every |y| on [0, end_s] [m] (inf if y or the force may not be finite), in
@@ -336,13 +337,10 @@ class ClosedFormResponse:
         """t ↦ (y at the coordinates `rows` (all if None) [m], control force [N]) at one time t ≥ 0
         [s], the same closed form as `evaluate`: exponentials of the rates not yet below NEGLIGIBLE
         (the others are 0, as in `grid_exponentials`) and one real matrix-vector product with their
-        columns (O(N²) per call at most; the matrix is made here, once, slowest decay first)."""
-        coefs, part_out = self._coefficients(False)
-        if rows is not None:
-            keep = np.concatenate([np.asarray(rows, dtype=int).ravel(), [coefs.shape[0] - 1]])
-            coefs, part_out = coefs[keep], part_out[keep]
-        order = np.argsort(-self._rate.real, kind="stable")
-        rate, coefs = self._rate[order], coefs[:, order]
+        columns (O(N²) per call at most; the matrix is made here, once; the rates are kept slowest
+        decay first)."""
+        coefs, part_out = self._selected(False, rows)
+        rate = self._rate
         osc = rate.imag != 0
         decay, oscillating = -rate.real, np.concatenate([[0], np.cumsum(osc)])  # … among the first k rates
         real_part, imag_part = np.ascontiguousarray(coefs.real), np.ascontiguousarray(-coefs.imag[:, osc])
@@ -362,7 +360,7 @@ class ClosedFormResponse:
 
 
 SEGMENTS = 8  # `real_product`: at most this many time segments, each without the rates already 0
-_PRUNE_ABOVE = 2e7  # … only for products of more multiplications (below, the bookkeeping costs more)
+_PRUNE_ABOVE = 3e6  # … only for products of more multiplications (below, the bookkeeping costs more)
 _PRUNE_SAVING = 0.8  # … and only if that leaves less than this fraction of the work
 
 
@@ -371,30 +369,49 @@ def real_product(E: np.ndarray, coef: np.ndarray, osc: np.ndarray, live: np.ndar
     product, without E.imag's rows that are 0 (osc False: real rates).
 
     live: how many leading samples of each rate may be nonzero (`grid_exponentials`: a fast
-    decaying rate's e^{λt} is 0 after a few samples). The rates' real rows are then sorted by
-    it and each of up to SEGMENTS time segments multiplies only the rows still live (the terms
-    left out are exact zeros)."""
+    decaying rate's e^{λt} is 0 after a few samples), non-increasing (the rates slowest decay
+    first). Each of up to SEGMENTS time segments then multiplies only the leading rates still
+    live (the terms left out are exact zeros)."""
     k, nb = E.shape
-    weight = 1 + osc  # real rows of the product per rate
-    if live is None or nb * weight.sum() * coef.shape[0] < _PRUNE_ABOVE:
+    if live is None or nb * (k + np.count_nonzero(osc)) * coef.shape[0] < _PRUNE_ABOVE:
         return np.concatenate([E.real, E.imag[osc]]).T @ np.concatenate([coef.real, -coef.imag[:, osc]], axis=1).T
-    src = np.concatenate([np.arange(k), np.nonzero(osc)[0]])
-    imag = np.arange(src.size) >= k
-    order = np.argsort(-live[src], kind="stable")
-    src, imag, alive = src[order], imag[order], live[src[order]]
-    ends = np.unique(np.concatenate([[nb], alive[(np.arange(1, SEGMENTS) * src.size) // SEGMENTS]]))
+    ends = np.unique(np.concatenate([[nb], live[(np.arange(1, SEGMENTS) * k) // SEGMENTS]]))
     ends = ends[(ends > 0) & (ends <= nb)]
     starts = np.concatenate([[0], ends[:-1]])
-    rows = [int(np.count_nonzero(alive > t0)) for t0 in starts]
-    if sum((t1 - t0) * r for t0, t1, r in zip(starts, ends, rows)) >= _PRUNE_SAVING * nb * src.size:
+    rows = [int(np.count_nonzero(live > t0)) for t0 in starts]
+    if sum((t1 - t0) * r for t0, t1, r in zip(starts, ends, rows)) >= _PRUNE_SAVING * nb * k:
         return real_product(E, coef, osc)
-    S, C = np.empty((src.size, nb)), np.empty((src.size, coef.shape[0]))
-    S[~imag], S[imag] = E.real[src[~imag]], E.imag[src[imag]]
-    C[~imag], C[imag] = coef.real.T[src[~imag]], -coef.imag.T[src[imag]]
     out = np.empty((nb, coef.shape[0]))
     for t0, t1, r in zip(starts, ends, rows):
-        out[t0:t1] = S[:r, t0:t1].T @ C[:r]
+        out[t0:t1] = real_product(E[:r, t0:t1], coef[:, :r], osc[:r])
     return out
+
+
+def grid_width(count: int) -> int:
+    """B of `grid_exponentials`' tables: about √count."""
+    return max(1, math.isqrt(max(count - 1, 0)) + 1)
+
+
+def live_samples(rate: np.ndarray, dt: float, count: int) -> np.ndarray:
+    """The first sample k < count of each rate with Re(rate)·(k·dt) < log NEGLIGIBLE (count if
+    none): from the quotient, then corrected to the comparison's own rounding (it is monotone in k)."""
+    re = rate.real
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        guess = np.where(re < 0, np.ceil(np.minimum(_NEGLIGIBLE_LOG / (re * dt), count)), count)
+        k = np.maximum(guess, 0).astype(int)
+        while True:
+            down = (k > 0) & (re * (dt * (k - 1)) < _NEGLIGIBLE_LOG)
+            up = (k < count) & ~(re * (dt * k) < _NEGLIGIBLE_LOG)
+            if not (down.any() or up.any()):
+                return k
+            k += up.astype(int) - down
+
+
+def _tables(rate: np.ndarray, dt: float, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """(fine, coarse) = e^{rate·j·dt}, e^{rate·i·B·dt} for j < B = grid_width(count), i B < count."""
+    width = grid_width(count)
+    fine = np.exp(np.outer(rate, dt * np.arange(width)))
+    return fine, np.exp(np.outer(rate, dt * width * np.arange(-(-count // width))))
 
 
 def grid_exponentials(rate: np.ndarray, dt: float, count: int) -> tuple[np.ndarray, np.ndarray]:
@@ -402,13 +419,24 @@ def grid_exponentials(rate: np.ndarray, dt: float, count: int) -> tuple[np.ndarr
     √count columns, e^{rate·i·B·dt} · e^{rate·j·dt} (k = i B + j), a product instead of an
     exponential per entry (about 15× faster; the same accuracy as the exponentials, whose
     arguments carry |rate·t|·ε); below NEGLIGIBLE it is 0, in each row from sample live[i] on."""
-    width = max(1, math.isqrt(max(count - 1, 0)) + 1)
-    fine = np.exp(np.outer(rate, dt * np.arange(width)))
-    coarse = np.exp(np.outer(rate, dt * width * np.arange(-(-count // width))))
+    fine, coarse = _tables(rate, dt, count)
     E = (coarse[:, :, None] * fine[:, None, :]).reshape(rate.size, -1)[:, :count]
-    negligible = np.outer(rate.real, dt * np.arange(count)) < _NEGLIGIBLE_LOG  # from a sample on, per rate
-    E[negligible] = 0.0
-    return E, np.where(negligible.any(axis=1), np.argmax(negligible, axis=1), count)
+    live = live_samples(rate, dt, count)
+    E[np.arange(count) >= live[:, None]] = 0.0
+    return E, live
+
+
+def grid_sums(rate: np.ndarray, dt: float, count: int, coef: np.ndarray) -> np.ndarray:
+    """Re(coef E)ᵀ (count × outputs) for E = `grid_exponentials`(rate, dt, count)[0] without E:
+    with k = i B + j, Σ_r coef_r e^{rate_r k dt} = Σ_r (coef_r coarse[r, i]) fine[r, j], one product
+    of (outputs·count/B × K) by (K × B), for few outputs. The tables and the coefficients times
+    coarse are 0 below NEGLIGIBLE (of the largest), so no subnormal number enters the product;
+    the terms E leaves out on top of these (products of the tables below NEGLIGIBLE) are kept."""
+    fine, coarse = _tables(rate, dt, count)
+    for table, step in ((fine, dt), (coarse, dt * fine.shape[1])):
+        table[np.arange(table.shape[1]) >= live_samples(rate, step, table.shape[1])[:, None]] = 0.0
+    scaled = flush_negligible(coef[:, None, :] * coarse.T)  # (outputs, count/B, K)
+    return (scaled.reshape(-1, rate.size) @ fine).real.reshape(coef.shape[0], -1)[:, :count].T
 
 
 def flush_negligible(a: np.ndarray) -> np.ndarray:

@@ -204,7 +204,7 @@ def test_grid_at_n_200_leaves_out_only_zeros(damping):
 
 
 def test_real_product_by_segments_equals_the_whole_product(monkeypatch):
-    """Rows 0 from live[i] on (any live, complex and real rates): the same product by segments."""
+    """Rows 0 from live[i] on (non-increasing, any values, complex and real rates): the same product by segments."""
     import importlib
 
     sim = importlib.import_module("beamavc_core.simulate")  # the package's `simulate` is the function
@@ -213,7 +213,7 @@ def test_real_product_by_segments_equals_the_whole_product(monkeypatch):
     E = rng.normal(size=(k, nb)) + 1j * rng.normal(size=(k, nb))
     osc = rng.random(k) < 0.7
     E[~osc] = E[~osc].real
-    live = rng.choice([0, 1, 5, 40, 299, 300], size=k)
+    live = np.sort(rng.choice([0, 1, 5, 40, 299, 300], size=k))[::-1]
     E[np.arange(nb)[None, :] >= live[:, None]] = 0.0
     coef = rng.normal(size=(outputs, k)) + 1j * rng.normal(size=(outputs, k))
     whole = (coef @ E).real.T
