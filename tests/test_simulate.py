@@ -269,24 +269,69 @@ def test_newmark_positions_at_whole_steps_are_newmark_steps(damping):
         assert u == pytest.approx(ref.control_force_n[k], abs=1e-9 * np.abs(ref.control_force_n).max())
 
 
+@pytest.mark.parametrize("damped", [True, False])
 @pytest.mark.parametrize("method", ["exact", "newmark"])
 @pytest.mark.parametrize("scenario", SCENARIOS)
-def test_grid_rows_equal_the_whole_grid(damping, scenario, method):
-    """Only the tip and the force evaluated: the same numbers as the whole grid's columns; the
-    bound covers every coordinate."""
+def test_grid_rows_equal_the_whole_grid(damping, scenario, method, damped):
+    """Only the tip and the force evaluated (few rows: `grid_sums`, without E; many rows: E's
+    real_product): the same numbers as the whole grid's columns; the bound covers every coordinate."""
     md = modal_analysis(build_model(n=50))
     sc = Scenario(scenario.kind, 30, scenario.force_n, scenario.frequency_hz)
-    resp = closed_form_response(md, damping, sc, sensor=49, actuator=49, F=300.0, T=6.0, method=method, dt_s=1e-4)
+    resp = closed_form_response(md, damping if damped else None, sc, sensor=49, actuator=49, F=300.0, T=6.0,
+                                method=method, dt_s=1e-4)
     whole = resp.evaluate_grid(1e-3, 1001, velocities=False)
-    tip = resp.evaluate_grid(1e-3, 1001, velocities=False, rows=[49, 10])
-    np.testing.assert_array_equal(tip.t_s, whole.t_s)
-    np.testing.assert_allclose(tip.y_m, whole.y_m[:, [49, 10]], rtol=0, atol=1e-12 * np.abs(whole.y_m).max())
-    np.testing.assert_allclose(tip.control_force_n, whole.control_force_n, rtol=0,
-                               atol=1e-12 * np.abs(whole.control_force_n).max())
-    assert not tip.diverged and tip.v_m_s is None
+    for rows in ([49, 10], np.arange(40)):  # 3 output rows < grid_width(1001) = 32 ≤ 41
+        tip = resp.evaluate_grid(1e-3, 1001, velocities=False, rows=rows)
+        np.testing.assert_array_equal(tip.t_s, whole.t_s)
+        np.testing.assert_allclose(tip.y_m, whole.y_m[:, rows], rtol=0, atol=1e-12 * np.abs(whole.y_m).max())
+        np.testing.assert_allclose(tip.control_force_n, whole.control_force_n, rtol=0,
+                                   atol=1e-12 * np.abs(whole.control_force_n).max())
+        assert not tip.diverged and tip.v_m_s is None
     assert np.abs(whole.y_m).max() <= resp.bound_m(1.0) <= 2.0 * np.abs(whole.y_m).max()
     with_v = resp.evaluate_grid(1e-3, 11, rows=[49])
     np.testing.assert_allclose(with_v.v_m_s[:, 0], resp.evaluate_grid(1e-3, 11).v_m_s[:, 49], rtol=1e-12)
+
+
+@pytest.mark.parametrize("method", ["exact", "newmark"])
+def test_grid_tip_at_n_200_equals_the_whole_grid_and_matrix_exponential(damping, method):
+    """The app's trace at N = 200 (collocated at the tip, most rates below NEGLIGIBLE within the run,
+    7 samples in a second block of E): `grid_sums` against the whole grid and an exponential per
+    entry (`evaluate`), the exact method against expm of the physical state."""
+    from beamavc_core import design_pd
+
+    md = modal_analysis(build_model(n=200))
+    des = design_pd(md, sensor=199, actuator=199, mode=0, sigma_per_s=5.0)
+    resp = closed_form_response(md, damping, Scenario(), sensor=199, actuator=199, F=des.F, T=des.T,
+                                method=method)
+    count = sim._BLOCK + 7
+    whole = resp.evaluate_grid(1e-4, count, velocities=False)
+    tip = resp.evaluate_grid(1e-4, count, velocities=False, rows=[199])
+    np.testing.assert_allclose(tip.y_m[:, 0], whole.y_m[:, 199], rtol=0, atol=1e-12 * np.abs(whole.y_m).max())
+    np.testing.assert_allclose(tip.control_force_n, whole.control_force_n, rtol=0,
+                               atol=1e-12 * np.abs(whole.control_force_n).max())
+    idx = np.array([0, 1, 3, 60, 1000, count - 1])
+    one_by_one = resp.evaluate(1e-4 * idx)
+    np.testing.assert_allclose(tip.y_m[idx, 0], one_by_one.y_m[:, 199], rtol=0, atol=1e-12 * np.abs(whole.y_m).max())
+    if method == "exact":  # within expm's conditioning (both differ from it by 4e-7 of the peak)
+        ref = augmented_expm_reference(md, damping, Scenario(), 199, 199, des.F, des.T, True, 1e-4 * idx)
+        np.testing.assert_allclose(tip.y_m[idx, 0], ref[:, 199], rtol=0, atol=1e-6 * np.abs(ref).max())
+
+
+def test_live_samples_equal_the_comparison_at_every_sample():
+    """The cut-off sample from the quotient, corrected: the first k with Re(rate)·(k·dt) < log NEGLIGIBLE,
+    also at the borderline (a rate at the limit for some k, ±1 ulp), for growing, 0, −inf and NaN rates."""
+    rng = np.random.default_rng(8)
+    for count in (1, 2, 11, 1001):
+        dt = 10 ** rng.uniform(-6, 0, 40)
+        k = rng.integers(1, count + 2, 40)
+        border = sim._NEGLIGIBLE_LOG / (dt * k)
+        for re in (-10 ** rng.uniform(-3, 8, 40), border, np.nextafter(border, 0), np.nextafter(border, -np.inf),
+                   np.array([0.0, -0.0, 1.0, -np.inf, np.nan, -1e-310, np.inf])):
+            for step in dt[:5]:
+                with np.errstate(invalid="ignore"):
+                    dead = np.outer(re, step * np.arange(count)) < sim._NEGLIGIBLE_LOG
+                expected = np.where(dead.any(axis=1), np.argmax(dead, axis=1), count)
+                np.testing.assert_array_equal(sim.live_samples(re + 1j, step, count), expected)
 
 
 def test_grid_rows_stop_where_any_coordinate_diverges(paper5):
