@@ -259,14 +259,14 @@ class ClosedFormResponse:
 
     def _result(self, t: np.ndarray, fill, velocities: bool = True, rows: np.ndarray | None = None
                 ) -> SimulationResult:
-        """The outputs at t: fill(coefs, osc, out) writes the eigen-coordinates' sums Re(coefs E)ᵀ
+        """The outputs at t: fill(coefs, out) writes the eigen-coordinates' sums Re(coefs E)ᵀ
         into out (times × output rows); the particular solution is added here. Only the
         coordinates `rows` if given, and the velocity outputs only with `velocities`."""
         coefs, part_out = self._selected(velocities, rows)
         n = self.n if rows is None else rows.size
         out = np.empty((t.size, coefs.shape[0]))
         with np.errstate(over="ignore", invalid="ignore"):
-            fill(coefs, self._rate.imag != 0, out)
+            fill(coefs, out)
             if self._forcing is not None:
                 part = np.exp(self._sf * t)
                 out += np.outer(part.real, part_out.real) - np.outer(part.imag, part_out.imag)
@@ -281,10 +281,10 @@ class ClosedFormResponse:
         """The response at any times t_s [s] (t ≥ 0); stops where it diverges."""
         t = v.finite_array("t_s", t_s).ravel()
 
-        def fill(coefs, osc, out):
+        def fill(coefs, out):
             for i in range(0, t.size, _BLOCK):
-                E = np.exp(np.outer(self._rate, t[i:i + _BLOCK]))
-                out[i:i + E.shape[1]] = real_product(E, coefs, osc)
+                E = np.exp(np.outer(t[i:i + _BLOCK], self._rate)).T
+                out[i:i + E.shape[1]] = real_product(E, coefs)
         return self._result(t, fill)
 
     def evaluate_grid(self, dt_s: float, count: int, velocities: bool = True, rows=None) -> SimulationResult:
@@ -306,7 +306,7 @@ class ClosedFormResponse:
                                v_m_s=None if whole.v_m_s is None else whole.v_m_s[:, rows])
         t = dt * np.arange(count)
         if rows is not None and rows.size + 1 + velocities * rows.size < grid_width(count):
-            def fill(coefs, osc, out):  # few rows: without E
+            def fill(coefs, out):  # few rows: without E
                 out[:] = grid_sums(self._rate, dt, count, coefs)
             return self._result(t, fill, velocities, rows)
         size = min(_BLOCK, count)
@@ -314,11 +314,11 @@ class ClosedFormResponse:
             E0, live = grid_exponentials(self._rate, dt, size)
             jump = np.exp(self._rate * t[1] * size if count > 1 else 0)
 
-        def fill(coefs, osc, out):
+        def fill(coefs, out):
             scale = np.ones_like(self._rate)
             for i in range(0, count, size):
                 nb = min(size, count - i)
-                out[i:i + nb] = real_product(E0[:, :nb], coefs * scale, osc, np.minimum(live, nb))
+                out[i:i + nb] = real_product(E0[:, :nb], coefs * scale, np.minimum(live, nb))
                 scale = scale * jump
         return self._result(t, fill, velocities, rows)
 
@@ -364,26 +364,29 @@ _PRUNE_ABOVE = 3e6  # … only for products of more multiplications (below, the 
 _PRUNE_SAVING = 0.8  # … and only if that leaves less than this fraction of the work
 
 
-def real_product(E: np.ndarray, coef: np.ndarray, osc: np.ndarray, live: np.ndarray | None = None) -> np.ndarray:
+def real_product(E: np.ndarray, coef: np.ndarray, live: np.ndarray | None = None) -> np.ndarray:
     """Re(coef E)ᵀ (times × outputs) for E (rates × times), coef (outputs × rates) as one real
-    product, without E.imag's rows that are 0 (osc False: real rates).
+    product of views, Re and Im side by side: E.T's (contiguous, as `grid_exponentials` makes it,
+    else copied) by conj(coef)'s.
 
     live: how many leading samples of each rate may be nonzero (`grid_exponentials`: a fast
     decaying rate's e^{λt} is 0 after a few samples), non-increasing (the rates slowest decay
     first). Each of up to SEGMENTS time segments then multiplies only the leading rates still
     live (the terms left out are exact zeros)."""
     k, nb = E.shape
-    if live is None or nb * (k + np.count_nonzero(osc)) * coef.shape[0] < _PRUNE_ABOVE:
-        return np.concatenate([E.real, E.imag[osc]]).T @ np.concatenate([coef.real, -coef.imag[:, osc]], axis=1).T
+    Et = E.T if E.T.flags.c_contiguous else np.ascontiguousarray(E.T)
+    Ev, D = Et.view(float), np.conj(coef).view(float).T
+    if live is None or nb * k * coef.shape[0] < _PRUNE_ABOVE:
+        return Ev @ D
     ends = np.unique(np.concatenate([[nb], live[(np.arange(1, SEGMENTS) * k) // SEGMENTS]]))
     ends = ends[(ends > 0) & (ends <= nb)]
     starts = np.concatenate([[0], ends[:-1]])
     rows = [int(np.count_nonzero(live > t0)) for t0 in starts]
     if sum((t1 - t0) * r for t0, t1, r in zip(starts, ends, rows)) >= _PRUNE_SAVING * nb * k:
-        return real_product(E, coef, osc)
+        return Ev @ D
     out = np.empty((nb, coef.shape[0]))
     for t0, t1, r in zip(starts, ends, rows):
-        out[t0:t1] = real_product(E[:r, t0:t1], coef[:, :r], osc[:r])
+        out[t0:t1] = Ev[t0:t1, :2 * r] @ D[:2 * r]
     return out
 
 
@@ -420,10 +423,10 @@ def grid_exponentials(rate: np.ndarray, dt: float, count: int) -> tuple[np.ndarr
     exponential per entry (about 15× faster; the same accuracy as the exponentials, whose
     arguments carry |rate·t|·ε); below NEGLIGIBLE it is 0, in each row from sample live[i] on."""
     fine, coarse = _tables(rate, dt, count)
-    E = (coarse[:, :, None] * fine[:, None, :]).reshape(rate.size, -1)[:, :count]
+    Et = (coarse.T[:, None, :] * fine.T[None, :, :]).reshape(-1, rate.size)[:count]  # E.T, contiguous
     live = live_samples(rate, dt, count)
-    E[np.arange(count) >= live[:, None]] = 0.0
-    return E, live
+    Et[np.arange(count)[:, None] >= live] = 0.0
+    return Et.T, live
 
 
 def grid_sums(rate: np.ndarray, dt: float, count: int, coef: np.ndarray) -> np.ndarray:

@@ -218,8 +218,9 @@ def test_real_product_by_segments_equals_the_whole_product(monkeypatch):
     coef = rng.normal(size=(outputs, k)) + 1j * rng.normal(size=(outputs, k))
     whole = (coef @ E).real.T
     monkeypatch.setattr(sim, "_PRUNE_ABOVE", 0)
-    np.testing.assert_allclose(sim.real_product(E, coef, osc, live), whole, rtol=0, atol=1e-13 * np.abs(whole).max())
-    np.testing.assert_allclose(sim.real_product(E, coef, osc), whole, rtol=0, atol=1e-13 * np.abs(whole).max())
+    for e in (E, np.ascontiguousarray(E.T).T):  # E.T copied, or viewed
+        np.testing.assert_allclose(sim.real_product(e, coef, live), whole, rtol=0, atol=1e-13 * np.abs(whole).max())
+        np.testing.assert_allclose(sim.real_product(e, coef), whole, rtol=0, atol=1e-13 * np.abs(whole).max())
 
 
 def test_initial_state_is_shared_and_read_only():
