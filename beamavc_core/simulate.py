@@ -360,7 +360,7 @@ class ClosedFormResponse:
 
 
 SEGMENTS = 8  # `real_product`: at most this many time segments, each without the rates already 0
-_PRUNE_ABOVE = 3e6  # … only for products of more multiplications (below, the bookkeeping costs more)
+_PRUNE_ABOVE = 1.5e6  # … only for more (times × rates × outputs) (below, the bookkeeping costs more)
 _PRUNE_SAVING = 0.8  # … and only if that leaves less than this fraction of the work
 
 
