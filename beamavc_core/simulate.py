@@ -291,7 +291,8 @@ class ClosedFormResponse:
         """The response at 0, dt, …, (count − 1)·dt: one block of exponentials, then scaling;
         without `velocities` v_m_s is None (half the work).
 
-        rows: only these coordinates (0-based) in y_m and v_m_s, the work of rows.size outputs. It
+        rows: only these coordinates (0-based) in y_m and v_m_s, the work of rows.size outputs (fewer
+        output rows than `grid_width`: `grid_sums`, without E). It
         stops where the whole response diverges, as without rows: when `bound_m` proves that no
         coordinate leaves the beam's length, else from the whole grid."""
         dt = v.positive("dt_s", dt_s, high=1e5)
@@ -305,7 +306,7 @@ class ClosedFormResponse:
                 return replace(whole, y_m=whole.y_m[:, rows],
                                v_m_s=None if whole.v_m_s is None else whole.v_m_s[:, rows])
         t = dt * np.arange(count)
-        if rows is not None and rows.size + 1 + velocities * rows.size < grid_width(count):
+        if rows is not None and (2 if velocities else 1) * rows.size + 1 < grid_width(count):
             def fill(coefs, out):  # few rows: without E
                 out[:] = grid_sums(self._rate, dt, count, coefs)
             return self._result(t, fill, velocities, rows)
