@@ -292,9 +292,9 @@ class ClosedFormResponse:
         without `velocities` v_m_s is None (half the work).
 
         rows: only these coordinates (0-based) in y_m and v_m_s, the work of rows.size outputs (fewer
-        output rows than `grid_width`: `grid_sums`, without E). It
-        stops where the whole response diverges, as without rows: when `bound_m` proves that no
-        coordinate leaves the beam's length, else from the whole grid."""
+        output rows than `grid_width`: `grid_sums`, without E). It stops where the whole response
+        diverges, as without rows: when `bound_m` proves that no coordinate leaves the beam's
+        length, else from the whole grid."""
         dt = v.positive("dt_s", dt_s, high=1e5)
         velocities = v.flag("velocities", velocities)
         if rows is not None:
