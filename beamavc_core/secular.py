@@ -135,10 +135,10 @@ def _work(kind: str, rows: int, cols: int) -> list:
     return kept
 
 
-def _terms(z, a, b, res, work):
-    """At points z (L,) of one loop res (N,): (home, P_h, P_h', S_h, S_h', Σ_{m≠h} P_m'/P_m,
-    conj(1/P_m) and 1/|P_m|² with the home column 0); home: the mode with the smallest |P_m(z)|.
-    The last two live in `work` (`_work("terms", …)`) until its next use."""
+def _terms(z, a, b, res, work, log_derivative: bool = True):
+    """At points z (L,) of one loop res (N,): (home, P_h, P_h', S_h, S_h', Σ_{m≠h} P_m'/P_m (None
+    unless log_derivative), conj(1/P_m) and 1/|P_m|² with the home column 0); home: the mode with
+    the smallest |P_m(z)|. The last two live in `work` (`_work("terms", …)`) until its next use."""
     n = z.size
     P, Q, mag, tmp = (w[:n] for w in work)
     rows = np.arange(n)
@@ -156,11 +156,15 @@ def _terms(z, a, b, res, work):
     cinv2 = np.multiply(cinv, cinv, out=Q)
     ah, bh = a[home], b[home]
     apb = a.real + b.real  # = −2σ
+    damped = apb.any()
     dS = -2.0 * z * np.conj(cinv2 @ res)
-    L = 2.0 * z * np.conj(cinv @ np.ones(apb.size))  # a product: faster than .sum(axis=1)
-    if apb.any():  # damped
+    if damped:
         dS += np.conj(cinv2 @ (res * apb))
-        L -= np.conj(cinv @ apb)
+    L = None
+    if log_derivative:
+        L = 2.0 * z * np.conj(cinv @ np.ones(apb.size))  # a product: faster than .sum(axis=1)
+        if damped:
+            L -= np.conj(cinv @ apb)
     return home, (z - ah) * (z - bh), 2.0 * z - (ah + bh), np.conj(cinv @ res), dS, L, cinv, mag
 
 
@@ -185,11 +189,12 @@ def _apart(points: int, n: int) -> bool:
     return points * n >= REAL_APART
 
 
-def _terms_real(x, a, b, res, work):
+def _terms_real(x, a, b, res, work, log_derivative: bool = True):
     """`_terms` at real points x (L,), in real arithmetic: P_m(x) = (x − Re a_m)(x − Re b_m) −
     Im a_m Im b_m is real (a_m, b_m real or a conjugate pair), the real part of `_terms`' complex
     product (whose imaginary part is rounding): the same values to rounding. (home, P_h, P_h',
-    S_h, S_h', Σ_{m≠h} P_m'/P_m, 1/P_m and 1/P_m² with the home column 0), real, the last two in
+    S_h, S_h', Σ_{m≠h} P_m'/P_m (None unless log_derivative), 1/P_m and 1/P_m² with the home
+    column 0), real, the last two in
     `work` (`_work("real_terms", …)`, its third buffer free)
     until its next use."""
     n = x.size
@@ -201,11 +206,15 @@ def _terms_real(x, a, b, res, work):
     inv = np.divide(1.0, P, out=P)
     inv2 = np.multiply(inv, inv, out=Q)
     apb = ar + br  # = −2σ
+    damped = apb.any()
     dS = -2.0 * x * (inv2 @ res)
-    L = 2.0 * x * (inv @ np.ones(apb.size))
-    if apb.any():  # damped
+    if damped:
         dS += inv2 @ (res * apb)
-        L -= inv @ apb
+    L = None
+    if log_derivative:
+        L = 2.0 * x * (inv @ np.ones(apb.size))
+        if damped:
+            L -= inv @ apb
     Ph = (x - ar[home]) * (x - br[home]) - ab[home]
     return home, Ph, 2.0 * x - apb[home], inv @ res, dS, L, inv, inv2
 
@@ -308,10 +317,10 @@ def _repulsion(zl, live, roots, work, real: int = 0):
     d2[np.arange(n), live] = np.inf
     np.divide(1.0, d2, out=d2)
     if not real:
-        return np.einsum("ij,ij->i", dr, d2) - 1j * np.einsum("ij,ij->i", di, d2), d2.max(axis=1)
-    pull = np.einsum("ij,ij->i", dr, d2).astype(complex)
+        return np.vecdot(dr, d2) - 1j * np.vecdot(di, d2), d2.max(axis=1)
+    pull = np.vecdot(dr, d2).astype(complex)
     if real < n:
-        pull[real:] -= 1j * np.einsum("ij,ij->i", di[real:], d2[real:])
+        pull[real:] -= 1j * np.vecdot(di[real:], d2[real:])
     return pull, d2.max(axis=1)
 
 
@@ -348,7 +357,8 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
     order = np.lexsort((start.real, start.imag))
     step = np.abs(np.diff(start[order]))
     gap = np.empty(m)
-    gap[order] = np.minimum(np.append(step, np.inf), np.insert(step, 0, np.inf))
+    inf = np.full(1, np.inf)
+    gap[order] = np.minimum(np.concatenate([step, inf]), np.concatenate([inf, step]))
     gap = np.where(conj, np.minimum(gap, 2.0 * start.imag), gap)
     gap = np.where(gap > 0, gap, 1e-8 * np.abs(start))  # a critically damped mode: a = b
     # a shift into general position; a mode with v_rn v_qn = 0 keeps its open-loop roots exactly.
@@ -416,7 +426,7 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
                 w[crowd] = np.where(np.isfinite(aberth_step), aberth_step, newton)
                 step2 = np.abs(w[crowd]) ** 2
                 alone[live[crowd]] = (np.abs(correction) <= ALONE) & (step2 * close2[live[crowd]] <= ALONE ** 2)
-            if not np.all(np.isfinite(w)):
+            if not np.isfinite(w).all():
                 return None
             z[live] = zl - w
             step2 = w.real * w.real + w.imag * w.imag
@@ -490,7 +500,7 @@ def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, out=None):
     real = lam.imag == 0
     k = m - np.count_nonzero(real)
     if not _apart(m - k, omega.size):
-        err, sec = _vectors(lam, omega, sigma, v_r, v_q, F, T, a, b, X)
+        err, sec = _vectors(lam, _VectorLoop(omega, sigma, v_r, v_q, F, T, a, b), X)
         if k < m:
             X.imag[real] = 0.0
         return X.T, err, sec
@@ -502,45 +512,58 @@ def eigenvectors(lam, omega, sigma, v_r, v_q, F, T, a, b, out=None):
         back[order] = np.arange(m)
         return X.T, err[back], sec[back]
     err, sec = np.empty(m), np.empty(m)
+    loop = _VectorLoop(omega, sigma, v_r, v_q, F, T, a, b)
     for part, lam_part in ((slice(0, k), lam[:k]), (slice(k, m), lam[k:].real)):
         if lam_part.size:
-            err[part], sec[part] = _vectors(lam_part, omega, sigma, v_r, v_q, F, T, a, b, X[part])
+            err[part], sec[part] = _vectors(lam_part, loop, X[part])
     return X.T, err, sec
 
 
-def _vectors(lam, omega, sigma, v_r, v_q, F, T, a, b, X):
+class _VectorLoop:
+    """`_vectors`' per-loop quantities (one `eigenvectors` call)."""
+
+    def __init__(self, omega, sigma, v_r, v_q, F, T, a, b):
+        self.omega, self.v_r, self.v_q, self.F, self.T, self.a, self.b = omega, v_r, v_q, F, T, a, b
+        self.res = v_r * v_q
+        self.abs_res = np.abs(self.res)
+        self.w2, self.vq2 = w2, vq2 = omega ** 2, v_q ** 2
+        # (λ − a)(λ − b) against λ² + 2σλ + ω² (A_cl's blocks): |ΔP_m| ≤ |λ| ds_m + dp_m
+        self.ds, self.dp = ds, dp = np.abs(a + b + 2.0 * sigma), np.abs(a * b - w2)
+        self.vq2_w2, self.vq2_ds2, self.vq2_dp2 = vq2 * w2, vq2 * ds ** 2, vq2 * dp ** 2
+        self.norm_q = np.linalg.norm(v_q)
+        self.norm_a = (np.sqrt(2.0 * w2 + 4.0 * sigma ** 2).max()
+                       + self.norm_q * np.hypot(np.linalg.norm(F * v_r / omega), np.linalg.norm(T * v_r)))
+
+
+def _vectors(lam, loop: _VectorLoop, X):
     """`eigenvectors` of roots lam (M,), all complex or all real (then in real arithmetic), into
     the rows of X (M, 2N): (bound, secular residual)."""
-    res = v_r * v_q
+    omega, v_r, v_q, F, T, a, b, res = loop.omega, loop.v_r, loop.v_q, loop.F, loop.T, loop.a, loop.b, loop.res
     m, n = lam.size, res.size
     rows = np.arange(m)
     if lam.dtype.kind == "c":
-        home, Ph, dPh, S, dS, _, cinv, rmag = _terms(lam, a, b, res, _work("terms", m, n))
+        home, Ph, dPh, S, dS, _, cinv, rmag = _terms(lam, a, b, res, _work("terms", m, n), False)
         coef = np.conjugate(cinv, out=_work("vectors", m, n)[0][:m])
         kp = None
     else:
         work = _work("real_terms", m, n)
-        home, Ph, dPh, S, dS, _, coef, rmag = _terms_real(lam, a, b, res, work)
-        kp = np.abs(coef, out=work[2][:m]) @ np.abs(res)  # Σ_{m≠h} |K_m / P_m|
+        home, Ph, dPh, S, dS, _, coef, rmag = _terms_real(lam, a, b, res, work, False)
+        kp = np.abs(coef, out=work[2][:m]) @ loop.abs_res  # Σ_{m≠h} |K_m / P_m|
     R = F + T * lam
     kh = res[home]
     base = kh + Ph * S
     g = Ph + R * base
     dg = dPh + T * base + R * (dPh * S + Ph * dS)
-    w2, vq2, lam2 = omega ** 2, v_q ** 2, lam.real ** 2 + lam.imag ** 2
-    tail = rmag @ (vq2 * w2) + lam2 * (rmag @ vq2)  # Σ_{m≠h} v_qm² (ω_m² + |λ|²) / |P_m|²
-    # (λ − a)(λ − b) against λ² + 2σλ + ω² (A_cl's blocks): |ΔP_m| ≤ |λ| ds_m + dp_m
-    ds, dp = np.abs(a + b + 2.0 * sigma), np.abs(a * b - w2)
-    drift = np.abs(lam) * np.sqrt(rmag @ (vq2 * ds ** 2)) + np.sqrt(rmag @ (vq2 * dp ** 2))
-    drift_h = np.abs(lam) * ds[home] + dp[home]
+    w2, vq2, lam2, abs_lam = loop.w2, loop.vq2, lam.real ** 2 + lam.imag ** 2, np.abs(lam)
+    tail = rmag @ loop.vq2_w2 + lam2 * (rmag @ vq2)  # Σ_{m≠h} v_qm² (ω_m² + |λ|²) / |P_m|²
+    drift = abs_lam * np.sqrt(rmag @ loop.vq2_ds2) + np.sqrt(rmag @ loop.vq2_dp2)
+    drift_h = abs_lam * loop.ds[home] + loop.dp[home]
     if kp is None:
-        kp = np.sqrt(rmag, out=rmag) @ np.abs(res)  # Σ_{m≠h} |K_m / P_m|
+        kp = np.sqrt(rmag, out=rmag) @ loop.abs_res  # Σ_{m≠h} |K_m / P_m|
     # the terms' sizes, and the change of g over a rounding-sized move of s
-    size = np.abs(Ph) + np.abs(R) * (np.abs(kh) + np.abs(Ph) * kp) + np.abs(lam) * np.abs(dg)
-    norm_a = np.sqrt(2.0 * w2 + 4.0 * sigma ** 2).max()
-    norm_a += np.linalg.norm(v_q) * np.hypot(np.linalg.norm(F * v_r / omega), np.linalg.norm(T * v_r))
+    size = np.abs(Ph) + np.abs(R) * (np.abs(kh) + np.abs(Ph) * kp) + abs_lam * np.abs(dg)
     eps = np.finfo(float).eps
-    gam, norm_q, head = VECTOR_SLACK * n * eps, np.linalg.norm(v_q), w2[home] + lam2
+    norm_a, norm_q, gam, head = loop.norm_a, loop.norm_q, VECTOR_SLACK * n * eps, w2[home] + lam2
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         rv, absg, absR = np.abs(R * v_r[home]), np.abs(g), np.abs(R)
         c_b = 1.0 + R * S
@@ -550,7 +573,7 @@ def _vectors(lam, omega, sigma, v_r, v_q, F, T, a, b, X):
         x_a = np.sqrt(np.abs(Ph) ** 2 * tail + vq2[home] * head)
         e_a = (norm_q * (absg + gam * (size + np.abs(Ph) * (1.0 + absR * kp)))
                + np.abs(Ph) * drift + np.abs(v_q[home]) * drift_h)
-        floor = VECTOR_SLACK * eps * (1.0 + np.abs(lam) / norm_a)
+        floor = VECTOR_SLACK * eps * (1.0 + abs_lam / norm_a)
         err_b, err_a = e_b / (norm_a * x_b) + floor, e_a / (norm_a * x_a) + floor
         err_b = np.where(np.isfinite(err_b) & (x_b > 0), err_b, np.inf)
         err_a = np.where(np.isfinite(err_a) & (x_a > 0), err_a, np.inf)
