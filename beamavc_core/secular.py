@@ -150,12 +150,12 @@ def _terms(z, a, b, res, work, log_derivative: bool = True):
     np.multiply(P.imag, P.imag, out=tmp)
     mag += tmp
     home = np.argmin(mag, axis=1)
+    Ph = P[rows, home]
     mag[rows, home] = np.inf
     np.divide(1.0, mag, out=mag)
     cinv = np.multiply(P, mag, out=P)  # P / |P|² = conj(1 / P): the sums below are conjugated once each
     cinv2 = np.multiply(cinv, cinv, out=Q)
-    ah, bh = a[home], b[home]
-    apb = a.real + b.real  # = −2σ
+    apb = a.real + b.real  # = −2σ (a_m + b_m, real)
     damped = apb.any()
     dS = -2.0 * z * np.conj(cinv2 @ res)
     if damped:
@@ -165,7 +165,7 @@ def _terms(z, a, b, res, work, log_derivative: bool = True):
         L = 2.0 * z * np.conj(cinv @ np.ones(apb.size))  # a product: faster than .sum(axis=1)
         if damped:
             L -= np.conj(cinv @ apb)
-    return home, (z - ah) * (z - bh), 2.0 * z - (ah + bh), np.conj(cinv @ res), dS, L, cinv, mag
+    return home, Ph, 2.0 * z - apb[home], np.conj(cinv @ res), dS, L, cinv, mag
 
 
 def _real_products(x, a, b, P, Q):
@@ -200,8 +200,9 @@ def _terms_real(x, a, b, res, work, log_derivative: bool = True):
     n = x.size
     P, Q, mag = (w[:n] for w in work)
     rows = np.arange(n)
-    ar, br, ab = _real_products(x, a, b, P, Q)
+    ar, br, _ = _real_products(x, a, b, P, Q)
     home = np.argmin(np.abs(P, out=mag), axis=1)
+    Ph = P[rows, home]
     P[rows, home] = np.inf
     inv = np.divide(1.0, P, out=P)
     inv2 = np.multiply(inv, inv, out=Q)
@@ -215,7 +216,6 @@ def _terms_real(x, a, b, res, work, log_derivative: bool = True):
         L = 2.0 * x * (inv @ np.ones(apb.size))
         if damped:
             L -= inv @ apb
-    Ph = (x - ar[home]) * (x - br[home]) - ab[home]
     return home, Ph, 2.0 * x - apb[home], inv @ res, dS, L, inv, inv2
 
 
