@@ -611,7 +611,8 @@ def test_counted_right_of_a_line_equals_lapack(monkeypatch):
 def test_real_terms_equal_the_complex_ones_at_real_points():
     """`_terms_real` at real points (the slow crowd, the fast overdamped roots, between
     underdamped modes, N = 200 Rayleigh) gives `_terms`' values: same home modes, P_h, P_h', S_h,
-    S_h', Σ P_m'/P_m, 1/P_m (conjugated there) and 1/|P_m|², to rounding."""
+    S_h', Σ P_m'/P_m, 1/P_m (conjugated there) and 1/|P_m|², to rounding; without Σ P_m'/P_m
+    (log_derivative=False) the same values."""
     md, w, sigma = beam(200, True)
     a, b = secular.open_loop_roots(w, sigma)
     res = md.shapes[199] * md.shapes[0]
@@ -629,6 +630,13 @@ def test_real_terms_equal_the_complex_ones_at_real_points():
         size = np.abs(c) if size is None else size
         assert np.all(np.abs(g - c.real) <= 1e-13 * size)
         assert np.all(np.abs(c.imag) <= 1e-13 * size)
+    # without the log derivative (`_vectors`): the same values, L None
+    for terms, points, kind, full in ((secular._terms_real, x, "real_terms", got),
+                                      (secular._terms, x.astype(complex), "terms", want)):
+        part = terms(points, a, b, res, secular._work(kind, x.size, 200), False)
+        assert part[5] is None
+        for u, v in zip(part[:5], full[:5]):
+            np.testing.assert_array_equal(u, v)
 
 
 @pytest.mark.parametrize("n,damped", [(50, True), (200, True), (120, False)])
