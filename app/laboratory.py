@@ -23,7 +23,7 @@ from .params import element_at, gui_number, number, position_of, whole
 from .realbeam import JOB as REAL_BEAM_JOB
 from .realbeam import RealBeam
 from .robust import Robust
-from .scene import Frame, LabScene, Layout, control_layouts
+from .scene import Frame, LabScene, Layout, control_layouts, same_arrays
 from .scheduler import HEAVY, QUICK, Job, Scheduler
 
 RECOMPUTE = "recompute"
@@ -114,11 +114,11 @@ class Laboratory:
             p, panels, target = self.panels.read_params(), self.panels, event.target
             if p.n != self.params.n and 1 <= p.n <= MAX_N:
                 p = self._follow_n(p)
-            elif target in (panels.sensor, panels.actuator, panels.load_element):
-                self._remember(p)
+            elif target is panels.sensor or target is panels.actuator or target is panels.load_element:
+                self._remember(p)  # `is`: `in` compares handles as dataclasses, field by field
             if target is panels.manual and p.gains is not None:
                 p = self._start_gains(p)
-            elif target in (panels.real.dvf_rule, panels.real.ppf_rule):
+            elif target is panels.real.dvf_rule or target is panels.real.ppf_rule:
                 p = self._start_rule_gain(p)
             elif target is panels.omega_auto and p.omega_rad_s is not None and self.snapshot is not None:
                 with self._silenced():  # start from the mode's own frequency
@@ -527,7 +527,7 @@ class Laboratory:
         with self._atomic():
             self.scene.show(frame)
             if texts is not None:
-                self.scene.caption(dataclasses.asdict(texts))
+                self.scene.caption(vars(texts))  # its fields (plain strings) in order, not deep-copied
                 how = "auto" if view.auto_exaggeration else "manual"
                 text = f"Exaggeration ×{plots.fmt(factor, 3)} ({how}, {note})"
                 if text != self._display_text:
@@ -542,8 +542,9 @@ class Laboratory:
 
     def _show_time(self, snap: Snapshot) -> None:
         tip, force = plots.trace_data(snap, self.t_s)
-        self.panels.tip_plot.data = tip
-        self.panels.force_plot.data = force
+        for handle, data in ((self.panels.tip_plot, tip), (self.panels.force_plot, force)):
+            if not same_arrays(handle.data, data):  # viser sends every assignment of a tuple
+                handle.data = data
         state = "playing" if self.playing else "paused"
         self.panels.time_md.content = f"#### t = {self.t_s:.3f} s of {snap.motion.end_s:.3f} s ({state})"
 

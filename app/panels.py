@@ -299,7 +299,7 @@ class Panels:
         beam = (v(self.length), v(self.width), v(self.height), v(self.youngs) * 1e9, v(self.density),
                 v(self.gravity))
         limit = v(self.force_limit)
-        return self.real.read(Params(
+        return Params(
             n=whole(self.n.value), stiffness=str(self.stiffness.value), beam=beam,
             damping_fit=self.damping.value == _DAMPING[1], alpha_per_s=v(self.alpha),
             beta_s=v(self.beta), xi1=v(self.xi1), xi2=v(self.xi2),
@@ -311,7 +311,7 @@ class Panels:
             load_element=element_index(self.load_element.value), frequency_hz=v(self.frequency),
             method=METHODS.get(self.method.value, str(self.method.value)), newmark_dt_s=v(self.newmark_dt),
             design_on="damped" if self.design_damped.value else "undamped", duration_s=v(self.duration),
-            force_limit_n=None if limit == 0 else limit))
+            force_limit_n=None if limit == 0 else limit, **self.real.read())
 
     def read_view(self, current: ViewParams) -> ViewParams:
         """The display settings; an unknown tab name (a hostile client) keeps the current tab."""

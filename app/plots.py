@@ -147,11 +147,12 @@ def verdict_md(snap: Snapshot) -> str:
     if cl is None:
         return "### No closed loop\nThe design is impossible: the beam is shown without control."
     names = lambda ks: ", ".join(str(gui_number(k)) for k in ks)  # noqa: E731
+    unstable, worse = cl.unstable_modes, cl.worse_modes  # each property computes its answer: once
     head = f"### Closed loop {'STABLE' if cl.stable else 'UNSTABLE'}\nmax Re s = {fmt(cl.spectral_abscissa)} 1/s"
-    spill = f": spillover destabilises mode(s) {names(cl.unstable_modes)}" if cl.unstable_modes else ""
+    spill = f": spillover destabilises mode(s) {names(unstable)}" if unstable else ""
     text = head + spill + "."
-    if cl.worse_modes:
-        text += f" Worse decay: mode(s) {names(cl.worse_modes)}."
+    if worse:
+        text += f" Worse decay: mode(s) {names(worse)}."
     bare = cl.unstable_modes_undamped
     text += (" Without the Rayleigh damping: " +
              (f"mode(s) {names(bare)} would grow." if bare else "no mode would grow."))
@@ -231,8 +232,8 @@ def trace_limits(snap: Snapshot) -> tuple[float, float]:
     """The live traces' y-axis half-ranges, known before Play: the whole run's largest tip
     displacement (mm, AVC on or off) and control force (N), rounded up by `nice_up`."""
     m = snap.motion
-    tip = np.abs(finite(np.concatenate([m.tip_on, m.tip_off]))) * 1e3
-    return nice_up(float(tip.max(initial=0.0))), nice_up(float(np.abs(finite(m.force_on)).max(initial=0.0)))
+    peak = lambda a: float(np.abs(finite(a)).max(initial=0.0))  # noqa: E731
+    return nice_up(max(peak(m.tip_on), peak(m.tip_off)) * 1e3), nice_up(peak(m.force_on))
 
 
 def nice(x: float) -> float:

@@ -76,10 +76,10 @@ class RealBeamInputs:
         self.inputs = (self.plant, self.controller, self.dvf_rule, self.dvf_gain, self.ppf_rule, self.ppf_gain,
                        self.ppf_damping, self.ppf_mode, self.delay)
 
-    def read(self, p: Params) -> Params:
-        """p with this tab's fields from the inputs."""
-        return dataclasses.replace(
-            p, plant=_PLANTS.get(self.plant.value, str(self.plant.value)),
+    def read(self) -> dict:
+        """This tab's Params fields from the inputs (by name)."""
+        return dict(
+            plant=_PLANTS.get(self.plant.value, str(self.plant.value)),
             controller=_CONTROLLERS.get(self.controller.value, str(self.controller.value)),
             dvf_gain=None if self.dvf_rule.value else number(self.dvf_gain.value),
             ppf_gain=None if self.ppf_rule.value else number(self.ppf_gain.value),
@@ -135,7 +135,8 @@ def verdict_md(snap: Snapshot) -> str:
         return f"{where}: **no controller** — {snap.design_error}"
     if cl.stable:
         return f"{where}: closed loop **STABLE**, slowest decay σ = {_fmt(-cl.spectral_abscissa)} s⁻¹"
-    grow = mode_list(cl.unstable_modes) if cl.unstable_modes else "a root of the delayed loop"
+    unstable = cl.unstable_modes
+    grow = mode_list(unstable) if unstable else "a root of the delayed loop"
     return f"{where}: closed loop **UNSTABLE** ({grow} grows; abscissa {_fmt(cl.spectral_abscissa)} s⁻¹)"
 
 

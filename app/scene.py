@@ -75,6 +75,12 @@ def finite(a, fallback: float = 0.0) -> np.ndarray:
     return np.nan_to_num(a, nan=fallback, posinf=fallback, neginf=fallback)
 
 
+def same_arrays(a, b) -> bool:
+    """Two sequences of arrays (or Nones) equal item by item (a NaN is never equal)."""
+    return len(a) == len(b) and all(x is y if x is None or y is None else np.array_equal(x, y)
+                                    for x, y in zip(a, b))
+
+
 @dataclasses.dataclass(frozen=True)
 class Poses:
     """Boxes of the batched mesh: centres [m], orientations (wxyz), sizes [m] (all (k, ·))."""
@@ -107,6 +113,14 @@ class Frame:
     sensor: int | None  # None: no markers
     actuator: int | None  # None: no arrow (no controller)
     force_fraction: float = 0.0  # control force / its peak, in [-1, 1]
+
+    def same(self, other: Frame | None) -> bool:
+        """Every field equal to other's: the same boxes would be drawn."""
+        return other is not None and (self.lay_on, self.lay_off, self.size, self.sensor, self.actuator,
+                                      self.force_fraction) == (other.lay_on, other.lay_off, other.size,
+                                                               other.sensor, other.actuator,
+                                                               other.force_fraction) \
+            and same_arrays((self.w_on, self.w_off), (other.w_on, other.w_off))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -252,10 +266,14 @@ class LabScene:
                                                    ("actuator", MARKER_SCALE, "center-left"))}
         self._plan, self._layout_key, self._texts = None, None, {}
         self.skin: Skin | None = None  # the AVC-on beam as last drawn
+        self._frame: Frame | None = None  # the frame last drawn
 
     def show(self, frame: Frame) -> None:
         """One frame: one update message for every moving box (the mesh is rebuilt when its
-        plan changes: N, view, markers); ghost, clamps and label places only on a new layout."""
+        plan changes: N, view, markers); ghost, clamps and label places only on a new layout.
+        A frame equal to the last one drawn sends nothing (e.g. the Beam tab's self-weight after σ)."""
+        if frame.same(self._frame):
+            return
         plan, poses, self.skin = frame_poses(frame)
         if plan != self._plan:
             self._rebuild(plan, poses)
@@ -266,6 +284,7 @@ class LabScene:
         if key != self._layout_key:
             self._layout_key = key
             self._arrange(frame, plan)
+        self._frame = frame
 
     def caption(self, texts: dict[str, str | None]) -> None:
         """Label texts by name (None hides the label); only changed ones are sent."""

@@ -27,8 +27,10 @@
   same values viser would make; everything else goes to viser's own function.
 
 - `AssignablePropsBase._cast_value_recursive` (every property write) builds four
-  `npt.NDArray[...]` aliases to compare the hint with, each a trip through `typing`: here they
-  are built once (`cast_value`, otherwise viser's function).
+  `npt.NDArray[...]` aliases and compares the hint with them, each a trip through `typing`: here
+  the answer is kept per hint and property name (`cast_value`, otherwise viser's function).
+- `GuiMarkdownHandle.content` parses the text for images at every write, also of the text it
+  already shows (then nothing is sent): here an equal text returns at once.
 
 - `_compute_precision_digits_covering` (each number input and slider: its value, bounds and
   step) puts every plain number through numpy: here a float or int goes straight to viser's
@@ -120,15 +122,30 @@ def serialize_leaf(value, annotation, binary_buffers=None):
 
 
 _F16, _F32, _F64, _U8 = (npt.NDArray[t] for t in (np.float16, np.float32, np.float64, np.uint8))
+_COLORS = "colors"  # `_cast_kind`: the hint is a uint8 array of a colour property
+_kinds: dict = {}  # (hint, property name) -> its `_cast_kind`
+
+
+def _cast_kind(hint, prop_name: str):
+    """The float dtype an array hint casts to, _COLORS, or None (viser's comparisons, in its order)."""
+    for alias, dtype in ((_F16, np.float16), (_F32, np.float32), (_F64, np.float64)):
+        if hint == alias:
+            return dtype
+    return _COLORS if hint == _U8 and "color" in prop_name else None
 
 
 def cast_value(self, hint, value, prop_name: str):
-    """viser's `_cast_value_recursive` with the array hints built once."""
-    for alias, dtype in ((_F16, np.float16), (_F32, np.float32), (_F64, np.float64)):
-        if hint == alias:
-            return np.asarray(value).astype(dtype)
-    if hint == _U8 and "color" in prop_name:
+    """viser's `_cast_value_recursive`, with what a hint asks for looked up once per (hint, name)."""
+    try:
+        kind = _kinds[hint, prop_name]
+    except KeyError:
+        kind = _kinds[hint, prop_name] = _cast_kind(hint, prop_name)
+    except TypeError:  # an unhashable hint
+        kind = _cast_kind(hint, prop_name)
+    if kind is _COLORS:
         return _props.colors_to_uint8(value)
+    if kind is not None:
+        return np.asarray(value).astype(kind)
     if isinstance(value, np.ndarray):
         return value
     args = getattr(hint, "__args__", None)
@@ -136,6 +153,20 @@ def cast_value(self, hint, value, prop_name: str):
             and len(args) == 2 and args[1] is ...):
         return tuple(cast_value(self, args[0], item, prop_name) for item in value)
     return value
+
+
+_set_content = _gui_handles.GuiMarkdownHandle.content.fset
+
+
+def _content_if_new(self, content: str) -> None:
+    """viser's markdown `content` setter, skipped for the text this setter last set (viser would parse
+    it again, find its props equal and send nothing); a removed element still raises. (`add_markdown`
+    makes the handle with its text, unsent, then sets it: that first write is never skipped.)"""
+    state = self.__dict__
+    if type(content) is str and content == state.get("_content_set") and not self._impl.removed:
+        return
+    _set_content(self, content)
+    state["_content_set"] = content
 
 
 def precision_digits(*values) -> int:
@@ -278,10 +309,11 @@ def one_wakeup():
 
 def install() -> None:
     """Idempotent: per-class hints, plotly.min.js deferred, batched wake-ups, pooled ids, kept root
-    server, quick leaves in serialization, casts without typing, digits without numpy, updates folded
-    into waiting creates, message events set on the loop only."""
+    server, quick leaves in serialization, casts without typing, equal markdown texts not parsed again,
+    digits without numpy, updates folded into waiting creates, message events set on the loop only."""
     _props.AssignablePropsBase._prop_hints = property(_prop_hints)
     _props.AssignablePropsBase._cast_value_recursive = cast_value
+    _gui_handles.GuiMarkdownHandle.content = _gui_handles.GuiMarkdownHandle.content.setter(_content_if_new)
     _gui_api._compute_precision_digits_covering = precision_digits
     _wire._prepare_for_serialization = serialize_leaf
     _gui_api._make_uuid = _gui_handles._make_uuid = make_uuid

@@ -8,12 +8,13 @@ import gc
 import re
 import sys
 import time
+import typing
 
 import numpy as np
 import numpy.typing as npt
 import pytest
 import viser
-from viser import _messages
+from viser import _gui_handles, _messages
 from viser.infra._async_message_buffer import AsyncMessageBuffer
 
 from app import listen, viserfix
@@ -223,6 +224,30 @@ def test_property_casts_are_viser_s_own():
     assert [a.dtype for a in pair] == [np.float32, np.float32] and pair[1].tolist() == [2.0, 3.0]
     assert viserfix.cast_value(None, tuple[float, ...], (1, 2), "x") == (1, 2)
     assert viserfix.cast_value(None, str, "text", "label") == "text"
+    again = viserfix.cast_value(None, npt.NDArray[np.uint8], np.array([0.0, 1.0]), "colors")  # the kept answer
+    assert again.dtype == np.uint8 and again.tolist() == [0, 255]
+    assert viserfix.cast_value(None, npt.NDArray[np.uint8], raw, "mask") is raw
+    unhashable = typing.Annotated[float, {"unit": "m"}]
+    assert viserfix.cast_value(None, unhashable, 1.5, "x") == 1.5
+
+
+def test_markdown_text_already_shown_is_neither_parsed_nor_sent(server, monkeypatch):
+    """viserfix: an equal markdown text returns at once; a new one is parsed and sent as viser does;
+    a removed element still refuses any text."""
+    md = server.gui.add_markdown("a")
+    assert md._impl.props._markdown == "a"  # viser's add_markdown creates it empty, then sets its text
+    sent, parsed = [], []
+    monkeypatch.setattr(md, "_queue_update", lambda name, value: sent.append((name, value)))
+    parse = _gui_handles._parse_markdown
+    monkeypatch.setattr(_gui_handles, "_parse_markdown", lambda text, root: (parsed.append(text), parse(text, root))[1])
+    md.content = "a"
+    assert md.content == "a" and sent == parsed == []
+    md.content = "b"
+    md.content = "b"
+    assert md.content == "b" and sent == [("_markdown", "b")] and parsed == ["b"]
+    md.remove()
+    with pytest.raises(RuntimeError):
+        md.content = "b"
 
 
 @pytest.mark.parametrize("values", [(0.5, 1.0, 2.0), (3, None, 0.125), (float("nan"), 0.25), (float("inf"), 7),

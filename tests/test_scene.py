@@ -208,6 +208,24 @@ def test_poses_stay_finite_for_any_offsets(w):
         assert all(np.isfinite(a).all() for a in (poses.positions, poses.wxyzs, poses.scales))
 
 
+def test_a_frame_is_the_same_only_when_every_field_is_equal():
+    """Frame.same (LabScene.show sends nothing for it): equal fields and arrays; a NaN never."""
+    size = (0.5, 0.04, 0.005)
+    lay_on, lay_off = control_layouts(size[0])
+    w = np.linspace(0.0, 1e-3, 4)
+    frame = Frame(lay_on, lay_off, size, w, -w, 0, 3, 0.25)
+    assert frame.same(Frame(lay_on, lay_off, size, w.copy(), -w, 0, 3, 0.25)) and not frame.same(None)
+    for other in (dataclasses.replace(frame, w_on=w + 1e-12), dataclasses.replace(frame, w_off=None),
+                  dataclasses.replace(frame, w_on=w[:3]), dataclasses.replace(frame, actuator=None),
+                  dataclasses.replace(frame, force_fraction=0.5), dataclasses.replace(frame, lay_off=None),
+                  dataclasses.replace(frame, size=(0.6, 0.04, 0.005))):
+        assert not frame.same(other) and not other.same(frame)
+    nan = dataclasses.replace(frame, w_on=np.array([0.0, np.nan, 0.0, 0.0]))
+    assert not nan.same(nan)
+    one = Frame(Layout((-0.25, 0.0, 0.3), False), None, size, w, None, None, None)
+    assert one.same(dataclasses.replace(one, w_on=w.copy()))
+
+
 # -- the laboratory's scene -----------------------------------------------------------------
 
 def _counting(lab, monkeypatch) -> list:
@@ -221,8 +239,10 @@ def _counting(lab, monkeypatch) -> list:
 def test_one_scene_message_per_frame_and_none_while_paused(lab, monkeypatch):
     lab.rewind()
     until(lambda: not lab._dirty)
+    snap, view = lab.snapshot, dataclasses.replace(lab.view, tab="Simulate")  # the beams move with t
+    lab.t_s = 0.5
+    lab.draw(snap, view, time.monotonic(), traces=False)  # the Control view's mesh, ghost and labels
     sent = _counting(lab, monkeypatch)
-    snap, view = lab.snapshot, lab.view
     for k in range(5):
         lab.t_s = 0.01 * k
         lab.draw(snap, view, time.monotonic(), traces=False)
@@ -231,6 +251,10 @@ def test_one_scene_message_per_frame_and_none_while_paused(lab, monkeypatch):
         assert m.name == LabScene.MOVING
         assert sorted(m.updates) == ["batched_positions", "batched_scales", "batched_wxyzs"]
         assert all(a.dtype == np.float32 for a in m.updates.values())
+    sent.clear()
+    lab.draw(snap, view, time.monotonic(), traces=False)  # the frame just drawn: nothing to send
+    assert sent == []
+    lab.draw(snap, lab.view, time.monotonic(), traces=False)  # back to the view the frame loop draws
     sent.clear()
     now = time.monotonic()
     for k in range(5):  # paused and nothing changed: the frame loop's ticks send nothing
