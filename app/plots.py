@@ -15,6 +15,7 @@ from .scene import finite
 
 DISPLAY_MODE_HZ = 0.5  # an animated mode is slowed down to this apparent frequency
 MAX_TRACE_POINTS = 400
+DEFAULT_BEAM = Params().beam  # the paper's beam (each Params() builds every default again)
 
 
 def fmt(x: float, digits: int = 4) -> str:
@@ -49,7 +50,7 @@ def mode_md(snap: Snapshot, k: int) -> str:
 def frequency_table_md(snap: Snapshot) -> str:
     """Every mode's frequency beside Euler–Bernoulli's (and the paper's printed Tab. 1 for its case)."""
     p = snap.params
-    paper = p.n == len(PAPER_TAB1_HZ) and p.beam == Params().beam and p.stiffness == "paper"
+    paper = p.n == len(PAPER_TAB1_HZ) and p.beam == DEFAULT_BEAM and p.stiffness == "paper"
     rows = ["| mode | f (Hz) | E–B (Hz) | nodes |" + (" paper Tab. 1 (Hz) |" if paper else ""),
             "|---:|---:|---:|---:|" + ("---:|" if paper else "")]
     for k, f in enumerate(snap.modes.f_hz):
@@ -108,7 +109,7 @@ def _is_paper_case(p) -> bool:
     """The paper's Section 5 case: N = 5, r = 5, q = 1, mode 1, σ = 5 at Ω = ω₁, default beam."""
     case = PAPER_SECTION5
     return (p.n, p.sensor, p.actuator, p.mode, p.sigma_per_s, p.omega_rad_s, p.beam, p.stiffness) == (
-        case["n"], case["sensor"], case["actuator"], case["mode"], 5.0, None, Params().beam, "paper")
+        case["n"], case["sensor"], case["actuator"], case["mode"], 5.0, None, DEFAULT_BEAM, "paper")
 
 
 def summary_md(snap: Snapshot) -> str:
