@@ -233,8 +233,13 @@ def trace_limits(snap: Snapshot) -> tuple[float, float]:
     """The live traces' y-axis half-ranges, known before Play: the whole run's largest tip
     displacement (mm, AVC on or off) and control force (N), rounded up by `nice_up`."""
     m = snap.motion
-    peak = lambda a: float(np.abs(finite(a)).max(initial=0.0))  # noqa: E731
-    return nice_up(max(peak(m.tip_on), peak(m.tip_off)) * 1e3), nice_up(peak(m.force_on))
+    return nice_up(max(peak_abs(m.tip_on), peak_abs(m.tip_off)) * 1e3), nice_up(peak_abs(m.force_on))
+
+
+def peak_abs(a) -> float:
+    """The largest |a| (0 for an empty a), NaN and ±inf counted as 0 (`finite`)."""
+    top = float(np.abs(a).max(initial=0.0))  # one pass when every value is finite (NaN, inf: not finite)
+    return top if math.isfinite(top) else float(np.abs(finite(a)).max(initial=0.0))
 
 
 def nice(x: float) -> float:

@@ -651,6 +651,13 @@ def test_loop_charts_of_a_hidden_tab_wait_until_it_is_shown(lab, monkeypatch):
                                rtol=1e-3)
 
 
+@pytest.mark.parametrize("a", [[], [0.0], [1.0, -3.0, 2.0], [np.nan, -2.0], [np.inf, 1.0], [-np.inf, np.nan],
+                               np.linspace(-5e-3, 4e-3, 1001)])
+def test_peak_is_the_largest_finite_magnitude(a):
+    a = np.asarray(a, dtype=float)
+    assert plots.peak_abs(a) == float(np.abs(np.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0)).max(initial=0.0))
+
+
 def test_trace_axes_end_at_round_numbers():
     assert [plots.nice_up(x) for x in (0.5511, 5.645, 7.0, 7.01, 1.0, 1.2e-4, 0.0, float("nan"))] == [
         0.7, 7.0, 7.0, 10.0, 1.0, 1.5e-4, 1.0, 1.0]
