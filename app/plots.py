@@ -15,6 +15,7 @@ from .scene import finite
 
 DISPLAY_MODE_HZ = 0.5  # an animated mode is slowed down to this apparent frequency
 MAX_TRACE_POINTS = 400
+DEFAULT_BEAM = Params().beam  # the paper's beam (each Params() builds every default again)
 
 
 def fmt(x: float, digits: int = 4) -> str:
@@ -49,7 +50,7 @@ def mode_md(snap: Snapshot, k: int) -> str:
 def frequency_table_md(snap: Snapshot) -> str:
     """Every mode's frequency beside Euler–Bernoulli's (and the paper's printed Tab. 1 for its case)."""
     p = snap.params
-    paper = p.n == len(PAPER_TAB1_HZ) and p.beam == Params().beam and p.stiffness == "paper"
+    paper = p.n == len(PAPER_TAB1_HZ) and p.beam == DEFAULT_BEAM and p.stiffness == "paper"
     rows = ["| mode | f (Hz) | E–B (Hz) | nodes |" + (" paper Tab. 1 (Hz) |" if paper else ""),
             "|---:|---:|---:|---:|" + ("---:|" if paper else "")]
     for k, f in enumerate(snap.modes.f_hz):
@@ -108,7 +109,7 @@ def _is_paper_case(p) -> bool:
     """The paper's Section 5 case: N = 5, r = 5, q = 1, mode 1, σ = 5 at Ω = ω₁, default beam."""
     case = PAPER_SECTION5
     return (p.n, p.sensor, p.actuator, p.mode, p.sigma_per_s, p.omega_rad_s, p.beam, p.stiffness) == (
-        case["n"], case["sensor"], case["actuator"], case["mode"], 5.0, None, Params().beam, "paper")
+        case["n"], case["sensor"], case["actuator"], case["mode"], 5.0, None, DEFAULT_BEAM, "paper")
 
 
 def summary_md(snap: Snapshot) -> str:
@@ -147,11 +148,12 @@ def verdict_md(snap: Snapshot) -> str:
     if cl is None:
         return "### No closed loop\nThe design is impossible: the beam is shown without control."
     names = lambda ks: ", ".join(str(gui_number(k)) for k in ks)  # noqa: E731
+    unstable, worse = cl.unstable_modes, cl.worse_modes  # each property computes its answer: once
     head = f"### Closed loop {'STABLE' if cl.stable else 'UNSTABLE'}\nmax Re s = {fmt(cl.spectral_abscissa)} 1/s"
-    spill = f": spillover destabilises mode(s) {names(cl.unstable_modes)}" if cl.unstable_modes else ""
+    spill = f": spillover destabilises mode(s) {names(unstable)}" if unstable else ""
     text = head + spill + "."
-    if cl.worse_modes:
-        text += f" Worse decay: mode(s) {names(cl.worse_modes)}."
+    if worse:
+        text += f" Worse decay: mode(s) {names(worse)}."
     bare = cl.unstable_modes_undamped
     text += (" Without the Rayleigh damping: " +
              (f"mode(s) {names(bare)} would grow." if bare else "no mode would grow."))
@@ -231,8 +233,13 @@ def trace_limits(snap: Snapshot) -> tuple[float, float]:
     """The live traces' y-axis half-ranges, known before Play: the whole run's largest tip
     displacement (mm, AVC on or off) and control force (N), rounded up by `nice_up`."""
     m = snap.motion
-    tip = np.abs(finite(np.concatenate([m.tip_on, m.tip_off]))) * 1e3
-    return nice_up(float(tip.max(initial=0.0))), nice_up(float(np.abs(finite(m.force_on)).max(initial=0.0)))
+    return nice_up(max(peak_abs(m.tip_on), peak_abs(m.tip_off)) * 1e3), nice_up(peak_abs(m.force_on))
+
+
+def peak_abs(a) -> float:
+    """The largest |a| (0 for an empty a), NaN and ±inf counted as 0 (`finite`)."""
+    top = float(np.abs(a).max(initial=0.0))  # one pass when every value is finite (NaN, inf: not finite)
+    return top if math.isfinite(top) else float(np.abs(finite(a)).max(initial=0.0))
 
 
 def nice(x: float) -> float:
