@@ -29,11 +29,12 @@ def lands_at(pole, mu: complex):
     return np.abs(pole - mu) <= 1e-6 * abs(mu)
 
 
-def _g(s, k, d, res, cres, c, w2, F, T):
-    """g(s, k) = P_d + k R (K_d + P_d S_d), ∂g/∂s and ∂g/∂k for many loops (rows, mode d[i]);
-    cres = res · c. S_d = Σ_{n≠d} K_n / P_n in real arithmetic (P_n has real coefficients:
-    complex passes cost several times more), mode d's term excluded, no copy of res."""
-    rows = np.arange(s.size)
+SMALL = 4000  # rows × modes up to which _g sums in complex arithmetic: fewer numpy calls
+
+
+def _sums_real(s, at, res, cres, c, w2):
+    """S_d = Σ_{n≠d} K_n / P_n and dS_d/ds per loop in real arithmetic (P_n has real
+    coefficients: for many loops complex passes cost several times more); cres = res · c."""
     sr, si = s.real[:, None], s.imag[:, None]
     Q = np.empty((4, s.size, c.size))  # 1/P_n = Q0 − i Q1, 1/P_n² = Q2 + i Q3
     D = np.add.outer(2.0 * s.real, c, out=Q[3])  # Re P_n' = 2 Re s + c_n
@@ -43,7 +44,7 @@ def _g(s, k, d, res, cres, c, w2, F, T):
     mag = Pr * Pr
     tmp = Pi * Pi
     mag += tmp
-    mag[rows, d] = np.inf  # its term is excluded: 1/P_d → 0
+    mag.put(at, np.inf)  # its term is excluded: 1/P_d → 0
     np.divide(1.0, mag, out=mag)
     cr, ci = np.multiply(Pr, mag, out=Pr), np.multiply(Pi, mag, out=Pi)
     X = np.multiply(cr, cr, out=Q[2])
@@ -51,11 +52,32 @@ def _g(s, k, d, res, cres, c, w2, F, T):
     U = np.multiply(cr, ci, out=Q[3])
     U *= -2.0
     sums, csums = np.einsum("ij,kij->ki", res, Q), np.einsum("ij,kij->ki", cres, Q[2:])
-    S = sums[0] - 1j * sums[1]
-    dS = -(2.0 * s * (sums[2] + 1j * sums[3]) + csums[0] + 1j * csums[1])
-    Pd, dPd = s * s + c[d] * s + w2[d], 2.0 * s + c[d]
+    return sums[0] - 1j * sums[1], -(2.0 * s * (sums[2] + 1j * sums[3]) + csums[0] + 1j * csums[1])
+
+
+def _sums_complex(s, at, res, c, w2):
+    """_sums_real's S_d and dS_d/ds in complex arithmetic: fewer numpy calls, faster for few loops."""
+    z = s[:, None]
+    zc = z + c
+    P = zc * z + w2
+    P.put(at, np.inf)  # its term is excluded: 1/P_d → 0
+    inv = 1.0 / P
+    term = res * inv
+    slope = term * inv
+    slope *= zc + z  # P_n' = 2 s + c_n
+    return np.add.reduce(term, axis=1), -np.add.reduce(slope, axis=1)
+
+
+def _g(s, k, d, res, cres, c, w2, F, T):
+    """g(s, k) = P_d + k R (K_d + P_d S_d), ∂g/∂s and ∂g/∂k for many loops (rows, mode d[i]);
+    cres = res · c. S_d = Σ_{n≠d} K_n / P_n, mode d's term excluded, no copy of res."""
+    at = np.arange(s.size) * c.size + d  # (row, d) in the flattened (P, N) block
+    S, dS = (_sums_complex(s, at, res, c, w2) if s.size * c.size <= SMALL
+             else _sums_real(s, at, res, cres, c, w2))
+    cd = c[d]
+    Pd, dPd = s * s + cd * s + w2[d], 2.0 * s + cd
     R = F + T * s
-    inner = res[rows, d] + Pd * S
+    inner = res.take(at) + Pd * S
     return Pd + k * R * inner, dPd + k * (T * inner + R * (dPd * S + Pd * dS)), R * inner
 
 
@@ -69,46 +91,55 @@ def track_poles(res: np.ndarray, c: np.ndarray, w2: np.ndarray, F: np.ndarray, T
     """
     p = res.shape[0]
     d = np.broadcast_to(np.asarray(mode, dtype=int), (p,)).copy()
-    rows = np.arange(p)
     cres = res * c
-    s0 = -c[d] / 2.0 + 1j * np.sqrt((w2[d] - c[d] ** 2 / 4.0).astype(complex))
-    scale = np.abs(s0) + 1.0
+    s = -c[d] / 2.0 + 1j * np.sqrt((w2[d] - c[d] ** 2 / 4.0).astype(complex))
+    scale = np.abs(s) + 1.0
     tol = 1e-13 * scale
-    s, k, h = s0.copy(), np.zeros(p), np.full(p, max_step)  # the error control halves it where needed
+    k, h = np.zeros(p), np.full(p, max_step)  # the error control halves h where needed
     out = np.full(p, complex("nan"))
-    active = rows.copy()
+    floor = 1e-9 * scale  # the error control's absolute part
+    idx = np.arange(p)  # the loops still followed; their state below is compacted as they end
     with np.errstate(all="ignore"):
         _, dgs, dgk = _g(s, k, d, res, cres, c, w2, F, T)
         lead = -dgk / dgs  # ds/dk at each loop's point: the Euler predictor's direction
         for _ in range(max_steps):
-            done = k[active] >= 1.0
-            out[active[done]] = s[active[done]]
-            a = active[~done]
-            if not a.size:
-                return out
-            h[a] = np.minimum(h[a], 1.0 - k[a])
-            every = a.size == p and bool(np.all(a == rows))  # all loops, in order: no gathers
-            ra, ca = (res, cres) if every else (res[a], cres[a])
-            pred = s[a] + lead[a] * h[a]
-            z, conv, ahead = pred.copy(), np.zeros(a.size, dtype=bool), np.full(a.size, complex("nan"))
+            h = np.minimum(h, 1.0 - k)
+            pred = s + lead * h
+            kh = k + h
+            z, live = pred.copy(), None  # None: every loop's corrector still runs, no gathers
             for _ in range(6):
-                live = np.nonzero(~conv)[0]
-                if not live.size:
+                if live is None:
+                    g, dgs, dgk = _g(z, kh, d, res, cres, c, w2, F, T)
+                    dz = g / dgs
+                    z -= dz
+                    ahead = -dgk / dgs  # the direction at the new point, to within the last |dz| ≤ tol
+                    conv = np.abs(dz) <= tol
+                else:
+                    g, dgs, dgk = _g(z[live], kh[live], d[live], res[live], cres[live], c, w2,
+                                     F[live], T[live])
+                    dz = g / dgs
+                    z[live] -= dz
+                    ahead[live] = -dgk / dgs
+                    conv[live] = np.abs(dz) <= tol[live]
+                n_conv = np.count_nonzero(conv)
+                if n_conv == conv.size:
                     break
-                al = a[live]
-                rl, cl = (ra, ca) if live.size == a.size else (ra[live], ca[live])
-                g, dgs, dgk = _g(z[live], k[al] + h[al], d[al], rl, cl, c, w2, F[al], T[al])
-                dz = g / dgs
-                z[live] -= dz
-                ahead[live] = -dgk / dgs  # the direction at the new point, to within the last |dz| ≤ tol
-                conv[live] = np.abs(dz) <= tol[al]
-            error = np.abs(z - pred)
-            ok = conv & (error <= rtol * np.abs(pred - s[a]) + 1e-9 * scale[a]) & np.isfinite(z)
-            acc, rej = a[ok], a[~ok]
-            s[acc], k[acc], h[acc] = z[ok], k[acc] + h[acc], np.minimum(h[acc] * 1.5, max_step)
-            lead[acc] = ahead[ok]
-            h[rej] /= 2.0
-            active = np.concatenate([acc, rej[h[rej] >= 1e-12]])
+                if n_conv:
+                    live = np.nonzero(~conv)[0]
+            ok = conv & (np.abs(z - pred) <= rtol * np.abs(pred - s) + floor) & np.isfinite(z)
+            np.copyto(s, z, where=ok)
+            np.copyto(k, kh, where=ok)
+            np.copyto(lead, ahead, where=ok)
+            h = np.minimum(h * (ok + 0.5), max_step)  # accepted: × 1.5 up to max_step; rejected: halved
+            done = k >= 1.0
+            keep = ~done & (ok | (h >= 1e-12))  # a step rejected down to h < 1e-12: the loop fails
+            if np.count_nonzero(keep) == keep.size:
+                continue
+            out[idx[done]] = s[done]
+            if not np.count_nonzero(keep):
+                return out
+            idx, s, k, h, lead, d, res, cres, F, T, tol, floor = (
+                x[keep] for x in (idx, s, k, h, lead, d, res, cres, F, T, tol, floor))
     return out
 
 
