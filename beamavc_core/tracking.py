@@ -29,7 +29,7 @@ def lands_at(pole, mu: complex):
     return np.abs(pole - mu) <= 1e-6 * abs(mu)
 
 
-SMALL = 4000  # rows × modes up to which _g sums in complex arithmetic: fewer numpy calls
+SMALL = 4000  # rows × modes up to which track_poles works in complex arithmetic: fewer numpy calls
 
 
 def _sums_real(s, at, res, cres, c, w2):
@@ -56,7 +56,7 @@ def _sums_real(s, at, res, cres, c, w2):
 
 
 def _sums_complex(s, at, res, c, w2):
-    """_sums_real's S_d and dS_d/ds in complex arithmetic: fewer numpy calls, faster for few loops."""
+    """_sums_real's S_d and dS_d/ds for complex res, c, w2: fewer numpy calls, faster for few loops."""
     z = s[:, None]
     zc = z + c
     P = zc * z + w2
@@ -70,15 +70,17 @@ def _sums_complex(s, at, res, c, w2):
 
 def _g(s, k, d, res, cres, c, w2, F, T):
     """g(s, k) = P_d + k R (K_d + P_d S_d), ∂g/∂s and ∂g/∂k for many loops (rows, mode d[i]);
-    cres = res · c. S_d = Σ_{n≠d} K_n / P_n, mode d's term excluded, no copy of res."""
-    at = np.arange(s.size) * c.size + d  # (row, d) in the flattened (P, N) block
-    S, dS = (_sums_complex(s, at, res, c, w2) if s.size * c.size <= SMALL
+    cres = res · c. S_d = Σ_{n≠d} K_n / P_n, mode d's term excluded, no copy of res. Complex
+    res, c, w2, F, T (few loops): the sums in complex arithmetic, else in real."""
+    at = d + np.arange(0, s.size * c.size, c.size)  # (row, d) in the flattened (P, N) block
+    S, dS = (_sums_complex(s, at, res, c, w2) if res.dtype.kind == "c"
              else _sums_real(s, at, res, cres, c, w2))
-    cd = c[d]
-    Pd, dPd = s * s + cd * s + w2[d], 2.0 * s + cd
+    sc = s + c[d]
+    Pd, dPd = sc * s + w2[d], sc + s
     R = F + T * s
     inner = res.take(at) + Pd * S
-    return Pd + k * R * inner, dPd + k * (T * inner + R * (dPd * S + Pd * dS)), R * inner
+    dgk = R * inner
+    return Pd + k * dgk, dPd + k * (T * inner + R * (dPd * S + Pd * dS)), dgk
 
 
 def track_poles(res: np.ndarray, c: np.ndarray, w2: np.ndarray, F: np.ndarray, T: np.ndarray,
@@ -98,38 +100,35 @@ def track_poles(res: np.ndarray, c: np.ndarray, w2: np.ndarray, F: np.ndarray, T
     k, h = np.zeros(p), np.full(p, max_step)  # the error control halves h where needed
     out = np.full(p, complex("nan"))
     floor = 1e-9 * scale  # the error control's absolute part
+    if p * c.size <= SMALL:  # few loops: complex operands spare _g's mixed-type (slower) operations
+        res, c, w2, F, T = (np.asarray(x, dtype=complex) for x in (res, c, w2, F, T))
     idx = np.arange(p)  # the loops still followed; their state below is compacted as they end
     with np.errstate(all="ignore"):
         _, dgs, dgk = _g(s, k, d, res, cres, c, w2, F, T)
-        lead = -dgk / dgs  # ds/dk at each loop's point: the Euler predictor's direction
+        back = dgk / dgs  # −ds/dk at each loop's point: the Euler predictor's direction, reversed
         for _ in range(max_steps):
             h = np.minimum(h, 1.0 - k)
-            pred = s + lead * h
+            pred = s - back * h
             kh = k + h
-            z, live = pred.copy(), None  # None: every loop's corrector still runs, no gathers
-            for _ in range(6):
-                if live is None:
-                    g, dgs, dgk = _g(z, kh, d, res, cres, c, w2, F, T)
-                    dz = g / dgs
-                    z -= dz
-                    ahead = -dgk / dgs  # the direction at the new point, to within the last |dz| ≤ tol
-                    conv = np.abs(dz) <= tol
-                else:
-                    g, dgs, dgk = _g(z[live], kh[live], d[live], res[live], cres[live], c, w2,
-                                     F[live], T[live])
-                    dz = g / dgs
-                    z[live] -= dz
-                    ahead[live] = -dgk / dgs
-                    conv[live] = np.abs(dz) <= tol[live]
+            m = idx.size
+            z, conv, ahead, live = pred.copy(), np.zeros(m, dtype=bool), np.empty(m, dtype=complex), slice(None)
+            for _ in range(6):  # Newton's corrector on the loops not yet converged (first: all, as views)
+                g, dgs, dgk = _g(z[live], kh[live], d[live], res[live], cres[live], c, w2, F[live], T[live])
+                dz = g / dgs
+                z[live] -= dz
+                hit = np.abs(dz) <= tol[live]
+                conv[live] = hit
+                if np.count_nonzero(hit):  # their direction at the new point, to within |dz| ≤ tol
+                    ahead[live] = dgk / dgs
                 n_conv = np.count_nonzero(conv)
-                if n_conv == conv.size:
+                if n_conv == m:
                     break
                 if n_conv:
                     live = np.nonzero(~conv)[0]
             ok = conv & (np.abs(z - pred) <= rtol * np.abs(pred - s) + floor) & np.isfinite(z)
             np.copyto(s, z, where=ok)
             np.copyto(k, kh, where=ok)
-            np.copyto(lead, ahead, where=ok)
+            np.copyto(back, ahead, where=ok)
             h = np.minimum(h * (ok + 0.5), max_step)  # accepted: × 1.5 up to max_step; rejected: halved
             done = k >= 1.0
             keep = ~done & (ok | (h >= 1e-12))  # a step rejected down to h < 1e-12: the loop fails
@@ -138,8 +137,8 @@ def track_poles(res: np.ndarray, c: np.ndarray, w2: np.ndarray, F: np.ndarray, T
             out[idx[done]] = s[done]
             if not np.count_nonzero(keep):
                 return out
-            idx, s, k, h, lead, d, res, cres, F, T, tol, floor = (
-                x[keep] for x in (idx, s, k, h, lead, d, res, cres, F, T, tol, floor))
+            idx, s, k, h, back, d, res, cres, F, T, tol, floor = (
+                x[keep] for x in (idx, s, k, h, back, d, res, cres, F, T, tol, floor))
     return out
 
 

@@ -134,3 +134,28 @@ def test_landing_is_right_where_coarse_steps_and_the_nearest_pole_are_wrong():
         got = tracking.landing(res[None], np.zeros(n), w ** 2, np.array([F]), np.array([T]), mode, mu, w)
         assert got.lands[0] == lands and got.rival[0] == rival and not got.ambiguous[0]
         assert got.end[0] == pytest.approx(ends[mode], rel=1e-9)
+
+
+@pytest.mark.parametrize("n", [2, 3, 10, 50])
+def test_complex_and_real_forms_of_g_agree(n):
+    """_g's two forms (complex operands, as track_poles passes for few loops; real for many) agree
+    to rounding on random loops: complex and real s, every mode d, k in [0, 1] with 0 and 1."""
+    from beamavc_core import tracking
+
+    rng = np.random.default_rng(n)
+    p = 4 * n
+    res = rng.normal(size=(p, n)) * rng.uniform(0.1, 10.0, n)
+    c, w2 = rng.uniform(0.0, 5.0, n), np.sort(rng.uniform(1.0, 1e4, n))
+    s = rng.normal(scale=10.0, size=p) + 1j * rng.uniform(0.0, 120.0, p)
+    s[:n] = s[:n].real  # real roots
+    d, k = np.arange(p) % n, rng.uniform(0.0, 1.0, p)
+    k[:2] = 0.0, 1.0
+    F, T = rng.normal(scale=1e3, size=p), rng.normal(scale=10.0, size=p)
+    cres = res * c
+    at = np.arange(p) * n + d
+    cx = [x.astype(complex) for x in (res, c, w2, F, T)]
+    for a, b in zip(tracking._sums_real(s, at, res, cres, c, w2), tracking._sums_complex(s, at, *cx[:3])):
+        np.testing.assert_allclose(b, a, rtol=1e-12)
+    real, cplx = tracking._g(s, k, d, res, cres, c, w2, F, T), tracking._g(s, k, d, cx[0], cres, *cx[1:])
+    for a, b in zip(real, cplx):
+        np.testing.assert_allclose(b, a, rtol=1e-12)
