@@ -159,3 +159,17 @@ def test_complex_and_real_forms_of_g_agree(n):
     real, cplx = tracking._g(s, k, d, res, cres, c, w2, F, T), tracking._g(s, k, d, cx[0], cres, *cx[1:])
     for a, b in zip(real, cplx):
         np.testing.assert_allclose(b, a, rtol=1e-12)
+
+
+@pytest.mark.parametrize("p", [1, 3, 2100])  # 2100 loops × 2 modes > SMALL: the real form
+def test_zero_gain_loops_end_at_their_open_loop_poles(p):
+    """With F = T = 0 every loop (N = 2, one mode overdamped: real roots) ends where it starts."""
+    from beamavc_core import tracking
+
+    rng = np.random.default_rng(p)
+    c, w2 = np.array([0.4, 30.0]), np.array([4.0, 100.0])  # mode 2: c² > 4 ω², poles −10 and −20
+    start = -c / 2.0 + 1j * np.sqrt((w2 - c ** 2 / 4.0).astype(complex))
+    mode = np.arange(p) % 2
+    ends = tracking.track_poles(rng.normal(size=(p, 2)), c, w2, np.zeros(p), np.zeros(p), mode)
+    np.testing.assert_allclose(ends, start[mode], rtol=1e-12)
+    assert tracking.SMALL < 2100 * 2
