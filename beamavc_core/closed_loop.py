@@ -5,6 +5,7 @@ Stability follows `stability` (stable: no pole grows; marginal poles listed apar
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -71,10 +72,10 @@ def _pairings(items: list[int]):
             yield [(first, other)] + tail
 
 
-def _assign(weight: np.ndarray, units: list[tuple[int, int]]) -> tuple[float, np.ndarray, np.ndarray]:
-    """(total weight, mode rows, unit columns) of the best one-to-one assignment."""
-    a, b = np.asarray(units, dtype=int).reshape(-1, 2).T
-    w = weight[:, a] + weight[:, b]
+def _assign(weight: np.ndarray, units: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """(total weight, mode rows, unit columns) of the best one-to-one assignment of the units
+    (rows of pole indices, two each)."""
+    w = weight[:, units[:, 0]] + weight[:, units[:, 1]]
     rows, cols = _dominant(w)
     if rows is None:
         from scipy.optimize import linear_sum_assignment  # 0.2 s to import: not for `modes`
@@ -84,11 +85,13 @@ def _assign(weight: np.ndarray, units: list[tuple[int, int]]) -> tuple[float, np
 
 
 def _strict_best(w: np.ndarray) -> np.ndarray | None:
-    """Each column's row of largest weight, or None if some column's largest is not strictly so."""
-    best, cols = np.argmax(w, axis=0), np.arange(w.shape[1])
-    rest = w.copy()
-    rest[best, cols] = -np.inf
-    return best if np.all(w[best, cols] > rest.max(axis=0)) else None
+    """Each column's row of largest weight, or None if some column's largest is not strictly so
+    (no other entry as large: one per column; a NaN is never strict)."""
+    best = np.argmax(w, axis=0)
+    top = w[best, np.arange(w.shape[1])]
+    if np.isnan(top).any() or np.count_nonzero(w >= top) > w.shape[1]:
+        return None
+    return best
 
 
 def _dominant(w: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -96,10 +99,10 @@ def _dominant(w: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
     largest and in a row of its own (then no other assignment weighs as much); else (None, None)."""
     m = w.shape[1]
     best = _strict_best(w) if 0 < m <= w.shape[0] else None
-    if best is None or np.unique(best).size < m:
+    if best is None or np.bincount(best).max() > 1:
         return None, None
     order = np.argsort(best)
-    return best[order], np.arange(m)[order]
+    return best[order], order
 
 
 def _owners(w: np.ndarray) -> np.ndarray | None:
@@ -107,7 +110,7 @@ def _owners(w: np.ndarray) -> np.ndarray | None:
     of w's rows each repeated twice, up to which copy): each column's strictly largest weight, if
     no row is then the largest of more than two; else None."""
     best = _strict_best(w) if 0 < w.shape[1] <= 2 * w.shape[0] else None
-    if best is None or np.bincount(best, minlength=w.shape[0]).max() > 2:
+    if best is None or np.bincount(best).max() > 2:
         return None
     return best
 
@@ -123,8 +126,8 @@ def _conjugates(lam: np.ndarray, upper: np.ndarray, lower: np.ndarray) -> np.nda
     return lower[np.argmin(np.abs(lam[lower][None, :] - np.conj(lam[upper])[:, None]), axis=1)]
 
 
-def modal_poles(eig: Eigensystem) -> ModalPoles:
-    """Eigenvalues of a scaled-modal state matrix, each mode given its own two poles."""
+def _attribute(eig: Eigensystem) -> tuple[np.ndarray, np.ndarray]:
+    """(mode_poles, mode_partner_poles) of ModalPoles: each mode's two poles, by participation."""
     lam = eig.lam
     n = len(lam) // 2
     mag = eig.magnitude  # |X| shared with simulate.coordinates
@@ -132,45 +135,69 @@ def modal_poles(eig: Eigensystem) -> ModalPoles:
     weight += np.square(mag[n:])
     weight /= weight.sum(axis=0)
     tol = 1e-12 * np.abs(lam)
-    upper = np.nonzero(lam.imag > tol)[0]
-    lower = np.nonzero(lam.imag < -tol)[0]
-    real = np.nonzero(np.abs(lam.imag) <= tol)[0]
-    real = real[np.argsort(-lam[real].real, kind="stable")].tolist()  # the rightmost first
+    upper = np.flatnonzero(lam.imag > tol)
+    lower = np.flatnonzero(lam.imag < -tol)
+    real = np.flatnonzero(np.abs(lam.imag) <= tol)
+    real = real[np.argsort(-lam[real].real, kind="stable")]  # the rightmost first
     partner = _conjugates(lam, upper, lower) if lower.size and upper.size else upper
-    pairs = list(zip(upper.tolist(), partner.tolist()))
-    if len(real) % 2:  # rounding put one pole of a pair off the axis: keep the count even
-        real = real[:-1]
-    m = len(real) // 2
-    if m <= _ENUMERATE_REAL_PAIRS:
-        best = max((_assign(weight, pairs + split) + (split,) for split in _pairings(real)),
-                   key=lambda t: t[0])
-        _, rows, cols, split = best
-        units = pairs + split
+    pairs = np.column_stack([upper, partner])
+    real = real[:real.size // 2 * 2]  # rounding put one pole of a pair off the axis: keep the count even
+    if real.size // 2 <= _ENUMERATE_REAL_PAIRS:
+        tried = (np.concatenate([pairs, np.array(split, dtype=int).reshape(-1, 2)])
+                 for split in _pairings(real.tolist()))
+        _, rows, cols, units = max((_assign(weight, units) + (units,) for units in tried), key=lambda t: t[0])
     else:  # many real pairs: the complex pairs first, then the real poles two per free mode
-        rows_c, cols_c = _assign(weight, pairs)[1:] if pairs else (np.zeros(0, int), np.zeros(0, int))
-        free = np.setdiff1d(np.arange(n), rows_c)
-        owner = _owners(weight[free][:, real])
+        rows_c, cols_c = _assign(weight, pairs)[1:] if pairs.size else (np.zeros(0, int), np.zeros(0, int))
+        taken = np.zeros(n, dtype=bool)
+        taken[rows_c] = True
+        free = np.flatnonzero(~taken)
+        w = weight[:, real]
+        w[taken] = -np.inf  # only the free modes can own a real pole
+        owner = _owners(w)
         if owner is None:
             from scipy.optimize import linear_sum_assignment
 
-            r2, c2 = linear_sum_assignment(-np.repeat(weight[free][:, real], 2, axis=0))
-            owner = np.full(len(real), -1)
-            owner[c2] = r2 // 2
-        owner = np.where(owner >= 0, free[owner], -1)
-        owned = {int(k): [] for k in free}  # each free mode's real poles, in the order of `real`
-        for i, k in zip(real, owner.tolist()):
-            owned[k].append(i)
-        split = [tuple(owned[int(k)]) for k in free]
-        units = pairs + split
+            r2, c2 = linear_sum_assignment(-np.repeat(w[free], 2, axis=0))
+            owner = np.empty(real.size, dtype=int)
+            owner[c2] = free[r2 // 2]
+        split = real[np.argsort(owner, kind="stable")].reshape(-1, 2)  # by mode, each in `real`'s order
+        units = np.concatenate([pairs, split])
         rows = np.concatenate([rows_c, free])
         cols = np.concatenate([cols_c, len(pairs) + np.arange(len(free))])
-    a, b = np.asarray(units, dtype=int).reshape(-1, 2)[cols].T
+    a, b = units[cols].T
     swap = ~(lam[a].real >= lam[b].real) & (cols >= len(pairs))  # a real pair: its worst pole first
     mode_poles = np.empty(n, dtype=complex)
     partners = np.empty(n, dtype=complex)
     mode_poles[rows], partners[rows] = lam[np.where(swap, b, a)], lam[np.where(swap, a, b)]
-    poles = lam[np.lexsort((lam.imag, np.abs(lam)))]
-    return ModalPoles(poles=poles, mode_poles=mode_poles, mode_partner_poles=partners)
+    return mode_poles, partners
+
+
+class _Attributed(ModalPoles):
+    """modal_poles' answer, each part computed when first read: a stable loop's unstable_modes
+    need no attribution (the app's verdict on the loop without damping reads only that)."""
+
+    def __init__(self, eig: Eigensystem):
+        object.__setattr__(self, "_eig", eig)
+
+    @cached_property
+    def poles(self) -> np.ndarray:
+        lam = self._eig.lam
+        return lam[np.lexsort((lam.imag, np.abs(lam)))]
+
+    @cached_property
+    def _modes(self) -> tuple[np.ndarray, np.ndarray]:
+        return _attribute(self._eig)
+
+    mode_poles = property(lambda self: self._modes[0])
+    mode_partner_poles = property(lambda self: self._modes[1])
+
+    def unstable_modes(self) -> tuple[int, ...]:
+        return () if self.stable else super().unstable_modes()
+
+
+def modal_poles(eig: Eigensystem) -> ModalPoles:
+    """Eigenvalues of a scaled-modal state matrix, each mode given its own two poles."""
+    return _Attributed(eig)
 
 
 def open_loop_poles(modes: ModalResult, damping: Rayleigh | None) -> np.ndarray:
