@@ -15,6 +15,7 @@ from .modal import ModalResult
 from .state import Eigensystem, loop_eigensystem, loop_inputs
 
 _ENUMERATE_REAL_PAIRS = 4  # up to this many modes with real poles, every pairing is tried
+_TEMPORARY = 16384  # elements (128 KB) of a temporary array: app.server maps blocks from 256 KB afresh
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,7 +76,8 @@ def _pairings(items: list[int]):
 def _assign(weight: np.ndarray, units: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     """(total weight, mode rows, unit columns) of the best one-to-one assignment of the units
     (rows of pole indices, two each)."""
-    w = weight[:, units[:, 0]] + weight[:, units[:, 1]]
+    w = weight[:, units[:, 0]]
+    w += weight[:, units[:, 1]]
     rows, cols = _dominant(w)
     if rows is None:
         from scipy.optimize import linear_sum_assignment  # 0.2 s to import: not for `modes`
@@ -84,14 +86,14 @@ def _assign(weight: np.ndarray, units: np.ndarray) -> tuple[float, np.ndarray, n
     return float(w[rows, cols].sum()), rows, cols
 
 
-def _strict_best(w: np.ndarray) -> np.ndarray | None:
-    """Each column's row of largest weight, or None if some column's largest is not strictly so
-    (no other entry as large: one per column; a NaN is never strict)."""
+def _strict_best(w: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray | None:
+    """Each column's row of largest weight (of the columns `cols`, default all), or None if some
+    such column's largest is not strictly so (no other entry as large; a NaN never is)."""
     best = np.argmax(w, axis=0)
-    top = w[best, np.arange(w.shape[1])]
-    if np.isnan(top).any() or np.count_nonzero(w >= top) > w.shape[1]:
-        return None
-    return best
+    strict = np.count_nonzero(w >= w[best, np.arange(w.shape[1])], axis=0) == 1
+    if cols is not None:
+        best, strict = best[cols], strict[cols]
+    return best if np.all(strict) else None
 
 
 def _dominant(w: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -105,11 +107,12 @@ def _dominant(w: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
     return best[order], order
 
 
-def _owners(w: np.ndarray) -> np.ndarray | None:
-    """The row owning each column when every row takes at most two columns (linear_sum_assignment
-    of w's rows each repeated twice, up to which copy): each column's strictly largest weight, if
-    no row is then the largest of more than two; else None."""
-    best = _strict_best(w) if 0 < w.shape[1] <= 2 * w.shape[0] else None
+def _owners(w: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray | None:
+    """The row owning each column (of `cols`, default all) when every row takes at most two columns
+    (linear_sum_assignment of w[:, cols]'s rows each repeated twice, up to which copy): each column's
+    strictly largest weight, if no row is then the largest of more than two; else None."""
+    m = w.shape[1] if cols is None else len(cols)
+    best = _strict_best(w, cols) if 0 < m <= 2 * w.shape[0] else None
     if best is None or np.bincount(best).max() > 2:
         return None
     return best
@@ -132,7 +135,9 @@ def _attribute(eig: Eigensystem) -> tuple[np.ndarray, np.ndarray]:
     n = len(lam) // 2
     mag = eig.magnitude  # |X| shared with simulate.coordinates
     weight = np.square(mag[:n])
-    weight += np.square(mag[n:])
+    step = max(1, _TEMPORARY // n)
+    for j in range(0, 2 * n, step):  # temporaries below the app's mmap threshold: no page faults
+        weight[:, j:j + step] += np.square(mag[n:, j:j + step])
     weight /= weight.sum(axis=0)
     tol = 1e-12 * np.abs(lam)
     upper = np.flatnonzero(lam.imag > tol)
@@ -151,13 +156,12 @@ def _attribute(eig: Eigensystem) -> tuple[np.ndarray, np.ndarray]:
         taken = np.zeros(n, dtype=bool)
         taken[rows_c] = True
         free = np.flatnonzero(~taken)
-        w = weight[:, real]
-        w[taken] = -np.inf  # only the free modes can own a real pole
-        owner = _owners(w)
+        weight[taken] = -np.inf  # only the free modes can own a real pole
+        owner = _owners(weight, real)
         if owner is None:
             from scipy.optimize import linear_sum_assignment
 
-            r2, c2 = linear_sum_assignment(-np.repeat(w[free], 2, axis=0))
+            r2, c2 = linear_sum_assignment(-np.repeat(weight[free][:, real], 2, axis=0))
             owner = np.empty(real.size, dtype=int)
             owner[c2] = free[r2 // 2]
         split = real[np.argsort(owner, kind="stable")].reshape(-1, 2)  # by mode, each in `real`'s order

@@ -131,7 +131,8 @@ def test_dominant_assignment_is_linear_sum_assignments_or_none():
 
 def test_owners_of_real_poles_are_linear_sum_assignments_or_none():
     """Two real poles per free mode: where the shortcut answers, linear_sum_assignment of the
-    rows repeated twice gives every column the same owner; three columns wanting one row: None."""
+    rows repeated twice gives every column the same owner (also for those columns picked among
+    others); three columns wanting one row: None."""
     from scipy.optimize import linear_sum_assignment
 
     from beamavc_core.closed_loop import _owners
@@ -143,6 +144,9 @@ def test_owners_of_real_poles_are_linear_sum_assignments_or_none():
             w = rng.random((m, 2 * m)) * 0.3
             w[np.repeat(rng.permutation(m), 2), rng.permutation(2 * m)] += 0.5 + rng.random(2 * m)
             owner = _owners(w)
+            wider = np.hstack([w, rng.random((m, 3))])[:, order := rng.permutation(2 * m + 3)]
+            among = _owners(wider, np.argsort(order)[:2 * m])  # the same columns among others
+            assert (among is None) == (owner is None) and (owner is None or np.array_equal(among, owner))
             if owner is not None:
                 answered += 1
                 rows, cols = linear_sum_assignment(-np.repeat(w, 2, axis=0))
