@@ -176,32 +176,30 @@ def _attribute(eig: Eigensystem) -> tuple[np.ndarray, np.ndarray]:
     return mode_poles, partners
 
 
-class _Attributed(ModalPoles):
-    """modal_poles' answer, each part computed when first read: a stable loop's unstable_modes
-    need no attribution (the app's verdict on the loop without damping reads only that)."""
+def _by_size(poles: np.ndarray) -> np.ndarray:
+    """The poles sorted by |s|, then Im s."""
+    return poles[np.lexsort((poles.imag, np.abs(poles)))]
+
+
+def modal_poles(eig: Eigensystem) -> ModalPoles:
+    """Eigenvalues of a scaled-modal state matrix, each mode given its own two poles."""
+    return ModalPoles(_by_size(eig.lam), *_attribute(eig))
+
+
+class _Deferred(ModalPoles):
+    """modal_poles(eig), each part computed when first read (holding eig until then): a stable
+    loop's unstable_modes need no attribution."""
 
     def __init__(self, eig: Eigensystem):
         object.__setattr__(self, "_eig", eig)
 
-    @cached_property
-    def poles(self) -> np.ndarray:
-        lam = self._eig.lam
-        return lam[np.lexsort((lam.imag, np.abs(lam)))]
-
-    @cached_property
-    def _modes(self) -> tuple[np.ndarray, np.ndarray]:
-        return _attribute(self._eig)
-
+    poles = cached_property(lambda self: _by_size(self._eig.lam))
+    _modes = cached_property(lambda self: _attribute(self._eig))
     mode_poles = property(lambda self: self._modes[0])
     mode_partner_poles = property(lambda self: self._modes[1])
 
     def unstable_modes(self) -> tuple[int, ...]:
         return () if self.stable else super().unstable_modes()
-
-
-def modal_poles(eig: Eigensystem) -> ModalPoles:
-    """Eigenvalues of a scaled-modal state matrix, each mode given its own two poles."""
-    return _Attributed(eig)
 
 
 def open_loop_poles(modes: ModalResult, damping: Rayleigh | None) -> np.ndarray:
@@ -239,8 +237,7 @@ class ClosedLoop:
     @property
     def open_loop_poles(self) -> np.ndarray:
         p = self.open_loop_mode_poles
-        both = np.concatenate([p, np.conj(p)])
-        return both[np.lexsort((both.imag, np.abs(both)))]
+        return _by_size(np.concatenate([p, np.conj(p)]))
 
     sigma_open = property(lambda self: -self.open_loop_mode_poles.real)
     xi_open = property(lambda self: -self.open_loop_mode_poles.real / np.abs(self.open_loop_mode_poles))
@@ -272,11 +269,12 @@ class ClosedLoop:
 
 def closed_loop(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, actuator: int,
                 F: float, T: float) -> ClosedLoop:
-    """All poles of the PD loop u = −(F y_r + T ẏ_r) at coordinate q, damped and undamped."""
+    """All poles of the PD loop u = −(F y_r + T ẏ_r) at coordinate q, damped and undamped (its modes
+    attributed when first read: the app's verdict on it reads only whether it is stable)."""
     r, q, F, T = loop_inputs(modes, damping, sensor, actuator, F, T)
     damped = modal_poles(loop_eigensystem(modes, damping, r, q, F, T))
     undamped = damped  # zero damping (None, or α = β = 0: every σ_n exactly 0) is the same solve
     if np.any(modal_decay(modes.omega_rad_s, damping)):
-        undamped = modal_poles(loop_eigensystem(modes, None, r, q, F, T))
+        undamped = _Deferred(loop_eigensystem(modes, None, r, q, F, T))
     return ClosedLoop(sensor=r, actuator=q, F=F, T=T, damped=damped,
                       undamped=undamped, open_loop_mode_poles=open_loop_poles(modes, damping))

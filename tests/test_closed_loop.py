@@ -87,21 +87,26 @@ def test_collocated_tip_velocity_feedback_damps_every_mode(damping):
     assert np.all(cl.damped.mode_poles[over].real >= cl.damped.mode_partner_poles[over].real)
 
 
-def test_modes_are_attributed_when_first_read(paper5, damping, monkeypatch):
-    """modal_poles attributes the poles at the first read of a mode: the verdicts of a stable loop
-    (stable, unstable_modes) need none; an unstable loop's unstable_modes do, once per loop."""
+def test_undamped_modes_are_attributed_when_first_read(paper5, damping, monkeypatch):
+    """closed_loop attributes the undamped loop's poles at the first read of a mode, the same as
+    modal_poles: its verdicts if stable (stable, unstable_modes) need none; if unstable, once."""
     import importlib
+
+    from beamavc_core import state
 
     cl_module = importlib.import_module("beamavc_core.closed_loop")
     calls = []
     attribute = cl_module._attribute
     monkeypatch.setattr(cl_module, "_attribute", lambda eig: calls.append(eig) or attribute(eig))
     tip = closed_loop(paper5, damping, sensor=4, actuator=4, F=30.0, T=2.0)
-    assert tip.stable and tip.unstable_modes == () and tip.unstable_modes_undamped == () and calls == []
-    assert tip.marginal_modes == () and len(calls) == 1 and tip.damped.mode_poles is tip.damped.mode_poles
-    assert tip.unstable_modes_undamped == () and len(calls) == 1
+    assert len(calls) == 1 and tip.stable_undamped and tip.unstable_modes_undamped == () and len(calls) == 1
+    eager = cl_module.modal_poles(state.loop_eigensystem(paper5, None, 4, 4, 30.0, 2.0))
+    assert len(calls) == 2 and tip.marginal_modes_undamped == () and len(calls) == 3
+    for name in ("poles", "mode_poles", "mode_partner_poles", "sigma", "xi"):
+        np.testing.assert_array_equal(getattr(tip.undamped, name), getattr(eager, name))
+    assert len(calls) == 3
     paper = closed_loop(paper5, damping, sensor=4, actuator=0, F=66.8, T=20.7)
-    assert paper.unstable_modes == (1,) and paper.unstable_modes_undamped == (1, 3) and len(calls) == 3
+    assert paper.unstable_modes_undamped == (1, 3) and len(calls) == 5
 
 
 def test_dominant_assignment_is_linear_sum_assignments_or_none():
