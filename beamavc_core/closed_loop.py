@@ -5,6 +5,7 @@ Stability follows `stability` (stable: no pole grows; marginal poles listed apar
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -14,6 +15,7 @@ from .modal import ModalResult
 from .state import Eigensystem, loop_eigensystem, loop_inputs
 
 _ENUMERATE_REAL_PAIRS = 4  # up to this many modes with real poles, every pairing is tried
+_TEMPORARY = 16384  # elements (128 KB) of a temporary array: app.server maps blocks from 256 KB afresh
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,10 +73,11 @@ def _pairings(items: list[int]):
             yield [(first, other)] + tail
 
 
-def _assign(weight: np.ndarray, units: list[tuple[int, int]]) -> tuple[float, np.ndarray, np.ndarray]:
-    """(total weight, mode rows, unit columns) of the best one-to-one assignment."""
-    a, b = np.asarray(units, dtype=int).reshape(-1, 2).T
-    w = weight[:, a] + weight[:, b]
+def _assign(weight: np.ndarray, units: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """(total weight, mode rows, unit columns) of the best one-to-one assignment of the units
+    (rows of pole indices, two each)."""
+    w = weight[:, units[:, 0]]
+    w += weight[:, units[:, 1]]
     rows, cols = _dominant(w)
     if rows is None:
         from scipy.optimize import linear_sum_assignment  # 0.2 s to import: not for `modes`
@@ -83,12 +86,14 @@ def _assign(weight: np.ndarray, units: list[tuple[int, int]]) -> tuple[float, np
     return float(w[rows, cols].sum()), rows, cols
 
 
-def _strict_best(w: np.ndarray) -> np.ndarray | None:
-    """Each column's row of largest weight, or None if some column's largest is not strictly so."""
-    best, cols = np.argmax(w, axis=0), np.arange(w.shape[1])
-    rest = w.copy()
-    rest[best, cols] = -np.inf
-    return best if np.all(w[best, cols] > rest.max(axis=0)) else None
+def _strict_best(w: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray | None:
+    """Each column's row of largest weight (of the columns `cols`, default all), or None if some
+    such column's largest is not strictly so (no other entry as large; a NaN never is)."""
+    best = np.argmax(w, axis=0)
+    strict = np.count_nonzero(w >= w[best, np.arange(w.shape[1])], axis=0) == 1
+    if cols is not None:
+        best, strict = best[cols], strict[cols]
+    return best if np.all(strict) else None
 
 
 def _dominant(w: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -96,18 +101,19 @@ def _dominant(w: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
     largest and in a row of its own (then no other assignment weighs as much); else (None, None)."""
     m = w.shape[1]
     best = _strict_best(w) if 0 < m <= w.shape[0] else None
-    if best is None or np.unique(best).size < m:
+    if best is None or np.bincount(best).max() > 1:
         return None, None
     order = np.argsort(best)
-    return best[order], np.arange(m)[order]
+    return best[order], order
 
 
-def _owners(w: np.ndarray) -> np.ndarray | None:
-    """The row owning each column when every row takes at most two columns (linear_sum_assignment
-    of w's rows each repeated twice, up to which copy): each column's strictly largest weight, if
-    no row is then the largest of more than two; else None."""
-    best = _strict_best(w) if 0 < w.shape[1] <= 2 * w.shape[0] else None
-    if best is None or np.bincount(best, minlength=w.shape[0]).max() > 2:
+def _owners(w: np.ndarray, cols: np.ndarray | None = None) -> np.ndarray | None:
+    """The row owning each column (of `cols`, default all) when every row takes at most two columns
+    (linear_sum_assignment of w[:, cols]'s rows each repeated twice, up to which copy): each column's
+    strictly largest weight, if no row is then the largest of more than two; else None."""
+    m = w.shape[1] if cols is None else len(cols)
+    best = _strict_best(w, cols) if 0 < m <= 2 * w.shape[0] else None
+    if best is None or np.bincount(best).max() > 2:
         return None
     return best
 
@@ -123,54 +129,77 @@ def _conjugates(lam: np.ndarray, upper: np.ndarray, lower: np.ndarray) -> np.nda
     return lower[np.argmin(np.abs(lam[lower][None, :] - np.conj(lam[upper])[:, None]), axis=1)]
 
 
-def modal_poles(eig: Eigensystem) -> ModalPoles:
-    """Eigenvalues of a scaled-modal state matrix, each mode given its own two poles."""
+def _attribute(eig: Eigensystem) -> tuple[np.ndarray, np.ndarray]:
+    """(mode_poles, mode_partner_poles) of ModalPoles: each mode's two poles, by participation."""
     lam = eig.lam
     n = len(lam) // 2
     mag = eig.magnitude  # |X| shared with simulate.coordinates
     weight = np.square(mag[:n])
-    weight += np.square(mag[n:])
+    step = max(1, _TEMPORARY // n)
+    for j in range(0, 2 * n, step):  # temporaries below the app's mmap threshold: no page faults
+        weight[:, j:j + step] += np.square(mag[n:, j:j + step])
     weight /= weight.sum(axis=0)
     tol = 1e-12 * np.abs(lam)
-    upper = np.nonzero(lam.imag > tol)[0]
-    lower = np.nonzero(lam.imag < -tol)[0]
-    real = np.nonzero(np.abs(lam.imag) <= tol)[0]
-    real = real[np.argsort(-lam[real].real, kind="stable")].tolist()  # the rightmost first
+    upper = np.flatnonzero(lam.imag > tol)
+    lower = np.flatnonzero(lam.imag < -tol)
+    real = np.flatnonzero(np.abs(lam.imag) <= tol)
+    real = real[np.argsort(-lam[real].real, kind="stable")]  # the rightmost first
     partner = _conjugates(lam, upper, lower) if lower.size and upper.size else upper
-    pairs = list(zip(upper.tolist(), partner.tolist()))
-    if len(real) % 2:  # rounding put one pole of a pair off the axis: keep the count even
-        real = real[:-1]
-    m = len(real) // 2
-    if m <= _ENUMERATE_REAL_PAIRS:
-        best = max((_assign(weight, pairs + split) + (split,) for split in _pairings(real)),
-                   key=lambda t: t[0])
-        _, rows, cols, split = best
-        units = pairs + split
+    pairs = np.column_stack([upper, partner])
+    real = real[:real.size // 2 * 2]  # rounding put one pole of a pair off the axis: keep the count even
+    if real.size // 2 <= _ENUMERATE_REAL_PAIRS:
+        tried = (np.concatenate([pairs, np.array(split, dtype=int).reshape(-1, 2)])
+                 for split in _pairings(real.tolist()))
+        _, rows, cols, units = max((_assign(weight, units) + (units,) for units in tried), key=lambda t: t[0])
     else:  # many real pairs: the complex pairs first, then the real poles two per free mode
-        rows_c, cols_c = _assign(weight, pairs)[1:] if pairs else (np.zeros(0, int), np.zeros(0, int))
-        free = np.setdiff1d(np.arange(n), rows_c)
-        owner = _owners(weight[free][:, real])
+        rows_c, cols_c = _assign(weight, pairs)[1:] if pairs.size else (np.zeros(0, int), np.zeros(0, int))
+        taken = np.zeros(n, dtype=bool)
+        taken[rows_c] = True
+        free = np.flatnonzero(~taken)
+        weight[taken] = -np.inf  # only the free modes can own a real pole
+        owner = _owners(weight, real)
         if owner is None:
             from scipy.optimize import linear_sum_assignment
 
             r2, c2 = linear_sum_assignment(-np.repeat(weight[free][:, real], 2, axis=0))
-            owner = np.full(len(real), -1)
-            owner[c2] = r2 // 2
-        owner = np.where(owner >= 0, free[owner], -1)
-        owned = {int(k): [] for k in free}  # each free mode's real poles, in the order of `real`
-        for i, k in zip(real, owner.tolist()):
-            owned[k].append(i)
-        split = [tuple(owned[int(k)]) for k in free]
-        units = pairs + split
+            owner = np.empty(real.size, dtype=int)
+            owner[c2] = free[r2 // 2]
+        split = real[np.argsort(owner, kind="stable")].reshape(-1, 2)  # by mode, each in `real`'s order
+        units = np.concatenate([pairs, split])
         rows = np.concatenate([rows_c, free])
         cols = np.concatenate([cols_c, len(pairs) + np.arange(len(free))])
-    a, b = np.asarray(units, dtype=int).reshape(-1, 2)[cols].T
+    a, b = units[cols].T
     swap = ~(lam[a].real >= lam[b].real) & (cols >= len(pairs))  # a real pair: its worst pole first
     mode_poles = np.empty(n, dtype=complex)
     partners = np.empty(n, dtype=complex)
     mode_poles[rows], partners[rows] = lam[np.where(swap, b, a)], lam[np.where(swap, a, b)]
-    poles = lam[np.lexsort((lam.imag, np.abs(lam)))]
-    return ModalPoles(poles=poles, mode_poles=mode_poles, mode_partner_poles=partners)
+    return mode_poles, partners
+
+
+def _by_size(poles: np.ndarray) -> np.ndarray:
+    """The poles sorted by |s|, then Im s."""
+    return poles[np.lexsort((poles.imag, np.abs(poles)))]
+
+
+def modal_poles(eig: Eigensystem) -> ModalPoles:
+    """Eigenvalues of a scaled-modal state matrix, each mode given its own two poles."""
+    return ModalPoles(_by_size(eig.lam), *_attribute(eig))
+
+
+class _Deferred(ModalPoles):
+    """modal_poles(eig), each part computed when first read (holding eig until then): a stable
+    loop's unstable_modes need no attribution."""
+
+    def __init__(self, eig: Eigensystem):
+        object.__setattr__(self, "_eig", eig)
+
+    poles = cached_property(lambda self: _by_size(self._eig.lam))
+    _modes = cached_property(lambda self: _attribute(self._eig))
+    mode_poles = property(lambda self: self._modes[0])
+    mode_partner_poles = property(lambda self: self._modes[1])
+
+    def unstable_modes(self) -> tuple[int, ...]:
+        return () if self.stable else super().unstable_modes()
 
 
 def open_loop_poles(modes: ModalResult, damping: Rayleigh | None) -> np.ndarray:
@@ -208,8 +237,7 @@ class ClosedLoop:
     @property
     def open_loop_poles(self) -> np.ndarray:
         p = self.open_loop_mode_poles
-        both = np.concatenate([p, np.conj(p)])
-        return both[np.lexsort((both.imag, np.abs(both)))]
+        return _by_size(np.concatenate([p, np.conj(p)]))
 
     sigma_open = property(lambda self: -self.open_loop_mode_poles.real)
     xi_open = property(lambda self: -self.open_loop_mode_poles.real / np.abs(self.open_loop_mode_poles))
@@ -241,11 +269,12 @@ class ClosedLoop:
 
 def closed_loop(modes: ModalResult, damping: Rayleigh | None, *, sensor: int, actuator: int,
                 F: float, T: float) -> ClosedLoop:
-    """All poles of the PD loop u = −(F y_r + T ẏ_r) at coordinate q, damped and undamped."""
+    """All poles of the PD loop u = −(F y_r + T ẏ_r) at coordinate q, damped and undamped (its modes
+    attributed when first read: the app's verdict on it reads only whether it is stable)."""
     r, q, F, T = loop_inputs(modes, damping, sensor, actuator, F, T)
     damped = modal_poles(loop_eigensystem(modes, damping, r, q, F, T))
     undamped = damped  # zero damping (None, or α = β = 0: every σ_n exactly 0) is the same solve
     if np.any(modal_decay(modes.omega_rad_s, damping)):
-        undamped = modal_poles(loop_eigensystem(modes, None, r, q, F, T))
+        undamped = _Deferred(loop_eigensystem(modes, None, r, q, F, T))
     return ClosedLoop(sensor=r, actuator=q, F=F, T=T, damped=damped,
                       undamped=undamped, open_loop_mode_poles=open_loop_poles(modes, damping))

@@ -87,6 +87,28 @@ def test_collocated_tip_velocity_feedback_damps_every_mode(damping):
     assert np.all(cl.damped.mode_poles[over].real >= cl.damped.mode_partner_poles[over].real)
 
 
+def test_undamped_modes_are_attributed_when_first_read(paper5, damping, monkeypatch):
+    """closed_loop attributes the undamped loop's poles at the first read of a mode, the same as
+    modal_poles: its verdicts if stable (stable, unstable_modes) need none; if unstable, once."""
+    import importlib
+
+    from beamavc_core import state
+
+    cl_module = importlib.import_module("beamavc_core.closed_loop")
+    calls = []
+    attribute = cl_module._attribute
+    monkeypatch.setattr(cl_module, "_attribute", lambda eig: calls.append(eig) or attribute(eig))
+    tip = closed_loop(paper5, damping, sensor=4, actuator=4, F=30.0, T=2.0)
+    assert len(calls) == 1 and tip.stable_undamped and tip.unstable_modes_undamped == () and len(calls) == 1
+    eager = cl_module.modal_poles(state.loop_eigensystem(paper5, None, 4, 4, 30.0, 2.0))
+    assert len(calls) == 2 and tip.marginal_modes_undamped == () and len(calls) == 3
+    for name in ("poles", "mode_poles", "mode_partner_poles", "sigma", "xi"):
+        np.testing.assert_array_equal(getattr(tip.undamped, name), getattr(eager, name))
+    assert len(calls) == 3
+    paper = closed_loop(paper5, damping, sensor=4, actuator=0, F=66.8, T=20.7)
+    assert paper.unstable_modes_undamped == (1, 3) and len(calls) == 5
+
+
 def test_dominant_assignment_is_linear_sum_assignments_or_none():
     """The shortcut of modal_poles' assignment: where it answers, linear_sum_assignment agrees;
     a tie or two columns wanting one row leave it to linear_sum_assignment."""
@@ -114,7 +136,8 @@ def test_dominant_assignment_is_linear_sum_assignments_or_none():
 
 def test_owners_of_real_poles_are_linear_sum_assignments_or_none():
     """Two real poles per free mode: where the shortcut answers, linear_sum_assignment of the
-    rows repeated twice gives every column the same owner; three columns wanting one row: None."""
+    rows repeated twice gives every column the same owner (also for those columns picked among
+    others); three columns wanting one row: None."""
     from scipy.optimize import linear_sum_assignment
 
     from beamavc_core.closed_loop import _owners
@@ -126,6 +149,9 @@ def test_owners_of_real_poles_are_linear_sum_assignments_or_none():
             w = rng.random((m, 2 * m)) * 0.3
             w[np.repeat(rng.permutation(m), 2), rng.permutation(2 * m)] += 0.5 + rng.random(2 * m)
             owner = _owners(w)
+            wider = np.hstack([w, rng.random((m, 3))])[:, order := rng.permutation(2 * m + 3)]
+            among = _owners(wider, np.argsort(order)[:2 * m])  # the same columns among others
+            assert (among is None) == (owner is None) and (owner is None or np.array_equal(among, owner))
             if owner is not None:
                 answered += 1
                 rows, cols = linear_sum_assignment(-np.repeat(w, 2, axis=0))
