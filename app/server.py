@@ -36,9 +36,11 @@ TRIM_TRIES = 12  # … at most this many (a minute), so a laboratory leaked else
 
 M_MMAP_THRESHOLD, M_ARENA_MAX = -3, -8  # glibc's mallopt parameters (malloc.h)
 ARENA_MAX = 2  # glibc heaps for all threads (its default, 8 per core, let viser's 32 callback threads fragment 16)
-MMAP_THRESHOLD_BYTES = 256 * 1024  # larger blocks are mapped, and unmapped when freed. Fixed: glibc's own
+MMAP_THRESHOLD_BYTES = 4 * 1024 * 1024  # larger blocks are mapped, and unmapped when freed. Fixed: glibc's own
 # threshold rises to the largest block freed, after which every browser's 5 MB plotly.js message and its
-# serialized frames came from the heaps and stayed there (300 joins: RSS 2 GB, 330 MB after they left)
+# serialized frames came from the heaps and stayed there (300 joins: RSS 2 GB, 330 MB after they left).
+# Not lower: at 256 KB every temporary array of a recomputation above it was mapped afresh and page-faulted
+# (N = 200: 400 × 200 complex is 1.3 MB), a σ change took 36 ms against 21 ms at 4 MB (2026-12-22)
 
 
 def _libc():

@@ -15,7 +15,6 @@ from .modal import ModalResult
 from .state import Eigensystem, loop_eigensystem, loop_inputs
 
 _ENUMERATE_REAL_PAIRS = 4  # up to this many modes with real poles, every pairing is tried
-_TEMPORARY = 16384  # elements (128 KB) of a temporary array: app.server maps blocks from 256 KB afresh
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,9 +134,7 @@ def _attribute(eig: Eigensystem) -> tuple[np.ndarray, np.ndarray]:
     n = len(lam) // 2
     mag = eig.magnitude  # |X| shared with simulate.coordinates
     weight = np.square(mag[:n])
-    step = max(1, _TEMPORARY // n)
-    for j in range(0, 2 * n, step):  # temporaries below the app's mmap threshold: no page faults
-        weight[:, j:j + step] += np.square(mag[n:, j:j + step])
+    weight += np.square(mag[n:])
     weight /= weight.sum(axis=0)
     tol = 1e-12 * np.abs(lam)
     upper = np.flatnonzero(lam.imag > tol)

@@ -18,7 +18,10 @@ environment variable BEAMAVC_DENSE_EIG=1 sets), in the same run: old beside new.
 Old beside new: this tree's app and the app of git revision REV (default: the merge base with
 main) each run in a subprocess (`--serve`, alike but for the tree they import; the parent only
 asks and collects), both alive throughout, both with PYTHONHASHSEED=0 (and with --cpus pinned to
-the same CPUs). Every row (REPEATS changes at one N, well under a second) is measured by both in
+the same CPUs), both on the allocator `python -m app` runs on: glibc's malloc with the app's settings
+(`app.server.tune_malloc`; until 2026-12-22 the bench ran on Python's allocator and glibc's defaults,
+which hid the page faults of the app's 256 KB mmap threshold: 19 vs 36 ms per N = 200 change).
+Every row (REPEATS changes at one N, well under a second) is measured by both in
 turn (who goes first alternates), so both meet the same load; the rows go round K times
 (--rounds, default 5) after one unreported warm-up round. A row's value is the median over the
 rounds of each round's median of its changes; `spread_ROW` is [min, max] over the rounds
@@ -62,6 +65,7 @@ import viser
 import zstandard
 
 from app.params import Params
+import app.server
 from app.server import Labs
 from beamavc_core import state
 
@@ -237,10 +241,17 @@ def run_row(lab, spec: str) -> dict:
     raise ValueError(f"unknown row {spec!r}")
 
 
+APP_LIKE = {"PYTHONHASHSEED": "0", "PYTHONMALLOC": "malloc"}  # each side's environment: `python -m app`
+# runs on glibc's malloc (app.__main__.use_glibc_allocator) with its settings (`tune_malloc`, in Bench)
+
+
 class Bench:
     """This process's server and shared laboratory; the frame loop stopped (the bench draws)."""
 
     def __enter__(self) -> Bench:
+        tune = getattr(app.server, "tune_malloc", None)  # the allocator as `python -m app` sets it (trees that do)
+        if tune is not None:
+            tune()
         self.server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
         self.labs = Labs(self.server, shared=True)
         self.lab = self.labs.by_client[0]
@@ -344,7 +355,7 @@ def interleaved(args) -> dict:
         ["git", "merge-base", "HEAD", "main"], cwd=ROOT, check=True, capture_output=True, text=True).stdout.strip()
     specs = [] if args.frames_only else row_specs(args.kinds, args.dense_too)
     with tempfile.TemporaryDirectory(prefix="beamavc-baseline-") as tmp, contextlib.ExitStack() as stack:
-        same = {"PYTHONHASHSEED": "0"}  # the same dict and set orders on both sides
+        same = APP_LIKE  # the same dict and set orders on both sides, glibc's malloc as the app
         sides = [Served("new", str(ROOT), dict(os.environ, PYTHONPATH=str(ROOT), **same), args.cpus)]
         if rev:
             sides.append(Served("old", tmp, {**exported(rev, tmp), **same}, args.cpus))
@@ -432,7 +443,7 @@ def callgrind(args) -> dict:
         helper = out / "helper.so"
         (out / "helper.c").write_text(CALLGRIND_HELPER)
         subprocess.run(["gcc", "-shared", "-fPIC", "-O1", "-o", str(helper), str(out / "helper.c")], check=True)
-        same = {"PYTHONHASHSEED": "0"}
+        same = APP_LIKE
         sides = {"new": (dict(os.environ, PYTHONPATH=str(ROOT), **same), str(ROOT))}
         if rev:
             (out / "old").mkdir()
