@@ -175,6 +175,7 @@ def bench_accuracy(count, base, seed=1):
     cache = {}
     keys = ("vs_lapack", "vs_ref", "baseline_vs_lapack", "lapack_vs_ref")
     worst, where = dict.fromkeys(keys, 0.0), {}
+    verdict = dict(agree=0, lapack_off=0, unexplained=0)
     groups = defaultdict(lambda: dict(designs=0, fallbacks=0, baseline_fallbacks=0, why=defaultdict(int),
                                       lapack_s=[], baseline_s=[], new_s=[], worst=dict.fromkeys(keys, 0.0)))
     for _ in range(count):
@@ -205,6 +206,9 @@ def bench_accuracy(count, base, seed=1):
             best = refine(got, w, sigma, md.shapes[r] * md.shapes[q], F, T)
             vals.update(vs_lapack=rel.max(), vs_ref=np.max(np.abs(got - best) / np.abs(best)),
                         lapack_vs_ref=np.max(np.abs(lap - best) / np.abs(best)))
+            # within AIM_RTOL of LAPACK; else LAPACK's own error (it is off the refinement, today is not); else neither
+            verdict["agree" if vals["vs_lapack"] <= AIM_RTOL else "lapack_off"
+                    if vals["vs_ref"] <= AIM_RTOL < vals["lapack_vs_ref"] else "unexplained"] += 1
         for key, val in vals.items():
             g["worst"][key] = max(g["worst"][key], float(val))
             if val > worst[key]:
@@ -219,7 +223,7 @@ def bench_accuracy(count, base, seed=1):
                          new_ms=1e3 * statistics.median(g["new_s"]), worst=g["worst"]))
     return dict(designs=count, fallbacks=sum(r["fallbacks"] for r in rows),
                 baseline_fallbacks=sum(r["baseline_fallbacks"] for r in rows), worst=worst, worst_case=where,
-                groups=rows)
+                verdict=verdict, groups=rows)
 
 
 # ---------------------------------------------------------------- 3. placement map
@@ -295,8 +299,12 @@ def main():
                        ("vs_ref", "today vs extended precision"), ("lapack_vs_ref", "LAPACK vs extended precision")):
         print(f"   worst relative pole difference, {label:<29} {acc['worst'][key]:.2e}   "
               f"{acc['worst_case'].get(key, '')}")
-    print(f"   aim: today within {AIM_RTOL:g} of LAPACK: "
-          f"{'PASS' if acc['worst']['vs_lapack'] <= AIM_RTOL else 'FAIL (see LAPACK vs extended precision)'}")
+    v = acc["verdict"]
+    print(f"   today within {AIM_RTOL:g} of LAPACK in {v['agree']} of {sum(v.values())} loops; LAPACK itself more "
+          f"than {AIM_RTOL:g} off the extended-precision refinement (today within it) in {v['lapack_off']}; "
+          f"neither in {v['unexplained']}")
+    print(f"   aim: today within {AIM_RTOL:g} of LAPACK or, where LAPACK is not, of the refinement: "
+          f"{'PASS' if v['unexplained'] == 0 and acc['fallbacks'] == 0 else 'FAIL'}")
     maps = bench_map(args.map_sizes, args.map_dense_up_to) if args.map_sizes else []
     if maps:
         print("\n3. Placement map, mode 1, σ = 5/s, Rayleigh, 2 workers [s]")
