@@ -31,7 +31,10 @@ old / new (the two measurements taken one after the other) and `ratio_spread_ROW
 (this tree against its last commit) shows what equal code gives: on a 2-core machine at load 13,
 3 rounds, the CPU ratios at N = 10, 50, 200 were 0.86, 0.89, 1.06 unpinned (a side's own bias)
 and 1.00, 1.00, 1.11 with --cpus 0. The `_cpu_` rows (CPU time of the whole process, all
-threads) are steadier than wall time on a loaded machine. The frame loop is stopped while
+threads) are steadier than wall time on a loaded machine; the `_faults_` rows (minor page faults
+per change: memory the allocator gave back to the OS and touched afresh) do not depend on the
+load at all (b0899b0, with glibc's mmap threshold at 256 KB: ~9 300 per change at N = 200,
+against 1 600–2 900 at 4 MB). The frame loop is stopped while
 measuring: the bench draws the frame after each change itself (the loop drew it a second time,
 in its own thread, at a random phase). The frame rows (CPU of the frame thread) are measured once.
 
@@ -52,6 +55,7 @@ import gc
 import importlib
 import json
 import os
+import resource
 import socket
 import statistics
 import subprocess
@@ -92,15 +96,16 @@ KINDS = {  # --kinds: (Panels input, its k-th value at N = n): each change a val
 }
 
 
-def slider_change_ms(lab, n: int, change=None) -> tuple[float, float]:
+def slider_change_ms(lab, n: int, change=None) -> tuple[float, float, float]:
     """Medians of the wall time from a σ slider change (or a KINDS `change`) to the published
-    snapshot and a redrawn frame, and of the process's CPU time (all threads) meanwhile: steadier
-    on a loaded machine."""
+    snapshot and a redrawn frame, of the process's CPU time (all threads) meanwhile: steadier
+    on a loaded machine, and of its minor page faults meanwhile (memory the allocator had handed
+    back to the OS, touched afresh): whatever the load."""
     lab.panels.n.value = n
     lab.wait_idle(120)
-    times, cpu = [], []
+    times, cpu, faults = [], [], []
     for k in range(REPEATS):
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0, c0, f0 = time.perf_counter(), time.process_time(), resource.getrusage(resource.RUSAGE_SELF).ru_minflt
         if change is None:
             lab.panels.sigma.value = 4.0 + 0.5 * k
         else:
@@ -109,13 +114,14 @@ def slider_change_ms(lab, n: int, change=None) -> tuple[float, float]:
         lab.draw(lab.snapshot, lab.view, time.monotonic())
         times.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
+        faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0)
     if change is not None:
         lab.apply(Params(n=n, sensor=n - 1, actuator=n - 1, load_element=n - 1))
         lab.wait_idle(120)
-    return 1e3 * statistics.median(times), 1e3 * statistics.median(cpu)
+    return 1e3 * statistics.median(times), 1e3 * statistics.median(cpu), statistics.median(faults)
 
 
-def delayed_change_ms(lab, n: int = 10) -> tuple[float, float]:
+def delayed_change_ms(lab, n: int = 10) -> tuple[float, float, float]:
     """A σ slider change with a loop delay of 1 ms (Real beam tab): the delayed design, poles and
     traces (the tab's own analysis job not included: it runs on the heavy lane)."""
     lab.apply(Params(n=n, sensor=n - 1, actuator=n - 1, load_element=n - 1, delay_s=1e-3))
@@ -222,27 +228,30 @@ def run_row(lab, spec: str) -> dict:
         state.DENSE, default = dense, state.DENSE
         state.loop_eigensystem.cache_clear()
         try:
-            wall, cpu = slider_change_ms(lab, n)
+            wall, cpu, faults = slider_change_ms(lab, n)
         finally:
             state.DENSE = default
         suffix = "_dense" if dense else ""
-        return {f"slider_change_ms_N{n}{suffix}": round(wall, 2), f"slider_change_cpu_ms_N{n}{suffix}": round(cpu, 2)}
+        return {f"slider_change_ms_N{n}{suffix}": round(wall, 2), f"slider_change_cpu_ms_N{n}{suffix}": round(cpu, 2),
+                f"slider_change_faults_N{n}{suffix}": faults}
     if what == "kind":
         kind, n = rest[0], int(rest[1])
-        wall, cpu = slider_change_ms(lab, n, KINDS[kind])
+        wall, cpu, _ = slider_change_ms(lab, n, KINDS[kind])
         return {f"slider_{kind}_ms_N{n}": round(wall, 2), f"slider_{kind}_cpu_ms_N{n}": round(cpu, 2)}
     if not hasattr(importlib.import_module("app.params"), "CONTROLLER_NAMES"):  # before the Real beam tab
         return {}
     if what == "delay":
-        wall, cpu = delayed_change_ms(lab)
+        wall, cpu, _ = delayed_change_ms(lab)
         return {"slider_delay_ms_N10": round(wall, 2), "slider_delay_cpu_ms_N10": round(cpu, 2)}
     if what == "switch":
         return switch_costs(lab)
     raise ValueError(f"unknown row {spec!r}")
 
 
-APP_LIKE = {"PYTHONHASHSEED": "0", "PYTHONMALLOC": "malloc"}  # each side's environment: `python -m app`
+APP_LIKE = {"PYTHONHASHSEED": "0", "PYTHONMALLOC": "malloc",  # each side's environment: `python -m app`
+            **dict.fromkeys(("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"), "1")}
 # runs on glibc's malloc (app.__main__.use_glibc_allocator) with its settings (`tune_malloc`, in Bench)
+# and one BLAS thread (app.__main__; until 2026-12-22 the bench's sides ran OpenBLAS's default two)
 
 
 class Bench:
@@ -312,8 +321,9 @@ class Served:
 
 def serve(args) -> None:
     """--serve (one side): a command a line on stdin (a row, frames, quit), a JSON line back."""
-    if args.cpus:
-        os.sched_setaffinity(0, {int(c) for c in args.cpus.split(",")})
+    if args.cpus:  # every thread: those started by the imports too (0 would pin this one only)
+        for task in os.listdir("/proc/self/task"):
+            os.sched_setaffinity(int(task), {int(c) for c in args.cpus.split(",")})
     channel = os.fdopen(os.dup(1), "w")
     os.dup2(os.open(os.devnull, os.O_WRONLY), 1)  # viser's banner and any print: not on the channel
     with Bench() as bench:
