@@ -37,10 +37,9 @@ def verdict(snap: Snapshot) -> str:
         return "no controller: design impossible (see the panel)"
     if cl.stable:
         return f"STABLE: all modes decay, slowest σ = {fmt(-cl.spectral_abscissa)} 1/s"
-    unstable = cl.unstable_modes
-    if not unstable:  # a root of the delay (or PPF's filter) grows, no mode's
+    if not cl.unstable_modes:  # a root of the delay (or PPF's filter) grows, no mode's
         return "UNSTABLE: a root of the loop grows"
-    return f"UNSTABLE: {mode_list(unstable)} grow{'s' if len(unstable) == 1 else ''}"
+    return f"UNSTABLE: {mode_list(cl.unstable_modes)} grow{'s' if len(cl.unstable_modes) == 1 else ''}"
 
 
 FORCE_FLOOR_N = 1e-6  # a µN against loads of newtons; a decayed run's force is ~1e-12 N of round-off

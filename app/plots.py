@@ -148,12 +148,11 @@ def verdict_md(snap: Snapshot) -> str:
     if cl is None:
         return "### No closed loop\nThe design is impossible: the beam is shown without control."
     names = lambda ks: ", ".join(str(gui_number(k)) for k in ks)  # noqa: E731
-    unstable, worse = cl.unstable_modes, cl.worse_modes  # each property computes its answer: once
     head = f"### Closed loop {'STABLE' if cl.stable else 'UNSTABLE'}\nmax Re s = {fmt(cl.spectral_abscissa)} 1/s"
-    spill = f": spillover destabilises mode(s) {names(unstable)}" if unstable else ""
+    spill = f": spillover destabilises mode(s) {names(cl.unstable_modes)}" if cl.unstable_modes else ""
     text = head + spill + "."
-    if worse:
-        text += f" Worse decay: mode(s) {names(worse)}."
+    if cl.worse_modes:
+        text += f" Worse decay: mode(s) {names(cl.worse_modes)}."
     bare = cl.unstable_modes_undamped
     text += (" Without the Rayleigh damping: " +
              (f"mode(s) {names(bare)} would grow." if bare else "no mode would grow."))

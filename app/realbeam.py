@@ -135,8 +135,7 @@ def verdict_md(snap: Snapshot) -> str:
         return f"{where}: **no controller** — {snap.design_error}"
     if cl.stable:
         return f"{where}: closed loop **STABLE**, slowest decay σ = {_fmt(-cl.spectral_abscissa)} s⁻¹"
-    unstable = cl.unstable_modes
-    grow = mode_list(unstable) if unstable else "a root of the delayed loop"
+    grow = mode_list(cl.unstable_modes) if cl.unstable_modes else "a root of the delayed loop"
     return f"{where}: closed loop **UNSTABLE** ({grow} grows; abscissa {_fmt(cl.spectral_abscissa)} s⁻¹)"
 
 

@@ -246,8 +246,9 @@ class ClosedLoop:
     stable = property(lambda self: self.damped.stable, doc="No pole of the damped loop grows.")
     stable_undamped = property(lambda self: self.undamped.stable,
                                doc="No pole of the loop without Rayleigh damping grows.")
-    unstable_modes = property(lambda self: self.damped.unstable_modes())
-    unstable_modes_undamped = property(lambda self: self.undamped.unstable_modes())
+    # computed once, when first read (captions, verdicts and reports read them several times)
+    unstable_modes = cached_property(lambda self: self.damped.unstable_modes())
+    unstable_modes_undamped = cached_property(lambda self: self.undamped.unstable_modes())
     marginal_modes = property(lambda self: self.damped.marginal_modes())
     marginal_modes_undamped = property(lambda self: self.undamped.marginal_modes())
 
@@ -257,7 +258,7 @@ class ClosedLoop:
         p = self.damped.mode_poles
         return tuple(m for m in self.unstable_modes if abs(p[m].imag) <= 1e-12 * abs(p[m]))
 
-    @property
+    @cached_property
     def worse_modes(self) -> tuple[int, ...]:
         """Modes whose decay rate the controller reduced (spillover)."""
         tol = 1e-9 * np.abs(self.open_loop_mode_poles)

@@ -17,6 +17,7 @@ smaller decay of the target mode and the filter (their poles pair up near ω_f).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.linalg as sla
@@ -114,7 +115,7 @@ class ControllerLoop(stability.Verdict):
     def sigma(self) -> np.ndarray:
         return -self.mode_poles.real
 
-    @property
+    @cached_property
     def unstable_modes(self) -> tuple[int, ...]:
         return tuple(int(i) for i in np.nonzero(stability.growing(self.mode_poles))[0])
 

@@ -194,8 +194,7 @@ def _terms_real(x, a, b, res, work, log_derivative: bool = True):
     Im a_m Im b_m is real (a_m, b_m real or a conjugate pair), the real part of `_terms`' complex
     product (whose imaginary part is rounding): the same values to rounding. (home, P_h, P_h',
     S_h, S_h', Σ_{m≠h} P_m'/P_m (None unless log_derivative), 1/P_m and 1/P_m² with the home
-    column 0), real, the last two in
-    `work` (`_work("real_terms", …)`, its third buffer free)
+    column 0), real, the last two in `work` (`_work("real_terms", …)`, its third buffer free)
     until its next use."""
     n = x.size
     P, Q, mag = (w[:n] for w in work)
