@@ -34,13 +34,18 @@ TRIM_S = 5.0  # at most this often, after a browser left: collect its laboratory
 TRIM_TRIES = 12  # … at most this many (a minute), so a laboratory leaked elsewhere costs no scans for good
 
 
-M_MMAP_THRESHOLD, M_ARENA_MAX = -3, -8  # glibc's mallopt parameters (malloc.h)
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD, M_ARENA_MAX = -1, -3, -8  # glibc's mallopt parameters (malloc.h)
 ARENA_MAX = 2  # glibc heaps for all threads (its default, 8 per core, let viser's 32 callback threads fragment 16)
 MMAP_THRESHOLD_BYTES = 4 * 1024 * 1024  # larger blocks are mapped, and unmapped when freed. Fixed: glibc's own
 # threshold rises to the largest block freed, after which every browser's 5 MB plotly.js message and its
 # serialized frames came from the heaps and stayed there (300 joins: RSS 2 GB, 330 MB after they left).
 # Not lower: at 256 KB every temporary array of a recomputation above it was mapped afresh and page-faulted
 # (N = 200: 400 × 200 complex is 1.3 MB), a σ change took 36 ms against 21 ms at 4 MB (2026-12-22)
+TRIM_THRESHOLD_BYTES = 2 * MMAP_THRESHOLD_BYTES  # free memory a heap keeps at its top before returning it:
+# glibc's own rule (twice the mmap threshold), which fixing the mmap threshold turns off, leaving 128 KB. At
+# 128 KB the 1–2.5 MB temporaries a recomputation frees at a heap's top went back to the OS and page-faulted
+# when next allocated: N = 200, 1 700–1 900 faults per σ change (median), 21.5–21.8 ms against 18.8–19.1 ms
+# here (bench_app.py, 2026-12-22); 16 MB: no faults, 17.8 ms, but 9 MB more left after a class (bench_load)
 
 
 def _libc():
@@ -55,11 +60,13 @@ _TRIM = getattr(_LIBC, "malloc_trim", None)  # glibc's: without it RSS stays at 
 
 
 def tune_malloc() -> bool:
-    """Set ARENA_MAX and MMAP_THRESHOLD_BYTES (glibc; call before any thread starts); False elsewhere."""
+    """Set ARENA_MAX, MMAP_THRESHOLD_BYTES and TRIM_THRESHOLD_BYTES (glibc; call before any thread
+    starts); False elsewhere."""
     mallopt = getattr(_LIBC, "mallopt", None)
     if mallopt is None:
         return False
-    return bool(mallopt(M_ARENA_MAX, ARENA_MAX)) and bool(mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES))
+    return all(bool(mallopt(option, value)) for option, value in ((M_ARENA_MAX, ARENA_MAX),
+               (M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES), (M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES)))
 
 
 class Labs:

@@ -289,3 +289,30 @@ def test_the_server_runs_on_glibc_malloc_unless_told_otherwise(chosen, expected)
         proc.terminate()
         assert proc.wait(30) == 0
         proc.stdout.close()
+
+
+REUSED = """
+import resource
+import numpy as np
+from app.server import tune_malloc
+assert tune_malloc()
+faults = lambda: resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+a = np.ones(160_000, dtype=complex)  # 2.56 MB: N = 200's eigenvector matrix
+del a
+before = faults()
+for _ in range(10):
+    a = np.ones(160_000, dtype=complex)
+    del a
+print(faults() - before)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc")
+def test_a_freed_temporary_comes_back_without_page_faults():
+    """With `tune_malloc`'s settings a heap keeps a freed 2.56 MB temporary (under the 4 MB mmap
+    threshold) and hands it out again: no fresh page is touched. At glibc's 128 KB trim threshold,
+    which a fixed mmap threshold leaves, each went back to the OS: 625 page faults every time
+    (5 930 for these ten)."""
+    out = subprocess.run([sys.executable, "-c", REUSED], cwd=ROOT, env=dict(os.environ, PYTHONMALLOC="malloc"),
+                         capture_output=True, text=True, timeout=120, check=True).stdout
+    assert int(out) < 100
