@@ -28,14 +28,16 @@ rounds of each round's median of its changes; `spread_ROW` is [min, max] over th
 (`baseline_…` the same for the old app); `ratio_ROW` is the median of the K paired ratios
 old / new (the two measurements taken one after the other) and `ratio_spread_ROW` their
 [min, max]: a ratio is trustworthy when its spread is narrow and excludes 1. `--baseline HEAD`
-(this tree against its last commit) shows what equal code gives: on a 2-core machine at load 13,
-3 rounds, the CPU ratios at N = 10, 50, 200 were 0.86, 0.89, 1.06 unpinned (a side's own bias)
-and 1.00, 1.00, 1.11 with --cpus 0. The `_cpu_` rows (CPU time of the whole process, all
+(this tree against its last commit) shows what equal code gives: quiet, --cpus 0, 5 rounds, two
+runs (2026-12-22), the CPU ratios at N = 10, 50, 200 were 0.99, 1.01, 0.89 and 1.02, 1.00, 0.95 —
+at N = 200 a side's own bias, its heap's layout: the baseline side's 0 and 765 page faults per change,
+this side's 943 and 1 097 (until 2026-12-22 the pinning missed threads; the ratios at load 13 were
+1.00, 1.00, 1.11 with --cpus 0, 0.86, 0.89, 1.06 without). The `_cpu_` rows (CPU time of the whole process, all
 threads) are steadier than wall time on a loaded machine; the `_faults_` rows (minor page faults
 per change: memory the allocator gave back to the OS and touched afresh) do not depend on the
 load at all (b0899b0, with glibc's mmap threshold at 256 KB: ~9 300 per change at N = 200,
-against 1 600–2 900 at 4 MB). The frame loop is stopped while
-measuring: the bench draws the frame after each change itself (the loop drew it a second time,
+against 1 600–2 900 at 4 MB and 0–1 100 with the trim threshold at 8 MB). The frame loop is stopped
+while measuring: the bench draws the frame after each change itself (the loop drew it a second time,
 in its own thread, at a random phase). The frame rows (CPU of the frame thread) are measured once.
 
 --callgrind: instead, the σ slider change counted in CPU instructions (valgrind's callgrind, all
