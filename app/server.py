@@ -65,8 +65,9 @@ def tune_malloc() -> bool:
     mallopt = getattr(_LIBC, "mallopt", None)
     if mallopt is None:
         return False
-    return all(bool(mallopt(option, value)) for option, value in ((M_ARENA_MAX, ARENA_MAX),
-               (M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES), (M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES)))
+    settings = ((M_ARENA_MAX, ARENA_MAX), (M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES),
+                (M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES))
+    return all(mallopt(option, value) for option, value in settings)
 
 
 class Labs:

@@ -32,10 +32,10 @@ old / new (the two measurements taken one after the other) and `ratio_spread_ROW
 runs (2026-12-22), the CPU ratios at N = 10, 50, 200 were 0.99, 1.01, 0.89 and 1.02, 1.00, 0.95 —
 at N = 200 a side's own bias, its heap's layout: the baseline side's 0 and 765 page faults per change,
 this side's 943 and 1 097 (until 2026-12-22 the pinning missed threads; the ratios at load 13 were
-1.00, 1.00, 1.11 with --cpus 0, 0.86, 0.89, 1.06 without). The `_cpu_` rows (CPU time of the whole process, all
-threads) are steadier than wall time on a loaded machine; the `_faults_` rows (minor page faults
-per change: memory the allocator gave back to the OS and touched afresh) do not depend on the
-load at all (b0899b0, with glibc's mmap threshold at 256 KB: ~9 300 per change at N = 200,
+1.00, 1.00, 1.11 with --cpus 0, 0.86, 0.89, 1.06 without). The `_cpu_` rows (CPU time of the whole
+process, all threads) are steadier than wall time on a loaded machine; the `_faults_` rows (minor
+page faults per change: memory the allocator gave back to the OS and touched afresh) do not depend
+on the load at all (b0899b0, with glibc's mmap threshold at 256 KB: ~9 300 per change at N = 200,
 against 1 600–2 900 at 4 MB and 0–1 100 with the trim threshold at 8 MB). The frame loop is stopped
 while measuring: the bench draws the frame after each change itself (the loop drew it a second time,
 in its own thread, at a random phase). The frame rows (CPU of the frame thread) are measured once.
@@ -98,6 +98,11 @@ KINDS = {  # --kinds: (Panels input, its k-th value at N = n): each change a val
 }
 
 
+def minor_faults() -> int:
+    """This process's minor page faults so far (pages touched afresh, all threads)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+
+
 def slider_change_ms(lab, n: int, change=None) -> tuple[float, float, float]:
     """Medians of the wall time from a σ slider change (or a KINDS `change`) to the published
     snapshot and a redrawn frame, of the process's CPU time (all threads) meanwhile: steadier
@@ -107,7 +112,7 @@ def slider_change_ms(lab, n: int, change=None) -> tuple[float, float, float]:
     lab.wait_idle(120)
     times, cpu, faults = [], [], []
     for k in range(REPEATS):
-        t0, c0, f0 = time.perf_counter(), time.process_time(), resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        t0, c0, f0 = time.perf_counter(), time.process_time(), minor_faults()
         if change is None:
             lab.panels.sigma.value = 4.0 + 0.5 * k
         else:
@@ -116,7 +121,7 @@ def slider_change_ms(lab, n: int, change=None) -> tuple[float, float, float]:
         lab.draw(lab.snapshot, lab.view, time.monotonic())
         times.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
-        faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0)
+        faults.append(minor_faults() - f0)
     if change is not None:
         lab.apply(Params(n=n, sensor=n - 1, actuator=n - 1, load_element=n - 1))
         lab.wait_idle(120)
