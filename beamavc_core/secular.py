@@ -7,19 +7,21 @@ b = [0; V[q]] and k = −[F V[r]/ω; T V[r]]. The determinant lemma gives
     det(sI − A_cl) = Π_n P_n(s) · (1 + (F + T s) Σ_n K_n / P_n(s)),   K_n = v_rn v_qn,
 
 a real monic polynomial of degree 2N. Its roots are found by Aberth–Ehrlich iteration started at
-the open-loop roots moved by their first-order shift where it is small against their gap, one
-iterate per underdamped mode standing for a conjugate pair, and one per pair of neighbouring
-real poles that merge into a conjugate pair by a 2-pole model (`aberth`, `_crowd_pairs`);
-each iterate evaluates the factor of its home mode h (the smallest |P_m|)
+the open-loop roots moved by a Halley step of their factor where it is small against their gap
+(`_first_order`), one iterate per underdamped mode standing for a conjugate pair, and one per
+pair of neighbouring real poles that merge into a conjugate pair by a 2-pole model, in a crowd
+of many pairs moved to a root of a model with its neighbours' poles (`aberth`, `_crowd_pairs`,
+`_crowd_model`); each iterate evaluates the factor of its home mode h (the smallest |P_m|)
 g_h = P_h + R (K_h + P_h S_h), R = F + T s, S_h = Σ_{m≠h} K_m / P_m, which has no cancellation as
 s → a_h (a mode with K_h = 0 keeps its open-loop root exactly). Iterates whose Aberth correction
 and step are small against the distance to their neighbours go on with plain Newton steps (no
-repulsion, O(N) less each), and those whose Newton error left (step² / that distance) is below
-LOOP_ACC |s| are frozen (deflated). Real starts that barely move stay on the real axis (until
-ON_AXIS sweeps), and they and the real roots' eigenvectors go in real arithmetic where there are
-enough of them to pay for the extra calls (`_apart`). Right eigenvectors are (λI − A0)⁻¹ b up to scale, in two
-scalings (one valid when v_qh = 0, one when v_rh = 0); the one with the smaller residual bound
-is kept.
+repulsion, O(N) less each; many real ones from the first sweep on, by a bound of that correction,
+`_apart_on_axis`), and those whose Newton error left (step² / that distance, or step² × Newton's
+error constant for those alone from the start) is below LOOP_ACC |s| are frozen (deflated). Real
+starts that barely move stay on the real axis (until ON_AXIS sweeps), and they and the real
+roots' eigenvectors go in real arithmetic where there are enough of them to pay for the extra
+calls (`_apart`). Right eigenvectors are (λI − A0)⁻¹ b up to scale, in two scalings (one valid
+when v_qh = 0, one when v_rh = 0); the one with the smaller residual bound is kept.
 
 Checks on every result: relative residual of g_h at each root, a bound on ‖A_cl x − λx‖ /
 (‖A_cl‖ ‖x‖) from g_h and the rounding (O(1) per root, `eigenvectors`), distinct roots (by
@@ -57,6 +59,12 @@ ALONE = 1e-3           # plain Newton once the Aberth correction and the step / 
                        # (larger: fewer repulsion sums, less accurate poles: 1e-2 → 4e-15, 3e-2 → 3e-13 worst)
 PAIR_REACH = 2.0       # `_crowd_pairs` trusts its 2-pole model where the root is within this many gaps of
                        # the pair (beyond it a random loop at N = 200 took 26 sweeps from those starts, not 13)
+CROWD_PAIRS = 60       # where at least this many pairs merge, each pair's start is moved to a root of a wider model
+                       # (its ~0.1–0.2 ms pays off in a large crowd: tip/root design, N = 200, 94 pairs: 10 % faster;
+                       # N = 100, 44 pairs: 1 % slower; N = 50, 19 pairs: 8 % slower) …
+CROWD_WINDOW = 16      # … with this many poles on each side of the pair (the 2-pole model: 0.42 of the distance to
+CROWD_NEWTON = 4       # the nearest other root off, median; this one after this many Newton steps 0.011, at most
+                       # 0.016, N = 200): the crowd's iterates freeze after 2 sweeps, not 4
 RESIDUAL_TOL = 1e-12   # |g_h| relative to its terms' size and to |s g_h'|
 VECTOR_TOL = 1e-11     # ‖A_cl x − λx‖ / (‖A_cl‖ ‖x‖), its bound
 DISTINCT_TOL = 1e-11   # two roots closer than this (relative) count as one root found twice
@@ -218,28 +226,41 @@ def _terms_real(x, a, b, res, work, log_derivative: bool = True):
     return home, Ph, 2.0 * x - apb[home], inv @ res, dS, L, inv, inv2
 
 
-def _newton(z, a, b, res, F, T, work):
+def _newton(z, a, b, res, F, T, work, bend: bool = False):
     """Newton corrections p/p' of p = Π_m P_m · (1 + R H) at iterates z (L,), through the factor
     g_h of each iterate's home mode h: p/p' = g_h / (g_h' + g_h Σ_{m≠h} P_m'/P_m); real z: in
-    real arithmetic (`_terms_real`, work: `_work("real_terms", …)`)."""
+    real arithmetic (`_terms_real`, work: `_work("real_terms", …)`). bend: also |Σ 1/(z − π)| over
+    the open-loop roots π but the nearest of mode h: Newton's error constant p''/2p' =
+    Σ_{j≠i} 1/(ζ_i − ζ_j) where the roots are near their poles (~50× 1/distance for a fast real
+    root with all others on one side, Rayleigh damping)."""
     home, Ph, dPh, S, dS, L, _, _ = (_terms if z.dtype.kind == "c" else _terms_real)(z, a, b, res, work)
     R = F + T * z
     base = res[home] + Ph * S
     g = Ph + R * base
     dg = dPh + T * base + R * (dPh * S + Ph * dS)
-    return g / (dg + L * g)
+    step = g / (dg + L * g)
+    if not bend:
+        return step
+    ah, bh = a[home], b[home]
+    far = np.where(np.abs(z - ah) <= np.abs(z - bh), bh, ah)
+    return step, np.abs(L + 1.0 / (z - far))
 
 
 def _first_order(p, mode, a, b, res, F, T, work):
-    """The Newton steps δ (L,) of g_h from open-loop roots p (L,) of modes `mode` (L,) (P_h(p) = 0:
-    g_h = R K_h, g_h' = P_h'(1 + R S_h) + T K_h), NaN where undefined; work: `_work("terms", …)`,
-    real p: `_work("real_terms", …)` (real arithmetic)."""
+    """The Halley steps δ (L,) of g_h from open-loop roots p (L,) of modes `mode` (L,) (P_h(p) = 0:
+    g_h = R K_h, g_h' = P_h'(1 + R S_h) + T K_h, g_h'' = 2(1 + R S_h) + 2 P_h'(T S_h + R S_h')),
+    NaN where undefined; work: `_work("terms", …)`, real p: `_work("real_terms", …)` (real
+    arithmetic). Halley's, not Newton's: of the fast real roots of overdamped modes (Rayleigh, the
+    tip/root design, N = 200) 28 then take a second sweep, 103 from Newton's steps."""
     n = p.size
     if p.dtype.kind != "c":
-        P = work[0][:n]
-        _real_products(p, a, b, P, work[1][:n])
+        P, Q = work[0][:n], work[1][:n]
+        _real_products(p, a, b, P, Q)
         P[np.arange(n), mode] = np.inf
-        S = np.divide(1.0, P, out=P) @ res
+        inv = np.divide(1.0, P, out=P)
+        S = inv @ res
+        inv2 = np.multiply(inv, inv, out=Q)
+        dS = -2.0 * p * (inv2 @ res) + inv2 @ (res * (a.real + b.real))  # S_h'
     else:
         P, Q, mag, tmp = (w[:n] for w in work)
         np.subtract(p[:, None], a, out=P)
@@ -250,10 +271,17 @@ def _first_order(p, mode, a, b, res, F, T, work):
         mag += tmp
         mag[np.arange(n), mode] = np.inf
         np.divide(1.0, mag, out=mag)
-        S = np.conj(np.multiply(P, mag, out=P) @ res)
+        cinv = np.multiply(P, mag, out=P)  # conj(1/P_m)
+        S = np.conj(cinv @ res)
+        cinv2 = np.multiply(cinv, cinv, out=Q)
+        dS = -2.0 * p * np.conj(cinv2 @ res) + np.conj(cinv2 @ (res * (a.real + b.real)))  # S_h'
     R, kh = F + T * p, res[mode]
     with np.errstate(all="ignore"):
-        delta = -R * kh / ((2.0 * p - (a[mode] + b[mode])) * (1.0 + R * S) + T * kh)
+        dPh = 2.0 * p - (a[mode] + b[mode])
+        dg = dPh * (1.0 + R * S) + T * kh
+        newton = -R * kh / dg
+        d2g = 2.0 * (1.0 + R * S) + 2.0 * dPh * (T * S + R * dS)  # g_h'' at the root of P_h
+        delta = newton / (1.0 + 0.5 * newton * d2g / dg)
     return np.where(np.isfinite(delta), delta, np.nan)
 
 
@@ -293,7 +321,37 @@ def _crowd_pairs(start, mode, moves, a, b, res, F, T):
     q = np.arange(pair.size)
     first = pair & ~np.concatenate([[False], pair[:-1]])
     take = pair & ((q - np.maximum.accumulate(np.where(first, q, 0))) % 2 == 0)
-    return idx[:-1][take], idx[1:][take], t[take]
+    t = t[take]
+    if t.size >= CROWD_PAIRS:
+        t = _crowd_model(q[take], p, r, A, t)
+    return idx[:-1][take], idx[1:][take], t
+
+
+def _crowd_model(q, p, r, A, t):
+    """`_crowd_pairs`' starts p[q] + t of the pairs of neighbours (q, q + 1) (positions in the real
+    poles p, residues r), moved to a root of the model with CROWD_WINDOW poles on each side:
+    A'_q + Σ_window r_m/(s − p_m), A'_q: the 2-pole model's A_q less the window's other poles' terms
+    at the pair's midpoint (the same model there); CROWD_NEWTON Newton steps from p[q] + t. Kept
+    where finite, off the axis (Im > 0) and within PAIR_REACH gaps of the pair, else t."""
+    h = CROWD_WINDOW
+    win = q[:, None] + np.arange(1, 2 * h + 1)  # p[q − h + 1 … q + h], padded with poles of residue 0
+    pw = np.concatenate([np.full(h, p[0]), p, np.full(h, p[-1])])[win]
+    rw = np.concatenate([np.zeros(h), r, np.zeros(h)])[win]
+    lo, hi = p[q], p[q + 1]
+    mid = 0.5 * (lo + hi)
+    with np.errstate(all="ignore"):
+        Aw = A[q] - (rw / (mid[:, None] - pw)).sum(axis=1) + r[q] / (mid - lo) + r[q + 1] / (mid - hi)
+        s, ones = lo + t, np.ones(2 * h)
+        for _ in range(CROWD_NEWTON):
+            u = np.subtract(s[:, None], pw)
+            np.reciprocal(u, out=u)  # 1/(s − p_m)
+            ru = u * rw
+            f = Aw + ru @ ones
+            ru *= u
+            s = s + f / (ru @ ones)
+        moved = s - lo
+        fine = np.isfinite(moved) & (moved.imag > 0) & (np.abs(moved) <= PAIR_REACH * (lo - hi))
+    return np.where(fine, moved, t)
 
 
 def _repulsion(zl, live, roots, work, real: int = 0):
@@ -321,6 +379,15 @@ def _repulsion(zl, live, roots, work, real: int = 0):
     if real < n:
         pull[real:] -= 1j * np.vecdot(di[real:], d2[real:])
     return pull, d2.max(axis=1)
+
+
+def _apart_on_axis(x, roots) -> np.ndarray:
+    """A lower bound on the distance from each real point x (L,) (each one of roots) to the other
+    roots: the gap to the nearest other real part (|x − ζ| ≥ |x − Re ζ|), by sorting, O(N log N);
+    0 where another root has the same real part."""
+    ranked = np.concatenate([[-np.inf], np.sort(roots.real), [np.inf]])
+    k = np.searchsorted(ranked, x)  # ranked[k] == x: the first root with x's real part
+    return np.minimum(x - ranked[k - 1], ranked[k + 1] - x)
 
 
 def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS):
@@ -370,7 +437,9 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
     shift = np.where(moves, REAL_SHIFT, 1e-7) * np.minimum(gap, np.abs(start))
     # symmetric: the other real starts stay on the axis, in real arithmetic, until ON_AXIS sweeps
     axis = symmetric & (start.imag == 0) & ~moves
-    z = np.where((res[mode] != 0.0) & ~axis, start + shift * np.exp(1j * side * np.linspace(0.3, 2.8, m)), start)
+    angle = np.linspace(0.3, 2.8, m)
+    turn = np.cos(angle) + 1j * (side * np.sin(angle))  # exp(i side angle), by real cos and sin (faster)
+    z = np.where((res[mode] != 0.0) & ~axis, start + shift * turn, start)
     newton_work, pull_work = _work("terms", 2 * n, n), _work("pull", 2 * n, 2 * n)
     real_work = _work("real_terms", 2 * n, n)
     if symmetric:  # the first-order move where it stays within START_CAP × the gap (moving real starts: above)
@@ -396,6 +465,7 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
         rows = np.arange(m)
     live = rows
     close2 = np.zeros(m)  # 1 / (distance to the nearest other root)² at each iterate's last Aberth step
+    # (Newton's error left by a step s: |s|² √close2)
     alone = np.zeros(m, dtype=bool)  # isolated iterates: Newton steps without the repulsion
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         for sweep in range(max_sweeps):
@@ -403,11 +473,26 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
             on_axis = int(np.count_nonzero(on))
             if _apart(on_axis, n):
                 w = np.empty(zl.size, dtype=complex)
-                w[on] = _newton(zl[on].real, a, b, res, F, T, real_work)
+                if sweep:
+                    w[on] = _newton(zl[on].real, a, b, res, F, T, real_work)
+                else:
+                    w[on], bend = _newton(zl[on].real, a, b, res, F, T, real_work, bend=True)
                 if not on.all():
                     w[~on] = _newton(zl[~on], a, b, res, F, T, newton_work)
             else:  # the same steps (real at real points), in one call
                 w = _newton(zl, a, b, res, F, T, newton_work)
+            roots = np.concatenate([z, np.conj(z[conj])])
+            if sweep == 0 and _apart(on_axis, n):
+                # real iterates that are alone by a bound, before any repulsion sum: |correction| ≤
+                # |w| Σ_j 1/|x − ζ_j| ≤ |w| (roots − 1) / d, d ≤ the distance to the nearest other root
+                # (where they are many: fewer, their sums cost less than the bound). Their Newton
+                # steps leave step² × Newton's error constant, for which `close2` holds the larger
+                # of 1/d² and the square of `_newton`'s bend (without the Aberth step's cubic
+                # convergence, 1/d alone left a fast root 5.5e-14 off: a loop of N = 200)
+                d = _apart_on_axis(zl[on].real, roots)
+                sure = np.abs(w[on]) * (roots.size - 1) <= ALONE * d
+                alone[live[on][sure]] = True
+                close2[live[on][sure]] = np.maximum(1.0 / d[sure], bend[sure]) ** 2
             crowd = np.nonzero(~alone[live])[0]
             if crowd.size:
                 real = np.count_nonzero(on[crowd]) if on_axis else 0
@@ -415,8 +500,7 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
                     crowd = np.concatenate([crowd[on[crowd]], crowd[~on[crowd]]])
                 else:
                     real = 0
-                pull, close2[live[crowd]] = _repulsion(zl[crowd], live[crowd], np.concatenate([z, np.conj(z[conj])]),
-                                                       pull_work, real)
+                pull, close2[live[crowd]] = _repulsion(zl[crowd], live[crowd], roots, pull_work, real)
                 if on_axis:
                     pull.imag[on[crowd]] = 0.0  # iterates on the axis stay there
                 newton = w[crowd]

@@ -67,6 +67,11 @@ def check_against_lapack(omega, sigma, v_r, v_q, F, T):
     return lam
 
 
+def counting(newton, calls):
+    """`newton` (secular._newton) that appends the number of iterates of each call to calls."""
+    return lambda z, *args, **kw: calls.append(z.size) or newton(z, *args, **kw)
+
+
 def beam(n, damped):
     md = modal_analysis(build_model(n=n))
     return md, md.omega_rad_s, modal_decay(md.omega_rad_s, Rayleigh() if damped else None)
@@ -408,29 +413,47 @@ def test_vector_residual_bound_holds(n, damped):
             assert bool(bound.max() <= secular.VECTOR_TOL) is small
 
 
-def test_first_order_starts_are_one_newton_step_and_save_a_sweep(monkeypatch):
-    """`_first_order` at the open-loop roots is the Newton step g_h / g_h' of `_terms`' factor there,
-    and starting from it the tip/root design (every mode moves ~0.3 of its gap, N = 200) takes
-    fewer sweeps than from the open-loop roots, with the same poles (LAPACK)."""
+def test_first_order_starts_are_one_halley_step_and_save_a_sweep(monkeypatch):
+    """`_first_order` at the open-loop roots is a Halley step of `_terms`' factor g_h there: where
+    Newton's step g_h / g_h' (from `_terms`) leaves an error of second order against LAPACK's
+    poles, it leaves one of third order for the fast real roots of overdamped modes (Rayleigh,
+    N = 200), and less where the other modes' moves dominate (undamped, every mode moving ~0.3 of
+    its gap). From it the tip/root design (N = 200, undamped) takes fewer sweeps than from the
+    open-loop roots, with the same poles."""
+    for damped in (True, False):
+        md, w, sigma = beam(200, damped)
+        des = design_pd(md, sensor=199, actuator=0, mode=0, sigma_per_s=5.0)
+        res = md.shapes[199] * md.shapes[0]
+        a, b = secular.open_loop_roots(w, sigma)
+        fast = b.imag == 0 if damped else np.ones(200, dtype=bool)  # the fast real roots, or all
+        p, mode = (b[fast].real if damped else a), np.arange(200)[fast]
+        kind, terms = ("real_terms", secular._terms_real) if damped else ("terms", secular._terms)
+        delta = secular._first_order(p, mode, a, b, res, des.F, des.T, secular._work(kind, p.size, 200))
+        home, Ph, dPh, S, dS, *_ = terms(p, a, b, res, secular._work(kind, p.size, 200))
+        assert np.all(home == mode)
+        R = des.F + des.T * p
+        g = Ph + R * (res[mode] + Ph * S)
+        dg = dPh + des.T * (res[mode] + Ph * S) + R * (dPh * S + Ph * dS)
+        newton = -g / dg
+        poles = sla.eigvals(dense(w, sigma, md.shapes[199], md.shapes[0], des.F, des.T))
+        target = poles[np.argmin(np.abs(p[:, None] + newton[:, None] - poles[None, :]), axis=1)]
+        moved = np.abs(newton) > 1e-9 * np.abs(p)  # the roots that move beyond rounding
+        e_newton, e_halley = np.abs(p + newton - target)[moved], np.abs(p + delta - target)[moved]
+        assert moved.sum() >= 150
+        if damped:  # the fast real roots: Halley's error ~2e-4 of Newton's (median); ties at rounding
+            assert np.median(e_halley / e_newton) < 1e-2
+            assert np.all(e_halley <= e_newton + 1e-14 * np.abs(target[moved]))
+        else:  # every mode moves ~0.3 of its gap: the other modes' moves, not g_h's curvature, remain
+            assert np.max(e_halley / e_newton) < 0.5  # 0.18 median, 0.31 at most
     md, w, sigma = beam(200, False)
     des = design_pd(md, sensor=199, actuator=0, mode=0, sigma_per_s=5.0)
     v_r, v_q = md.shapes[199], md.shapes[0]
-    res = v_r * v_q
-    a, b = secular.open_loop_roots(w, sigma)
-    mode = np.arange(200)
-    delta = secular._first_order(a, mode, a, b, res, des.F, des.T, secular._work("terms", 200, 200))
-    home, Ph, dPh, S, dS, *_ = secular._terms(a, a, b, res, secular._work("terms", 200, 200))
-    assert np.all(home == mode)
-    R = des.F + des.T * a
-    g = Ph + R * (res + Ph * S)
-    dg = dPh + des.T * (res + Ph * S) + R * (dPh * S + Ph * dS)
-    np.testing.assert_allclose(delta, -g / dg, rtol=1e-12)
     sweeps = {}
     for cap in (0.0, secular.START_CAP):
         monkeypatch.setattr(secular, "START_CAP", cap)
         calls = []
         inner = secular._newton
-        monkeypatch.setattr(secular, "_newton", lambda z, *args, inner=inner: calls.append(z.size) or inner(z, *args))
+        monkeypatch.setattr(secular, "_newton", counting(inner, calls))
         check_against_lapack(w, sigma, v_r, v_q, des.F, des.T)
         monkeypatch.setattr(secular, "_newton", inner)
         sweeps[cap] = len(calls)
@@ -450,6 +473,22 @@ def test_roots_from_first_order_starts_freeze_converged(n, r, q, F, T):
     assert np.max(np.abs(lam - best) / np.abs(best)) <= 1e-14
 
 
+def crowd_case():
+    """Rayleigh damping, the tip/root design at N = 200: (ω, σ, v_r, v_q, design, a, b, and
+    `_crowd_pairs`' starts, modes and moving starts: the overdamped modes' roots, the slow ones
+    moving)."""
+    n = 200
+    md, w, sigma = beam(n, True)
+    des = design_pd(md, sensor=n - 1, actuator=0, mode=0, sigma_per_s=5.0)
+    a, b = secular.open_loop_roots(w, sigma)
+    over = a.imag == 0
+    start = np.concatenate([a[over], b[over]])
+    mode = np.concatenate([np.nonzero(over)[0]] * 2)
+    moves = np.zeros(start.size, dtype=bool)
+    moves[:over.sum()] = True  # the slow roots
+    return w, sigma, md.shapes[n - 1], md.shapes[0], des, a, b, start, mode, moves
+
+
 def test_crowd_pairs_start_near_their_conjugate_pairs(monkeypatch):
     """Rayleigh damping, the tip/root design at N = 200: the slow roots crowding towards −1/β
     merge pairwise into conjugate pairs; `_crowd_pairs` finds those pairs from the 2-pole model,
@@ -457,17 +496,8 @@ def test_crowd_pairs_start_near_their_conjugate_pairs(monkeypatch):
     a REAL_SHIFT start was 1–1.5 gaps off), and from those starts
     the loop takes fewer sweeps than from REAL_SHIFT starts (6 before), with the same poles
     (LAPACK), all within 1e-13 of an extended-precision refinement."""
-    n = 200
-    md, w, sigma = beam(n, True)
-    des = design_pd(md, sensor=n - 1, actuator=0, mode=0, sigma_per_s=5.0)
-    v_r, v_q = md.shapes[n - 1], md.shapes[0]
+    w, sigma, v_r, v_q, des, a, b, start, mode, moves = crowd_case()
     res = v_r * v_q
-    a, b = secular.open_loop_roots(w, sigma)
-    over = a.imag == 0
-    start = np.concatenate([a[over], b[over]])
-    mode = np.concatenate([np.nonzero(over)[0]] * 2)
-    moves = np.zeros(start.size, dtype=bool)
-    moves[:over.sum()] = True  # the slow roots
     i, j, t = secular._crowd_pairs(start, mode, moves, a, b, res, des.F, des.T)
     assert i.size >= 80 and np.intersect1d(i, j).size == 0 and np.unique(i).size == i.size
     sweeps, lam = {}, {}
@@ -477,7 +507,7 @@ def test_crowd_pairs_start_near_their_conjugate_pairs(monkeypatch):
                                                                          np.zeros(0, complex)))
         calls = []
         inner = secular._newton
-        monkeypatch.setattr(secular, "_newton", lambda z, *args, inner=inner: calls.append(z.size) or inner(z, *args))
+        monkeypatch.setattr(secular, "_newton", counting(inner, calls))
         lam[paired] = check_against_lapack(w, sigma, v_r, v_q, des.F, des.T)
         monkeypatch.setattr(secular, "_newton", inner)
         sweeps[paired] = len(calls)
@@ -488,6 +518,84 @@ def test_crowd_pairs_start_near_their_conjugate_pairs(monkeypatch):
     assert np.all(near < np.abs(start[j] - start[i]))  # 0.94 at most
     best = refined(lam[True], w, res, des.F, des.T, sigma)
     assert np.max(np.abs(lam[True] - best) / np.abs(best)) <= 1e-13
+
+
+def test_crowd_model_starts_the_crowd_two_sweeps_from_its_roots(monkeypatch):
+    """Rayleigh damping, the tip/root design at N = 200 (94 pairs): the wider model
+    (`_crowd_model`, CROWD_WINDOW poles each side) starts each pair within 0.03 of the distance
+    from its closed-loop pole to the nearest other one, where the 2-pole model is 0.42 off (median);
+    the crowd's iterates then freeze after 2 sweeps (a 3rd and 4th hold 11 and 2 iterates, 96 and
+    83 without), with the same poles (LAPACK), all within 1e-13 of an extended-precision refinement."""
+    w, sigma, v_r, v_q, des, a, b, start, mode, moves = crowd_case()
+    res = v_r * v_q
+    lam = check_against_lapack(w, sigma, v_r, v_q, des.F, des.T)
+    off, rows = {}, {}
+    for pairs in (secular.CROWD_PAIRS, np.inf):
+        monkeypatch.setattr(secular, "CROWD_PAIRS", pairs)
+        i, j, t = secular._crowd_pairs(start, mode, moves, a, b, res, des.F, des.T)
+        assert i.size == 94
+        got = start[i] + t
+        near = np.argmin(np.abs(got[:, None] - lam[None, :]), axis=1)
+        apart = np.sort(np.abs(lam[near][:, None] - lam[None, :]), axis=1)[:, 1]  # to the nearest other pole
+        off[pairs] = np.abs(got - lam[near]) / apart
+        calls = []
+        monkeypatch.setattr(secular, "_newton", counting(secular._newton, calls))
+        rows[pairs] = calls
+        np.testing.assert_allclose(np.sort_complex(check_against_lapack(w, sigma, v_r, v_q, des.F, des.T)),
+                                   np.sort_complex(lam), rtol=1e-13)
+        monkeypatch.undo()
+    assert off[secular.CROWD_PAIRS].max() < 0.03 and np.median(off[np.inf]) > 0.3  # 0.016 and 0.42
+    late = {pairs: sum(calls[3:]) for pairs, calls in rows.items()}  # sweeps 3 on (sweep 1: 2 calls, 2: 1)
+    assert late[secular.CROWD_PAIRS] < 20 and late[np.inf] > 150  # 13 and 179
+    best = refined(lam, w, res, des.F, des.T, sigma)
+    assert np.max(np.abs(lam - best) / np.abs(best)) <= 1e-13
+
+
+def test_apart_on_axis_bounds_the_distance_to_the_nearest_other_root():
+    """`_apart_on_axis` is the gap from each real point to the nearest other root's real part
+    (brute force), so at most the distance to the nearest other root; 0 where another root shares
+    the real part."""
+    rng = np.random.default_rng(3)
+    roots = np.concatenate([rng.normal(size=40), rng.normal(size=30) + 1j * rng.normal(size=30)])
+    x = roots[:40].real
+    d = secular._apart_on_axis(x, roots)
+    dist, gap = np.abs(x[:, None] - roots[None, :]), np.abs(x[:, None] - roots.real[None, :])
+    dist[np.arange(40), np.arange(40)] = gap[np.arange(40), np.arange(40)] = np.inf
+    np.testing.assert_array_equal(d, gap.min(axis=1))
+    assert np.all(d <= dist.min(axis=1)) and np.any(d < dist.min(axis=1))
+    twin = np.concatenate([roots, [x[0] + 0.5j]])  # a root with x[0]'s real part
+    assert secular._apart_on_axis(x[:1], twin)[0] == 0.0
+
+
+def test_real_roots_alone_from_the_start_freeze_by_newtons_error_constant(monkeypatch):
+    """Real iterates declared alone before any repulsion sum (the bound of `_apart_on_axis`, N ≥
+    50 with many fast real roots) go on with Newton steps; their error left is step² × Newton's
+    error constant Σ_j 1/(ζ_i − ζ_j), which for a fast root with all other roots on one side is
+    ~50× 1/distance: freezing by 1/distance alone left poles 5.5e-14 off (a large non-collocated
+    loop, N = 200, Rayleigh), freezing by `_newton`'s bend 6e-16."""
+    n, r, q, F, T = 200, 166, 32, 102548.31894777513, -54.59636433880371
+    md, w, sigma = beam(n, True)
+    v_r, v_q = md.shapes[r], md.shapes[q]
+    calls = []
+    inner = secular._repulsion
+    monkeypatch.setattr(secular, "_repulsion", lambda zl, *args: calls.append(zl.size) or inner(zl, *args))
+    lam = check_against_lapack(w, sigma, v_r, v_q, F, T)
+    found = secular.aberth(*secular.open_loop_roots(w, sigma), v_r * v_q, F, T)
+    assert calls[0] < found[0].size - 100  # over 100 iterates without a repulsion sum in sweep 1
+    best = refined(lam, w, v_r * v_q, F, T, sigma)
+    assert np.max(np.abs(lam - best) / np.abs(best)) <= 2e-15
+    newton = secular._newton
+
+    def flat(z, *args, bend=False):  # the bend replaced by 0: close2 falls back to 1/distance²
+        if not bend:
+            return newton(z, *args)
+        step, curve = newton(z, *args, bend=True)
+        return step, np.zeros_like(curve)
+
+    monkeypatch.setattr(secular, "_newton", flat)
+    lam = check_against_lapack(w, sigma, v_r, v_q, F, T)
+    best = refined(lam, w, v_r * v_q, F, T, sigma)
+    assert np.max(np.abs(lam - best) / np.abs(best)) > 1e-14
 
 
 def test_crowd_pairs_none_where_the_model_has_real_roots(monkeypatch):
