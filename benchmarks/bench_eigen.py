@@ -17,8 +17,10 @@ solver of another revision (`--baseline`, default main), in one run.
 3. Placement map (mode 1, σ = 5/s, Rayleigh, 2 workers): structured vs dense.
 
 Times are wall-clock medians (--cpu-time: this process's CPU time, steadier on a shared machine;
-sections 1 and 2 only); in section 1 the three solvers take turns, round after round; the machine
-may be shared — compare within one run.
+sections 1 and 2 only); in section 1 LAPACK on its own, the two structured solvers in turns, and
+again each right after a LAPACK call (`timed`: cold caches, as in the rotation used before); in
+section 2 the two revisions take turns at going first; the machine may be shared — compare within
+one run.
 """
 from __future__ import annotations
 
@@ -31,6 +33,7 @@ import subprocess
 import sys
 import time
 from collections import defaultdict
+from functools import partial
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
@@ -66,14 +69,20 @@ clock = time.perf_counter  # time.process_time with --cpu-time
 
 def timed(fns, repeat, budget_s=15.0):
     """Median time of each of fns, called in turn (one round each, `repeat` rounds within the
-    budget): on a shared machine, load changes hit all of them alike. Each round starts one
-    later in the list: the one called right after LAPACK (which flushes the caches) took ~1.35×
-    as long (the same solver as baseline and today, undamped N = 200)."""
+    budget): on a shared machine, load changes hit all of them alike. The rounds alternate
+    between the list's order and its first followed by the others reversed: two or three take
+    turns right after each other equally often, and [LAPACK, a, LAPACK, b] calls a and b each
+    right after LAPACK. A solver called right after LAPACK (which flushes the caches) took ~1.35×
+    as long (the same solver as baseline and today, undamped N = 200), and a rotation of
+    [LAPACK, baseline, today] (each round one later in the list, used before) put the baseline
+    after LAPACK in 2 rounds of 3, today in 1: equal code gave 7.06 vs 5.69 ms (N = 200, Rayleigh).
+    So the structured solvers are timed in turns, and apart right after LAPACK."""
     times = [[] for _ in fns]
+    forward = list(range(len(fns)))
+    orders = (forward, forward[:1] + forward[:0:-1])
     rounds = 0
     while len(times[0]) < repeat and sum(map(sum, times)) < budget_s:
-        for k in range(len(fns)):
-            i = (k + rounds) % len(fns)
+        for i in orders[rounds % 2]:
             t0 = clock()
             fns[i]()
             times[i].append(clock() - t0)
@@ -134,15 +143,17 @@ def bench_single(sizes, repeat, base):
             A = state.closed_loop_matrix(md, damping, n - 1, 0, des.F, des.T)
             w = md.omega_rad_s
             *_, why = secular.loop_spectrum(w, modal_decay(w, damping), md.shapes[n - 1], md.shapes[0], des.F, des.T)
-            dense, old, new = timed([lambda A=A: sla.eig(A, check_finite=False),
-                                     lambda md=md, dmp=damping, n=n, d=des: baseline_path(base, md, dmp, n - 1, 0,
-                                                                                          d.F, d.T),
-                                     lambda md=md, dmp=damping, n=n, d=des:
-                                     state.structured_eigensystem(md, dmp, n - 1, 0, d.F, d.T)], repeat)
+            eig = partial(sla.eig, A, check_finite=False)
+            old_fn = partial(baseline_path, base, md, damping, n - 1, 0, des.F, des.T)
+            new_fn = partial(state.structured_eigensystem, md, damping, n - 1, 0, des.F, des.T)
+            dense, = timed([eig], repeat)
+            old, new = timed([old_fn, new_fn], repeat)  # in turns
+            _, old_cold, _, new_cold = timed([eig, old_fn, eig, new_fn], repeat)  # each right after LAPACK
             route = ("LAPACK (N < secular.DENSE_BELOW_N)" if n < secular.DENSE_BELOW_N
                      else "structured" if why is None else f"LAPACK ({why})")
             rows.append(dict(n=n, damped=damping is not None, dense_ms=1e3 * dense, baseline_ms=1e3 * old,
-                             structured_ms=1e3 * new, route=route))
+                             structured_ms=1e3 * new, baseline_after_lapack_ms=1e3 * old_cold,
+                             structured_after_lapack_ms=1e3 * new_cold, route=route))
     return rows
 
 
@@ -178,7 +189,7 @@ def bench_accuracy(count, base, seed=1):
     verdict = dict(agree=0, lapack_off=0, unexplained=0)
     groups = defaultdict(lambda: dict(designs=0, fallbacks=0, baseline_fallbacks=0, why=defaultdict(int),
                                       lapack_s=[], baseline_s=[], new_s=[], worst=dict.fromkeys(keys, 0.0)))
-    for _ in range(count):
+    for index in range(count):
         n = int(rng.choice(sizes, p=weights))
         md = cache.setdefault(n, modal_analysis(build_model(n=n)))
         damping = Rayleigh() if rng.random() < 0.5 else None
@@ -187,8 +198,12 @@ def bench_accuracy(count, base, seed=1):
         sigma = modal_decay(w, damping)
         g = groups[(n, damping is not None)]
         g["designs"] += 1
-        (lam, _, why), t_new = once(lambda: secular.loop_spectrum(w, sigma, md.shapes[r], md.shapes[q], F, T))
-        (old, _, _), t_old = once(lambda: base.loop_spectrum(w, sigma, md.shapes[r], md.shapes[q], F, T))
+        solves = [lambda: secular.loop_spectrum(w, sigma, md.shapes[r], md.shapes[q], F, T),
+                  lambda: base.loop_spectrum(w, sigma, md.shapes[r], md.shapes[q], F, T)]
+        first = index % 2  # which runs right after the last loop's LAPACK and refinement: each in turn
+        timings = {k: once(solves[k]) for k in (first, 1 - first)}
+        (lam, _, why), t_new = timings[0]
+        (old, _, _), t_old = timings[1]
         (ref, _), t_lapack = once(lambda: sla.eig(state.closed_loop_matrix(md, damping, r, q, F, T),
                                                   check_finite=False))
         g["lapack_s"].append(t_lapack)
@@ -273,13 +288,16 @@ def main():
     single = bench_single([10, 50, 100, 200], 5 if args.quick else 11, base)
     print("\n1. All 2N poles and eigenvectors, mode-1 design (tip sensor, root actuator, σ = 5/s) [ms, median]")
     print(f"{'N':>4} {'damping':>8} {'LAPACK eig':>11} {'baseline':>9} {'today':>8} {'LAPACK/today':>13} "
-          f"{'baseline/today':>15}  today's route")
+          f"{'baseline/today':>15} {'after LAPACK: baseline / today':>31}  today's route")
     for r in single:
+        cold = f"{r['baseline_after_lapack_ms']:.2f} / {r['structured_after_lapack_ms']:.2f}"
         print(f"{r['n']:>4} {'Rayleigh' if r['damped'] else 'none':>8} {r['dense_ms']:11.2f} {r['baseline_ms']:9.2f} "
               f"{r['structured_ms']:8.2f} {r['dense_ms'] / r['structured_ms']:13.2f} "
-              f"{r['baseline_ms'] / r['structured_ms']:15.2f}  {r['route']}")
-    n200 = [r["structured_ms"] for r in single if r["n"] == 200]
-    print(f"   aim at N = 200: ≤ {AIM_MS_N200:g} ms: {'PASS' if max(n200) <= AIM_MS_N200 else 'FAIL'}")
+              f"{r['baseline_ms'] / r['structured_ms']:15.2f} {cold:>31}  {r['route']}")
+    for key, when in (("structured_ms", "in turns with the baseline"),
+                      ("structured_after_lapack_ms", "right after LAPACK")):
+        n200 = [r[key] for r in single if r["n"] == 200]
+        print(f"   aim at N = 200: ≤ {AIM_MS_N200:g} ms, {when}: {'PASS' if max(n200) <= AIM_MS_N200 else 'FAIL'}")
     acc = bench_accuracy(designs, base)
     print(f"\n2. {acc['designs']} random loops, secular.loop_spectrum of both revisions (no cutover): fallbacks to "
           f"LAPACK baseline {acc['baseline_fallbacks']}, today {acc['fallbacks']}")
