@@ -253,6 +253,7 @@ def _first_order(p, mode, a, b, res, F, T, work):
     arithmetic). Halley's, not Newton's: of the fast real roots of overdamped modes (Rayleigh, the
     tip/root design, N = 200) 28 then take a second sweep, 103 from Newton's steps."""
     n = p.size
+    res_apb = res * (a.real + b.real)  # K_m (a_m + b_m): S_h' = Σ K_m (a_m + b_m − 2p) / P_m²
     if p.dtype.kind != "c":
         P, Q = work[0][:n], work[1][:n]
         _real_products(p, a, b, P, Q)
@@ -260,7 +261,7 @@ def _first_order(p, mode, a, b, res, F, T, work):
         inv = np.divide(1.0, P, out=P)
         S = inv @ res
         inv2 = np.multiply(inv, inv, out=Q)
-        dS = -2.0 * p * (inv2 @ res) + inv2 @ (res * (a.real + b.real))  # S_h'
+        dS = -2.0 * p * (inv2 @ res) + inv2 @ res_apb
     else:
         P, Q, mag, tmp = (w[:n] for w in work)
         np.subtract(p[:, None], a, out=P)
@@ -274,7 +275,7 @@ def _first_order(p, mode, a, b, res, F, T, work):
         cinv = np.multiply(P, mag, out=P)  # conj(1/P_m)
         S = np.conj(cinv @ res)
         cinv2 = np.multiply(cinv, cinv, out=Q)
-        dS = -2.0 * p * np.conj(cinv2 @ res) + np.conj(cinv2 @ (res * (a.real + b.real)))  # S_h'
+        dS = -2.0 * p * np.conj(cinv2 @ res) + np.conj(cinv2 @ res_apb)
     R, kh = F + T * p, res[mode]
     with np.errstate(all="ignore"):
         dPh = 2.0 * p - (a[mode] + b[mode])
@@ -471,18 +472,19 @@ def aberth(a, b, res, F, T, symmetric: bool = True, max_sweeps: int = MAX_SWEEPS
         for sweep in range(max_sweeps):
             zl, on = z[live], axis[live]
             on_axis = int(np.count_nonzero(on))
+            bound = sweep == 0 and _apart(on_axis, n)  # real iterates alone by a bound (below)
             if _apart(on_axis, n):
                 w = np.empty(zl.size, dtype=complex)
-                if sweep:
-                    w[on] = _newton(zl[on].real, a, b, res, F, T, real_work)
-                else:
+                if bound:
                     w[on], bend = _newton(zl[on].real, a, b, res, F, T, real_work, bend=True)
+                else:
+                    w[on] = _newton(zl[on].real, a, b, res, F, T, real_work)
                 if not on.all():
                     w[~on] = _newton(zl[~on], a, b, res, F, T, newton_work)
             else:  # the same steps (real at real points), in one call
                 w = _newton(zl, a, b, res, F, T, newton_work)
             roots = np.concatenate([z, np.conj(z[conj])])
-            if sweep == 0 and _apart(on_axis, n):
+            if bound:
                 # real iterates that are alone by a bound, before any repulsion sum: |correction| ≤
                 # |w| Σ_j 1/|x − ζ_j| ≤ |w| (roots − 1) / d, d ≤ the distance to the nearest other root
                 # (where they are many: fewer, their sums cost less than the bound). Their Newton
